@@ -1,0 +1,254 @@
+"""Talent boundary model (paper eq. 4, 6-8; DESIGN section 4) and the talent decoder.
+
+Fitted on the Pareto front with scikit-learn, stored as plain JSON coefficients (never pickle):
+
+* range bounds: ``[min, max]`` of the Pareto points' range (not wider);
+* speed band given range: quantile regressions ``Q(q_lo | R)`` and ``Q(q_hi | R)``, polynomial in R
+  (levels default to 0.05 / 0.95 as the paper states; the authors' code used 0.9);
+* capacity surface ``f_S``: quadratic regression of capacity on (R, v), terms 1, R, v, R^2, R v, v^2.
+
+Decoder (paper eq. 7-8), for network outputs ``y = (y1, y2)`` in [0, 1]^2::
+
+    R = y1 (R_max - R_min) + R_min
+    v = y2 (Q_hi(R) - Q_lo(R)) + Q_lo(R)
+    C = clip(floor(f_S(R, v)), C_min, C_max)
+
+Capacity is rounded *down* so a decoded design never carries more packages than the surface promises.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from codesign_core.io import SCHEMA_VERSION, CorruptFileError, atomic_write_text
+from codesign_core.pareto import beyond_front_mask
+
+CAPACITY_TERMS: tuple[str, ...] = ("1", "R", "v", "R^2", "R*v", "v^2")
+
+
+def capacity_features(range_km: np.ndarray, speed_kmh: np.ndarray) -> np.ndarray:
+    """Design matrix of the quadratic capacity surface, shape (n, 6), columns :data:`CAPACITY_TERMS`."""
+    r, v = np.asarray(range_km, float), np.asarray(speed_kmh, float)
+    return np.stack([np.ones_like(r), r, v, r * r, r * v, v * v], axis=-1)
+
+
+def speed_band_features(range_km: np.ndarray, degree: int) -> np.ndarray:
+    """Polynomial features of range for the quantile band, shape (n, degree + 1): 1, R, ..., R^degree."""
+    r = np.asarray(range_km, float)
+    return np.stack([r**k for k in range(degree + 1)], axis=-1)
+
+
+@dataclass(frozen=True)
+class TalentBoundary:
+    """The fitted boundary of the talent Pareto front; see the module docstring for the equations."""
+
+    range_min_km: float
+    range_max_km: float
+    speed_quantiles: tuple[float, float]
+    speed_degree: int
+    speed_lower_coef: tuple[float, ...]  # polynomial coefficients in R, constant term first
+    speed_upper_coef: tuple[float, ...]
+    capacity_coef: tuple[float, ...]  # coefficients of CAPACITY_TERMS
+    capacity_r2: float
+    capacity_min: int
+    capacity_max: int
+    beyond_front_fraction: float = float("nan")  # measured share of decoded talents beyond the front
+    beyond_front_samples: int = 0
+    n_pareto_points: int = 0
+    case: str = "mrta"
+
+    # ------------------------------------------------------------------ model
+    def speed_band(self, range_km: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) speed limits in km/h at the given ranges; lower <= upper everywhere."""
+        x = speed_band_features(range_km, self.speed_degree)
+        lo, hi = x @ np.asarray(self.speed_lower_coef), x @ np.asarray(self.speed_upper_coef)
+        return np.minimum(lo, hi), np.maximum(lo, hi)  # guard against crossing quantile fits
+
+    def capacity_surface(self, range_km: np.ndarray, speed_kmh: np.ndarray) -> np.ndarray:
+        """f_S(R, v): the continuous capacity predicted by the quadratic surface."""
+        return capacity_features(range_km, speed_kmh) @ np.asarray(self.capacity_coef)
+
+    def decode(self, y: np.ndarray) -> dict[str, np.ndarray]:
+        """Paper eq. 7-8: ``y`` of shape (n, 2) in [0, 1]^2 -> talents.
+
+        Returns a mapping with ``range_km`` (float), ``speed_kmh`` (float) and ``capacity`` (int64)
+        arrays of shape (n,). Values of ``y`` outside [0, 1] are clipped (the policy's Gaussian samples
+        can leave the unit square); NaN raises ``ValueError``.
+        """
+        y = np.atleast_2d(np.asarray(y, dtype=float))
+        if y.ndim != 2 or y.shape[1] != 2:
+            raise ValueError(f"y must have shape (n, 2), got {y.shape}")
+        if not np.isfinite(y).all():
+            raise ValueError("y contains NaN or infinite values")
+        y = np.clip(y, 0.0, 1.0)
+        range_km = y[:, 0] * (self.range_max_km - self.range_min_km) + self.range_min_km
+        lower, upper = self.speed_band(range_km)
+        speed_kmh = y[:, 1] * (upper - lower) + lower
+        capacity = np.floor(self.capacity_surface(range_km, speed_kmh))
+        capacity = np.clip(capacity, self.capacity_min, self.capacity_max).astype(np.int64)
+        return {"range_km": range_km, "speed_kmh": speed_kmh, "capacity": capacity}
+
+    def decode_frame(self, y: np.ndarray) -> pd.DataFrame:
+        return pd.DataFrame(self.decode(y))
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict:
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "kind": "talent_boundary",
+            "case": self.case,
+            "n_pareto_points": self.n_pareto_points,
+            "range_km": {"min": self.range_min_km, "max": self.range_max_km},
+            "speed_band": {
+                "quantiles": list(self.speed_quantiles),
+                "degree": self.speed_degree,
+                "features": [f"R^{k}" for k in range(self.speed_degree + 1)],
+                "lower_coef": list(self.speed_lower_coef),
+                "upper_coef": list(self.speed_upper_coef),
+            },
+            "capacity_surface": {
+                "terms": list(CAPACITY_TERMS),
+                "coef": list(self.capacity_coef),
+                "r2": self.capacity_r2,
+                "min": self.capacity_min,
+                "max": self.capacity_max,
+                "decode": "floor, clipped to [min, max]",
+            },
+            "beyond_front": {"fraction": self.beyond_front_fraction, "samples": self.beyond_front_samples},
+        }
+
+    def save(self, path: str | Path) -> None:
+        """Write the boundary as JSON, atomically."""
+        atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=2, allow_nan=True) + "\n")
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> TalentBoundary:
+        try:
+            if data.get("kind") != "talent_boundary":
+                raise ValueError("not a talent boundary file")
+            if data.get("schema_version") != SCHEMA_VERSION:
+                raise ValueError(f"schema version {data.get('schema_version')} (expected {SCHEMA_VERSION})")
+            band, cap, rng = data["speed_band"], data["capacity_surface"], data["range_km"]
+            boundary = cls(
+                range_min_km=float(rng["min"]),
+                range_max_km=float(rng["max"]),
+                speed_quantiles=(float(band["quantiles"][0]), float(band["quantiles"][1])),
+                speed_degree=int(band["degree"]),
+                speed_lower_coef=tuple(float(c) for c in band["lower_coef"]),
+                speed_upper_coef=tuple(float(c) for c in band["upper_coef"]),
+                capacity_coef=tuple(float(c) for c in cap["coef"]),
+                capacity_r2=float(cap["r2"]),
+                capacity_min=int(cap["min"]),
+                capacity_max=int(cap["max"]),
+                beyond_front_fraction=float(data["beyond_front"]["fraction"]),
+                beyond_front_samples=int(data["beyond_front"]["samples"]),
+                n_pareto_points=int(data["n_pareto_points"]),
+                case=str(data["case"]),
+            )
+        except (KeyError, TypeError, IndexError, ValueError, AttributeError) as exc:
+            raise CorruptFileError(f"invalid talent boundary: {exc}") from None
+        boundary._validate()
+        return boundary
+
+    @classmethod
+    def load(cls, path: str | Path) -> TalentBoundary:
+        """Read a boundary written by :meth:`save`; a missing or malformed file raises ``CorruptFileError``."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise CorruptFileError(f"boundary file not found: {path}") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise CorruptFileError(f"cannot read boundary file {path}: {exc}") from None
+        if not isinstance(data, dict):
+            raise CorruptFileError(f"invalid talent boundary in {path}: not a JSON object")
+        return cls.from_dict(data)
+
+    def _validate(self) -> None:
+        numbers = [self.range_min_km, self.range_max_km, *self.speed_lower_coef, *self.speed_upper_coef,
+                   *self.capacity_coef]
+        if not all(math.isfinite(x) for x in numbers):
+            raise CorruptFileError("invalid talent boundary: non-finite coefficient")
+        if not 0 < self.range_min_km <= self.range_max_km:
+            raise CorruptFileError("invalid talent boundary: range bounds must satisfy 0 < min <= max")
+        if len(self.speed_lower_coef) != self.speed_degree + 1 or len(self.speed_upper_coef) != self.speed_degree + 1:
+            raise CorruptFileError("invalid talent boundary: speed band coefficients do not match its degree")
+        if len(self.capacity_coef) != len(CAPACITY_TERMS):
+            raise CorruptFileError(f"invalid talent boundary: capacity surface needs {len(CAPACITY_TERMS)} coefficients")
+        if not 1 <= self.capacity_min <= self.capacity_max:
+            raise CorruptFileError("invalid talent boundary: capacity bounds must satisfy 1 <= min <= max")
+
+
+def fit_boundary(
+    pareto: pd.DataFrame,
+    *,
+    quantiles: tuple[float, float] = (0.05, 0.95),
+    speed_degree: int = 2,
+    beyond_front_samples: int = 10_000,
+    seed: int = 0,
+    case: str = "mrta",
+) -> TalentBoundary:
+    """Fit the boundary model to Pareto points (columns ``range_km``, ``speed_kmh``, ``capacity``).
+
+    The beyond-front fraction is measured on ``beyond_front_samples`` uniform draws of ``y`` in [0, 1]^2
+    (seeded): the share of decoded talents that dominate at least one Pareto point.
+    """
+    from sklearn.linear_model import LinearRegression, QuantileRegressor
+
+    q_lo, q_hi = quantiles
+    if not 0.0 < q_lo < q_hi < 1.0:
+        raise ValueError(f"quantile levels must satisfy 0 < low < high < 1, got {quantiles}")
+    if not 1 <= speed_degree <= 3:
+        raise ValueError(f"speed band degree must be 1, 2 or 3, got {speed_degree}")
+    if len(pareto) < 2 * (speed_degree + 1) or len(pareto) < len(CAPACITY_TERMS) + 1:
+        raise ValueError(f"too few Pareto points ({len(pareto)}) to fit the boundary model")
+    r = pareto["range_km"].to_numpy(float)
+    v = pareto["speed_kmh"].to_numpy(float)
+    cap = pareto["capacity"].to_numpy(float)
+
+    # Quantile regressions: alpha=0 (sklearn's default L1 penalty biases the fit), exact LP via HiGHS.
+    band_x = speed_band_features(r, speed_degree)
+    coefs = []
+    for q in (q_lo, q_hi):
+        model = QuantileRegressor(quantile=q, alpha=0.0, solver="highs", fit_intercept=False).fit(band_x, v)
+        coefs.append(tuple(float(c) for c in model.coef_))
+
+    surface_x = capacity_features(r, v)
+    surface = LinearRegression(fit_intercept=False).fit(surface_x, cap)
+    r2 = float(surface.score(surface_x, cap))
+
+    boundary = TalentBoundary(
+        range_min_km=float(r.min()),
+        range_max_km=float(r.max()),
+        speed_quantiles=(float(q_lo), float(q_hi)),
+        speed_degree=int(speed_degree),
+        speed_lower_coef=coefs[0],
+        speed_upper_coef=coefs[1],
+        capacity_coef=tuple(float(c) for c in surface.coef_),
+        capacity_r2=r2,
+        capacity_min=int(cap.min()),
+        capacity_max=int(cap.max()),
+        n_pareto_points=int(len(pareto)),
+        case=case,
+    )
+    fraction = measure_beyond_front(boundary, pareto, beyond_front_samples, seed)
+    return TalentBoundary(**{**boundary.__dict__, "beyond_front_fraction": fraction,
+                             "beyond_front_samples": int(beyond_front_samples)})
+
+
+def measure_beyond_front(boundary: TalentBoundary, pareto: pd.DataFrame, samples: int, seed: int = 0) -> float:
+    """Share of decoded talents (uniform y in [0,1]^2) that dominate some Pareto point."""
+    if samples < 1:
+        raise ValueError(f"samples must be >= 1, got {samples}")
+    y = np.random.default_rng(seed).uniform(size=(samples, 2))
+    decoded = boundary.decode(y)
+    points = np.stack([decoded["range_km"], decoded["speed_kmh"], decoded["capacity"]], axis=1)
+    front = pareto[["range_km", "speed_kmh", "capacity"]].to_numpy(float)
+    return float(beyond_front_mask(points, front).mean())

@@ -1,0 +1,227 @@
+"""Typed run configuration (pydantic) and the shipped presets ``smoke``, ``quick``, ``paper``.
+
+A configuration is resolved in layers: preset YAML <- user YAML file (``--config``) <- command-line
+options. Unknown keys, wrong types and out-of-range values are refused with a one-line
+:class:`ConfigError` that names the offending key. Every run writes the resolved configuration next to
+its results (``config.yaml``).
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from codesign_core.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyBounds, UAVConstants, srta_bounds
+
+PRESETS: tuple[str, ...] = ("smoke", "quick", "paper")
+CASES: tuple[str, ...] = ("mrta", "srta")
+EXECUTORS: tuple[str, ...] = ("threads", "processes", "ray")
+
+
+class ConfigError(ValueError):
+    """A configuration value, file or preset is invalid; the message is one line, fit for a user."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Interval = Annotated[tuple[float, float], Field(description="[lower, upper]")]
+
+
+class BoundsConfig(_Strict):
+    """Box bounds of the morphology, one ``[lower, upper]`` pair per design variable (units in the names)."""
+
+    arm_length_m: Interval
+    arm_width_m: Interval
+    motor_power_w: Interval
+    battery_energy_wh: Interval
+    propeller_diameter_m: Interval
+    packages: Interval
+
+    @model_validator(mode="after")
+    def _check(self) -> BoundsConfig:
+        try:
+            self.to_bounds()
+        except ValueError as exc:
+            raise ValueError(str(exc)) from None
+        lo, hi = self.packages
+        if lo != int(lo) or hi != int(hi):
+            raise ValueError("packages bounds must be whole numbers")
+        return self
+
+    def to_bounds(self) -> MorphologyBounds:
+        pairs = [getattr(self, name) for name in MORPHOLOGY_COLUMNS]
+        return MorphologyBounds(lower=tuple(p[0] for p in pairs), upper=tuple(p[1] for p in pairs))
+
+    @classmethod
+    def from_bounds(cls, bounds: MorphologyBounds) -> BoundsConfig:
+        return cls(**{name: (lo, hi) for name, lo, hi in zip(bounds.names, bounds.lower, bounds.upper)})
+
+
+class MrtaCaseConfig(_Strict):
+    """Multi-robot case. ``bounds`` omitted = :data:`codesign_core.uav_model.MRTA_BOUNDS`."""
+
+    bounds: BoundsConfig | None = None
+
+
+class SrtaCaseConfig(_Strict):
+    """Single-robot case. ``bounds`` omitted = the MRTA bounds with upper bounds x ``upper_scale``."""
+
+    bounds: BoundsConfig | None = None
+    upper_scale: float = Field(3.5, ge=1.0, le=10.0, description="MRTA upper bounds x this (paper: 3-4)")
+
+
+class ParetoConfig(_Strict):
+    """NSGA-II budget of the talent Pareto stage (paper: 6 runs x population 120 x 40 generations)."""
+
+    runs: int = Field(6, ge=1, le=64)
+    pop_size: int = Field(120, ge=4, le=10_000)
+    generations: int = Field(40, ge=1, le=10_000)
+
+
+class BoundaryConfig(_Strict):
+    """Boundary model: speed quantile levels (paper 0.05/0.95), band polynomial degree, check sample size."""
+
+    speed_quantiles: tuple[float, float] = (0.05, 0.95)
+    speed_degree: int = Field(2, ge=1, le=3)
+    beyond_front_samples: int = Field(10_000, ge=100, le=1_000_000)
+
+    @field_validator("speed_quantiles")
+    @classmethod
+    def _levels(cls, value: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = value
+        if not 0.0 < lo < hi < 1.0:
+            raise ValueError(f"quantile levels must satisfy 0 < low < high < 1, got {list(value)}")
+        return value
+
+
+class ExecutionConfig(_Strict):
+    """Where parallel work runs: ``threads`` (default on small machines), ``processes``, or ``ray``."""
+
+    executor: Literal["threads", "processes", "ray"] = "threads"
+    workers: int | None = Field(None, ge=1, le=1024, description="parallel workers; default: CPU count")
+    ray_address: str | None = Field(None, description="existing Ray cluster; default: start a local one")
+
+
+class RunConfig(_Strict):
+    """Everything a run needs; ``seed`` is the master seed every stage derives its seeds from."""
+
+    preset: str = "custom"
+    seed: int = Field(0, ge=0, le=2**32 - 1)
+    uav: dict[str, float] = Field(default_factory=dict, description="overrides of UAVConstants")
+    mrta: MrtaCaseConfig = MrtaCaseConfig()
+    srta: SrtaCaseConfig = SrtaCaseConfig()
+    pareto: ParetoConfig = ParetoConfig()
+    boundary: BoundaryConfig = BoundaryConfig()
+    execution: ExecutionConfig = ExecutionConfig()
+
+    @field_validator("uav")
+    @classmethod
+    def _known_constants(cls, value: dict[str, float]) -> dict[str, float]:
+        known = set(UAVConstants().as_dict())
+        unknown = sorted(set(value) - known)
+        if unknown:
+            raise ValueError(f"unknown UAV constant(s): {', '.join(unknown)}")
+        return value
+
+    def uav_constants(self) -> UAVConstants:
+        return UAVConstants(**self.uav)
+
+    def case_bounds(self, case: str) -> MorphologyBounds:
+        """Morphology bounds of ``case`` ('mrta' or 'srta')."""
+        if case not in CASES:
+            raise ConfigError(f"unknown case '{case}' (choose from {', '.join(CASES)})")
+        cfg = getattr(self, case)
+        if cfg.bounds is not None:
+            return cfg.bounds.to_bounds()
+        mrta = self.mrta.bounds.to_bounds() if self.mrta.bounds is not None else MRTA_BOUNDS
+        return mrta if case == "mrta" else srta_bounds(self.srta.upper_scale, mrta)
+
+    def case_seed(self, case: str) -> int:
+        """Master seed of one case's stages, derived from the run seed (MRTA and SRTA differ)."""
+        import numpy as np
+
+        state = np.random.SeedSequence([self.seed, CASES.index(case)]).generate_state(1, dtype=np.uint32)
+        return int(state[0])
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+
+def preset_dict(name: str) -> dict[str, Any]:
+    """The raw YAML mapping of a shipped preset."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset '{name}' (choose from {', '.join(PRESETS)})")
+    text = resources.files("codesign_core").joinpath("presets", f"{name}.yaml").read_text()
+    return yaml.safe_load(text) or {}
+
+
+def read_yaml_file(path: Path) -> dict[str, Any]:
+    """Read a user YAML file with the safe loader; its top level must be a mapping."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read config file {path}: {exc}") from None
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        line = f" (line {where.line + 1})" if where is not None else ""
+        raise ConfigError(f"config file {path} is not valid YAML{line}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping at the top level")
+    return data
+
+
+def deep_merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = deep_merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def resolve_config(
+    preset: str = "quick", config_file: Path | None = None, overrides: dict[str, Any] | None = None
+) -> RunConfig:
+    """Preset <- file <- overrides (nested dicts, ``None`` values ignored) -> validated :class:`RunConfig`."""
+    data = deep_merge(preset_dict(preset), {"preset": preset})
+    if config_file is not None:
+        data = deep_merge(data, read_yaml_file(config_file))
+    data = deep_merge(data, _drop_none(overrides or {}))
+    try:
+        return RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc)) from None
+
+
+def format_validation_error(exc: ValidationError) -> str:
+    """First pydantic error as ``key.path: message`` (plus a count of the others)."""
+    errors = exc.errors()
+    first = errors[0]
+    where = ".".join(str(p) for p in first["loc"]) or "config"
+    message = first["msg"].removeprefix("Value error, ")
+    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    return f"invalid configuration: {where}: {message}{more}"
+
+
+def _drop_none(data: dict[str, Any]) -> dict[str, Any]:
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            value = _drop_none(value)
+            if value:
+                out[key] = value
+        elif value is not None:
+            out[key] = value
+    return out

@@ -1,0 +1,66 @@
+"""Figures (matplotlib, headless Agg backend). Each function writes one PNG, atomically."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from codesign_core.boundary import TalentBoundary
+from codesign_core.io import atomic_write_bytes
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_talent_front(pareto: pd.DataFrame, boundary: TalentBoundary, path: Path, title: str) -> None:
+    """Paper Fig. 3: the Pareto points with the fitted capacity surface over the speed band (3D, left),
+    and range vs speed coloured by capacity with the quantile band (right)."""
+    plt = _pyplot()
+    fig = plt.figure(figsize=(12, 5.2))
+    r = pareto["range_km"].to_numpy()
+    v = pareto["speed_kmh"].to_numpy()
+    c = pareto["capacity"].to_numpy()
+
+    grid_y1, grid_y2 = np.meshgrid(np.linspace(0, 1, 40), np.linspace(0, 1, 40))
+    ranges = grid_y1 * (boundary.range_max_km - boundary.range_min_km) + boundary.range_min_km
+    lower, upper = boundary.speed_band(ranges.ravel())
+    speeds = (grid_y2.ravel() * (upper - lower) + lower).reshape(ranges.shape)
+    surface = boundary.capacity_surface(ranges.ravel(), speeds.ravel()).reshape(ranges.shape)
+
+    ax3d = fig.add_subplot(1, 2, 1, projection="3d")
+    ax3d.plot_surface(ranges, speeds, surface, cmap="viridis", alpha=0.45, linewidth=0)
+    ax3d.scatter(r, v, c, c=c, cmap="viridis", s=10, depthshade=False)
+    ax3d.set_xlabel("flight range (km)")
+    ax3d.set_ylabel("nominal speed (km/h)")
+    ax3d.set_zlabel("capacity (packages)")
+    ax3d.set_title(f"capacity surface f_S (R² = {boundary.capacity_r2:.3f})")
+
+    ax = fig.add_subplot(1, 2, 2)
+    points = ax.scatter(r, v, c=c, cmap="viridis", s=14)
+    line_r = np.linspace(boundary.range_min_km, boundary.range_max_km, 200)
+    lo, hi = boundary.speed_band(line_r)
+    q_lo, q_hi = boundary.speed_quantiles
+    ax.plot(line_r, lo, "k--", label=f"Q{q_lo:.2f}(speed | range)")
+    ax.plot(line_r, hi, "k-", label=f"Q{q_hi:.2f}(speed | range)")
+    ax.fill_between(line_r, lo, hi, color="grey", alpha=0.12)
+    ax.set_xlabel("flight range (km)")
+    ax.set_ylabel("nominal speed (km/h)")
+    ax.set_title(f"{len(pareto)} Pareto designs; decoded talents beyond the front: "
+                 f"{100 * boundary.beyond_front_fraction:.2f} %", fontsize=9)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.colorbar(points, ax=ax, label="capacity (packages)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(Path(path), buffer.getvalue())
