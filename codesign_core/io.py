@@ -18,6 +18,13 @@ SCHEMA_KEY = b"codesign_schema_version"
 TABLE_KEY = b"codesign_table"
 
 
+def _file_mode() -> int:
+    """Permissions of a new file under the process umask (mkstemp would leave them at 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 class CorruptFileError(ValueError):
     """A result file is missing, truncated or not what it claims to be."""
 
@@ -30,6 +37,7 @@ def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     tmp = Path(tmp_name)
     try:
         write(tmp)
+        os.chmod(tmp, _file_mode())
         with open(tmp, "rb") as handle:
             os.fsync(handle.fileno())
         os.replace(tmp, path)

@@ -1,0 +1,202 @@
+"""The ``codesign`` command line.
+
+Every command validates all of its input before it creates anything; bad input prints one line
+(``error: ...``) and exits with code 2, without a traceback. Set ``CODESIGN_DEBUG=1`` to see tracebacks
+of unexpected failures.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import tempfile
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Any
+
+import click
+import typer
+
+from codesign_core.config import ConfigError, RunConfig, resolve_config
+from codesign_core.io import CorruptFileError, atomic_write_text
+
+app = typer.Typer(
+    name="codesign",
+    help="Co-design of UAV morphology and learned task allocation (talent-infused policy gradient).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+
+class Preset(str, Enum):
+    smoke = "smoke"
+    quick = "quick"
+    paper = "paper"
+
+
+class Case(str, Enum):
+    mrta = "mrta"
+    srta = "srta"
+
+
+class Executor(str, Enum):
+    threads = "threads"
+    processes = "processes"
+    ray = "ray"
+
+
+class UsageError(ValueError):
+    """Bad command-line input (exit code 2)."""
+
+
+PresetOpt = Annotated[Preset, typer.Option(help="Budget preset: smoke (seconds), quick (minutes), paper (paper's budget).")]
+ConfigOpt = Annotated[
+    Path | None, typer.Option("--config", help="YAML file overriding the preset (see `codesign config`).")
+]
+SeedOpt = Annotated[int | None, typer.Option(help="Master seed; every stage derives its seeds from it.")]
+ExecutorOpt = Annotated[
+    Executor | None,
+    typer.Option(help="Where parallel tasks run: threads (default, fastest on small machines), processes, ray."),
+]
+WorkersOpt = Annotated[int | None, typer.Option(help="Parallel workers (default: CPU count).")]
+RayOpt = Annotated[str | None, typer.Option(help="Address of an existing Ray cluster (with --executor ray).")]
+
+
+@app.command()
+def pareto(
+    out: Annotated[Path, typer.Option(help="Output folder: pareto.parquet, boundary.json, pareto_front.png, config.yaml.")],
+    case: Annotated[Case, typer.Option(help="mrta: multi-robot bounds; srta: single robot, upper bounds x3.5.")] = Case.mrta,
+    preset: PresetOpt = Preset.quick,
+    config: ConfigOpt = None,
+    runs: Annotated[int | None, typer.Option(help="Independent NSGA-II runs (paper: 6).")] = None,
+    pop_size: Annotated[int | None, typer.Option(help="NSGA-II population per run (paper: 120).")] = None,
+    generations: Annotated[int | None, typer.Option(help="NSGA-II generations per run (paper: 40).")] = None,
+    seed: SeedOpt = None,
+    executor: ExecutorOpt = None,
+    workers: WorkersOpt = None,
+    ray_address: RayOpt = None,
+) -> None:
+    """Talent Pareto front and boundary model (paper stage b) for one case.
+
+    Runs N independent NSGA-II searches in parallel, merges their final populations, keeps the
+    feasible non-dominated designs, fits the boundary model (range bounds, speed quantile band,
+    quadratic capacity surface) and plots the front.
+    """
+    overrides = {
+        "seed": seed,
+        "pareto": {"runs": runs, "pop_size": pop_size, "generations": generations},
+        "execution": _execution_overrides(executor, workers, ray_address),
+    }
+    cfg = resolve_config(preset.value, config, overrides)
+    created = _prepare_out_dir(out)
+    from flows.executors import with_executor
+    from flows.pareto import talent_pareto
+
+    flow = with_executor(talent_pareto, cfg.execution)
+    _run_flow(cfg, out, created, lambda: flow(cfg.model_dump(mode="json"), case.value, str(out)))
+
+
+@app.command()
+def run(
+    out: Annotated[Path, typer.Option(help="Run folder: config.yaml and one sub-folder per case.")],
+    preset: PresetOpt = Preset.quick,
+    config: ConfigOpt = None,
+    seed: SeedOpt = None,
+    executor: ExecutorOpt = None,
+    workers: WorkersOpt = None,
+    ray_address: RayOpt = None,
+) -> None:
+    """The reproduction pipeline for both cases (MRTA, SRTA), every stage implemented so far.
+
+    Today: talent Pareto front + boundary model per case, written to OUT/mrta/ and OUT/srta/.
+    """
+    overrides = {"seed": seed, "execution": _execution_overrides(executor, workers, ray_address)}
+    cfg = resolve_config(preset.value, config, overrides)
+    created = _prepare_out_dir(out)
+    from flows.reproduce import reproduce
+
+    _run_flow(cfg, out, created, lambda: reproduce(cfg.model_dump(mode="json"), str(out)))
+
+
+@app.command("config")
+def show_config(preset: PresetOpt = Preset.quick, config: ConfigOpt = None) -> None:
+    """Print the resolved configuration (preset <- --config file) as YAML."""
+    typer.echo(resolve_config(preset.value, config).to_yaml(), nl=False)
+
+
+# ------------------------------------------------------------------------------------------------
+def _execution_overrides(executor: Executor | None, workers: int | None, ray_address: str | None) -> dict[str, Any]:
+    if ray_address is not None and executor not in (None, Executor.ray):
+        raise UsageError("--ray-address needs --executor ray")
+    if ray_address is not None:
+        executor = Executor.ray
+    return {"executor": executor.value if executor else None, "workers": workers, "ray_address": ray_address}
+
+
+def _prepare_out_dir(out: Path) -> bool:
+    """Check that ``out`` can hold results, creating nothing; returns whether it must be created."""
+    if out.exists():
+        if not out.is_dir():
+            raise UsageError(f"--out {out} exists and is not a folder")
+        probe_parent, created = out, False
+    else:
+        ancestor = out.parent
+        while not ancestor.exists():
+            ancestor = ancestor.parent
+        if not ancestor.is_dir():
+            raise UsageError(f"--out {out} lies under {ancestor}, which is a file")
+        probe_parent, created = ancestor, True
+    try:  # a real write probe: os.access() says yes to root even where writes fail
+        tempfile.TemporaryDirectory(dir=probe_parent, prefix=".codesign-probe-").cleanup()
+    except OSError as exc:
+        raise UsageError(f"--out {out} is not writable ({exc.strerror or exc})") from None
+    return created
+
+
+def _run_flow(cfg: RunConfig, out: Path, created: bool, run) -> None:
+    """Write config.yaml, then ``run()`` the flow; on failure remove ``out`` if this command created it."""
+    from flows.executors import shared_prefect_api
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "config.yaml", cfg.to_yaml())
+        with shared_prefect_api(cfg.execution.executor):
+            run()
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    typer.echo(f"results in {out}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point: maps bad input to exit code 2 and a one-line message."""
+    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+    os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
+    command = typer.main.get_command(app)
+    try:
+        command.main(args=argv, prog_name="codesign", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except click.exceptions.Abort:
+        typer.echo("aborted", err=True)
+        return 130
+    except click.exceptions.UsageError as exc:
+        typer.echo(f"error: {exc.format_message()}", err=True)
+        return 2
+    except (UsageError, ConfigError, CorruptFileError, ValueError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        return 2
+    except Exception as exc:  # noqa: BLE001 - last line of defence for the user
+        if os.environ.get("CODESIGN_DEBUG"):
+            raise
+        typer.echo(f"error: unexpected failure: {type(exc).__name__}: {exc} (set CODESIGN_DEBUG=1 for details)", err=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""Where a flow's parallel tasks execute: Prefect task runners over threads, processes or Ray.
+
+Workers in other processes (a process pool, Ray) must all talk to *one* Prefect API. Without a server,
+each of them would start its own temporary one (6-15 s each), so :func:`shared_prefect_api` starts a
+single temporary server in the driver and exports ``PREFECT_API_URL`` before any worker starts.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+
+#: environment every worker gets: one BLAS/OpenMP thread (oversubscription on 2 cores is catastrophic)
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def make_task_runner(executor: str, workers: int | None = None, ray_address: str | None = None):
+    """A Prefect task runner for ``executor`` in {'threads', 'processes', 'ray'}."""
+    workers = workers or os.cpu_count() or 1
+    if executor == "threads":
+        from prefect.task_runners import ThreadPoolTaskRunner
+
+        return ThreadPoolTaskRunner(max_workers=workers)
+    if executor == "processes":
+        from prefect.task_runners import ProcessPoolTaskRunner
+
+        return ProcessPoolTaskRunner(max_workers=workers)
+    if executor == "ray":
+        from prefect_ray.task_runners import RayTaskRunner
+
+        env = {**WORKER_ENV, **{k: v for k, v in os.environ.items() if k.startswith("PREFECT_")}}
+        init_kwargs = {"runtime_env": {"env_vars": env}, "include_dashboard": False}
+        if ray_address is None:
+            # local cluster sized to the machine; small object store (results are small tables)
+            init_kwargs |= {"num_cpus": workers, "object_store_memory": 200 * 1024**2}
+        return RayTaskRunner(address=ray_address, init_kwargs=init_kwargs)
+    raise ValueError(f"unknown executor '{executor}' (choose from threads, processes, ray)")
+
+
+def with_executor(flow, execution):
+    """``flow`` with the task runner that ``execution`` (an ExecutionConfig) asks for."""
+    return flow.with_options(
+        task_runner=make_task_runner(execution.executor, execution.workers, execution.ray_address)
+    )
+
+
+@contextlib.contextmanager
+def shared_prefect_api(executor: str) -> Iterator[str | None]:
+    """Make every worker use one Prefect API; yields its URL (None: in-process threads need nothing).
+
+    If ``PREFECT_API_URL`` is already set (a real ``prefect server start``), it is used as is.
+    """
+    from prefect.settings import PREFECT_API_URL, temporary_settings
+
+    configured = PREFECT_API_URL.value()
+    if executor == "threads" or configured:
+        yield configured
+        return
+    from prefect.server.api.server import SubprocessASGIServer
+
+    server = SubprocessASGIServer()
+    server.start()
+    previous = os.environ.get("PREFECT_API_URL")
+    os.environ["PREFECT_API_URL"] = server.api_url
+    try:
+        with temporary_settings({PREFECT_API_URL: server.api_url}):
+            yield server.api_url
+    finally:
+        if previous is None:
+            os.environ.pop("PREFECT_API_URL", None)
+        else:
+            os.environ["PREFECT_API_URL"] = previous
+        server.stop()
