@@ -15,8 +15,12 @@ from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
 
-import click
 import typer
+
+try:  # typer >= 0.2x vendors its own click; older releases use click itself
+    from typer._click.exceptions import UsageError as ClickUsageError
+except ImportError:  # pragma: no cover
+    from click.exceptions import UsageError as ClickUsageError
 
 from codesign_core.config import ConfigError, RunConfig, resolve_config
 from codesign_core.io import CorruptFileError, atomic_write_text
@@ -179,12 +183,12 @@ def main(argv: list[str] | None = None) -> int:
     command = typer.main.get_command(app)
     try:
         command.main(args=argv, prog_name="codesign", standalone_mode=False)
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         return exc.exit_code
-    except click.exceptions.Abort:
+    except typer.Abort:
         typer.echo("aborted", err=True)
         return 130
-    except click.exceptions.UsageError as exc:
+    except ClickUsageError as exc:
         typer.echo(f"error: {exc.format_message()}", err=True)
         return 2
     except (UsageError, ConfigError, CorruptFileError, ValueError) as exc:

@@ -1,0 +1,53 @@
+"""The Prefect flows end to end (smoke budget), through the CLI."""
+
+from __future__ import annotations
+
+import yaml
+
+from codesign_core.boundary import TalentBoundary
+from codesign_core.io import read_table
+from codesign_core.pareto import PARETO_COLUMNS
+from flows.cli import main
+
+
+def _check_case_folder(folder, expected_runs):
+    pareto = read_table(folder / "pareto.parquet", table="pareto")
+    assert list(pareto.columns) == list(PARETO_COLUMNS) and len(pareto) > 0
+    assert set(pareto["run"]) <= set(range(expected_runs))
+    boundary = TalentBoundary.load(folder / "boundary.json")
+    assert boundary.n_pareto_points == len(pareto)
+    assert (folder / "pareto_front.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    return pareto
+
+
+def test_pareto_command_writes_outputs_and_resolved_config(prefect_api, tmp_path):
+    out = tmp_path / "pareto"
+    assert main(["pareto", "--preset", "smoke", "--out", str(out), "--runs", "3", "--seed", "4"]) == 0
+    pareto = _check_case_folder(out, expected_runs=3)
+    config = yaml.safe_load((out / "config.yaml").read_text())
+    assert config["pareto"]["runs"] == 3 and config["seed"] == 4 and config["preset"] == "smoke"
+    # same inputs -> same results (the rerun is served from Prefect's cache)
+    again = tmp_path / "again"
+    assert main(["pareto", "--preset", "smoke", "--out", str(again), "--runs", "3", "--seed", "4"]) == 0
+    assert read_table(again / "pareto.parquet", table="pareto").equals(pareto)
+    assert (again / "boundary.json").read_text() == (out / "boundary.json").read_text()
+
+
+def test_run_command_covers_both_cases(prefect_api, tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "--preset", "smoke", "--out", str(out)]) == 0
+    mrta = _check_case_folder(out / "mrta", expected_runs=2)
+    srta = _check_case_folder(out / "srta", expected_runs=2)
+    assert srta["capacity"].max() > mrta["capacity"].max()  # SRTA bounds are 3.5x wider
+    assert (out / "config.yaml").is_file()
+
+
+def test_ray_and_process_executors_give_the_same_front_as_threads(prefect_api, tmp_path):
+    results = {}
+    for executor in ("threads", "processes", "ray"):
+        out = tmp_path / executor
+        argv = ["pareto", "--preset", "smoke", "--out", str(out), "--seed", "11", "--executor", executor,
+                "--workers", "2"]
+        assert main(argv) == 0, executor
+        results[executor] = read_table(out / "pareto.parquet", table="pareto")
+    assert results["ray"].equals(results["threads"]) and results["processes"].equals(results["threads"])

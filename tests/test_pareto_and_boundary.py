@@ -1,0 +1,127 @@
+"""Talent Pareto stage and boundary model (DESIGN section 4)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.stats import spearmanr
+
+from codesign_core.boundary import TalentBoundary, fit_boundary
+from codesign_core.io import CorruptFileError
+from codesign_core.pareto import (
+    PARETO_COLUMNS,
+    beyond_front_mask,
+    derive_run_seeds,
+    merge_fronts,
+    run_nsga2,
+)
+from codesign_core.uav_model import MRTA_BOUNDS, TALENT_COLUMNS, evaluate
+
+
+def test_run_seeds_are_deterministic_and_distinct():
+    assert derive_run_seeds(7, 6) == derive_run_seeds(7, 6)
+    assert len(set(derive_run_seeds(7, 6))) == 6
+    assert derive_run_seeds(7, 6) != derive_run_seeds(8, 6)
+
+
+def test_nsga2_run_is_deterministic_for_its_seed():
+    a = run_nsga2(MRTA_BOUNDS, pop_size=16, generations=3, seed=5)
+    b = run_nsga2(MRTA_BOUNDS, pop_size=16, generations=3, seed=5)
+    assert a.equals(b)
+
+
+def test_merged_front_is_feasible_non_dominated_and_recomputable(paper_budget_fronts):
+    front = paper_budget_fronts["mrta"]
+    assert list(front.columns) == list(PARETO_COLUMNS)
+    assert front["capacity"].dtype == np.int64 and (front["packages"] == front["capacity"]).all()
+    evaluation = evaluate(front[list(PARETO_COLUMNS[:6])].to_numpy(float))
+    assert (evaluation.constraints <= 0).all()
+    np.testing.assert_allclose(evaluation.talents, front[list(TALENT_COLUMNS)].to_numpy(float), rtol=1e-9)
+    talents = front[list(TALENT_COLUMNS)].to_numpy(float)
+    assert not beyond_front_mask(talents, talents).any(), "a front point dominates another"
+    assert set(front["run"]) == set(range(6)), "every run contributes to the merged front"
+
+
+def test_front_resembles_the_reference_in_span_and_shape(paper_budget_fronts, reference_front):
+    ours, ref = paper_budget_fronts["mrta"], reference_front
+    # span (reference: range 4.1-14.8 km, speed 19.8-41.8 km/h, 2-7 packages)
+    assert sorted(ours["capacity"].unique()) == sorted(ref["capacity"].unique()) == [2, 3, 4, 5, 6, 7]
+    assert 3.0 <= ours["range_km"].min() <= 8.0 and 10.0 <= ours["range_km"].max() <= 17.0
+    assert 18.0 <= ours["speed_kmh"].min() <= 32.0 and 35.0 <= ours["speed_kmh"].max() <= 50.0
+    # shape: more packages -> less range and more speed, in both fronts
+    for front in (ours, ref):
+        assert spearmanr(front["capacity"], front["range_km"]).statistic < -0.5
+        assert spearmanr(front["capacity"], front["speed_kmh"]).statistic > 0.2
+        medians = front.groupby("capacity")["range_km"].median().to_numpy()
+        assert np.all(np.diff(medians) < 0)
+
+
+def test_merge_refuses_when_nothing_is_feasible():
+    population = run_nsga2(MRTA_BOUNDS, pop_size=8, generations=1, seed=0)
+    population["feasible"] = False
+    with pytest.raises(ValueError, match="no feasible design"):
+        merge_fronts([population])
+
+
+# ---------------------------------------------------------------- boundary model
+HAND_MADE = TalentBoundary(
+    range_min_km=4.0,
+    range_max_km=14.0,
+    speed_quantiles=(0.05, 0.95),
+    speed_degree=1,
+    speed_lower_coef=(30.0, -0.5),  # Q05(R) = 30 - 0.5 R
+    speed_upper_coef=(44.0, -1.0),  # Q95(R) = 44 - R
+    capacity_coef=(12.0, -0.5, 0.0, 0.0, 0.0, 0.0),  # f_S = 12 - 0.5 R
+    capacity_r2=1.0,
+    capacity_min=2,
+    capacity_max=7,
+    beyond_front_fraction=0.0,
+)
+
+
+def test_decode_is_exactly_paper_equations_7_and_8():
+    y = np.array([[0.0, 0.0], [1.0, 1.0], [0.5, 0.25], [0.3, 0.9]])
+    out = HAND_MADE.decode(y)
+    r = y[:, 0] * 10.0 + 4.0
+    lo, hi = 30.0 - 0.5 * r, 44.0 - r
+    np.testing.assert_allclose(out["range_km"], r)
+    np.testing.assert_allclose(out["speed_kmh"], y[:, 1] * (hi - lo) + lo)
+    np.testing.assert_array_equal(out["capacity"], np.clip(np.floor(12.0 - 0.5 * r), 2, 7))
+    assert out["capacity"].dtype == np.int64
+
+
+def test_decode_clips_outside_the_unit_square_and_rejects_nan():
+    np.testing.assert_allclose(HAND_MADE.decode([[-1.0, 2.0]])["range_km"], [4.0])
+    with pytest.raises(ValueError):
+        HAND_MADE.decode([[np.nan, 0.5]])
+    with pytest.raises(ValueError):
+        HAND_MADE.decode(np.zeros((3, 3)))
+
+
+def test_fitted_boundary_stays_inside_the_front(paper_budget_fronts):
+    front = paper_budget_fronts["mrta"]
+    boundary = fit_boundary(front, beyond_front_samples=5000)
+    assert boundary.range_min_km == front["range_km"].min() and boundary.range_max_km == front["range_km"].max()
+    assert boundary.capacity_r2 > 0.95
+    # measured 5.5 % at the paper budget (see docs/pareto.md); "essentially never" is not reached yet
+    assert boundary.beyond_front_fraction < 0.08
+    lo, hi = boundary.speed_band(front["range_km"].to_numpy())
+    inside = ((front["speed_kmh"] >= lo - 1e-6) & (front["speed_kmh"] <= hi + 1e-6)).mean()
+    assert 0.8 <= inside <= 0.95  # a 5-95 % band holds ~90 % of the points
+
+
+def test_boundary_json_round_trip_and_corrupt_files(tmp_path):
+    path = tmp_path / "boundary.json"
+    HAND_MADE.save(path)
+    assert TalentBoundary.load(path) == HAND_MADE
+    data = json.loads(path.read_text())
+    assert data["capacity_surface"]["terms"] == ["1", "R", "v", "R^2", "R*v", "v^2"]
+    for bad in ["", "{not json", "[1, 2]", json.dumps({**data, "schema_version": 99}),
+                json.dumps({k: v for k, v in data.items() if k != "speed_band"})]:
+        path.write_text(bad)
+        with pytest.raises(CorruptFileError):
+            TalentBoundary.load(path)
+    with pytest.raises(CorruptFileError, match="not found"):
+        TalentBoundary.load(tmp_path / "missing.json")
