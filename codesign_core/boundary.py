@@ -235,7 +235,7 @@ def fit_boundary(
         capacity_r2=r2,
         capacity_min=int(cap.min()),
         capacity_max=int(cap.max()),
-        n_pareto_points=int(len(pareto)),
+        n_pareto_points=len(pareto),
         case=case,
     )
     fraction = measure_beyond_front(boundary, pareto, beyond_front_samples, seed)

@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ConfigError, CorruptFileError, ValueError) as exc:
         typer.echo(f"error: {exc}", err=True)
         return 2
-    except Exception as exc:  # noqa: BLE001 - last line of defence for the user
+    except Exception as exc:
         if os.environ.get("CODESIGN_DEBUG"):
             raise
         typer.echo(f"error: unexpected failure: {type(exc).__name__}: {exc} (set CODESIGN_DEBUG=1 for details)", err=True)
