@@ -5,7 +5,9 @@ Fitted on the Pareto front with scikit-learn, stored as plain JSON coefficients 
 * range bounds: ``[min, max]`` of the Pareto points' range (not wider);
 * speed band given range: quantile regressions ``Q(q_lo | R)`` and ``Q(q_hi | R)``, polynomial in R
   (levels default to 0.05 / 0.95 as the paper states; the authors' code used 0.9);
-* capacity surface ``f_S``: quadratic regression of capacity on (R, v), terms 1, R, v, R^2, R v, v^2.
+* capacity surface ``f_S``: polynomial regression of capacity on (R, v); degree 2 (the paper's quadratic,
+  terms 1, R, v, R^2, R v, v^2) by default, higher degrees on request (the single-robot front needs them,
+  see ``docs/pareto.md``).
 
 Decoder (paper eq. 7-8), for network outputs ``y = (y1, y2)`` in [0, 1]^2::
 
@@ -18,6 +20,7 @@ Capacity is rounded *down* so a decoded design never carries more packages than 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Mapping
@@ -30,13 +33,31 @@ import pandas as pd
 from codesign_core.io import SCHEMA_VERSION, CorruptFileError, atomic_write_text
 from codesign_core.pareto import beyond_front_mask
 
-CAPACITY_TERMS: tuple[str, ...] = ("1", "R", "v", "R^2", "R*v", "v^2")
+#: relative depths at which the beyond-front share is also reported (see :func:`measure_beyond_front`)
+BEYOND_DEPTHS: tuple[float, ...] = (0.01, 0.05)
 
 
-def capacity_features(range_km: np.ndarray, speed_kmh: np.ndarray) -> np.ndarray:
-    """Design matrix of the quadratic capacity surface, shape (n, 6), columns :data:`CAPACITY_TERMS`."""
+def capacity_exponents(degree: int) -> list[tuple[int, int]]:
+    """Exponents (i, j) of the monomials R^i v^j of the capacity surface, by total degree, R first.
+
+    Degree 2 gives the paper's terms 1, R, v, R^2, R v, v^2.
+    """
+    return [(total - j, j) for total in range(degree + 1) for j in range(total + 1)]
+
+
+def capacity_terms(degree: int) -> list[str]:
+    """Readable names of the monomials, e.g. ``['1', 'R', 'v', 'R^2', 'R*v', 'v^2']`` for degree 2."""
+    def name(i: int, j: int) -> str:
+        parts = [f"R^{i}" if i > 1 else "R"] * (i > 0) + [f"v^{j}" if j > 1 else "v"] * (j > 0)
+        return "*".join(parts) or "1"
+
+    return [name(i, j) for i, j in capacity_exponents(degree)]
+
+
+def capacity_features(range_km: np.ndarray, speed_kmh: np.ndarray, degree: int = 2) -> np.ndarray:
+    """Design matrix of the capacity surface, shape (n, number of terms), columns :func:`capacity_terms`."""
     r, v = np.asarray(range_km, float), np.asarray(speed_kmh, float)
-    return np.stack([np.ones_like(r), r, v, r * r, r * v, v * v], axis=-1)
+    return np.stack([r**i * v**j for i, j in capacity_exponents(degree)], axis=-1)
 
 
 def speed_band_features(range_km: np.ndarray, degree: int) -> np.ndarray:
@@ -55,11 +76,13 @@ class TalentBoundary:
     speed_degree: int
     speed_lower_coef: tuple[float, ...]  # polynomial coefficients in R, constant term first
     speed_upper_coef: tuple[float, ...]
-    capacity_coef: tuple[float, ...]  # coefficients of CAPACITY_TERMS
+    capacity_coef: tuple[float, ...]  # coefficients of capacity_terms(capacity_degree)
     capacity_r2: float
     capacity_min: int
     capacity_max: int
+    capacity_degree: int = 2
     beyond_front_fraction: float = float("nan")  # measured share of decoded talents beyond the front
+    beyond_front_deep: tuple[float, ...] = ()  # share beyond the front by more than each of BEYOND_DEPTHS
     beyond_front_samples: int = 0
     n_pareto_points: int = 0
     case: str = "mrta"
@@ -73,7 +96,7 @@ class TalentBoundary:
 
     def capacity_surface(self, range_km: np.ndarray, speed_kmh: np.ndarray) -> np.ndarray:
         """f_S(R, v): the continuous capacity predicted by the quadratic surface."""
-        return capacity_features(range_km, speed_kmh) @ np.asarray(self.capacity_coef)
+        return capacity_features(range_km, speed_kmh, self.capacity_degree) @ np.asarray(self.capacity_coef)
 
     def decode(self, y: np.ndarray) -> dict[str, np.ndarray]:
         """Paper eq. 7-8: ``y`` of shape (n, 2) in [0, 1]^2 -> talents.
@@ -114,14 +137,21 @@ class TalentBoundary:
                 "upper_coef": list(self.speed_upper_coef),
             },
             "capacity_surface": {
-                "terms": list(CAPACITY_TERMS),
+                "degree": self.capacity_degree,
+                "terms": capacity_terms(self.capacity_degree),
                 "coef": list(self.capacity_coef),
                 "r2": self.capacity_r2,
                 "min": self.capacity_min,
                 "max": self.capacity_max,
                 "decode": "floor, clipped to [min, max]",
             },
-            "beyond_front": {"fraction": self.beyond_front_fraction, "samples": self.beyond_front_samples},
+            "beyond_front": {
+                "definition": "share of decoded talents (uniform y in [0,1]^2) that dominate a Pareto point; "
+                "deeper_than d: that still do with range and speed divided by 1 + d",
+                "samples": self.beyond_front_samples,
+                "fraction": self.beyond_front_fraction,
+                "deeper_than": {str(d): f for d, f in zip(BEYOND_DEPTHS, self.beyond_front_deep)},
+            },
         }
 
     def save(self, path: str | Path) -> None:
@@ -147,7 +177,9 @@ class TalentBoundary:
                 capacity_r2=float(cap["r2"]),
                 capacity_min=int(cap["min"]),
                 capacity_max=int(cap["max"]),
+                capacity_degree=int(cap["degree"]),
                 beyond_front_fraction=float(data["beyond_front"]["fraction"]),
+                beyond_front_deep=tuple(float(data["beyond_front"]["deeper_than"][str(d)]) for d in BEYOND_DEPTHS),
                 beyond_front_samples=int(data["beyond_front"]["samples"]),
                 n_pareto_points=int(data["n_pareto_points"]),
                 case=str(data["case"]),
@@ -180,8 +212,8 @@ class TalentBoundary:
             raise CorruptFileError("invalid talent boundary: range bounds must satisfy 0 < min <= max")
         if len(self.speed_lower_coef) != self.speed_degree + 1 or len(self.speed_upper_coef) != self.speed_degree + 1:
             raise CorruptFileError("invalid talent boundary: speed band coefficients do not match its degree")
-        if len(self.capacity_coef) != len(CAPACITY_TERMS):
-            raise CorruptFileError(f"invalid talent boundary: capacity surface needs {len(CAPACITY_TERMS)} coefficients")
+        if not 1 <= self.capacity_degree <= 6 or len(self.capacity_coef) != len(capacity_exponents(self.capacity_degree)):
+            raise CorruptFileError("invalid talent boundary: capacity coefficients do not match its degree")
         if not 1 <= self.capacity_min <= self.capacity_max:
             raise CorruptFileError("invalid talent boundary: capacity bounds must satisfy 1 <= min <= max")
 
@@ -191,14 +223,15 @@ def fit_boundary(
     *,
     quantiles: tuple[float, float] = (0.05, 0.95),
     speed_degree: int = 2,
+    capacity_degree: int = 2,
     beyond_front_samples: int = 10_000,
     seed: int = 0,
     case: str = "mrta",
 ) -> TalentBoundary:
     """Fit the boundary model to Pareto points (columns ``range_km``, ``speed_kmh``, ``capacity``).
 
-    The beyond-front fraction is measured on ``beyond_front_samples`` uniform draws of ``y`` in [0, 1]^2
-    (seeded): the share of decoded talents that dominate at least one Pareto point.
+    The beyond-front shares are measured on ``beyond_front_samples`` uniform draws of ``y`` in [0, 1]^2
+    (seeded), see :func:`measure_beyond_front`.
     """
     from sklearn.linear_model import LinearRegression, QuantileRegressor
 
@@ -207,7 +240,9 @@ def fit_boundary(
         raise ValueError(f"quantile levels must satisfy 0 < low < high < 1, got {quantiles}")
     if not 1 <= speed_degree <= 3:
         raise ValueError(f"speed band degree must be 1, 2 or 3, got {speed_degree}")
-    if len(pareto) < 2 * (speed_degree + 1) or len(pareto) < len(CAPACITY_TERMS) + 1:
+    if not 1 <= capacity_degree <= 6:
+        raise ValueError(f"capacity surface degree must lie in 1..6, got {capacity_degree}")
+    if len(pareto) < 2 * (speed_degree + 1) or len(pareto) < len(capacity_exponents(capacity_degree)) + 1:
         raise ValueError(f"too few Pareto points ({len(pareto)}) to fit the boundary model")
     r = pareto["range_km"].to_numpy(float)
     v = pareto["speed_kmh"].to_numpy(float)
@@ -220,7 +255,7 @@ def fit_boundary(
         model = QuantileRegressor(quantile=q, alpha=0.0, solver="highs", fit_intercept=False).fit(band_x, v)
         coefs.append(tuple(float(c) for c in model.coef_))
 
-    surface_x = capacity_features(r, v)
+    surface_x = capacity_features(r, v, capacity_degree)
     surface = LinearRegression(fit_intercept=False).fit(surface_x, cap)
     r2 = float(surface.score(surface_x, cap))
 
@@ -235,20 +270,33 @@ def fit_boundary(
         capacity_r2=r2,
         capacity_min=int(cap.min()),
         capacity_max=int(cap.max()),
+        capacity_degree=int(capacity_degree),
         n_pareto_points=len(pareto),
         case=case,
     )
-    fraction = measure_beyond_front(boundary, pareto, beyond_front_samples, seed)
-    return TalentBoundary(**{**boundary.__dict__, "beyond_front_fraction": fraction,
-                             "beyond_front_samples": int(beyond_front_samples)})
+    shares = measure_beyond_front(boundary, pareto, beyond_front_samples, seed)
+    return dataclasses.replace(boundary, beyond_front_fraction=shares[0], beyond_front_deep=tuple(shares[1:]),
+                               beyond_front_samples=int(beyond_front_samples))
 
 
-def measure_beyond_front(boundary: TalentBoundary, pareto: pd.DataFrame, samples: int, seed: int = 0) -> float:
-    """Share of decoded talents (uniform y in [0,1]^2) that dominate some Pareto point."""
+def measure_beyond_front(
+    boundary: TalentBoundary, pareto: pd.DataFrame, samples: int, seed: int = 0
+) -> tuple[float, ...]:
+    """How often decoded talents are not achievable: (strict share, share deeper than each BEYOND_DEPTHS).
+
+    A decoded talent vector is *beyond the front* if it dominates some Pareto point. It is beyond by more
+    than a relative depth ``d`` if it still dominates one when its range and its speed are each divided by
+    ``1 + d`` (equivalently: it dominates a Pareto point whose range and speed are scaled by ``1 + d``).
+    Depth separates points a hair outside a finitely sampled front from real overreach.
+    """
     if samples < 1:
         raise ValueError(f"samples must be >= 1, got {samples}")
     y = np.random.default_rng(seed).uniform(size=(samples, 2))
     decoded = boundary.decode(y)
     points = np.stack([decoded["range_km"], decoded["speed_kmh"], decoded["capacity"]], axis=1)
     front = pareto[["range_km", "speed_kmh", "capacity"]].to_numpy(float)
-    return float(beyond_front_mask(points, front).mean())
+    shares = [float(beyond_front_mask(points, front).mean())]
+    for depth in BEYOND_DEPTHS:
+        scaled = front * np.array([1.0 + depth, 1.0 + depth, 1.0])
+        shares.append(float(beyond_front_mask(points, scaled).mean()))
+    return tuple(shares)

@@ -63,10 +63,14 @@ class BoundsConfig(_Strict):
         return cls(**{name: (lo, hi) for name, lo, hi in zip(bounds.names, bounds.lower, bounds.upper)})
 
 
+CAPACITY_DEGREE_HELP = "degree of the capacity surface f_S(range, speed); 2 = the paper's quadratic"
+
+
 class MrtaCaseConfig(_Strict):
     """Multi-robot case. ``bounds`` omitted = :data:`codesign_core.uav_model.MRTA_BOUNDS`."""
 
     bounds: BoundsConfig | None = None
+    capacity_degree: int = Field(2, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
 
 
 class SrtaCaseConfig(_Strict):
@@ -74,6 +78,9 @@ class SrtaCaseConfig(_Strict):
 
     bounds: BoundsConfig | None = None
     upper_scale: float = Field(3.5, ge=1.0, le=10.0, description="MRTA upper bounds x this (paper: 3-4)")
+    # The single-robot front spans 2-24 packages with a steep capacity wall at short range; a quadratic
+    # leaves residuals above one package, so decoded capacities overshoot (docs/pareto.md).
+    capacity_degree: int = Field(4, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
 
 
 class ParetoConfig(_Strict):

@@ -30,11 +30,14 @@ def talent_pareto(config: dict, case: str, out_dir: str) -> dict[str, str]:
         for run, seed in enumerate(seeds)
     ]
     pareto = merge_pareto([future.result() for future in futures])
-    boundary = fit_talent_boundary(pareto, cfg.boundary.model_dump(mode="json"), cfg.case_seed(case), case)
+    boundary = fit_talent_boundary(
+        pareto, cfg.boundary.model_dump(mode="json"), getattr(cfg, case).capacity_degree, cfg.case_seed(case), case
+    )
     paths = write_pareto_outputs(pareto, boundary, out_dir, case)
     print(
         f"{case}: {len(pareto)} Pareto designs, range {boundary['range_km']['min']:.2f}-"
         f"{boundary['range_km']['max']:.2f} km, capacity R^2 {boundary['capacity_surface']['r2']:.3f}, "
-        f"beyond front {100 * boundary['beyond_front']['fraction']:.2f} %"
+        f"decoded talents beyond the front {100 * boundary['beyond_front']['fraction']:.2f} % "
+        f"(by > 1 %: {100 * boundary['beyond_front']['deeper_than']['0.01']:.2f} %)"
     )
     return paths

@@ -42,12 +42,13 @@ def merge_pareto(populations: list[pd.DataFrame]) -> pd.DataFrame:
 
 
 @task(name="fit-boundary", **CACHED)
-def fit_talent_boundary(pareto: pd.DataFrame, boundary: dict, seed: int, case: str) -> dict:
+def fit_talent_boundary(pareto: pd.DataFrame, boundary: dict, capacity_degree: int, seed: int, case: str) -> dict:
     """Fit range bounds, speed quantile band and capacity surface; returns the JSON-ready dict."""
     fitted = fit_boundary(
         pareto,
         quantiles=tuple(boundary["speed_quantiles"]),
         speed_degree=boundary["speed_degree"],
+        capacity_degree=capacity_degree,
         beyond_front_samples=boundary["beyond_front_samples"],
         seed=seed,
         case=case,

@@ -78,6 +78,7 @@ HAND_MADE = TalentBoundary(
     capacity_min=2,
     capacity_max=7,
     beyond_front_fraction=0.0,
+    beyond_front_deep=(0.0, 0.0),
 )
 
 
@@ -100,16 +101,35 @@ def test_decode_clips_outside_the_unit_square_and_rejects_nan():
         HAND_MADE.decode(np.zeros((3, 3)))
 
 
-def test_fitted_boundary_stays_inside_the_front(paper_budget_fronts):
+def test_mrta_decoded_talents_stay_on_the_front(paper_budget_fronts):
     front = paper_budget_fronts["mrta"]
     boundary = fit_boundary(front, beyond_front_samples=5000)
     assert boundary.range_min_km == front["range_km"].min() and boundary.range_max_km == front["range_km"].max()
     assert boundary.capacity_r2 > 0.95
-    # measured 5.5 % at the paper budget (see docs/pareto.md); "essentially never" is not reached yet
+    # measured: 5.3 % dominate a Pareto point at all, none by more than 1 % (docs/pareto.md)
     assert boundary.beyond_front_fraction < 0.08
+    assert boundary.beyond_front_deep[0] < 0.005  # deeper than 1 %
     lo, hi = boundary.speed_band(front["range_km"].to_numpy())
     inside = ((front["speed_kmh"] >= lo - 1e-6) & (front["speed_kmh"] <= hi + 1e-6)).mean()
     assert 0.8 <= inside <= 0.95  # a 5-95 % band holds ~90 % of the points
+
+
+def test_srta_boundary_with_its_quartic_surface(paper_budget_fronts):
+    front = paper_budget_fronts["srta"]
+    quadratic = fit_boundary(front, capacity_degree=2, beyond_front_samples=5000)
+    quartic = fit_boundary(front, capacity_degree=4, beyond_front_samples=5000)
+    assert quartic.capacity_r2 > quadratic.capacity_r2 and quartic.capacity_r2 > 0.97
+    # measured: 15.6 % / 8.0 % / 0.2 % (any / deeper than 1 % / deeper than 5 %), quadratic 31 / 21 / 7 %
+    assert quartic.beyond_front_deep[1] < 0.01 < quadratic.beyond_front_deep[1]
+    assert quartic.beyond_front_fraction < quadratic.beyond_front_fraction
+
+
+def test_capacity_terms_of_degree_2_are_the_papers():
+    from codesign_core.boundary import capacity_features, capacity_terms
+
+    assert capacity_terms(2) == ["1", "R", "v", "R^2", "R*v", "v^2"]
+    np.testing.assert_allclose(capacity_features([2.0], [3.0], 2), [[1, 2, 3, 4, 6, 9]])
+    assert len(capacity_terms(4)) == 15
 
 
 def test_boundary_json_round_trip_and_corrupt_files(tmp_path):
