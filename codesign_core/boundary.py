@@ -5,9 +5,9 @@ Fitted on the Pareto front with scikit-learn, stored as plain JSON coefficients 
 * range bounds: ``[min, max]`` of the Pareto points' range (not wider);
 * speed band given range: quantile regressions ``Q(q_lo | R)`` and ``Q(q_hi | R)``, polynomial in R
   (levels default to 0.05 / 0.95 as the paper states; the authors' code used 0.9);
-* capacity surface ``f_S``: polynomial regression of capacity on (R, v); degree 2 (the paper's quadratic,
-  terms 1, R, v, R^2, R v, v^2) by default, higher degrees on request (the single-robot front needs them,
-  see ``docs/pareto.md``).
+* capacity surface ``f_S``: polynomial regression of capacity on (R, v); by default the paper's
+  least-squares quadratic (terms 1, R, v, R^2, R v, v^2); optionally of higher degree and fitted to a low
+  quantile of capacity (the single-robot front needs both, see ``docs/pareto.md``).
 
 Decoder (paper eq. 7-8), for network outputs ``y = (y1, y2)`` in [0, 1]^2::
 
@@ -81,6 +81,7 @@ class TalentBoundary:
     capacity_min: int
     capacity_max: int
     capacity_degree: int = 2
+    capacity_quantile: float | None = None  # None: least squares (the paper)
     beyond_front_fraction: float = float("nan")  # measured share of decoded talents beyond the front
     beyond_front_deep: tuple[float, ...] = ()  # share beyond the front by more than each of BEYOND_DEPTHS
     beyond_front_samples: int = 0
@@ -138,6 +139,8 @@ class TalentBoundary:
             },
             "capacity_surface": {
                 "degree": self.capacity_degree,
+                "fit": "least squares" if self.capacity_quantile is None else f"quantile {self.capacity_quantile}",
+                "quantile": self.capacity_quantile,
                 "terms": capacity_terms(self.capacity_degree),
                 "coef": list(self.capacity_coef),
                 "r2": self.capacity_r2,
@@ -178,6 +181,7 @@ class TalentBoundary:
                 capacity_min=int(cap["min"]),
                 capacity_max=int(cap["max"]),
                 capacity_degree=int(cap["degree"]),
+                capacity_quantile=None if cap["quantile"] is None else float(cap["quantile"]),
                 beyond_front_fraction=float(data["beyond_front"]["fraction"]),
                 beyond_front_deep=tuple(float(data["beyond_front"]["deeper_than"][str(d)]) for d in BEYOND_DEPTHS),
                 beyond_front_samples=int(data["beyond_front"]["samples"]),
@@ -224,6 +228,7 @@ def fit_boundary(
     quantiles: tuple[float, float] = (0.05, 0.95),
     speed_degree: int = 2,
     capacity_degree: int = 2,
+    capacity_quantile: float | None = None,
     beyond_front_samples: int = 10_000,
     seed: int = 0,
     case: str = "mrta",
@@ -234,12 +239,15 @@ def fit_boundary(
     (seeded), see :func:`measure_beyond_front`.
     """
     from sklearn.linear_model import LinearRegression, QuantileRegressor
+    from sklearn.metrics import r2_score
 
     q_lo, q_hi = quantiles
     if not 0.0 < q_lo < q_hi < 1.0:
         raise ValueError(f"quantile levels must satisfy 0 < low < high < 1, got {quantiles}")
     if not 1 <= speed_degree <= 3:
         raise ValueError(f"speed band degree must be 1, 2 or 3, got {speed_degree}")
+    if capacity_quantile is not None and not 0.0 < capacity_quantile < 1.0:
+        raise ValueError(f"capacity quantile must lie in (0, 1), got {capacity_quantile}")
     if not 1 <= capacity_degree <= 6:
         raise ValueError(f"capacity surface degree must lie in 1..6, got {capacity_degree}")
     if len(pareto) < 2 * (speed_degree + 1) or len(pareto) < len(capacity_exponents(capacity_degree)) + 1:
@@ -256,8 +264,13 @@ def fit_boundary(
         coefs.append(tuple(float(c) for c in model.coef_))
 
     surface_x = capacity_features(r, v, capacity_degree)
-    surface = LinearRegression(fit_intercept=False).fit(surface_x, cap)
-    r2 = float(surface.score(surface_x, cap))
+    if capacity_quantile is None:  # the paper: least squares
+        surface_coef = LinearRegression(fit_intercept=False).fit(surface_x, cap).coef_
+    else:  # a conservative surface: a low quantile of capacity given (R, v); columns scaled for the LP
+        scale = np.where(surface_x.std(axis=0) > 0, surface_x.std(axis=0), 1.0)
+        model = QuantileRegressor(quantile=capacity_quantile, alpha=0.0, solver="highs", fit_intercept=False)
+        surface_coef = model.fit(surface_x / scale, cap).coef_ / scale
+    r2 = float(r2_score(cap, surface_x @ surface_coef))
 
     boundary = TalentBoundary(
         range_min_km=float(r.min()),
@@ -266,11 +279,12 @@ def fit_boundary(
         speed_degree=int(speed_degree),
         speed_lower_coef=coefs[0],
         speed_upper_coef=coefs[1],
-        capacity_coef=tuple(float(c) for c in surface.coef_),
+        capacity_coef=tuple(float(c) for c in surface_coef),
         capacity_r2=r2,
         capacity_min=int(cap.min()),
         capacity_max=int(cap.max()),
         capacity_degree=int(capacity_degree),
+        capacity_quantile=None if capacity_quantile is None else float(capacity_quantile),
         n_pareto_points=len(pareto),
         case=case,
     )

@@ -64,6 +64,7 @@ class BoundsConfig(_Strict):
 
 
 CAPACITY_DEGREE_HELP = "degree of the capacity surface f_S(range, speed); 2 = the paper's quadratic"
+CAPACITY_QUANTILE_HELP = "fit f_S to this quantile of capacity instead of least squares (null = the paper)"
 
 
 class MrtaCaseConfig(_Strict):
@@ -71,6 +72,7 @@ class MrtaCaseConfig(_Strict):
 
     bounds: BoundsConfig | None = None
     capacity_degree: int = Field(2, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
+    capacity_quantile: float | None = Field(None, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
 
 
 class SrtaCaseConfig(_Strict):
@@ -78,9 +80,11 @@ class SrtaCaseConfig(_Strict):
 
     bounds: BoundsConfig | None = None
     upper_scale: float = Field(3.5, ge=1.0, le=10.0, description="MRTA upper bounds x this (paper: 3-4)")
-    # The single-robot front spans 2-24 packages with a steep capacity wall at short range; a quadratic
-    # leaves residuals above one package, so decoded capacities overshoot (docs/pareto.md).
+    # The single-robot front spans 2-24 packages with a steep capacity wall at short range; the paper's
+    # least-squares quadratic leaves residuals above one package, so decoded capacities overshoot the
+    # front. A quartic fitted to the lower quartile keeps them achievable (docs/pareto.md).
     capacity_degree: int = Field(4, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
+    capacity_quantile: float | None = Field(0.25, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
 
 
 class ParetoConfig(_Strict):

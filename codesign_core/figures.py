@@ -54,8 +54,9 @@ def plot_talent_front(pareto: pd.DataFrame, boundary: TalentBoundary, path: Path
     ax.fill_between(line_r, lo, hi, color="grey", alpha=0.12)
     ax.set_xlabel("flight range (km)")
     ax.set_ylabel("nominal speed (km/h)")
+    deep = f" (by > 1 %: {100 * boundary.beyond_front_deep[0]:.2f} %)" if boundary.beyond_front_deep else ""
     ax.set_title(f"{len(pareto)} Pareto designs; decoded talents beyond the front: "
-                 f"{100 * boundary.beyond_front_fraction:.2f} %", fontsize=9)
+                 f"{100 * boundary.beyond_front_fraction:.2f} %{deep}", fontsize=9)
     ax.legend(loc="upper right", fontsize=8)
     fig.colorbar(points, ax=ax, label="capacity (packages)")
     fig.suptitle(title)

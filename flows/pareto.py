@@ -30,9 +30,9 @@ def talent_pareto(config: dict, case: str, out_dir: str) -> dict[str, str]:
         for run, seed in enumerate(seeds)
     ]
     pareto = merge_pareto([future.result() for future in futures])
-    boundary = fit_talent_boundary(
-        pareto, cfg.boundary.model_dump(mode="json"), getattr(cfg, case).capacity_degree, cfg.case_seed(case), case
-    )
+    case_cfg = getattr(cfg, case)
+    surface = {"capacity_degree": case_cfg.capacity_degree, "capacity_quantile": case_cfg.capacity_quantile}
+    boundary = fit_talent_boundary(pareto, cfg.boundary.model_dump(mode="json"), surface, cfg.case_seed(case), case)
     paths = write_pareto_outputs(pareto, boundary, out_dir, case)
     print(
         f"{case}: {len(pareto)} Pareto designs, range {boundary['range_km']['min']:.2f}-"

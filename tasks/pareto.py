@@ -42,13 +42,17 @@ def merge_pareto(populations: list[pd.DataFrame]) -> pd.DataFrame:
 
 
 @task(name="fit-boundary", **CACHED)
-def fit_talent_boundary(pareto: pd.DataFrame, boundary: dict, capacity_degree: int, seed: int, case: str) -> dict:
-    """Fit range bounds, speed quantile band and capacity surface; returns the JSON-ready dict."""
+def fit_talent_boundary(pareto: pd.DataFrame, boundary: dict, surface: dict, seed: int, case: str) -> dict:
+    """Fit range bounds, speed quantile band and capacity surface; returns the JSON-ready dict.
+
+    ``surface`` holds the case's ``capacity_degree`` and ``capacity_quantile``.
+    """
     fitted = fit_boundary(
         pareto,
         quantiles=tuple(boundary["speed_quantiles"]),
         speed_degree=boundary["speed_degree"],
-        capacity_degree=capacity_degree,
+        capacity_degree=surface["capacity_degree"],
+        capacity_quantile=surface["capacity_quantile"],
         beyond_front_samples=boundary["beyond_front_samples"],
         seed=seed,
         case=case,

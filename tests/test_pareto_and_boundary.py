@@ -114,14 +114,17 @@ def test_mrta_decoded_talents_stay_on_the_front(paper_budget_fronts):
     assert 0.8 <= inside <= 0.95  # a 5-95 % band holds ~90 % of the points
 
 
-def test_srta_boundary_with_its_quartic_surface(paper_budget_fronts):
-    front = paper_budget_fronts["srta"]
-    quadratic = fit_boundary(front, capacity_degree=2, beyond_front_samples=5000)
-    quartic = fit_boundary(front, capacity_degree=4, beyond_front_samples=5000)
-    assert quartic.capacity_r2 > quadratic.capacity_r2 and quartic.capacity_r2 > 0.97
-    # measured: 15.6 % / 8.0 % / 0.2 % (any / deeper than 1 % / deeper than 5 %), quadratic 31 / 21 / 7 %
-    assert quartic.beyond_front_deep[1] < 0.01 < quadratic.beyond_front_deep[1]
-    assert quartic.beyond_front_fraction < quadratic.beyond_front_fraction
+def test_srta_boundary_with_its_lower_quartile_quartic_surface(paper_budget_fronts):
+    from codesign_core.config import SrtaCaseConfig
+
+    front, srta = paper_budget_fronts["srta"], SrtaCaseConfig()
+    assert (srta.capacity_degree, srta.capacity_quantile) == (4, 0.25)
+    paper = fit_boundary(front, capacity_degree=2, beyond_front_samples=5000)
+    ours = fit_boundary(front, capacity_degree=4, capacity_quantile=0.25, beyond_front_samples=5000)
+    assert ours.capacity_r2 > 0.95
+    # measured (any / deeper than 1 % / deeper than 5 %): 6.7 / 1.8 / 0.0 %; the paper's quadratic 31 / 21 / 7 %
+    assert ours.beyond_front_deep[0] < 0.03 and ours.beyond_front_deep[1] < 0.002
+    assert paper.beyond_front_deep[1] > 0.03
 
 
 def test_capacity_terms_of_degree_2_are_the_papers():
