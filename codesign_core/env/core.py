@@ -1,0 +1,349 @@
+"""Batched MRTA-Flood core: B independent episodes advanced in lock-step (DESIGN section 5).
+
+One :meth:`BatchedMRTAFlood.step` applies one decision to every running episode, then advances each
+episode's event clock to its next decision. Everything is vectorized over episodes; the only Python
+loops run over UAVs that retire at the same step (at most ``n_uavs`` iterations), never over episodes.
+
+Rules (units km, h, km/h):
+
+* Every UAV starts at the depot at t = 0, battery full, capacity full. The UAV whose current move ends
+  first decides next (ties: lowest index); the clock jumps to that instant.
+* Decision = next destination: 0 depot, 1..N task. Choosing a task claims it; on arrival it succeeds
+  iff arrival <= deadline; range falls by the flown distance, capacity by one. No service time.
+* Depot visit: capacity refills; the battery recharges linearly, ``charge_time_h x (1 - range/R)``
+  (50 min from empty to full); the UAV decides again when charged.
+* Feasibility mask of the deciding UAV at time t: a task is allowed iff it is unclaimed, not missed,
+  capacity > 0, remaining range >= d(here, task) + d(task, depot), and t + d(here, task)/v <= deadline
+  (the last test is dropped with ``allow_late_arrivals``, the authors' behaviour: a late arrival then
+  fails). The depot is allowed whenever the UAV is away from it. A UAV at the depot with nothing
+  allowed can never get a task again: it retires.
+* Unclaimed tasks whose deadline passed are missed. At each decision instant arrivals up to that
+  instant are booked first. The episode ends at the first instant when every task is completed or
+  missed, or when every UAV has retired. Reward ``10 x successes / N_T`` at the end, 0 elsewhere.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from codesign_core.env.instance import Instances, InstanceSpec, generate_instances
+
+# task outcomes
+UNRESOLVED, SUCCESS, LATE, MISSED = 0, 1, 2, 3
+#: tolerance of the feasibility tests (km and h); floating-point sums of leg lengths must not flip them
+EPS = 1e-9
+REWARD_SCALE = 10.0
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """Everything that defines the environment apart from the talents."""
+
+    instance: InstanceSpec = InstanceSpec()
+    horizon_h: float = 2.0
+    charge_time_h: float = 50.0 / 60.0  # empty to full (paper: 50 min)
+    allow_late_arrivals: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.horizon_h > 0 or not self.charge_time_h >= 0:
+            raise ValueError("horizon_h must be > 0 and charge_time_h >= 0")
+
+    @property
+    def n_tasks(self) -> int:
+        return self.instance.n_tasks
+
+    @property
+    def n_uavs(self) -> int:
+        return self.instance.n_uavs
+
+
+def validate_talents(talents: np.ndarray) -> np.ndarray:
+    """Talents (B, 3) = (range km, speed km/h, capacity packages): finite, positive, whole capacity."""
+    talents = np.asarray(talents, dtype=float)
+    if talents.ndim != 2 or talents.shape[1] != 3:
+        raise ValueError(f"talents must have shape (B, 3) = (range_km, speed_kmh, capacity), got {talents.shape}")
+    if not np.isfinite(talents).all() or (talents[:, :2] <= 0).any():
+        raise ValueError("talents need a finite range_km > 0 and speed_kmh > 0")
+    capacity = talents[:, 2]
+    if (capacity < 1).any() or (capacity != np.round(capacity)).any():
+        raise ValueError("capacity must be a whole number of packages >= 1")
+    return talents
+
+
+class BatchedMRTAFlood:
+    """B episodes of MRTA-Flood in lock-step.
+
+    Public state after :meth:`reset` / :meth:`step` (read-only views; shapes use B episodes, N tasks,
+    R UAVs): ``mask`` (B, N+1) bool, ``done`` (B,), ``time_h`` (B,), ``decider`` (B,), ``first_decision``
+    (B,), ``talents`` (B, 3), ``instances``, per-UAV arrays ``uav_*`` (B, R) and ``task_outcome`` (B, N).
+    """
+
+    def __init__(self, spec: EnvSpec, batch_size: int):
+        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size <= 0:
+            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+        self.spec = spec
+        self.batch_size = int(batch_size)
+        b, n, r = self.batch_size, spec.n_tasks, spec.n_uavs
+        self._rows = np.arange(b)
+        self.talents = np.zeros((b, 3))
+        self.instances: Instances | None = None
+        self.task_depot_km = np.zeros((b, n))
+        self.task_outcome = np.zeros((b, n), dtype=np.int8)
+        self.task_claimed = np.zeros((b, n), dtype=bool)
+        self.task_arrival_h = np.full((b, n), np.nan)
+        self.uav_xy_km = np.zeros((b, r, 2))
+        self.uav_at_depot = np.ones((b, r), dtype=bool)
+        self.uav_free_h = np.zeros((b, r))
+        self.uav_range_km = np.zeros((b, r))
+        self.uav_capacity = np.zeros((b, r), dtype=np.int64)
+        self.uav_retired = np.zeros((b, r), dtype=bool)
+        self.uav_dest = np.zeros((b, r), dtype=np.int64)  # 0 depot, j + 1 task j
+        self.uav_pending_task = np.full((b, r), -1, dtype=np.int64)
+        self.time_h = np.zeros(b)
+        self.decider = np.zeros(b, dtype=np.int64)
+        self.first_decision = np.ones(b, dtype=bool)
+        self.done = np.ones(b, dtype=bool)
+        self.decisions = np.zeros(b, dtype=np.int64)
+        self.mask = np.zeros((b, n + 1), dtype=bool)
+        # episodes in which no UAV can reach any task: their only decision is a no-op 0 that ends them
+        self.no_decision = np.zeros(b, dtype=bool)
+
+    # ------------------------------------------------------------------ episode control
+    def reset(self, seeds, talents, envs: np.ndarray | None = None) -> None:
+        """Start new episodes in ``envs`` (indices, default all) on instances ``seeds`` with ``talents``.
+
+        ``talents`` is (3,) for all or (len(envs), 3). The episodes advance to their first decision.
+        """
+        envs = self._rows if envs is None else np.asarray(envs, dtype=np.int64)
+        seeds = np.asarray(seeds).reshape(-1)
+        if seeds.shape[0] != envs.shape[0]:
+            raise ValueError(f"need one seed per reset episode: {seeds.shape[0]} seeds for {envs.shape[0]} episodes")
+        talents = validate_talents(np.broadcast_to(np.asarray(talents, float), (envs.shape[0], 3)))
+        new = generate_instances(seeds, self.spec.instance)
+        if self.instances is None:
+            self.instances = Instances(
+                np.zeros(self.batch_size, dtype=np.int64),
+                np.zeros((self.batch_size, 2)),
+                np.zeros((self.batch_size, self.spec.n_tasks, 2)),
+                np.zeros((self.batch_size, self.spec.n_tasks)),
+            )
+        inst = self.instances
+        inst.seeds[envs] = new.seeds
+        inst.depot_xy_km[envs] = new.depot_xy_km
+        inst.task_xy_km[envs] = new.task_xy_km
+        inst.deadline_h[envs] = new.deadline_h
+        self.task_depot_km[envs] = np.linalg.norm(new.task_xy_km - new.depot_xy_km[:, None, :], axis=2)
+        self.talents[envs] = talents
+        self.task_outcome[envs] = UNRESOLVED
+        self.task_claimed[envs] = False
+        self.task_arrival_h[envs] = np.nan
+        self.uav_xy_km[envs] = new.depot_xy_km[:, None, :]
+        self.uav_at_depot[envs] = True
+        self.uav_free_h[envs] = 0.0
+        self.uav_range_km[envs] = talents[:, 0:1]
+        self.uav_capacity[envs] = talents[:, 2:3].astype(np.int64)
+        self.uav_retired[envs] = False
+        self.uav_dest[envs] = 0
+        self.uav_pending_task[envs] = -1
+        self.time_h[envs] = 0.0
+        self.first_decision[envs] = True
+        self.done[envs] = False
+        self.decisions[envs] = 0
+        self._start(envs)
+
+    def _start(self, envs: np.ndarray) -> None:
+        """Advance fresh episodes to their first decision; one with nothing to decide gets the no-op."""
+        self.no_decision[envs] = False
+        ended = self._advance(envs)
+        if ended.size:
+            self.done[ended] = False
+            self.no_decision[ended] = True
+            self.mask[ended] = False
+            self.mask[ended, 0] = True
+
+    def set_talents(self, envs: np.ndarray, talents: np.ndarray) -> None:
+        """Replace the talents of episodes that have not made their first decision (co-design, paper 2.C).
+
+        The team is rebuilt (full range and capacity) and the first decision re-evaluated.
+        """
+        envs = np.asarray(envs, dtype=np.int64)
+        if not self.first_decision[envs].all() or self.done[envs].any():
+            raise ValueError("talents can only change before an episode's first decision")
+        talents = validate_talents(np.broadcast_to(np.asarray(talents, float), (envs.shape[0], 3)))
+        self.talents[envs] = talents
+        self.uav_range_km[envs] = talents[:, 0:1]
+        self.uav_capacity[envs] = talents[:, 2:3].astype(np.int64)
+        self.uav_retired[envs] = False
+        self._start(envs)
+
+    def step(self, actions: np.ndarray, invalid_action: str = "raise") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Apply one decision per episode; returns (reward (B,), terminated (B,), invalid (B,)).
+
+        Episodes already done ignore their action and return reward 0, terminated False. An action the
+        mask forbids raises ``ValueError`` (``invalid_action='raise'``) or ends that episode with the
+        reward of the successes so far (``'terminate'``).
+        """
+        actions = np.asarray(actions).reshape(-1)
+        if actions.shape[0] != self.batch_size:
+            raise ValueError(f"need {self.batch_size} actions, got {actions.shape[0]}")
+        running = ~self.done
+        n = self.spec.n_tasks
+        in_range = (actions >= 0) & (actions <= n) & (actions == np.floor(actions))
+        safe = np.where(in_range, actions, 0).astype(np.int64)
+        valid = in_range & self.mask[self._rows, safe]
+        invalid = running & ~valid
+        if invalid.any() and invalid_action == "raise":
+            b = int(np.flatnonzero(invalid)[0])
+            raise ValueError(
+                f"action {actions[b]!r} is not allowed in episode {b}: allowed are "
+                f"{np.flatnonzero(self.mask[b]).tolist()} (0 = depot, j = task j)"
+            )
+        reward = np.zeros(self.batch_size)
+        terminated = np.zeros(self.batch_size, dtype=bool)
+        if invalid.any():
+            reward[invalid] = self._final_reward(invalid)
+            terminated[invalid] = True
+            self.done[invalid] = True
+            self.mask[invalid] = False
+        empty = running & valid & self.no_decision
+        if empty.any():  # the no-op of an episode without any reachable task
+            terminated[empty] = True
+            self.done[empty] = True
+            self.mask[empty] = False
+            self.no_decision[empty] = False
+        act = running & valid & ~empty
+        if act.any():
+            envs = np.flatnonzero(act)
+            self._apply(envs, safe[envs])
+            finished = self._advance(envs)
+            reward[finished] = self._final_reward(finished)
+            terminated[finished] = True
+        return reward, terminated, invalid
+
+    # ------------------------------------------------------------------ transitions
+    def _apply(self, envs: np.ndarray, actions: np.ndarray) -> None:
+        r = self.decider[envs]
+        v = self.talents[envs, 1]
+        here = self.uav_xy_km[envs, r]
+        to_task = actions > 0
+        task = np.maximum(actions - 1, 0)
+        target = np.where(to_task[:, None], self.instances.task_xy_km[envs, task], self.instances.depot_xy_km[envs])
+        distance = np.linalg.norm(target - here, axis=1)
+        arrival = self.time_h[envs] + distance / v
+        remaining = np.maximum(self.uav_range_km[envs, r] - distance, 0.0)
+        full_range = self.talents[envs, 0]
+        charge = self.spec.charge_time_h * (1.0 - remaining / full_range)
+
+        self.uav_xy_km[envs, r] = target
+        self.uav_dest[envs, r] = actions
+        self.uav_at_depot[envs, r] = ~to_task
+        self.uav_free_h[envs, r] = np.where(to_task, arrival, arrival + charge)
+        self.uav_range_km[envs, r] = np.where(to_task, remaining, full_range)
+        self.uav_capacity[envs, r] = np.where(to_task, self.uav_capacity[envs, r] - 1, self.talents[envs, 2])
+        self.uav_pending_task[envs, r] = np.where(to_task, task, -1)
+        claim_envs, claim_tasks = envs[to_task], task[to_task]
+        self.task_claimed[claim_envs, claim_tasks] = True
+        self.first_decision[envs] = False
+        self.decisions[envs] += 1
+
+    def _advance(self, envs: np.ndarray) -> np.ndarray:
+        """Move each episode in ``envs`` to its next decision (or its end); returns the envs that ended."""
+        finished = []
+        pending = np.asarray(envs, dtype=np.int64)
+        for _ in range(self.spec.n_uavs + 1):
+            if pending.size == 0:
+                break
+            free = np.where(self.uav_retired[pending], np.inf, self.uav_free_h[pending])
+            r = np.argmin(free, axis=1)  # ties -> lowest index
+            t_next = free[np.arange(pending.size), r]
+            self._book_events(pending, t_next)
+            ended = (self.task_outcome[pending] != UNRESOLVED).all(axis=1) | np.isinf(t_next)
+            if ended.any():
+                gone = pending[ended]
+                self.done[gone] = True
+                self.mask[gone] = False
+                finished.append(gone)
+            keep = ~ended
+            pending, r, t_next = pending[keep], r[keep], t_next[keep]
+            if pending.size == 0:
+                break
+            self.time_h[pending] = t_next
+            self.decider[pending] = r
+            mask = self._mask(pending, r)
+            self.mask[pending] = mask
+            retire = self.uav_at_depot[pending, r] & ~mask[:, 1:].any(axis=1)
+            self.uav_retired[pending[retire], r[retire]] = True
+            pending = pending[retire]
+        return np.concatenate(finished) if finished else np.zeros(0, dtype=np.int64)
+
+    def _book_events(self, envs: np.ndarray, t: np.ndarray) -> None:
+        """Book arrivals up to ``t`` (success iff on time) and mark unclaimed tasks past deadline missed."""
+        pending_task = self.uav_pending_task[envs]
+        arrived = (pending_task >= 0) & (self.uav_free_h[envs] <= t[:, None] + EPS)
+        if arrived.any():
+            e_idx, u_idx = np.nonzero(arrived)
+            env_ids, tasks = envs[e_idx], pending_task[e_idx, u_idx]
+            on_time = self.uav_free_h[env_ids, u_idx] <= self.instances.deadline_h[env_ids, tasks] + EPS
+            self.task_outcome[env_ids, tasks] = np.where(on_time, SUCCESS, LATE)
+            self.task_arrival_h[env_ids, tasks] = self.uav_free_h[env_ids, u_idx]
+            self.uav_pending_task[env_ids, u_idx] = -1
+        expired = (~self.task_claimed[envs]) & (self.instances.deadline_h[envs] < t[:, None] - EPS)
+        outcome = self.task_outcome[envs]
+        self.task_outcome[envs] = np.where(expired & (outcome == UNRESOLVED), MISSED, outcome)
+
+    def _mask(self, envs: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Feasibility mask (len(envs), N+1) of UAV ``r`` in each episode at the episode's current time."""
+        here = self.uav_xy_km[envs, r]
+        distance = np.linalg.norm(self.instances.task_xy_km[envs] - here[:, None, :], axis=2)
+        range_left = self.uav_range_km[envs, r][:, None]
+        ok = (~self.task_claimed[envs]) & (self.task_outcome[envs] == UNRESOLVED)
+        ok &= (self.uav_capacity[envs, r] > 0)[:, None]
+        ok &= range_left + EPS >= distance + self.task_depot_km[envs]
+        if not self.spec.allow_late_arrivals:
+            arrival = self.time_h[envs][:, None] + distance / self.talents[envs, 1][:, None]
+            ok &= arrival <= self.instances.deadline_h[envs] + EPS
+        return np.concatenate([~self.uav_at_depot[envs, r][:, None], ok], axis=1)
+
+    def _final_reward(self, envs) -> np.ndarray:
+        return REWARD_SCALE * self.n_success[envs] / self.spec.n_tasks
+
+    # ------------------------------------------------------------------ read-outs
+    @property
+    def n_success(self) -> np.ndarray:
+        """Tasks completed on time so far, (B,)."""
+        return (self.task_outcome == SUCCESS).sum(axis=1)
+
+    def reachability_bound(self) -> np.ndarray:
+        """Tasks a UAV could serve flying straight from the depot at t=0, on time, able to return, (B,).
+
+        No policy can serve more (DESIGN section 8).
+        """
+        d = self.task_depot_km
+        range_km, speed = self.talents[:, 0:1], self.talents[:, 1:2]
+        ok = 2.0 * d <= range_km + EPS
+        if not self.spec.allow_late_arrivals:
+            ok &= d / speed <= self.instances.deadline_h + EPS
+        return ok.sum(axis=1)
+
+    def check_invariants(self) -> None:
+        """Raise ``AssertionError`` if any DESIGN section 5 invariant is broken (used by tests)."""
+        assert (self.uav_range_km >= -EPS).all(), "range below 0"
+        capacity = self.talents[:, 2:3]
+        assert ((self.uav_capacity >= 0) & (self.uav_capacity <= capacity)).all(), "capacity outside [0, C]"
+        served = (self.task_outcome == SUCCESS) | (self.task_outcome == LATE)
+        assert not (served & ~self.task_claimed).any(), "task served without being claimed"
+        success = self.task_outcome == SUCCESS
+        assert (self.task_arrival_h[success] <= self.instances.deadline_h[success] + EPS).all(), "late success"
+        in_flight = self.uav_pending_task >= 0
+        rows = np.repeat(self._rows[:, None], self.spec.n_uavs, axis=1)
+        counts = np.zeros_like(self.task_claimed, dtype=np.int64)
+        np.add.at(counts, (rows[in_flight], self.uav_pending_task[in_flight]), 1)
+        assert (counts <= 1).all(), "a task is flown to by two UAVs"
+        assert not (served & (counts > 0)).any(), "a served task is flown to again"
+        assert (self.task_claimed.sum(axis=1) <= self.decisions).all(), "more claims than decisions"
+        if not self.spec.allow_late_arrivals:
+            assert not (self.task_outcome == LATE).any(), "late arrival under the feasibility-preserving mask"
+        running = ~self.done
+        assert self.mask[running].any(axis=1).all(), "a running episode has an all-false mask"

@@ -1,0 +1,112 @@
+"""MRTA-Flood instance generator (DESIGN section 5): a pure function of (seed, sizes, area, deadlines).
+
+Random numbers come from a counter-based generator (SplitMix64 over (seed, scale, stream, index)), so a
+batch of B instances is generated without a Python loop, and instance ``seed`` is the same whether it
+is generated alone or in a batch. Training and evaluation use this same generator.
+
+Layout of one instance (units km and hours): depot uniform in the square [0, area]^2, task locations
+uniform in the same square, deadlines uniform in [deadline_min, deadline_max].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """SplitMix64 finalizer (Steele, Lea & Flood 2014): a bijective 64-bit mix, vectorized."""
+    with np.errstate(over="ignore"):
+        z = x + _GOLDEN
+        z = (z ^ (z >> np.uint64(30))) * _M1
+        z = (z ^ (z >> np.uint64(27))) * _M2
+        return z ^ (z >> np.uint64(31))
+
+
+def counter_uniform(seeds: np.ndarray, stream: int, n: int, salt: int = 0) -> np.ndarray:
+    """Uniform [0, 1) floats, shape (len(seeds), n), a pure function of (seed, salt, stream, index).
+
+    53 random bits per float, as ``numpy.random.Generator.random`` uses.
+    """
+    seeds = np.asarray(seeds, dtype=np.uint64).reshape(-1, 1)
+    with np.errstate(over="ignore"):
+        key = _splitmix64(_splitmix64(seeds ^ np.uint64(salt)) + np.uint64(stream) * _M1)
+        counters = np.arange(n, dtype=np.uint64)[None, :]
+        bits = _splitmix64(key + counters * _GOLDEN)
+    return (bits >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
+
+
+@dataclass(frozen=True)
+class InstanceSpec:
+    """Sizes and ranges of generated instances."""
+
+    n_tasks: int = 50
+    n_uavs: int = 5
+    area_km: float = 5.0
+    deadline_min_h: float = 1.4
+    deadline_max_h: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("n_tasks", "n_uavs"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not (np.isfinite(self.area_km) and self.area_km > 0):
+            raise ValueError(f"area_km must be > 0, got {self.area_km!r}")
+        if not 0 < self.deadline_min_h <= self.deadline_max_h:
+            raise ValueError(
+                f"deadlines need 0 < min <= max, got [{self.deadline_min_h}, {self.deadline_max_h}]"
+            )
+
+    @property
+    def salt(self) -> int:
+        """Mixes the sizes into the random streams: a seed names a different instance at each scale."""
+        return (self.n_tasks << 20) ^ (self.n_uavs << 8)
+
+
+@dataclass(frozen=True)
+class Instances:
+    """A batch of B instances: ``depot_xy_km`` (B, 2), ``task_xy_km`` (B, N, 2), ``deadline_h`` (B, N)."""
+
+    seeds: np.ndarray
+    depot_xy_km: np.ndarray
+    task_xy_km: np.ndarray
+    deadline_h: np.ndarray
+
+    def __getitem__(self, i: int) -> Instance:
+        return Instance(int(self.seeds[i]), self.depot_xy_km[i], self.task_xy_km[i], self.deadline_h[i])
+
+
+@dataclass(frozen=True)
+class Instance:
+    """One instance: ``depot_xy_km`` (2,), ``task_xy_km`` (N, 2), ``deadline_h`` (N,)."""
+
+    seed: int
+    depot_xy_km: np.ndarray
+    task_xy_km: np.ndarray
+    deadline_h: np.ndarray
+
+
+def generate_instances(seeds, spec: InstanceSpec = InstanceSpec()) -> Instances:
+    """Generate one instance per seed (non-negative integers below 2**63), vectorized over seeds."""
+    seeds = np.atleast_1d(np.asarray(seeds))
+    if seeds.ndim != 1 or not np.issubdtype(seeds.dtype, np.integer) or (seeds < 0).any():
+        raise ValueError("instance seeds must be a 1-D array of non-negative integers")
+    n = spec.n_tasks
+    depot = counter_uniform(seeds, 0, 2, spec.salt) * spec.area_km
+    tasks = counter_uniform(seeds, 1, 2 * n, spec.salt).reshape(-1, n, 2) * spec.area_km
+    span = spec.deadline_max_h - spec.deadline_min_h
+    deadlines = spec.deadline_min_h + counter_uniform(seeds, 2, n, spec.salt) * span
+    return Instances(seeds.astype(np.int64), depot, tasks, deadlines)
+
+
+def episode_seeds(master_seed: int, n_tasks: int, n_uavs: int, episodes: int) -> np.ndarray:
+    """Evaluation instance seeds of one scale, derived from a master seed (same for every policy)."""
+    state = np.random.SeedSequence([int(master_seed), int(n_tasks), int(n_uavs)]).generate_state(2 * episodes, np.uint32)
+    pairs = state.reshape(episodes, 2).astype(np.uint64)
+    return ((pairs[:, 0] << np.uint64(31)) ^ pairs[:, 1]).astype(np.int64)
