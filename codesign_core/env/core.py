@@ -110,13 +110,19 @@ class BatchedMRTAFlood:
         # episodes in which no UAV can reach any task: their only decision is a no-op 0 that ends them
         self.no_decision = np.zeros(b, dtype=bool)
 
+    def _index(self, envs: np.ndarray):
+        """Index for sorted unique ``envs``: a plain slice when it is every episode (much cheaper)."""
+        return slice(None) if envs.size == self.batch_size else envs
+
     # ------------------------------------------------------------------ episode control
     def reset(self, seeds, talents, envs: np.ndarray | None = None) -> None:
         """Start new episodes in ``envs`` (indices, default all) on instances ``seeds`` with ``talents``.
 
         ``talents`` is (3,) for all or (len(envs), 3). The episodes advance to their first decision.
         """
-        envs = self._rows if envs is None else np.asarray(envs, dtype=np.int64)
+        envs = self._rows if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
+        if np.unique(envs).size != envs.size or (envs < 0).any() or (envs >= self.batch_size).any():
+            raise ValueError("envs must be distinct episode indices in [0, batch_size)")
         seeds = np.asarray(seeds).reshape(-1)
         if seeds.shape[0] != envs.shape[0]:
             raise ValueError(f"need one seed per reset episode: {seeds.shape[0]} seeds for {envs.shape[0]} episodes")
@@ -224,64 +230,70 @@ class BatchedMRTAFlood:
 
     # ------------------------------------------------------------------ transitions
     def _apply(self, envs: np.ndarray, actions: np.ndarray) -> None:
+        """Fly the deciding UAV of each episode in ``envs`` (sorted) to its chosen destination."""
         r = self.decider[envs]
-        v = self.talents[envs, 1]
+        talents = self.talents[envs]
         here = self.uav_xy_km[envs, r]
         to_task = actions > 0
         task = np.maximum(actions - 1, 0)
         target = np.where(to_task[:, None], self.instances.task_xy_km[envs, task], self.instances.depot_xy_km[envs])
-        distance = np.linalg.norm(target - here, axis=1)
-        arrival = self.time_h[envs] + distance / v
+        delta = target - here
+        distance = np.sqrt(delta[:, 0] ** 2 + delta[:, 1] ** 2)
+        arrival = self.time_h[envs] + distance / talents[:, 1]
         remaining = np.maximum(self.uav_range_km[envs, r] - distance, 0.0)
-        full_range = self.talents[envs, 0]
-        charge = self.spec.charge_time_h * (1.0 - remaining / full_range)
+        charge = self.spec.charge_time_h * (1.0 - remaining / talents[:, 0])
 
         self.uav_xy_km[envs, r] = target
         self.uav_dest[envs, r] = actions
         self.uav_at_depot[envs, r] = ~to_task
         self.uav_free_h[envs, r] = np.where(to_task, arrival, arrival + charge)
-        self.uav_range_km[envs, r] = np.where(to_task, remaining, full_range)
-        self.uav_capacity[envs, r] = np.where(to_task, self.uav_capacity[envs, r] - 1, self.talents[envs, 2])
+        self.uav_range_km[envs, r] = np.where(to_task, remaining, talents[:, 0])
+        self.uav_capacity[envs, r] = np.where(to_task, self.uav_capacity[envs, r] - 1, talents[:, 2])
         self.uav_pending_task[envs, r] = np.where(to_task, task, -1)
-        claim_envs, claim_tasks = envs[to_task], task[to_task]
-        self.task_claimed[claim_envs, claim_tasks] = True
-        self.first_decision[envs] = False
-        self.decisions[envs] += 1
+        self.task_claimed[envs[to_task], task[to_task]] = True
+        index = self._index(envs)
+        self.first_decision[index] = False
+        self.decisions[index] += 1
 
     def _advance(self, envs: np.ndarray) -> np.ndarray:
         """Move each episode in ``envs`` to its next decision (or its end); returns the envs that ended."""
         finished = []
-        pending = np.asarray(envs, dtype=np.int64)
+        pending = np.sort(np.asarray(envs, dtype=np.int64))
         for _ in range(self.spec.n_uavs + 1):
             if pending.size == 0:
                 break
-            free = np.where(self.uav_retired[pending], np.inf, self.uav_free_h[pending])
+            index = self._index(pending)
+            free = np.where(self.uav_retired[index], np.inf, self.uav_free_h[index])
             r = np.argmin(free, axis=1)  # ties -> lowest index
             t_next = free[np.arange(pending.size), r]
             self._book_events(pending, t_next)
-            ended = (self.task_outcome[pending] != UNRESOLVED).all(axis=1) | np.isinf(t_next)
+            ended = (self.task_outcome[index] != UNRESOLVED).all(axis=1) | np.isinf(t_next)
             if ended.any():
                 gone = pending[ended]
                 self.done[gone] = True
                 self.mask[gone] = False
                 finished.append(gone)
-            keep = ~ended
-            pending, r, t_next = pending[keep], r[keep], t_next[keep]
-            if pending.size == 0:
-                break
-            self.time_h[pending] = t_next
-            self.decider[pending] = r
+                keep = ~ended
+                pending, r, t_next = pending[keep], r[keep], t_next[keep]
+                if pending.size == 0:
+                    break
+                index = self._index(pending)
+            self.time_h[index] = t_next
+            self.decider[index] = r
             mask = self._mask(pending, r)
-            self.mask[pending] = mask
+            self.mask[index] = mask
             retire = self.uav_at_depot[pending, r] & ~mask[:, 1:].any(axis=1)
+            if not retire.any():
+                break
             self.uav_retired[pending[retire], r[retire]] = True
             pending = pending[retire]
         return np.concatenate(finished) if finished else np.zeros(0, dtype=np.int64)
 
     def _book_events(self, envs: np.ndarray, t: np.ndarray) -> None:
         """Book arrivals up to ``t`` (success iff on time) and mark unclaimed tasks past deadline missed."""
-        pending_task = self.uav_pending_task[envs]
-        arrived = (pending_task >= 0) & (self.uav_free_h[envs] <= t[:, None] + EPS)
+        index = self._index(envs)
+        pending_task = self.uav_pending_task[index]
+        arrived = (pending_task >= 0) & (self.uav_free_h[index] <= t[:, None] + EPS)
         if arrived.any():
             e_idx, u_idx = np.nonzero(arrived)
             env_ids, tasks = envs[e_idx], pending_task[e_idx, u_idx]
@@ -289,22 +301,30 @@ class BatchedMRTAFlood:
             self.task_outcome[env_ids, tasks] = np.where(on_time, SUCCESS, LATE)
             self.task_arrival_h[env_ids, tasks] = self.uav_free_h[env_ids, u_idx]
             self.uav_pending_task[env_ids, u_idx] = -1
-        expired = (~self.task_claimed[envs]) & (self.instances.deadline_h[envs] < t[:, None] - EPS)
-        outcome = self.task_outcome[envs]
-        self.task_outcome[envs] = np.where(expired & (outcome == UNRESOLVED), MISSED, outcome)
+        outcome = self.task_outcome[index]
+        expired = (outcome == UNRESOLVED) & ~self.task_claimed[index] & (self.instances.deadline_h[index] < t[:, None] - EPS)
+        if expired.any():
+            outcome[expired] = MISSED
+            self.task_outcome[index] = outcome
 
     def _mask(self, envs: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Feasibility mask (len(envs), N+1) of UAV ``r`` in each episode at the episode's current time."""
+        index = self._index(envs)
         here = self.uav_xy_km[envs, r]
-        distance = np.linalg.norm(self.instances.task_xy_km[envs] - here[:, None, :], axis=2)
+        tasks = self.instances.task_xy_km[index]
+        dx, dy = tasks[:, :, 0] - here[:, 0:1], tasks[:, :, 1] - here[:, 1:2]
+        distance = np.sqrt(dx * dx + dy * dy)
         range_left = self.uav_range_km[envs, r][:, None]
-        ok = (~self.task_claimed[envs]) & (self.task_outcome[envs] == UNRESOLVED)
+        ok = (self.task_outcome[index] == UNRESOLVED) & ~self.task_claimed[index]
         ok &= (self.uav_capacity[envs, r] > 0)[:, None]
-        ok &= range_left + EPS >= distance + self.task_depot_km[envs]
+        ok &= range_left + EPS >= distance + self.task_depot_km[index]
         if not self.spec.allow_late_arrivals:
-            arrival = self.time_h[envs][:, None] + distance / self.talents[envs, 1][:, None]
-            ok &= arrival <= self.instances.deadline_h[envs] + EPS
-        return np.concatenate([~self.uav_at_depot[envs, r][:, None], ok], axis=1)
+            arrival = self.time_h[index][:, None] + distance / self.talents[index, 1][:, None]
+            ok &= arrival <= self.instances.deadline_h[index] + EPS
+        mask = np.empty((envs.size, self.spec.n_tasks + 1), dtype=bool)
+        mask[:, 0] = ~self.uav_at_depot[envs, r]
+        mask[:, 1:] = ok
+        return mask
 
     def _final_reward(self, envs) -> np.ndarray:
         return REWARD_SCALE * self.n_success[envs] / self.spec.n_tasks
