@@ -27,6 +27,7 @@ class MRTAFloodVecEnv(VecEnv):
         self.invalid_action = invalid_action
         self._seed_rng = np.random.default_rng(seed)
         self._actions = np.zeros(num_envs, dtype=np.int64)
+        self.render_mode = None
         super().__init__(num_envs, observation_space(spec, include_adjacency), spaces.Discrete(spec.n_tasks + 1))
 
     def _next_seeds(self, k: int) -> np.ndarray:
