@@ -119,6 +119,24 @@ class ExecutionConfig(_Strict):
     ray_address: str | None = Field(None, description="existing Ray cluster; default: start a local one")
 
 
+class EvaluationConfig(_Strict):
+    """Evaluation on fixed instances: scales, episodes per scale, chunking, OR-Tools budget, executor."""
+
+    scales: list[str] = ["50x5", "100x10", "150x15"]
+    episodes: int = Field(250, ge=1, le=100_000)
+    chunk_size: int = Field(25, ge=1, le=10_000, description="episodes per parallel, cached work unit")
+    ortools_time_limit_s: float = Field(2.0, gt=0.0, le=600.0, description="OR-Tools search time per instance")
+    allow_late_arrivals: bool = False
+    executor: Literal["threads", "processes", "ray"] = "ray"
+
+    @field_validator("scales")
+    @classmethod
+    def _scales(cls, value: list[str]) -> list[str]:
+        from codesign_core.evaluation import parse_scales
+
+        return [scale.label for scale in parse_scales(",".join(value))]
+
+
 class RunConfig(_Strict):
     """Everything a run needs; ``seed`` is the master seed every stage derives its seeds from."""
 
@@ -130,6 +148,7 @@ class RunConfig(_Strict):
     pareto: ParetoConfig = ParetoConfig()
     boundary: BoundaryConfig = BoundaryConfig()
     execution: ExecutionConfig = ExecutionConfig()
+    evaluation: EvaluationConfig = EvaluationConfig()
 
     @field_validator("uav")
     @classmethod

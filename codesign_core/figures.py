@@ -65,3 +65,24 @@ def plot_talent_front(pareto: pd.DataFrame, boundary: TalentBoundary, path: Path
     fig.savefig(buffer, format="png", dpi=110)
     plt.close(fig)
     atomic_write_bytes(Path(path), buffer.getvalue())
+
+
+def plot_completion_boxes(evaluation: pd.DataFrame, path: Path, title: str) -> None:
+    """Paper Fig. 6: completion-rate box plots of every policy at one scale, with the reachability bound."""
+    plt = _pyplot()
+    policies = list(dict.fromkeys(evaluation["policy"]))
+    data = [evaluation.loc[evaluation["policy"] == p, "completion_rate"].to_numpy() for p in policies]
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(policies), 4.2))
+    ax.boxplot(data, showmeans=True)
+    ax.set_xticks(range(1, len(policies) + 1), policies)
+    bound = (evaluation["reachability_bound"] / evaluation["n_tasks"]).mean()
+    ax.axhline(bound, color="grey", linestyle="--", linewidth=1, label=f"reachability bound (mean {bound:.2f})")
+    ax.set_ylabel("task completion rate")
+    ax.set_ylim(0, 1.02)
+    ax.set_title(title)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(Path(path), buffer.getvalue())

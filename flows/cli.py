@@ -125,6 +125,63 @@ def run(
     _run_flow(cfg, out, created, lambda: reproduce(cfg.model_dump(mode="json"), str(out)))
 
 
+@app.command()
+def evaluate(
+    out: Annotated[Path, typer.Option(help="Output folder: evaluation.parquet, evaluation_summary.parquet, completion_<scale>.png.")],
+    policy: Annotated[
+        list[str],
+        typer.Option(help="Policy to evaluate: feas-rnd, edf, nearest or ortools; repeat the option to compare several."),
+    ],
+    talents: Annotated[
+        str | None, typer.Option(help="Team talents, fixed:RANGE_KM,SPEED_KMH,CAPACITY (e.g. fixed:9.4,33,3).")
+    ] = None,
+    scales: Annotated[str | None, typer.Option(help="Comma-separated TASKSxUAVS scales (default 50x5,100x10,150x15).")] = None,
+    episodes: Annotated[int | None, typer.Option(help="Episodes per scale (paper: 250).")] = None,
+    preset: PresetOpt = Preset.quick,
+    config: ConfigOpt = None,
+    seed: SeedOpt = None,
+    ortools_time_limit: Annotated[float | None, typer.Option(help="OR-Tools search seconds per instance.")] = None,
+    executor: ExecutorOpt = None,
+    workers: WorkersOpt = None,
+    ray_address: RayOpt = None,
+) -> None:
+    """Evaluate policies on the same instances at every scale (paper Fig. 6).
+
+    Episode seeds of each scale derive from --seed, so every policy, in this run or another with the
+    same seed, plays the same instances. Chunks of episodes run in parallel (Ray by default) and are
+    cached: an interrupted evaluation resumes without replaying finished chunks.
+    """
+    from codesign_core.evaluation import POLICIES, parse_scales, parse_talents
+
+    for name in policy:
+        if name not in POLICIES:
+            if Path(name).exists():
+                raise UsageError(f"--policy {name}: evaluating trained checkpoints arrives with the training stage")
+            raise UsageError(f"unknown policy '{name}' (choose from {', '.join(POLICIES)}, or a checkpoint path)")
+    if talents is None:
+        raise UsageError("--talents fixed:RANGE_KM,SPEED_KMH,CAPACITY is required for heuristic and OR-Tools policies")
+    team = parse_talents(talents)
+    scale_list = [s.label for s in parse_scales(scales)] if scales is not None else None
+    execution = _execution_overrides(executor, workers, ray_address)
+    overrides = {
+        "seed": seed,
+        "evaluation": {"scales": scale_list, "episodes": episodes, "ortools_time_limit_s": ortools_time_limit,
+                       "executor": execution.pop("executor")},
+        "execution": execution,
+    }
+    cfg = resolve_config(preset.value, config, overrides)
+    created = _prepare_out_dir(out)
+    from flows.evaluate import evaluate_policies
+    from flows.executors import make_task_runner
+
+    ex = cfg.execution
+    flow = evaluate_policies.with_options(
+        task_runner=make_task_runner(cfg.evaluation.executor, ex.workers, ex.ray_address)
+    )
+    _run_flow(cfg, out, created, lambda: flow(cfg.model_dump(mode="json"), list(dict.fromkeys(policy)),
+                                                team.tolist(), str(out)), executor=cfg.evaluation.executor)
+
+
 @app.command("config")
 def show_config(preset: PresetOpt = Preset.quick, config: ConfigOpt = None) -> None:
     """Print the resolved configuration (preset <- --config file) as YAML."""
@@ -160,14 +217,14 @@ def _prepare_out_dir(out: Path) -> bool:
     return created
 
 
-def _run_flow(cfg: RunConfig, out: Path, created: bool, run) -> None:
+def _run_flow(cfg: RunConfig, out: Path, created: bool, run, executor: str | None = None) -> None:
     """Write config.yaml, then ``run()`` the flow; on failure remove ``out`` if this command created it."""
     from flows.executors import shared_prefect_api
 
     try:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "config.yaml", cfg.to_yaml())
-        with shared_prefect_api(cfg.execution.executor):
+        with shared_prefect_api(executor or cfg.execution.executor):
             run()
     except BaseException:
         if created:

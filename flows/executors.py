@@ -38,6 +38,15 @@ def make_task_runner(executor: str, workers: int | None = None, ray_address: str
     raise ValueError(f"unknown executor '{executor}' (choose from threads, processes, ray)")
 
 
+def _drain_prefect_workers(timeout_s: float = 10.0) -> None:
+    """Send queued logs and events before the server stops (else they retry against a dead server)."""
+    from prefect.events.worker import EventsWorker
+    from prefect.logging.handlers import APILogWorker
+
+    APILogWorker.drain_all(timeout=timeout_s)
+    EventsWorker.drain_all(timeout=timeout_s)
+
+
 def with_executor(flow, execution):
     """``flow`` with the task runner that ``execution`` (an ExecutionConfig) asks for."""
     return flow.with_options(
@@ -66,6 +75,7 @@ def shared_prefect_api(executor: str) -> Iterator[str | None]:
     try:
         with temporary_settings({PREFECT_API_URL: server.api_url}):
             yield server.api_url
+            _drain_prefect_workers()
     finally:
         if previous is None:
             os.environ.pop("PREFECT_API_URL", None)

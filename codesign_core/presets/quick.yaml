@@ -5,3 +5,6 @@ pareto:
   runs: 6
   pop_size: 120
   generations: 40
+evaluation:
+  scales: ["50x5", "100x10", "150x15"]
+  episodes: 100

@@ -1,0 +1,41 @@
+"""Flow ``evaluate``: policies x scales x episodes on the same instances, chunks in parallel."""
+
+from __future__ import annotations
+
+import pandas as pd
+from prefect import flow
+from prefect.futures import as_completed
+from rich.progress import Progress
+
+from codesign_core.config import RunConfig
+from codesign_core.env.instance import episode_seeds
+from codesign_core.evaluation import chunk_seeds, parse_scales, policy_seed
+from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
+
+
+@flow(name="evaluate", log_prints=True)
+def evaluate_policies(config: dict, policies: list[str], talents: list[float], out_dir: str) -> dict[str, str]:
+    """Evaluate ``policies`` with fixed ``talents`` (range km, speed km/h, capacity) into ``out_dir``."""
+    cfg = RunConfig.model_validate(config)
+    ev = cfg.evaluation
+    futures = []
+    for scale in parse_scales(",".join(ev.scales)):
+        seeds = episode_seeds(cfg.seed, scale.n_tasks, scale.n_uavs, ev.episodes)
+        for k, chunk in enumerate(chunk_seeds(seeds, ev.chunk_size)):
+            for policy in policies:
+                futures.append(evaluate_episodes.with_options(task_run_name=f"{policy}-{scale.label}-chunk{k}").submit(
+                    policy, scale.n_tasks, scale.n_uavs, list(talents), chunk.tolist(),
+                    policy_seed(cfg.seed, scale, k), ev.allow_late_arrivals, ev.ortools_time_limit_s))
+    with Progress(transient=True) as progress:
+        bar = progress.add_task(f"evaluating {len(policies)} policies", total=len(futures))
+        for _ in as_completed(futures):
+            progress.advance(bar)
+    table = pd.concat([future.result() for future in futures], ignore_index=True)
+    order = {policy: i for i, policy in enumerate(policies)}
+    table = table.sort_values(["n_tasks", "n_uavs", "policy"], kind="stable",
+                              key=lambda col: col.map(order) if col.name == "policy" else col).reset_index(drop=True)
+    paths = write_evaluation_outputs(table, out_dir)
+    summary = table.groupby(["n_tasks", "n_uavs", "policy"], sort=False)["completion_rate"].mean()
+    for (n_tasks, n_uavs, policy), mean in summary.items():
+        print(f"{n_tasks}x{n_uavs} {policy}: mean completion {mean:.3f}")
+    return paths

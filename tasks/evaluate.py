@@ -1,0 +1,41 @@
+"""Prefect tasks of the evaluation stage: one cached task per chunk of episodes, then the outputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from prefect import task
+from prefect.cache_policies import INPUTS, NO_CACHE, TASK_SOURCE
+
+from codesign_core.evaluation import Scale, evaluate_chunk, summarize
+from codesign_core.figures import plot_completion_boxes
+from codesign_core.io import write_table
+from codesign_core.ortools_planner import PlannerConfig
+
+
+@task(name="evaluate-chunk", retries=2, cache_policy=INPUTS + TASK_SOURCE, persist_result=True)
+def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[float], seeds: list[int],
+                      seed: int, allow_late_arrivals: bool, ortools_time_limit_s: float) -> pd.DataFrame:
+    """Play one chunk of episodes with one policy (cached: a rerun skips finished chunks)."""
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    return evaluate_chunk(policy, Scale(n_tasks, n_uavs), np.asarray(talents), np.asarray(seeds, dtype=np.int64),
+                          seed=seed, allow_late_arrivals=allow_late_arrivals,
+                          planner=PlannerConfig(time_limit_s=ortools_time_limit_s))
+
+
+@task(name="write-evaluation", cache_policy=NO_CACHE)
+def write_evaluation_outputs(table: pd.DataFrame, out_dir: str) -> dict[str, str]:
+    """evaluation.parquet, evaluation_summary.parquet and one box-plot PNG per scale."""
+    out = Path(out_dir)
+    paths = {"evaluation": out / "evaluation.parquet", "summary": out / "evaluation_summary.parquet"}
+    write_table(table, paths["evaluation"], table="evaluation")
+    write_table(summarize(table), paths["summary"], table="evaluation_summary")
+    for (n_tasks, n_uavs), group in table.groupby(["n_tasks", "n_uavs"], sort=True):
+        label = f"{n_tasks}x{n_uavs}"
+        paths[f"figure_{label}"] = out / f"completion_{label}.png"
+        plot_completion_boxes(group, paths[f"figure_{label}"], f"{n_tasks} tasks, {n_uavs} UAVs")
+    return {key: str(path) for key, path in paths.items()}

@@ -1,0 +1,115 @@
+"""Evaluation harness, heuristics and the OR-Tools reference planner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
+from codesign_core.env.instance import InstanceSpec, episode_seeds
+from codesign_core.evaluation import EVALUATION_COLUMNS, Scale, evaluate_chunk, parse_scales, parse_talents, summarize
+from codesign_core.heuristics import make_heuristic
+from codesign_core.io import read_table
+from flows.cli import main
+
+TALENTS = np.array([9.4, 33.0, 3.0])
+
+
+def test_parse_scales_and_talents():
+    assert parse_scales("50x5, 100x10") == [Scale(50, 5), Scale(100, 10)]
+    for bad in ["50x0", "fifty", "", "50x5,50x5", "50 5", "0x3"]:
+        with pytest.raises(ValueError):
+            parse_scales(bad)
+    np.testing.assert_allclose(parse_talents("fixed:9.4,33,3"), TALENTS)
+    for bad in ["9.4,33,3", "fixed:9.4,33", "fixed:a,b,c", "fixed:9.4,33,2.5", "fixed:-1,33,3"]:
+        with pytest.raises(ValueError):
+            parse_talents(bad)
+
+
+@pytest.mark.parametrize("policy", ["feas-rnd", "edf", "nearest"])
+def test_heuristics_choose_allowed_actions_by_their_rule(policy):
+    core = BatchedMRTAFlood(EnvSpec(InstanceSpec(30, 3)), 16)
+    core.reset(np.arange(16), TALENTS)
+    act = make_heuristic(policy, 0)
+    while not core.done.all():
+        actions = act(core)
+        running = ~core.done
+        assert core.mask[np.arange(16), actions][running].all()
+        tasks_allowed = core.mask[:, 1:].any(axis=1)
+        if policy != "feas-rnd":
+            assert (actions[running & tasks_allowed] > 0).all(), "depot chosen while a task is allowed"
+            b = int(np.flatnonzero(running & tasks_allowed)[0]) if (running & tasks_allowed).any() else None
+            if b is not None:
+                allowed = np.flatnonzero(core.mask[b, 1:])
+                if policy == "edf":
+                    score = core.instances.deadline_h[b, allowed]
+                else:
+                    here = core.uav_xy_km[b, core.decider[b]]
+                    score = np.linalg.norm(core.instances.task_xy_km[b, allowed] - here, axis=1)
+                assert actions[b] - 1 == allowed[np.argmin(score)]
+        core.step(actions)
+
+
+def test_every_policy_plays_the_same_instances_and_respects_the_bound():
+    seeds = episode_seeds(3, 20, 2, 4)
+    tables = {p: evaluate_chunk(p, Scale(20, 2), TALENTS, seeds, seed=1) for p in ["feas-rnd", "edf", "nearest"]}
+    for table in tables.values():
+        assert list(table.columns) == list(EVALUATION_COLUMNS)
+        assert table["episode_seed"].tolist() == seeds.tolist()
+        assert (table["n_success"] <= table["reachability_bound"]).all()
+    assert np.array_equal(episode_seeds(3, 20, 2, 4), seeds) and not np.array_equal(episode_seeds(4, 20, 2, 4), seeds)
+
+
+def test_ortools_plan_is_feasible_when_replayed():
+    seeds = episode_seeds(0, 20, 2, 3)
+    from codesign_core.ortools_planner import PlannerConfig
+
+    table = evaluate_chunk("ortools", Scale(20, 2), TALENTS, seeds, planner=PlannerConfig(time_limit_s=0.5))
+    # the planner's approximations are conservative: every planned task succeeds in the environment
+    assert (table["planned_tasks"] > 0).all()
+    assert (table["n_success"] >= table["planned_tasks"]).all()
+    assert (table["n_success"] <= table["reachability_bound"]).all()
+
+
+def test_summary_has_bootstrap_intervals():
+    table = evaluate_chunk("nearest", Scale(20, 2), TALENTS, episode_seeds(0, 20, 2, 12))
+    row = summarize(table).iloc[0]
+    assert row["ci_low"] <= row["mean"] <= row["ci_high"] and row["episodes"] == 12
+
+
+def _bad_evaluate(tmp_path):
+    out = str(tmp_path / "out")
+    base = ["evaluate", "--out", out, "--preset", "smoke"]
+    return {
+        "unknown policy": [*base, "--policy", "greedy", "--talents", "fixed:9.4,33,3"],
+        "scale 50x0": [*base, "--policy", "edf", "--talents", "fixed:9.4,33,3", "--scales", "50x0"],
+        "scale fifty": [*base, "--policy", "edf", "--talents", "fixed:9.4,33,3", "--scales", "fifty"],
+        "zero episodes": [*base, "--policy", "edf", "--talents", "fixed:9.4,33,3", "--episodes", "0"],
+        "talents missing a value": [*base, "--policy", "edf", "--talents", "fixed:9.4,33"],
+        "talents without prefix": [*base, "--policy", "edf", "--talents", "9.4,33,3"],
+        "talents not numbers": [*base, "--policy", "edf", "--talents", "fixed:far,fast,3"],
+        "no talents": [*base, "--policy", "edf"],
+        "non-positive time limit": [*base, "--policy", "ortools", "--talents", "fixed:9.4,33,3",
+                                    "--ortools-time-limit", "0"],
+    }
+
+
+@pytest.mark.parametrize("case", list(_bad_evaluate(__import__("pathlib").Path("/tmp")).keys()))
+def test_evaluate_bad_input_exits_2_and_leaves_nothing(case, tmp_path, capsys):
+    assert main(_bad_evaluate(tmp_path)[case]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_evaluate_command_on_threads_and_ray_gives_the_same_table(prefect_api, tmp_path):
+    tables = {}
+    for executor in ("threads", "ray"):
+        out = tmp_path / executor
+        argv = ["evaluate", "--out", str(out), "--preset", "smoke", "--policy", "nearest", "--policy", "feas-rnd",
+                "--talents", "fixed:9.4,33,3", "--scales", "20x2", "--episodes", "4", "--executor", executor]
+        assert main(argv) == 0, executor
+        tables[executor] = read_table(out / "evaluation.parquet", table="evaluation").drop(columns="wall_s")
+        assert (out / "completion_20x2.png").is_file() and (out / "evaluation_summary.parquet").is_file()
+    assert tables["ray"].equals(tables["threads"])
+    assert tables["ray"]["policy"].tolist() == ["nearest"] * 4 + ["feas-rnd"] * 4
