@@ -1,8 +1,9 @@
 """Batched MRTA-Flood core: B independent episodes advanced in lock-step (DESIGN section 5).
 
 One :meth:`BatchedMRTAFlood.step` applies one decision to every running episode, then advances each
-episode's event clock to its next decision. Everything is vectorized over episodes; the only Python
-loops run over UAVs that retire at the same step (at most ``n_uavs`` iterations), never over episodes.
+episode's event clock to its next decision. The two transitions are compiled kernels
+(:mod:`codesign_core.env.kernels`) that loop over the batch in machine code: no Python loop over
+episodes, and a single episode costs microseconds. Everything else (reset, read-outs, checks) is numpy.
 
 Rules (units km, h, km/h):
 
@@ -28,12 +29,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from codesign_core.env import kernels
 from codesign_core.env.instance import Instances, InstanceSpec, generate_instances
 
-# task outcomes
-UNRESOLVED, SUCCESS, LATE, MISSED = 0, 1, 2, 3
+#: task outcomes
+UNRESOLVED, SUCCESS, LATE, MISSED = kernels.UNRESOLVED, kernels.SUCCESS, kernels.LATE, kernels.MISSED
 #: tolerance of the feasibility tests (km and h); floating-point sums of leg lengths must not flip them
-EPS = 1e-9
+EPS = kernels.EPS
 REWARD_SCALE = 10.0
 
 
@@ -109,10 +111,6 @@ class BatchedMRTAFlood:
         self.mask = np.zeros((b, n + 1), dtype=bool)
         # episodes in which no UAV can reach any task: their only decision is a no-op 0 that ends them
         self.no_decision = np.zeros(b, dtype=bool)
-
-    def _index(self, envs: np.ndarray):
-        """Index for sorted unique ``envs``: a plain slice when it is every episode (much cheaper)."""
-        return slice(None) if envs.size == self.batch_size else envs
 
     # ------------------------------------------------------------------ episode control
     def reset(self, seeds, talents, envs: np.ndarray | None = None) -> None:
@@ -224,107 +222,33 @@ class BatchedMRTAFlood:
             envs = np.flatnonzero(act)
             self._apply(envs, safe[envs])
             finished = self._advance(envs)
-            reward[finished] = self._final_reward(finished)
-            terminated[finished] = True
+            if finished.size:
+                reward[finished] = self._final_reward(finished)
+                terminated[finished] = True
         return reward, terminated, invalid
 
-    # ------------------------------------------------------------------ transitions
+    # ------------------------------------------------------------------ transitions (compiled kernels)
     def _apply(self, envs: np.ndarray, actions: np.ndarray) -> None:
-        """Fly the deciding UAV of each episode in ``envs`` (sorted) to its chosen destination."""
-        r = self.decider[envs]
-        talents = self.talents[envs]
-        here = self.uav_xy_km[envs, r]
-        to_task = actions > 0
-        task = np.maximum(actions - 1, 0)
-        target = np.where(to_task[:, None], self.instances.task_xy_km[envs, task], self.instances.depot_xy_km[envs])
-        delta = target - here
-        distance = np.sqrt(delta[:, 0] ** 2 + delta[:, 1] ** 2)
-        arrival = self.time_h[envs] + distance / talents[:, 1]
-        remaining = np.maximum(self.uav_range_km[envs, r] - distance, 0.0)
-        charge = self.spec.charge_time_h * (1.0 - remaining / talents[:, 0])
-
-        self.uav_xy_km[envs, r] = target
-        self.uav_dest[envs, r] = actions
-        self.uav_at_depot[envs, r] = ~to_task
-        self.uav_free_h[envs, r] = np.where(to_task, arrival, arrival + charge)
-        self.uav_range_km[envs, r] = np.where(to_task, remaining, talents[:, 0])
-        self.uav_capacity[envs, r] = np.where(to_task, self.uav_capacity[envs, r] - 1, talents[:, 2])
-        self.uav_pending_task[envs, r] = np.where(to_task, task, -1)
-        self.task_claimed[envs[to_task], task[to_task]] = True
-        index = self._index(envs)
-        self.first_decision[index] = False
-        self.decisions[index] += 1
+        """Fly the deciding UAV of each episode in ``envs`` to its chosen destination."""
+        inst = self.instances
+        kernels.apply_decisions(
+            envs, actions.astype(np.int64), self.decider, self.talents, inst.task_xy_km, inst.depot_xy_km,
+            self.time_h, self.uav_xy_km, self.uav_range_km, self.uav_free_h, self.uav_at_depot, self.uav_dest,
+            self.uav_capacity, self.uav_pending_task, self.task_claimed, self.first_decision, self.decisions,
+            float(self.spec.charge_time_h),
+        )
 
     def _advance(self, envs: np.ndarray) -> np.ndarray:
         """Move each episode in ``envs`` to its next decision (or its end); returns the envs that ended."""
-        finished = []
-        pending = np.sort(np.asarray(envs, dtype=np.int64))
-        for _ in range(self.spec.n_uavs + 1):
-            if pending.size == 0:
-                break
-            index = self._index(pending)
-            free = np.where(self.uav_retired[index], np.inf, self.uav_free_h[index])
-            r = np.argmin(free, axis=1)  # ties -> lowest index
-            t_next = free[np.arange(pending.size), r]
-            self._book_events(pending, t_next)
-            ended = (self.task_outcome[index] != UNRESOLVED).all(axis=1) | np.isinf(t_next)
-            if ended.any():
-                gone = pending[ended]
-                self.done[gone] = True
-                self.mask[gone] = False
-                finished.append(gone)
-                keep = ~ended
-                pending, r, t_next = pending[keep], r[keep], t_next[keep]
-                if pending.size == 0:
-                    break
-                index = self._index(pending)
-            self.time_h[index] = t_next
-            self.decider[index] = r
-            mask = self._mask(pending, r)
-            self.mask[index] = mask
-            retire = self.uav_at_depot[pending, r] & ~mask[:, 1:].any(axis=1)
-            if not retire.any():
-                break
-            self.uav_retired[pending[retire], r[retire]] = True
-            pending = pending[retire]
-        return np.concatenate(finished) if finished else np.zeros(0, dtype=np.int64)
-
-    def _book_events(self, envs: np.ndarray, t: np.ndarray) -> None:
-        """Book arrivals up to ``t`` (success iff on time) and mark unclaimed tasks past deadline missed."""
-        index = self._index(envs)
-        pending_task = self.uav_pending_task[index]
-        arrived = (pending_task >= 0) & (self.uav_free_h[index] <= t[:, None] + EPS)
-        if arrived.any():
-            e_idx, u_idx = np.nonzero(arrived)
-            env_ids, tasks = envs[e_idx], pending_task[e_idx, u_idx]
-            on_time = self.uav_free_h[env_ids, u_idx] <= self.instances.deadline_h[env_ids, tasks] + EPS
-            self.task_outcome[env_ids, tasks] = np.where(on_time, SUCCESS, LATE)
-            self.task_arrival_h[env_ids, tasks] = self.uav_free_h[env_ids, u_idx]
-            self.uav_pending_task[env_ids, u_idx] = -1
-        outcome = self.task_outcome[index]
-        expired = (outcome == UNRESOLVED) & ~self.task_claimed[index] & (self.instances.deadline_h[index] < t[:, None] - EPS)
-        if expired.any():
-            outcome[expired] = MISSED
-            self.task_outcome[index] = outcome
-
-    def _mask(self, envs: np.ndarray, r: np.ndarray) -> np.ndarray:
-        """Feasibility mask (len(envs), N+1) of UAV ``r`` in each episode at the episode's current time."""
-        index = self._index(envs)
-        here = self.uav_xy_km[envs, r]
-        tasks = self.instances.task_xy_km[index]
-        dx, dy = tasks[:, :, 0] - here[:, 0:1], tasks[:, :, 1] - here[:, 1:2]
-        distance = np.sqrt(dx * dx + dy * dy)
-        range_left = self.uav_range_km[envs, r][:, None]
-        ok = (self.task_outcome[index] == UNRESOLVED) & ~self.task_claimed[index]
-        ok &= (self.uav_capacity[envs, r] > 0)[:, None]
-        ok &= range_left + EPS >= distance + self.task_depot_km[index]
-        if not self.spec.allow_late_arrivals:
-            arrival = self.time_h[index][:, None] + distance / self.talents[index, 1][:, None]
-            ok &= arrival <= self.instances.deadline_h[index] + EPS
-        mask = np.empty((envs.size, self.spec.n_tasks + 1), dtype=bool)
-        mask[:, 0] = ~self.uav_at_depot[envs, r]
-        mask[:, 1:] = ok
-        return mask
+        envs = np.asarray(envs, dtype=np.int64)
+        inst = self.instances
+        ended = kernels.advance(
+            envs, self.talents, inst.task_xy_km, self.task_depot_km, inst.deadline_h, self.time_h, self.decider,
+            self.uav_xy_km, self.uav_range_km, self.uav_free_h, self.uav_at_depot, self.uav_capacity,
+            self.uav_retired, self.uav_pending_task, self.task_claimed, self.task_outcome, self.task_arrival_h,
+            self.mask, self.done, bool(self.spec.allow_late_arrivals),
+        )
+        return envs[ended]
 
     def _final_reward(self, envs) -> np.ndarray:
         return REWARD_SCALE * self.n_success[envs] / self.spec.n_tasks

@@ -26,10 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
-from codesign_core.env.core import LATE, MISSED, SUCCESS, UNRESOLVED, BatchedMRTAFlood, EnvSpec
-
-assert MISSED > LATE  # counts uses outcome >= LATE for 'failed'
+from codesign_core.env.core import SUCCESS, UNRESOLVED, BatchedMRTAFlood, EnvSpec
 
 #: talent normalization: range km, speed km/h, capacity packages (covers the MRTA and SRTA fronts)
 TALENT_SCALE = np.array([40.0, 80.0, 30.0])
@@ -68,6 +67,42 @@ def static_features(env: BatchedMRTAFlood, envs: np.ndarray) -> tuple[np.ndarray
     return np.clip(features, 0.0, 1.0).astype(np.float32), adjacency.astype(np.float32)
 
 
+@njit(cache=True)
+def _fill_dynamic(talents, uav_xy, uav_range, uav_capacity, uav_free, uav_retired, decider, time_h, task_outcome,
+                  task_claimed, mask, inv_area, inv_horizon, peers, uav, clock, counts):
+    """Fill the per-decision parts of the observation (float32 buffers) for every episode."""
+    batch, n_uavs = uav_free.shape
+    n_tasks = task_outcome.shape[1]
+    for b in range(batch):
+        r = decider[b]
+        for u in range(n_uavs):
+            peers[b, u, 0] = uav_xy[b, u, 0] * inv_area
+            peers[b, u, 1] = uav_xy[b, u, 1] * inv_area
+            peers[b, u, 2] = uav_range[b, u] / talents[b, 0]
+            peers[b, u, 3] = uav_capacity[b, u] / talents[b, 2]
+            peers[b, u, 4] = min(uav_free[b, u] * inv_horizon, 1.0)
+            peers[b, u, 5] = 0.0 if u == r else 1.0
+            peers[b, u, 6] = 0.0 if uav_retired[b, u] else 1.0
+        for i in range(4):
+            uav[b, i] = peers[b, r, i]
+        clock[b, 0] = min(time_h[b] * inv_horizon, 1.0)
+        success = in_flight = failed = blocked = 0
+        for j in range(n_tasks):
+            outcome = task_outcome[b, j]
+            if outcome == SUCCESS:
+                success += 1
+            elif outcome != UNRESOLVED:
+                failed += 1
+            elif task_claimed[b, j]:
+                in_flight += 1
+            elif not mask[b, j + 1]:
+                blocked += 1
+        counts[b, 0] = success / n_tasks
+        counts[b, 1] = in_flight / n_tasks
+        counts[b, 2] = failed / n_tasks
+        counts[b, 3] = blocked / n_tasks
+
+
 class Observer:
     """Builds observations of a :class:`BatchedMRTAFlood`; caches the static parts per episode."""
 
@@ -77,43 +112,36 @@ class Observer:
         b, n = env.batch_size, env.spec.n_tasks
         self.task_features = np.zeros((b, n, 3), dtype=np.float32)
         self.adjacency = np.zeros((b, n, n), dtype=np.float32) if include_adjacency else None
+        self.depot = np.zeros((b, 2), dtype=np.float32)
 
     def refresh_static(self, envs: np.ndarray) -> None:
-        """Recompute the static features of episodes that were just reset."""
-        features, adjacency = static_features(self.env, envs)
+        """Recompute the instance-dependent parts of episodes that were just reset."""
+        env = self.env
+        features, adjacency = static_features(env, envs)
         self.task_features[envs] = features
         if self.include_adjacency:
             self.adjacency[envs] = adjacency
+        self.depot[envs] = env.instances.depot_xy_km[envs] / env.spec.instance.area_km
 
     def observe(self) -> dict[str, np.ndarray]:
         """Observation of every episode (batch dimension first); arrays are fresh copies."""
         env, spec = self.env, self.env.spec
-        rows, r = np.arange(env.batch_size), env.decider
-        inv_area, inv_horizon = 1.0 / spec.instance.area_km, 1.0 / spec.horizon_h
-        b, n_uavs = env.batch_size, spec.n_uavs
-        peers = np.empty((b, n_uavs, 7), dtype=np.float32)
-        peers[..., 0:2] = env.uav_xy_km * inv_area
-        peers[..., 2] = env.uav_range_km / env.talents[:, 0:1]
-        peers[..., 3] = env.uav_capacity / env.talents[:, 2:3]
-        np.minimum(env.uav_free_h * inv_horizon, 1.0, out=peers[..., 4])
-        peers[..., 5] = 1.0
-        peers[rows, r, 5] = 0.0
-        peers[..., 6] = ~env.uav_retired
-        outcome, claimed, n = env.task_outcome, env.task_claimed, spec.n_tasks
-        unresolved = outcome == UNRESOLVED
+        b = env.batch_size
+        peers = np.empty((b, spec.n_uavs, 7), dtype=np.float32)
+        uav = np.empty((b, 4), dtype=np.float32)
+        clock = np.empty((b, 1), dtype=np.float32)
         counts = np.empty((b, 4), dtype=np.float32)
-        counts[:, 0] = (outcome == SUCCESS).sum(1)
-        counts[:, 1] = (claimed & unresolved).sum(1)
-        counts[:, 2] = (outcome >= LATE).sum(1)  # LATE or MISSED
-        counts[:, 3] = (unresolved & ~claimed & ~env.mask[:, 1:]).sum(1)
-        counts *= 1.0 / n
+        _fill_dynamic(env.talents, env.uav_xy_km, env.uav_range_km, env.uav_capacity, env.uav_free_h,
+                      env.uav_retired, env.decider, env.time_h, env.task_outcome, env.task_claimed, env.mask,
+                      1.0 / spec.instance.area_km, 1.0 / spec.horizon_h, peers, uav, clock, counts)
         obs = {
             "task_features": self.task_features.copy(),
-            "depot": (env.instances.depot_xy_km * inv_area).astype(np.float32),
-            "uav": peers[rows, r, 0:4],
+            "depot": self.depot.copy(),
+            "uav": uav,
             "peers": peers,
-            "time": np.minimum(env.time_h * inv_horizon, 1.0).astype(np.float32)[:, None],
-            "talents": np.minimum(env.talents / TALENT_SCALE, 1.0).astype(np.float32),
+            "time": clock,
+            "talents": np.minimum(env.talents / TALENT_SCALE, 1.0).astype(np.float32),  # may change before
+            # the first decision (co-design), so never cached
             "counts": counts,
             "mask": env.mask.astype(np.int8),
             "first_decision": env.first_decision.astype(np.int8)[:, None],

@@ -1,0 +1,75 @@
+"""Calibration of the baselines (issue 3, docs/calibration.md): completion rates of the heuristics and
+the OR-Tools planner at three scales, for low / mid / high-range talents decoded from the MRTA boundary.
+
+Writes ``--out``/calibration.parquet and prints one JSON line per (talents, scale, policy).
+
+    python benchmarks/calibration.py --boundary runs/quick/mrta/boundary.json --out runs/calibration \
+        [--episodes 250 --ortools-episodes 20 --ortools-time-limit 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from codesign_core.boundary import TalentBoundary  # noqa: E402
+from codesign_core.env.instance import episode_seeds  # noqa: E402
+from codesign_core.evaluation import Scale, evaluate_chunk, summarize  # noqa: E402
+from codesign_core.io import write_table  # noqa: E402
+from codesign_core.ortools_planner import PlannerConfig  # noqa: E402
+
+POINTS = {"low-range": (0.1, 0.5), "mid": (0.5, 0.5), "high-range": (0.9, 0.5)}
+SCALES = (Scale(50, 5), Scale(100, 10), Scale(150, 15))
+
+
+def _job(args):
+    label, talents, policy, scale, seeds, time_limit = args
+    table = evaluate_chunk(policy, scale, talents, seeds, planner=PlannerConfig(time_limit_s=time_limit))
+    table["talent_point"] = label
+    return table
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--boundary", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--episodes", type=int, default=250)
+    parser.add_argument("--ortools-episodes", type=int, default=20)
+    parser.add_argument("--ortools-time-limit", type=float, default=2.0)
+    parser.add_argument("--workers", type=int, default=os.cpu_count())
+    args = parser.parse_args()
+    boundary = TalentBoundary.load(args.boundary)
+    jobs = []
+    for label, y in POINTS.items():
+        decoded = boundary.decode(np.array([y]))
+        talents = np.array([decoded["range_km"][0], decoded["speed_kmh"][0], decoded["capacity"][0]], float)
+        for scale in SCALES:
+            seeds = episode_seeds(0, scale.n_tasks, scale.n_uavs, args.episodes)
+            for policy in ("feas-rnd", "edf", "nearest"):
+                jobs.append((label, talents, policy, scale, seeds, args.ortools_time_limit))
+            for chunk in np.array_split(seeds[: args.ortools_episodes], max(1, args.ortools_episodes // 5)):
+                jobs.append((label, talents, "ortools", scale, chunk, args.ortools_time_limit))
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        table = pd.concat(list(pool.map(_job, jobs)), ignore_index=True)
+    write_table(table, args.out / "calibration.parquet", table="calibration")
+    for label in POINTS:
+        part = table[table["talent_point"] == label]
+        talents = part[["range_km", "speed_kmh", "capacity"]].iloc[0].tolist()
+        for _, row in summarize(part).iterrows():
+            print(json.dumps({"talent_point": label, "range_km": round(talents[0], 2), "speed_kmh": round(talents[1], 1),
+                              "capacity": int(talents[2]), "scale": f"{row.n_tasks}x{row.n_uavs}", "policy": row.policy,
+                              "episodes": int(row.episodes), "mean": round(row["mean"], 3),
+                              "ci": [round(row.ci_low, 3), round(row.ci_high, 3)], "median": round(row["median"], 3),
+                              "reachability_bound": round(row.reachability_bound, 3)}))
+
+
+if __name__ == "__main__":
+    main()
