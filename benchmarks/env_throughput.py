@@ -73,14 +73,21 @@ def heuristics_eval(episodes: int = 250) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="tiny sizes: checks that the script runs")
     args = parser.parse_args()
+    if args.quick:
+        sizes = {"decisions": 2000}
+    else:
+        sizes = {}
     make = lambda: gym.make("MRTAFlood-v0", n_tasks=50, n_uavs=5, talents=TALENTS)  # noqa: E731
     result = {
         "benchmark": "env_throughput",
-        "batched_decisions_per_s": round(statistics.median(batched() for _ in range(args.repeats))),
-        "gym_decisions_per_s": round(statistics.median(single(make()) for _ in range(args.repeats))),
-        "gym_unwrapped_decisions_per_s": round(statistics.median(single(make().unwrapped) for _ in range(args.repeats))),
-        "heuristics_eval_s": round(statistics.median(heuristics_eval() for _ in range(args.repeats)), 2),
+        "batched_decisions_per_s": round(statistics.median(batched(**sizes) for _ in range(args.repeats))),
+        "gym_decisions_per_s": round(statistics.median(single(make(), **sizes) for _ in range(args.repeats))),
+        "gym_unwrapped_decisions_per_s": round(
+            statistics.median(single(make().unwrapped, **sizes) for _ in range(args.repeats))),
+        "heuristics_eval_s": round(statistics.median(
+            heuristics_eval(10 if args.quick else 250) for _ in range(args.repeats)), 2),
     }
     print(json.dumps(result))
 
