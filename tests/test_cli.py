@@ -22,7 +22,7 @@ mrta:
 """
 
 
-@pytest.mark.parametrize("command", [[], ["pareto"], ["run"], ["config"]])
+@pytest.mark.parametrize("command", [[], ["pareto"], ["run"], ["evaluate"], ["config"]])
 def test_every_command_has_help(command, capsys):
     assert main([*command, "--help"]) == 0
     out = capsys.readouterr().out
