@@ -1,0 +1,88 @@
+"""The actor-critic network: encoder, context, decoder, talent network and critic V(s, talents).
+
+Input: the environment's observation dict as tensors with a batch dimension (see
+:mod:`codesign_core.env.observation`). :meth:`ActorCritic.encode` depends only on the static part of the
+observation (task features, adjacency, depot) and can be cached per instance; :meth:`ActorCritic.decode`
+takes that encoding and the per-decision part.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from codesign_core.policy.decoder import AttentionDecoder
+from codesign_core.policy.gcapcn import GCAPCNEncoder
+from codesign_core.policy.talent_net import TalentNetwork
+
+PEER_FEATURES = 7
+UAV_FEATURES, CLOCK_FEATURES, TALENT_FEATURES, COUNT_FEATURES = 4, 1, 3, 4
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    width: int = 128
+    moments: int = 3  # P
+    hops: int = 3  # K
+    encoder_layers: int = 2  # L_e
+    heads: int = 8
+    clip: float = 10.0
+    talent_hidden: int = 16
+    talent_initial_log_std: float = -1.0
+
+
+@dataclass
+class Encoding:
+    """Per-instance encoding: node embeddings with the depot first (B, N+1, D) and their mean (B, D)."""
+
+    nodes: torch.Tensor
+    graph: torch.Tensor
+
+    def index(self, rows: torch.Tensor) -> Encoding:
+        return Encoding(self.nodes[rows], self.graph[rows])
+
+
+class ActorCritic(nn.Module):
+    def __init__(self, config: PolicyConfig = PolicyConfig()):
+        super().__init__()
+        d = config.width
+        self.config = config
+        self.encoder = GCAPCNEncoder(3, d, config.moments, config.hops, config.encoder_layers)
+        self.depot_embed = nn.Linear(2, d)
+        self.peer_embed = nn.Sequential(nn.Linear(PEER_FEATURES, d), nn.ReLU(), nn.Linear(d, d))
+        context_in = UAV_FEATURES + 2 * d + CLOCK_FEATURES + TALENT_FEATURES + COUNT_FEATURES + 1 + d
+        self.context = nn.Linear(context_in, d)
+        self.decoder = AttentionDecoder(d, config.heads, config.clip)
+        self.critic = nn.Sequential(nn.Linear(2 * d, d), nn.Tanh(), nn.Linear(d, 1))
+        self.talents = TalentNetwork(config.talent_hidden, 2, config.talent_initial_log_std)
+
+    def encode(self, obs: dict[str, torch.Tensor]) -> Encoding:
+        """Encode the static part of the observation: tasks (GCAPCN) and the depot."""
+        tasks = self.encoder(obs["task_features"], obs.get("adjacency"))
+        depot = self.depot_embed(obs["depot"]).unsqueeze(1)
+        nodes = torch.cat([depot, tasks], dim=1)
+        return Encoding(nodes, nodes.mean(dim=1))
+
+    def context_vector(self, encoding: Encoding, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Deciding UAV, peers (masked mean and max of per-peer embeddings), time, talents, counts."""
+        peers = obs["peers"]
+        is_peer = (peers[..., 5] * peers[..., 6]).unsqueeze(-1)  # a peer, and active
+        embedded = self.peer_embed(peers)
+        count = is_peer.sum(dim=1).clamp_min(1.0)
+        mean = (embedded * is_peer).sum(dim=1) / count
+        peak = embedded.masked_fill(is_peer == 0, -1e4).amax(dim=1) * (is_peer.sum(dim=1) > 0)
+        parts = [obs["uav"], mean, peak, obs["time"], obs["talents"], obs["counts"],
+                 obs["first_decision"].float(), encoding.graph]
+        return self.context(torch.cat(parts, dim=-1))
+
+    def decode(self, encoding: Encoding, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """(masked task logits (B, N+1), state value (B,))."""
+        context = self.context_vector(encoding, obs)
+        logits = self.decoder(context, encoding.nodes, obs["mask"].bool())
+        value = self.critic(torch.cat([context, encoding.graph], dim=-1)).squeeze(-1)
+        return logits, value
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.decode(self.encode(obs), obs)

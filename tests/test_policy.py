@@ -1,0 +1,83 @@
+"""Policy network (DESIGN section 6): shapes, masking, permutation equivariance, talent outputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
+from codesign_core.env.instance import InstanceSpec
+from codesign_core.env.observation import Observer
+from codesign_core.policy.gcapcn import GCAPCNEncoder, node_adjacency
+from codesign_core.policy.network import ActorCritic, PolicyConfig
+
+
+def observations(n_tasks=20, n_uavs=3, batch=4, steps=3):
+    core = BatchedMRTAFlood(EnvSpec(InstanceSpec(n_tasks, n_uavs)), batch)
+    core.reset(np.arange(batch), (9.4, 33.0, 3))
+    observer = Observer(core)
+    observer.refresh_static(np.arange(batch))
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        core.step(np.where(core.mask, rng.random(core.mask.shape), -1).argmax(axis=1))
+    return {k: torch.as_tensor(v) for k, v in observer.observe().items()}
+
+
+def test_shapes_and_value():
+    torch.manual_seed(0)
+    net = ActorCritic(PolicyConfig(width=32, heads=4))
+    obs = observations()
+    logits, value = net(obs)
+    assert logits.shape == (4, 21) and value.shape == (4,)
+    assert torch.isfinite(value).all()
+
+
+def test_masked_actions_get_probability_exactly_zero():
+    torch.manual_seed(0)
+    net = ActorCritic(PolicyConfig(width=32, heads=4))
+    obs = observations()
+    probs = torch.softmax(net(obs)[0], dim=-1)
+    mask = obs["mask"].bool()
+    assert (probs[~mask] == 0).all()
+    torch.testing.assert_close(probs.sum(-1), torch.ones(4))
+
+
+def test_encoder_is_permutation_equivariant_over_tasks():
+    torch.manual_seed(0)
+    encoder = GCAPCNEncoder(width=32).double()
+    features = torch.rand(2, 15, 3, dtype=torch.float64)
+    perm = torch.randperm(15)
+    out = encoder(features, node_adjacency(features))
+    out_perm = encoder(features[:, perm], node_adjacency(features[:, perm]))
+    torch.testing.assert_close(out[:, perm], out_perm)
+
+
+def test_encoder_uses_true_laplacian_powers_and_configured_depth():
+    encoder = GCAPCNEncoder(width=8, moments=3, hops=3, layers=2)
+    assert len(encoder.layers) == 2
+    assert encoder.layers[0].project.in_features == 8 * 3 * 4  # P x (K + 1) capsules
+    with pytest.raises(ValueError):
+        GCAPCNEncoder(layers=0)
+
+
+def test_talent_outputs_lie_in_the_unit_square_and_get_gradients():
+    torch.manual_seed(0)
+    net = ActorCritic(PolicyConfig(width=16, heads=2))
+    mean = net.talents.mean()
+    assert mean.shape == (2,) and ((mean >= 0) & (mean <= 1)).all()
+    sample = net.talents.distribution(5).sample()
+    assert sample.shape == (5, 2)
+    net.talents.distribution(5).log_prob(sample).sum().backward()
+    assert net.talents.hidden_bias.grad is not None and net.talents.log_std.grad is not None
+
+
+def test_encoding_can_be_cached_and_reused():
+    torch.manual_seed(0)
+    net = ActorCritic(PolicyConfig(width=32, heads=4))
+    obs = observations()
+    encoding = net.encode(obs)
+    logits_cached, value_cached = net.decode(encoding, obs)
+    logits, value = net(obs)
+    torch.testing.assert_close(logits_cached, logits)
+    torch.testing.assert_close(value_cached, value)
