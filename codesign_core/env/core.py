@@ -182,17 +182,19 @@ class BatchedMRTAFlood:
         self.uav_retired[envs] = False
         self._start(envs)
 
-    def step(self, actions: np.ndarray, invalid_action: str = "raise") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step(self, actions: np.ndarray, invalid_action: str = "raise",
+             acting: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Apply one decision per episode; returns (reward (B,), terminated (B,), invalid (B,)).
 
-        Episodes already done ignore their action and return reward 0, terminated False. An action the
-        mask forbids raises ``ValueError`` (``invalid_action='raise'``) or ends that episode with the
-        reward of the successes so far (``'terminate'``).
+        Episodes already done, and episodes outside ``acting`` (bool (B,), default all), ignore their
+        action and return reward 0, terminated False. An action the mask forbids raises ``ValueError``
+        (``invalid_action='raise'``) or ends that episode with the reward of the successes so far
+        (``'terminate'``).
         """
         actions = np.asarray(actions).reshape(-1)
         if actions.shape[0] != self.batch_size:
             raise ValueError(f"need {self.batch_size} actions, got {actions.shape[0]}")
-        running = ~self.done
+        running = ~self.done if acting is None else ~self.done & np.asarray(acting, dtype=bool)
         n = self.spec.n_tasks
         in_range = (actions >= 0) & (actions <= n) & (actions == np.floor(actions))
         safe = np.where(in_range, actions, 0).astype(np.int64)

@@ -1,0 +1,76 @@
+"""Stable-Baselines3 policy wrapping :class:`ActorCritic` with the hybrid talent/task distribution.
+
+Extends ``ActorCriticPolicy`` by subclassing (``_build``, ``forward``, ``evaluate_actions``,
+``get_distribution``, ``predict_values``); no SB3 code is copied. ``codesign=False`` disables the talent
+network (fixed-talent baselines): its parameters then receive no gradient and stay out of the optimizer.
+"""
+
+from __future__ import annotations
+
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from codesign_core.policy.distribution import HybridTalentTaskDistribution
+from codesign_core.policy.network import ActorCritic, PolicyConfig
+
+
+class TalentInfusedPolicy(ActorCriticPolicy):
+    def __init__(self, observation_space, action_space, lr_schedule, policy_config: PolicyConfig = PolicyConfig(),
+                 codesign: bool = True, talent_log_prob_every_decision: bool = False, **kwargs):
+        self.policy_config = policy_config
+        self.codesign = codesign
+        self.talent_log_prob_every_decision = talent_log_prob_every_decision
+        kwargs.setdefault("ortho_init", False)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def _get_constructor_parameters(self) -> dict:
+        data = super()._get_constructor_parameters()
+        data.update(policy_config=self.policy_config, codesign=self.codesign,
+                    talent_log_prob_every_decision=self.talent_log_prob_every_decision)
+        return data
+
+    def _build(self, lr_schedule) -> None:
+        self.net = ActorCritic(self.policy_config)
+        self.action_dist = HybridTalentTaskDistribution(self.talent_log_prob_every_decision and self.codesign)
+        params = [p for name, p in self.net.named_parameters() if self.codesign or not name.startswith("talents.")]
+        if not self.codesign:
+            self.net.talents.requires_grad_(False)
+        self.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _tensors(obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return {key: value.float() for key, value in obs.items()}
+
+    def _distribution(self, obs: dict[str, torch.Tensor]):
+        obs = self._tensors(obs)
+        logits, values = self.net(obs)
+        batch = logits.shape[0]
+        talents = self.net.talents
+        flag = obs["first_decision"][:, 0] if self.codesign else torch.zeros(batch, device=logits.device)
+        mean = talents.mean().expand(batch, -1)
+        std = talents.log_std.exp().expand(batch, -1)
+        return self.action_dist.proba_distribution(logits, mean, std, flag), values
+
+    # ------------------------------------------------------------------ SB3 interface
+    def forward(self, obs, deterministic: bool = False):
+        distribution, values = self._distribution(obs)
+        actions = distribution.get_actions(deterministic=deterministic)
+        return actions, values.unsqueeze(-1), distribution.log_prob(actions)
+
+    def evaluate_actions(self, obs, actions):
+        distribution, values = self._distribution(obs)
+        return values.unsqueeze(-1), distribution.log_prob(actions), distribution.entropy()
+
+    def get_distribution(self, obs):
+        return self._distribution(obs)[0]
+
+    def predict_values(self, obs):
+        return self._distribution(obs)[1].unsqueeze(-1)
+
+    def _predict(self, observation, deterministic: bool = False):
+        return self.get_distribution(observation).get_actions(deterministic=deterministic)
+
+    def learned_talents_y(self) -> torch.Tensor:
+        """Deterministic talents: the Gaussian mean in [0, 1]^2 (decode with the boundary model)."""
+        return self.net.talents.mean().detach()

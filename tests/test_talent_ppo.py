@@ -1,0 +1,118 @@
+"""Talent-infused PPO pieces (DESIGN section 7): design step, hybrid distribution, SB3 policy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+
+from codesign_core.boundary import TalentBoundary
+from codesign_core.env.codesign_vec_env import TalentVecEnv
+from codesign_core.env.core import EnvSpec
+from codesign_core.env.instance import InstanceSpec
+from codesign_core.policy.network import PolicyConfig
+from codesign_core.policy.sb3_policy import TalentInfusedPolicy
+
+BOUNDARY = TalentBoundary(
+    range_min_km=6.7, range_max_km=12.2, speed_quantiles=(0.05, 0.95), speed_degree=1,
+    speed_lower_coef=(40.0, -1.2), speed_upper_coef=(50.0, -1.8),
+    capacity_coef=(13.0, -0.9, 0.0, 0.0, 0.0, 0.0), capacity_r2=1.0, capacity_min=2, capacity_max=7,
+)
+SMALL = PolicyConfig(width=32, heads=4)
+
+
+def make_model(codesign=True, every=False, n_envs=4, seed=0):
+    spec = EnvSpec(InstanceSpec(12, 2))
+    env = (TalentVecEnv(spec, n_envs, boundary=BOUNDARY, seed=seed) if codesign
+           else TalentVecEnv(spec, n_envs, pinned_talents=(9.4, 33.0, 3), seed=seed))
+    kwargs = dict(policy_config=SMALL, codesign=codesign, talent_log_prob_every_decision=every)
+    return PPO(TalentInfusedPolicy, env, n_steps=32, batch_size=64, n_epochs=1, gamma=1.0, seed=seed,
+               policy_kwargs=kwargs, verbose=0)
+
+
+def test_rollout_log_probs_equal_re_evaluated_ones_before_an_update():
+    torch.manual_seed(0)
+    model = make_model()
+    _, callback = model._setup_learn(total_timesteps=model.n_steps * model.n_envs, callback=None)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=model.n_steps)
+    for data in model.rollout_buffer.get(batch_size=None):
+        with torch.no_grad():
+            _, log_prob, _ = model.policy.evaluate_actions(data.observations, data.actions)
+        torch.testing.assert_close(log_prob, data.old_log_prob, rtol=1e-5, atol=1e-5)  # PPO ratio = 1
+        design = data.observations["first_decision"][:, 0] > 0
+        assert design.any() and (~design).any()
+
+
+def test_talents_are_constant_within_an_episode_and_decoded_from_y():
+    env = TalentVecEnv(EnvSpec(InstanceSpec(12, 2)), 3, boundary=BOUNDARY, seed=1)
+    obs = env.reset()
+    rng = np.random.default_rng(0)
+    assert (obs["first_decision"][:, 0] == 1).all() and (obs["mask"][:, 1:] == 0).all()
+    y = rng.uniform(size=(3, 2))
+    obs, _, dones, _ = env.step(np.column_stack([np.zeros(3), y]))
+    expected = BOUNDARY.decode(y)
+    np.testing.assert_allclose(env.core.talents[:, 0], expected["range_km"])
+    np.testing.assert_allclose(env.core.talents[:, 2], expected["capacity"])
+    team = env.core.talents.copy()
+    for _ in range(200):
+        tasks = [rng.choice(np.flatnonzero(m)) for m in obs["mask"]]
+        obs, _, dones, infos = env.step(np.column_stack([tasks, rng.uniform(size=(3, 2))]))
+        for i in range(3):
+            if dones[i]:
+                np.testing.assert_allclose(infos[i]["talents"], team[i])  # fixed for the whole episode
+                team[i] = np.nan
+            elif obs["first_decision"][i, 0] == 0 and not np.isnan(team[i]).any():
+                np.testing.assert_allclose(env.core.talents[i], team[i])
+        for i in np.flatnonzero(obs["first_decision"][:, 0] == 0):
+            if np.isnan(team[i]).any():
+                team[i] = env.core.talents[i]
+
+
+def _talent_grad(model, design: bool) -> float:
+    env = model.env
+    obs = env.reset()
+    if not design:
+        obs, *_ = env.step(np.column_stack([np.zeros(env.num_envs), np.full((env.num_envs, 2), 0.5)]))
+    tensors = {k: torch.as_tensor(v) for k, v in obs.items()}
+    model.policy.zero_grad()
+    actions, _, log_prob = model.policy(tensors)
+    log_prob.sum().backward()
+    grads = [p.grad for p in model.policy.net.talents.parameters()]
+    return sum(float(g.abs().sum()) for g in grads if g is not None)
+
+
+def test_talent_parameters_learn_only_from_design_steps_by_default():
+    torch.manual_seed(0)
+    paper = make_model()
+    assert _talent_grad(paper, design=True) > 0
+    assert _talent_grad(paper, design=False) == 0.0
+    authors = make_model(every=True)
+    assert _talent_grad(authors, design=False) > 0  # the authors' code: every decision
+
+
+def test_fixed_talent_policy_keeps_the_talent_network_out_of_training():
+    model = make_model(codesign=False)
+    optimized = {id(p) for group in model.policy.optimizer.param_groups for p in group["params"]}
+    assert not any(id(p) in optimized for p in model.policy.net.talents.parameters())
+    obs = model.env.reset()
+    assert (obs["first_decision"] == 0).all() and obs["mask"][:, 1:].any()
+    model.learn(model.n_steps * model.n_envs)
+    np.testing.assert_allclose(model.env.core.talents[:, 0], 9.4)
+
+
+def test_deterministic_mode_uses_gaussian_mean_and_argmax():
+    torch.manual_seed(0)
+    model = make_model()
+    obs = {k: torch.as_tensor(v) for k, v in model.env.reset().items()}
+    with torch.no_grad():
+        actions = model.policy._predict(obs, deterministic=True)
+    torch.testing.assert_close(actions[:, 1:3], model.policy.learned_talents_y().expand(4, -1))
+
+
+@pytest.mark.parametrize("codesign", [True, False])
+def test_smoke_training_runs(codesign):
+    model = make_model(codesign=codesign)
+    model.learn(2 * model.n_steps * model.n_envs)
+    mean = model.policy.learned_talents_y()
+    assert ((mean >= 0) & (mean <= 1)).all()
