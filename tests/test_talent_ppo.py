@@ -22,13 +22,15 @@ BOUNDARY = TalentBoundary(
 SMALL = PolicyConfig(width=32, heads=4)
 
 
-def make_model(codesign=True, every=False, n_envs=4, seed=0):
+def make_model(codesign=True, every=False, n_envs=4, seed=0, grouped=True):
+    from codesign_core.policy.buffer import InstanceRolloutBuffer
+
     spec = EnvSpec(InstanceSpec(12, 2))
     env = (TalentVecEnv(spec, n_envs, boundary=BOUNDARY, seed=seed) if codesign
            else TalentVecEnv(spec, n_envs, pinned_talents=(9.4, 33.0, 3), seed=seed))
     kwargs = dict(policy_config=SMALL, codesign=codesign, talent_log_prob_every_decision=every)
     return PPO(TalentInfusedPolicy, env, n_steps=32, batch_size=64, n_epochs=1, gamma=1.0, seed=seed,
-               policy_kwargs=kwargs, verbose=0)
+               policy_kwargs=kwargs, verbose=0, rollout_buffer_class=InstanceRolloutBuffer if grouped else None)
 
 
 def test_rollout_log_probs_equal_re_evaluated_ones_before_an_update():
@@ -116,3 +118,21 @@ def test_smoke_training_runs(codesign):
     model.learn(2 * model.n_steps * model.n_envs)
     mean = model.policy.learned_talents_y()
     assert ((mean >= 0) & (mean <= 1)).all()
+
+
+def test_episode_grouped_minibatches_and_cached_encodings_change_nothing():
+    torch.manual_seed(0)
+    model = make_model()
+    _, callback = model._setup_learn(total_timesteps=model.n_steps * model.n_envs, callback=None)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=model.n_steps)
+    batches = list(model.rollout_buffer.get(batch_size=40))
+    ids = [set(b.observations["episode_id"][:, 0].tolist()) for b in batches]
+    assert all(not (a & b) for i, a in enumerate(ids) for b in ids[i + 1:]), "an episode split across minibatches"
+    assert sum(len(b.actions) for b in batches) == model.n_steps * model.n_envs
+    data = batches[0]
+    with torch.no_grad():
+        grouped = model.policy.evaluate_actions(data.observations, data.actions)
+        plain_obs = {k: v for k, v in data.observations.items() if k != "episode_id"}
+        plain = model.policy.evaluate_actions(plain_obs, data.actions)
+    for a, b in zip(grouped, plain):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)

@@ -22,6 +22,8 @@ from codesign_core.boundary import TalentBoundary
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.vec_env import MRTAFloodVecEnv
 
+EPISODE_ID_MODULUS = 2**24
+
 
 class TalentVecEnv(MRTAFloodVecEnv):
     def __init__(self, spec: EnvSpec, num_envs: int, boundary: TalentBoundary | None = None,
@@ -35,6 +37,11 @@ class TalentVecEnv(MRTAFloodVecEnv):
         self.action_space = spaces.Box(low=np.array([0.0, 0.0, 0.0], dtype=np.float32),
                                        high=np.array([float(n), 1.0, 1.0], dtype=np.float32))
         self.design_pending = np.zeros(num_envs, dtype=bool)
+        # episode ids let the learner encode each instance once (DESIGN section 7); float32-exact below 2**24
+        self.observation_space = spaces.Dict({**self.observation_space.spaces, "episode_id": spaces.Box(
+            0.0, float(EPISODE_ID_MODULUS), shape=(1,), dtype=np.float32)})
+        self.episode_id = np.zeros(num_envs, dtype=np.int64)
+        self._next_episode_id = 0
 
     @property
     def codesign(self) -> bool:
@@ -47,9 +54,13 @@ class TalentVecEnv(MRTAFloodVecEnv):
     def _restart(self, envs: np.ndarray) -> None:
         super()._restart(envs)
         self.design_pending[envs] = self.codesign
+        ids = self._next_episode_id + np.arange(envs.size)
+        self.episode_id[envs] = ids % EPISODE_ID_MODULUS
+        self._next_episode_id += envs.size
 
     def _observe(self) -> dict[str, np.ndarray]:
         obs = self.observer.observe()
+        obs["episode_id"] = self.episode_id.astype(np.float32)[:, None]
         if self.design_pending.any():
             obs["mask"][self.design_pending] = 0
             obs["mask"][self.design_pending, 0] = 1

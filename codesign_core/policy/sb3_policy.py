@@ -11,7 +11,7 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from codesign_core.policy.distribution import HybridTalentTaskDistribution
-from codesign_core.policy.network import ActorCritic, PolicyConfig
+from codesign_core.policy.network import ActorCritic, Encoding, PolicyConfig
 
 
 class TalentInfusedPolicy(ActorCriticPolicy):
@@ -31,6 +31,7 @@ class TalentInfusedPolicy(ActorCriticPolicy):
 
     def _build(self, lr_schedule) -> None:
         self.net = ActorCritic(self.policy_config)
+        self._rollout_cache: dict[int, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
         self.action_dist = HybridTalentTaskDistribution(self.talent_log_prob_every_decision and self.codesign)
         params = [p for name, p in self.net.named_parameters() if self.codesign or not name.startswith("talents.")]
         if not self.codesign:
@@ -40,11 +41,41 @@ class TalentInfusedPolicy(ActorCriticPolicy):
     # ------------------------------------------------------------------ helpers
     @staticmethod
     def _tensors(obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        return {key: value.float() for key, value in obs.items()}
+        return {key: value if key == "episode_id" else value.float() for key, value in obs.items()}
+
+    def _encode(self, obs: dict[str, torch.Tensor]):
+        """Encode each instance once: rows with the same ``episode_id`` share one encoding.
+
+        During rollouts (no gradient) encodings are also kept across calls, one per running episode.
+        """
+        if "episode_id" not in obs:
+            return self.net.encode(obs)
+        ids = obs["episode_id"][:, 0].long()
+        unique, inverse = torch.unique(ids, return_inverse=True)
+        first = torch.full((unique.numel(),), ids.numel(), dtype=torch.long, device=ids.device)
+        first = first.scatter_reduce(0, inverse, torch.arange(ids.numel(), device=ids.device), reduce="amin")
+        if torch.is_grad_enabled():
+            encoding = self.net.encode({k: v[first] for k, v in obs.items()})
+            return encoding.index(inverse)
+        cache = self._rollout_cache
+        keys = unique.tolist()
+        features = obs["task_features"][first]
+        # a cached encoding is reused only for the very same instance (ids restart in a new VecEnv)
+        missing = [i for i, key in enumerate(keys) if key not in cache or not torch.equal(cache[key][2], features[i])]
+        if missing:
+            rows = first[missing]
+            fresh = self.net.encode({k: v[rows] for k, v in obs.items()})
+            for j, i in enumerate(missing):
+                cache[keys[i]] = (fresh.nodes[j], fresh.graph[j], features[i])
+        for key in set(cache) - set(keys):  # episodes that ended
+            del cache[key]
+        nodes = torch.stack([cache[key][0] for key in keys])
+        graph = torch.stack([cache[key][1] for key in keys])
+        return Encoding(nodes, graph).index(inverse)
 
     def _distribution(self, obs: dict[str, torch.Tensor]):
         obs = self._tensors(obs)
-        logits, values = self.net(obs)
+        logits, values = self.net.decode(self._encode(obs), obs)
         batch = logits.shape[0]
         talents = self.net.talents
         flag = obs["first_decision"][:, 0] if self.codesign else torch.zeros(batch, device=logits.device)
