@@ -81,3 +81,19 @@ def test_encoding_can_be_cached_and_reused():
     logits, value = net(obs)
     torch.testing.assert_close(logits_cached, logits)
     torch.testing.assert_close(value_cached, value)
+
+
+def test_grouped_decoding_equals_per_decision_decoding():
+    torch.manual_seed(0)
+    net = ActorCritic(PolicyConfig(width=32, heads=4)).double()
+    obs = {k: v.double() if v.is_floating_point() else v for k, v in observations(batch=6).items()}
+    per_row = net.decode(net.encode(obs), obs)
+    # rows 0-2 and 3-5 are made to share instances 0 and 1 (same static features)
+    shared = {**obs, "task_features": obs["task_features"][[0, 0, 0, 1, 1, 1]],
+              "depot": obs["depot"][[0, 0, 0, 1, 1, 1]], "adjacency": obs["adjacency"][[0, 0, 0, 1, 1, 1]]}
+    expected = net.decode(net.encode(shared), shared)
+    encoding = net.encode({k: v[[0, 3]] for k, v in shared.items()})
+    grouped = net.decode(encoding, shared, torch.tensor([0, 0, 0, 1, 1, 1]))
+    for a, b in zip(grouped, expected):
+        torch.testing.assert_close(a, b)
+    assert per_row[0].shape == grouped[0].shape

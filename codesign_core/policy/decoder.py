@@ -1,8 +1,12 @@
 """Attention-model decoder (Kool et al. 2019 style): one multi-head glimpse, then masked pointer logits.
 
-Query = context vector (B, D); keys/values = node embeddings with the depot first (B, N+1, D); the
+Query = context vector (B, D); keys/values = node embeddings with the depot first (N+1 nodes); the
 glimpse attends over allowed nodes only; logits ``C tanh(q k_j / sqrt(D))`` with C = 10 (tanh clipping),
 forbidden actions set to -inf so their probability is exactly 0.
+
+The node projections (glimpse keys and values, pointer keys) depend on the instance only, so they are
+computed once per instance (:meth:`AttentionDecoder.project_nodes`) and shared by all of its decisions;
+that is where the per-decision cost of a naive implementation goes.
 """
 
 from __future__ import annotations
@@ -18,16 +22,54 @@ class AttentionDecoder(nn.Module):
         super().__init__()
         if width % heads:
             raise ValueError("width must be divisible by heads")
-        self.glimpse = nn.MultiheadAttention(width, heads, batch_first=True)
-        self.query = nn.Linear(width, width)
-        self.pointer_key = nn.Linear(width, width, bias=False)
-        self.clip = clip
+        self.heads, self.width, self.clip = heads, width, clip
+        self.node_projection = nn.Linear(width, 3 * width, bias=False)  # glimpse K, glimpse V, pointer K
+        self.glimpse_query = nn.Linear(width, width, bias=False)
+        self.glimpse_out = nn.Linear(width, width, bias=False)
+        self.pointer_query = nn.Linear(width, width, bias=False)
 
-    def forward(self, context: torch.Tensor, nodes: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """Masked logits (B, N+1). ``mask`` (B, N+1) bool: True = allowed (at least one per row)."""
-        q = context.unsqueeze(1)
-        glimpse, _ = self.glimpse(q, nodes, nodes, key_padding_mask=~mask, need_weights=False)
-        query = self.query(glimpse)  # (B, 1, D)
-        scores = (query @ self.pointer_key(nodes).transpose(1, 2)).squeeze(1) / math.sqrt(nodes.shape[-1])
-        logits = self.clip * torch.tanh(scores)
-        return logits.masked_fill(~mask, float("-inf"))
+    def project_nodes(self, nodes: torch.Tensor) -> torch.Tensor:
+        """(I, N+1, D) node embeddings -> (I, N+1, 3D) projections, once per instance."""
+        return self.node_projection(nodes)
+
+    def forward(self, context: torch.Tensor, projected: torch.Tensor, mask: torch.Tensor,
+                instance: torch.Tensor | None = None) -> torch.Tensor:
+        """Masked logits (B, N+1) for B decisions.
+
+        Args:
+            context: (B, D) context vectors.
+            projected: (I, N+1, 3D) node projections of I instances (:meth:`project_nodes`).
+            mask: (B, N+1) bool, True = allowed (at least one per row).
+            instance: (B,) index of each decision's instance in ``projected``; default: row b uses
+                instance b. Decisions are grouped per instance (padded), so attention runs as batched
+                products against each instance's keys, with no per-decision copy of them.
+        """
+        b, d, h = context.shape[0], self.width, self.heads
+        dk = d // h
+        if instance is None:
+            instance = torch.arange(b, device=context.device)
+        n_inst, n_nodes = projected.shape[0], projected.shape[1]
+        order = torch.argsort(instance, stable=True)
+        counts = torch.bincount(instance, minlength=n_inst)
+        starts = torch.cumsum(counts, 0) - counts
+        group = instance[order]
+        slot = torch.arange(b, device=context.device) - starts[group]
+        steps = int(counts.max())
+
+        def pad(rows: torch.Tensor, fill) -> torch.Tensor:
+            out = rows.new_full((n_inst, steps, *rows.shape[1:]), fill)
+            return out.index_put((group, slot), rows[order])
+
+        q = pad(self.glimpse_query(context), 0.0).view(n_inst, steps, h, dk).transpose(1, 2)  # (I, H, T, dk)
+        allowed = pad(mask, True)  # padded slots: all allowed (their output is discarded)
+        keys, values, pointer_keys = projected.split(d, dim=-1)
+        k = keys.view(n_inst, n_nodes, h, dk).permute(0, 2, 3, 1)  # (I, H, dk, N+1)
+        v = values.view(n_inst, n_nodes, h, dk).transpose(1, 2)  # (I, H, N+1, dk)
+        scores = (q @ k) / math.sqrt(dk)  # (I, H, T, N+1)
+        scores = scores.masked_fill(~allowed[:, None], float("-inf"))
+        glimpse = (torch.softmax(scores, dim=-1) @ v).transpose(1, 2).reshape(n_inst, steps, d)
+        query = self.pointer_query(self.glimpse_out(glimpse))  # (I, T, D)
+        logits = self.clip * torch.tanh((query @ pointer_keys.transpose(1, 2)) / math.sqrt(d))  # (I, T, N+1)
+        rows = torch.empty((b, n_nodes), dtype=logits.dtype, device=logits.device)
+        rows[order] = logits[group, slot]
+        return rows.masked_fill(~mask, float("-inf"))

@@ -40,14 +40,20 @@ class CapsuleLayer(nn.Module):
         self.norm = nn.LayerNorm(width)
 
     def forward(self, h: torch.Tensor, laplacian: torch.Tensor) -> torch.Tensor:
-        capsules = []
+        # project(concat(capsules)) computed as the sum of per-capsule products with the matching slices
+        # of the weight: the same linear map, without materializing the (N, P (K+1) D) concatenation
+        weights = self.project.weight.split(h.shape[-1], dim=1)
+        out = self.project.bias
+        c = 0
         for p in range(1, self.moments + 1):
             x = h**p
-            capsules.append(x)
+            out = out + x @ weights[c].T
             for _ in range(self.hops):
                 x = laplacian @ x
-                capsules.append(x)
-        return self.norm(h + torch.relu(self.project(torch.cat(capsules, dim=-1))))
+                c += 1
+                out = out + x @ weights[c].T
+            c += 1
+        return self.norm(h + torch.relu(out))
 
 
 class GCAPCNEncoder(nn.Module):

@@ -35,13 +35,11 @@ class PolicyConfig:
 
 @dataclass
 class Encoding:
-    """Per-instance encoding: node embeddings with the depot first (B, N+1, D) and their mean (B, D)."""
+    """Per-instance encoding: the decoder's node projections (B, N+1, 3D) and the graph embedding (B, D)
+    (mean of the node embeddings, depot first)."""
 
-    nodes: torch.Tensor
+    projected: torch.Tensor
     graph: torch.Tensor
-
-    def index(self, rows: torch.Tensor) -> Encoding:
-        return Encoding(self.nodes[rows], self.graph[rows])
 
 
 class ActorCritic(nn.Module):
@@ -63,9 +61,9 @@ class ActorCritic(nn.Module):
         tasks = self.encoder(obs["task_features"], obs.get("adjacency"))
         depot = self.depot_embed(obs["depot"]).unsqueeze(1)
         nodes = torch.cat([depot, tasks], dim=1)
-        return Encoding(nodes, nodes.mean(dim=1))
+        return Encoding(self.decoder.project_nodes(nodes), nodes.mean(dim=1))
 
-    def context_vector(self, encoding: Encoding, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+    def context_vector(self, graph: torch.Tensor, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """Deciding UAV, peers (masked mean and max of per-peer embeddings), time, talents, counts."""
         peers = obs["peers"]
         is_peer = (peers[..., 5] * peers[..., 6]).unsqueeze(-1)  # a peer, and active
@@ -74,14 +72,19 @@ class ActorCritic(nn.Module):
         mean = (embedded * is_peer).sum(dim=1) / count
         peak = embedded.masked_fill(is_peer == 0, -1e4).amax(dim=1) * (is_peer.sum(dim=1) > 0)
         parts = [obs["uav"], mean, peak, obs["time"], obs["talents"], obs["counts"],
-                 obs["first_decision"].float(), encoding.graph]
+                 obs["first_decision"].float(), graph]
         return self.context(torch.cat(parts, dim=-1))
 
-    def decode(self, encoding: Encoding, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """(masked task logits (B, N+1), state value (B,))."""
-        context = self.context_vector(encoding, obs)
-        logits = self.decoder(context, encoding.nodes, obs["mask"].bool())
-        value = self.critic(torch.cat([context, encoding.graph], dim=-1)).squeeze(-1)
+    def decode(self, encoding: Encoding, obs: dict[str, torch.Tensor],
+               instance: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(masked task logits (B, N+1), state value (B,)) for B decisions.
+
+        ``instance`` (B,) maps each decision to its row of ``encoding`` (default: row b <-> decision b).
+        """
+        graph = encoding.graph if instance is None else encoding.graph[instance]
+        context = self.context_vector(graph, obs)
+        logits = self.decoder(context, encoding.projected, obs["mask"].bool(), instance)
+        value = self.critic(torch.cat([context, graph], dim=-1)).squeeze(-1)
         return logits, value
 
     def forward(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:

@@ -46,17 +46,18 @@ class TalentInfusedPolicy(ActorCriticPolicy):
     def _encode(self, obs: dict[str, torch.Tensor]):
         """Encode each instance once: rows with the same ``episode_id`` share one encoding.
 
+        Returns (encoding of the distinct instances, (B,) instance index of each row or None).
+
         During rollouts (no gradient) encodings are also kept across calls, one per running episode.
         """
         if "episode_id" not in obs:
-            return self.net.encode(obs)
+            return self.net.encode(obs), None
         ids = obs["episode_id"][:, 0].long()
         unique, inverse = torch.unique(ids, return_inverse=True)
         first = torch.full((unique.numel(),), ids.numel(), dtype=torch.long, device=ids.device)
         first = first.scatter_reduce(0, inverse, torch.arange(ids.numel(), device=ids.device), reduce="amin")
         if torch.is_grad_enabled():
-            encoding = self.net.encode({k: v[first] for k, v in obs.items()})
-            return encoding.index(inverse)
+            return self.net.encode({k: v[first] for k, v in obs.items()}), inverse
         cache = self._rollout_cache
         keys = unique.tolist()
         features = obs["task_features"][first]
@@ -66,16 +67,17 @@ class TalentInfusedPolicy(ActorCriticPolicy):
             rows = first[missing]
             fresh = self.net.encode({k: v[rows] for k, v in obs.items()})
             for j, i in enumerate(missing):
-                cache[keys[i]] = (fresh.nodes[j], fresh.graph[j], features[i])
+                cache[keys[i]] = (fresh.projected[j], fresh.graph[j], features[i])
         for key in set(cache) - set(keys):  # episodes that ended
             del cache[key]
-        nodes = torch.stack([cache[key][0] for key in keys])
+        projected = torch.stack([cache[key][0] for key in keys])
         graph = torch.stack([cache[key][1] for key in keys])
-        return Encoding(nodes, graph).index(inverse)
+        return Encoding(projected, graph), inverse
 
     def _distribution(self, obs: dict[str, torch.Tensor]):
         obs = self._tensors(obs)
-        logits, values = self.net.decode(self._encode(obs), obs)
+        encoding, instance = self._encode(obs)
+        logits, values = self.net.decode(encoding, obs, instance)
         batch = logits.shape[0]
         talents = self.net.talents
         flag = obs["first_decision"][:, 0] if self.codesign else torch.zeros(batch, device=logits.device)
