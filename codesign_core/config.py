@@ -137,6 +137,44 @@ class EvaluationConfig(_Strict):
         return [scale.label for scale in parse_scales(",".join(value))]
 
 
+class TrainingConfig(_Strict):
+    """Talent-infused PPO (DESIGN section 7). The paper: lr 5e-5, 15 envs x 2000 steps, batch 500, 10 epochs,
+    gamma 1, about 20M decisions."""
+
+    n_tasks: int = Field(50, ge=1, le=1000)
+    n_uavs: int = Field(5, ge=1, le=100)
+    total_decisions: int = Field(1_000_000, ge=1)
+    n_envs: int = Field(16, ge=1, le=4096)
+    n_steps: int = Field(128, ge=2, le=100_000)
+    batch_size: int = Field(512, ge=2)
+    n_epochs: int = Field(10, ge=1, le=100)
+    learning_rate: float = Field(3e-4, gt=0.0, le=1.0)
+    gamma: float = Field(1.0, gt=0.0, le=1.0)
+    gae_lambda: float = Field(1.0, gt=0.0, le=1.0)
+    clip_range: float = Field(0.2, gt=0.0, le=1.0)
+    ent_coef: float = Field(0.0, ge=0.0)
+    vf_coef: float = Field(0.5, ge=0.0)
+    max_grad_norm: float = Field(0.5, gt=0.0)
+    talent_initial_log_std: float = Field(-1.0, ge=-10.0, le=2.0)
+    talent_log_prob_every_decision: bool = Field(False, description="the authors' code; the paper: first only")
+    width: int = Field(128, ge=8, le=1024)
+    moments: int = Field(3, ge=1, le=6)
+    hops: int = Field(3, ge=0, le=6)
+    encoder_layers: int = Field(2, ge=1, le=8)
+    checkpoint_every: int = Field(1, ge=1, description="updates between checkpoints")
+    keep_checkpoints: int = Field(3, ge=1, description="most recent checkpoints kept on disk")
+
+    @property
+    def decisions_per_update(self) -> int:
+        return self.n_envs * self.n_steps
+
+    def policy_config(self):
+        from codesign_core.policy.network import PolicyConfig
+
+        return PolicyConfig(width=self.width, moments=self.moments, hops=self.hops,
+                            encoder_layers=self.encoder_layers, talent_initial_log_std=self.talent_initial_log_std)
+
+
 class RunConfig(_Strict):
     """Everything a run needs; ``seed`` is the master seed every stage derives its seeds from."""
 
@@ -149,6 +187,7 @@ class RunConfig(_Strict):
     boundary: BoundaryConfig = BoundaryConfig()
     execution: ExecutionConfig = ExecutionConfig()
     evaluation: EvaluationConfig = EvaluationConfig()
+    training: TrainingConfig = TrainingConfig()
 
     @field_validator("uav")
     @classmethod

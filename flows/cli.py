@@ -182,6 +182,47 @@ def evaluate(
                                                 team.tolist(), str(out)), executor=cfg.evaluation.executor)
 
 
+@app.command()
+def train(
+    out: Annotated[Path, typer.Option(help="Training folder: training_history.parquet, checkpoints/, tensorboard/, config.yaml.")],
+    preset: PresetOpt = Preset.quick,
+    talents: Annotated[
+        str | None,
+        typer.Option(help="Pin the talents, fixed:RANGE_KM,SPEED_KMH,CAPACITY (a fixed-talent baseline); default: co-design."),
+    ] = None,
+    total_decisions: Annotated[int | None, typer.Option(help="Training budget in decisions (overrides the preset).")] = None,
+    boundary: Annotated[Path | None, typer.Option(help="boundary.json to co-design against (default: compute or reuse).")] = None,
+    config: ConfigOpt = None,
+    seed: SeedOpt = None,
+) -> None:
+    """Train one policy with talent-infused PPO (paper stage c).
+
+    Without --talents the policy learns the talents too (co-design), decoded by the talent boundary of
+    --boundary or of the preset (computed into OUT/boundary/ on first use). Rerunning on the same OUT
+    after an interruption, even SIGKILL, resumes from the latest checkpoint.
+    """
+    from codesign_core.boundary import TalentBoundary
+    from codesign_core.evaluation import parse_talents
+    from codesign_core.training import latest_checkpoint, load_checkpoint
+
+    pinned = parse_talents(talents).tolist() if talents is not None else None
+    if boundary is not None:
+        if pinned is not None:
+            raise UsageError("--boundary is for co-design; it cannot be combined with --talents")
+        TalentBoundary.load(boundary)  # fail now, with a clear message, if it is missing or corrupt
+    cfg = resolve_config(preset.value, config, {"seed": seed, "training": {"total_decisions": total_decisions}})
+    created = _prepare_out_dir(out)
+    if not created and (checkpoint := latest_checkpoint(out)) is not None:
+        state = load_checkpoint(checkpoint)  # a corrupt or foreign checkpoint stops here, before any work
+        if state.get("codesign") != (pinned is None):
+            raise UsageError(f"{out} holds a {'co-design' if state.get('codesign') else 'fixed-talent'} run; "
+                             "use another --out")
+    from flows.train import train_flow
+
+    _run_flow(cfg, out, created, lambda: train_flow(cfg.model_dump(mode="json"), str(out),
+                                                    str(boundary) if boundary else None, pinned))
+
+
 @app.command("config")
 def show_config(preset: PresetOpt = Preset.quick, config: ConfigOpt = None) -> None:
     """Print the resolved configuration (preset <- --config file) as YAML."""

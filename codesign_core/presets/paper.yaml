@@ -12,3 +12,13 @@ evaluation:
   scales: ["50x5", "100x10", "150x15"]  # paper section 4.C
   episodes: 250
   ortools_time_limit_s: 2.0
+training:  # paper section 4.B / the authors' settings: ~350k episodes, ~20M decisions
+  n_tasks: 50
+  n_uavs: 5
+  total_decisions: 20000000
+  n_envs: 15
+  n_steps: 2000
+  batch_size: 500
+  n_epochs: 10
+  learning_rate: 0.00005
+  checkpoint_every: 5

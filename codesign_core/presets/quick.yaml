@@ -8,3 +8,12 @@ pareto:
 evaluation:
   scales: ["50x5", "100x10", "150x15"]
   episodes: 100
+training:
+  n_tasks: 50
+  n_uavs: 5
+  total_decisions: 1000000
+  n_envs: 16
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 10
+  learning_rate: 0.0003

@@ -11,3 +11,12 @@ evaluation:
   episodes: 6
   chunk_size: 3
   ortools_time_limit_s: 0.5
+training:
+  n_tasks: 20
+  n_uavs: 2
+  total_decisions: 1024
+  n_envs: 8
+  n_steps: 64
+  batch_size: 128
+  n_epochs: 2
+  width: 32

@@ -1,0 +1,218 @@
+"""Talent-infused PPO training loop (paper sections 2.C and 4.B; DESIGN section 7).
+
+One readable loop over Stable-Baselines3's PPO pieces: collect a rollout on the batched MRTA-Flood
+VecEnv, run PPO's update (SB3's own ``train()``, fed episode-grouped minibatches by
+:class:`~codesign_core.policy.buffer.InstanceRolloutBuffer`), record one history row, checkpoint.
+
+* Co-design (``boundary`` given): every episode opens with a design step whose talents the talent
+  network samples and the boundary decodes. Fixed talents (``pinned_talents``): the same policy and
+  algorithm, talent network out of the loop (the paper's baselines).
+* Checkpoints are ``state_dict``s (policy, optimizer, counters) written atomically every
+  ``checkpoint_every`` updates and loaded with ``torch.load(weights_only=True)``. A run restarted on the
+  same folder resumes from the latest checkpoint: its history is cut back to that update, so no update is
+  duplicated or missing, and training continues until the requested budget. Episodes in flight at the
+  crash are not restored (they are restarted on fresh instances).
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from codesign_core.boundary import TalentBoundary
+from codesign_core.env.codesign_vec_env import TalentVecEnv
+from codesign_core.env.core import EnvSpec
+from codesign_core.env.instance import InstanceSpec
+from codesign_core.io import CorruptFileError, atomic_write_bytes, read_table, write_table
+from codesign_core.config import TrainingConfig
+
+CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
+HISTORY_TABLE = "training_history"
+
+
+class EpisodeStats:
+    """Collects finished episodes' completion rates and talents from a VecEnv's infos (SB3 callback)."""
+
+    def __init__(self):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        stats = self
+
+        class _Callback(BaseCallback):
+            def _on_step(self) -> bool:
+                for done, info in zip(self.locals["dones"], self.locals["infos"]):
+                    if done and "completion_rate" in info:
+                        stats.completion.append(info["completion_rate"])
+                        stats.reward.append(info["episode"]["r"])
+                return True
+
+        self.callback = _Callback()
+        self.completion: list[float] = []
+        self.reward: list[float] = []
+
+    def pop(self) -> tuple[int, float, float]:
+        n = len(self.completion)
+        out = (n, float(np.mean(self.reward)) if n else float("nan"), float(np.mean(self.completion)) if n else float("nan"))
+        self.completion, self.reward = [], []
+        return out
+
+
+def latest_checkpoint(folder: Path) -> Path | None:
+    """The checkpoint with the highest update number in ``folder/checkpoints``, or None."""
+    folder = Path(folder) / "checkpoints"
+    if not folder.is_dir():
+        return None
+    found = sorted((int(m[1]), p) for p in folder.iterdir() if (m := CHECKPOINT_PATTERN.search(p.name)))
+    return found[-1][1] if found else None
+
+
+def load_checkpoint(path: Path) -> dict:
+    """Load a checkpoint safely (``weights_only=True``); anything else raises ``CorruptFileError``."""
+    try:
+        data = torch.load(Path(path), map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CorruptFileError(f"checkpoint not found: {path}") from None
+    except Exception as exc:  # unpickling errors, truncated zip archives, foreign files
+        raise CorruptFileError(f"cannot load checkpoint {path}: not a codesign checkpoint "
+                               f"({type(exc).__name__})") from None
+    if not isinstance(data, dict) or data.get("kind") != "codesign_checkpoint" or "policy" not in data:
+        raise CorruptFileError(f"{path} is not a codesign checkpoint")
+    return data
+
+
+def _save_checkpoint(path: Path, model, updates: int, settings: TrainingConfig, talents_meta: dict) -> None:
+    buffer = io.BytesIO()
+    torch.save({
+        "kind": "codesign_checkpoint",
+        "updates": updates,
+        "num_timesteps": int(model.num_timesteps),
+        "policy": model.policy.state_dict(),
+        "optimizer": model.policy.optimizer.state_dict(),
+        "settings": settings.model_dump(mode="json"),
+        **talents_meta,
+    }, buffer)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def _prune_checkpoints(folder: Path, keep: int) -> None:
+    found = sorted((int(m[1]), p) for p in folder.iterdir() if (m := CHECKPOINT_PATTERN.search(p.name)))
+    for _, path in found[:-keep]:
+        path.unlink(missing_ok=True)
+
+
+def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents, env_seed: int,
+               seed: int = 0):
+    """The PPO model (policy, algorithm, VecEnv) for co-design or fixed talents."""
+    from stable_baselines3 import PPO
+
+    from codesign_core.policy.buffer import InstanceRolloutBuffer
+    from codesign_core.policy.sb3_policy import TalentInfusedPolicy
+
+    spec = EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs))
+    env = TalentVecEnv(spec, settings.n_envs, boundary=boundary, pinned_talents=pinned_talents, seed=env_seed)
+    policy_kwargs = dict(policy_config=settings.policy_config(), codesign=boundary is not None,
+                         talent_log_prob_every_decision=settings.talent_log_prob_every_decision)
+    return PPO(
+        TalentInfusedPolicy, env, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
+        batch_size=settings.batch_size, n_epochs=settings.n_epochs, gamma=settings.gamma,
+        gae_lambda=settings.gae_lambda, clip_range=settings.clip_range, ent_coef=settings.ent_coef,
+        vf_coef=settings.vf_coef, max_grad_norm=settings.max_grad_norm, seed=seed,
+        policy_kwargs=policy_kwargs, rollout_buffer_class=InstanceRolloutBuffer, verbose=0, device="cpu",
+    )
+
+
+def train(
+    settings: TrainingConfig,
+    out_dir: Path,
+    boundary: TalentBoundary | None = None,
+    pinned_talents=None,
+    seed: int = 0,
+    on_update: Callable[[dict], None] | None = None,
+) -> pd.DataFrame:
+    """Train (or resume) into ``out_dir``; returns the training history (one row per update)."""
+    from stable_baselines3.common.logger import configure
+
+    if (boundary is None) == (pinned_talents is None):
+        raise ValueError("give exactly one of boundary (co-design) or pinned_talents (fixed talents)")
+    torch.set_num_threads(1)
+    out_dir = Path(out_dir)
+    history_path = out_dir / "training_history.parquet"
+    checkpoint = latest_checkpoint(out_dir)
+    history = pd.DataFrame()
+    updates = 0
+    state = None
+    if checkpoint is not None:
+        state = load_checkpoint(checkpoint)
+        updates = int(state["updates"])
+        if history_path.exists():
+            history = read_table(history_path, HISTORY_TABLE)
+            history = history[history["update"] <= updates].reset_index(drop=True)
+    env_seed = int(np.random.SeedSequence([seed, updates]).generate_state(1)[0])
+    model = make_model(settings, boundary, pinned_talents, env_seed, seed)
+    if state is not None:
+        model.policy.load_state_dict(state["policy"])
+        model.policy.optimizer.load_state_dict(state["optimizer"])
+        model.num_timesteps = int(state["num_timesteps"])
+    model.set_logger(configure(str(out_dir / "tensorboard"), ["tensorboard"]))
+    stats = EpisodeStats()
+    total = int(settings.total_decisions)
+    _, callback = model._setup_learn(total, callback=stats.callback, reset_num_timesteps=False)
+    callback.on_training_start(locals(), globals())
+    talents_meta = {"codesign": boundary is not None,
+                    "pinned_talents": [float(x) for x in pinned_talents] if pinned_talents is not None else []}
+    start = time.perf_counter() - (float(history["wall_s"].iloc[-1]) if len(history) else 0.0)
+    rows = history.to_dict("records")
+    while model.num_timesteps < total:
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=settings.n_steps)
+        model._update_current_progress_remaining(model.num_timesteps, total)
+        model.train()
+        updates += 1
+        episodes, mean_reward, completion = stats.pop()
+        logged = model.logger.name_to_value
+        row = {
+            "update": updates, "decisions": int(model.num_timesteps), "episodes": episodes,
+            "mean_reward": mean_reward, "completion_rate": completion,
+            **_talent_columns(model, boundary, pinned_talents),
+            "policy_loss": float(logged.get("train/policy_gradient_loss", np.nan)),
+            "value_loss": float(logged.get("train/value_loss", np.nan)),
+            "entropy_loss": float(logged.get("train/entropy_loss", np.nan)),
+            "approx_kl": float(logged.get("train/approx_kl", np.nan)),
+            "wall_s": time.perf_counter() - start,
+        }
+        rows.append(row)
+        for key in ("mean_reward", "completion_rate", "talent_range_km", "talent_speed_kmh", "talent_capacity"):
+            model.logger.record(f"codesign/{key}", row[key])
+        model.logger.dump(model.num_timesteps)
+        if updates % settings.checkpoint_every == 0 or model.num_timesteps >= total:
+            # history first, then the checkpoint: a crash in between re-runs this update, never skips it
+            write_table(pd.DataFrame(rows), history_path, HISTORY_TABLE)
+            _save_checkpoint(out_dir / "checkpoints" / f"update_{updates:06d}.pt", model, updates, settings,
+                             talents_meta)
+            _prune_checkpoints(out_dir / "checkpoints", settings.keep_checkpoints)
+        if on_update is not None:
+            on_update(row)
+    callback.on_training_end()
+    history = pd.DataFrame(rows)
+    write_table(history, history_path, HISTORY_TABLE)
+    return history
+
+
+def _talent_columns(model, boundary: TalentBoundary | None, pinned_talents) -> dict:
+    """Decoded talent mean and the Gaussian std (in the normalized y space) of the current policy."""
+    if boundary is None:
+        r, v, c = (float(x) for x in pinned_talents)
+        return {"talent_range_km": r, "talent_speed_kmh": v, "talent_capacity": c,
+                "talent_y1": np.nan, "talent_y2": np.nan, "talent_std_y1": 0.0, "talent_std_y2": 0.0}
+    y = model.policy.learned_talents_y().numpy()
+    std = model.policy.net.talents.log_std.detach().exp().numpy()
+    decoded = boundary.decode(y[None, :])
+    return {"talent_range_km": float(decoded["range_km"][0]), "talent_speed_kmh": float(decoded["speed_kmh"][0]),
+            "talent_capacity": float(decoded["capacity"][0]), "talent_y1": float(y[0]), "talent_y2": float(y[1]),
+            "talent_std_y1": float(std[0]), "talent_std_y2": float(std[1])}

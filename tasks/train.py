@@ -1,0 +1,33 @@
+"""Prefect task of the training stage (not cached: interrupted training resumes from its checkpoints)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from prefect import task
+from prefect.cache_policies import NO_CACHE
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from codesign_core.boundary import TalentBoundary
+from codesign_core.config import TrainingConfig
+from codesign_core.training import train
+
+
+@task(name="train-policy", cache_policy=NO_CACHE)
+def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned_talents: list[float] | None,
+                 seed: int) -> str:
+    """Train a co-design (boundary) or fixed-talent (pinned) policy into ``out_dir``; returns the history path."""
+    cfg = TrainingConfig.model_validate(settings)
+    boundary = TalentBoundary.load(boundary_path) if boundary_path else None
+    columns = [TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f}"),
+               TimeElapsedColumn(), TimeRemainingColumn()]
+    with Progress(*columns) as progress:
+        bar = progress.add_task("training", total=cfg.total_decisions)
+
+        def report(row: dict) -> None:
+            progress.update(bar, completed=row["decisions"], description=(
+                f"reward {row['mean_reward']:.2f} completion {row['completion_rate']:.3f} talents "
+                f"R {row['talent_range_km']:.1f} km v {row['talent_speed_kmh']:.1f} km/h C {row['talent_capacity']:.0f}"))
+
+        train(cfg, Path(out_dir), boundary=boundary, pinned_talents=pinned_talents, seed=seed, on_update=report)
+    return str(Path(out_dir) / "training_history.parquet")

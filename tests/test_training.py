@@ -1,0 +1,102 @@
+"""Training command: history, checkpoints, resume after SIGKILL, safe loading, bad input."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from codesign_core.io import CorruptFileError, read_table
+from codesign_core.training import load_checkpoint
+from flows.cli import main
+
+HISTORY_COLUMNS = {"update", "decisions", "episodes", "mean_reward", "completion_rate", "talent_range_km",
+                   "talent_speed_kmh", "talent_capacity", "talent_std_y1", "talent_std_y2", "policy_loss",
+                   "value_loss", "wall_s"}
+
+
+def _codesign(args, env):
+    return subprocess.Popen([str(Path(sys.executable).with_name("codesign")), *args], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def test_sigkill_then_rerun_resumes_without_duplicate_or_missing_updates(prefect_api, tmp_path):
+    from prefect.settings import PREFECT_API_URL
+
+    env = {**os.environ, "PREFECT_API_URL": PREFECT_API_URL.value()}
+    out = tmp_path / "run"
+    args = ["train", "--preset", "smoke", "--out", str(out), "--total-decisions", "6144"]  # 12 updates
+    proc = _codesign(args, env)
+    deadline = time.time() + 240
+    while time.time() < deadline and not (out / "checkpoints" / "update_000003.pt").exists():
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    interrupted = read_table(out / "training_history.parquet", "training_history")
+    assert 3 <= interrupted["update"].max() < 12
+    rerun = _codesign(args, env)
+    assert rerun.wait(timeout=300) == 0, rerun.stderr.read()
+    history = read_table(out / "training_history.parquet", "training_history")
+    assert history["update"].tolist() == list(range(1, 13))
+    assert history["decisions"].tolist() == [512 * k for k in range(1, 13)]
+    assert HISTORY_COLUMNS <= set(history.columns)
+    assert len(list((out / "checkpoints").glob("update_*.pt"))) == 3  # the most recent ones are kept
+
+
+def test_fixed_talent_training_keeps_its_talents(prefect_api, tmp_path):
+    out = tmp_path / "fixed"
+    assert main(["train", "--preset", "smoke", "--out", str(out), "--talents", "fixed:9.4,33,3"]) == 0
+    history = read_table(out / "training_history.parquet", "training_history")
+    assert (history["talent_range_km"] == 9.4).all() and (history["talent_std_y1"] == 0).all()
+    state = load_checkpoint(sorted((out / "checkpoints").glob("*.pt"))[-1])
+    assert state["codesign"] is False and state["pinned_talents"] == [9.4, 33.0, 3.0]
+    assert main(["train", "--preset", "smoke", "--out", str(out)]) == 2  # a fixed-talent folder is not co-design
+
+
+class _Exploit:
+    def __reduce__(self):
+        return (os.system, (f"touch {Path('/tmp/codesign-exploit-marker')}",))
+
+
+def test_checkpoints_load_safely(tmp_path):
+    marker = Path("/tmp/codesign-exploit-marker")
+    marker.unlink(missing_ok=True)
+    random_bytes = tmp_path / "random.pt"
+    random_bytes.write_bytes(os.urandom(4096))
+    malicious = tmp_path / "evil.pt"
+    malicious.write_bytes(pickle.dumps(_Exploit()))
+    import torch
+
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    for path in (random_bytes, malicious, foreign, tmp_path / "missing.pt"):
+        with pytest.raises(CorruptFileError):
+            load_checkpoint(path)
+    assert not marker.exists(), "code from a checkpoint was executed"
+
+
+def test_train_bad_input_exits_2(tmp_path, capsys):
+    corrupt_run = tmp_path / "corrupt"
+    (corrupt_run / "checkpoints").mkdir(parents=True)
+    (corrupt_run / "checkpoints" / "update_000001.pt").write_bytes(b"\x00garbage")
+    cases = {
+        "corrupt checkpoint": ["train", "--preset", "smoke", "--out", str(corrupt_run)],
+        "malformed talents": ["train", "--preset", "smoke", "--out", str(tmp_path / "a"), "--talents", "fixed:9,x,3"],
+        "unknown preset": ["train", "--preset", "huge", "--out", str(tmp_path / "b")],
+        "missing boundary": ["train", "--preset", "smoke", "--out", str(tmp_path / "c"), "--boundary",
+                             str(tmp_path / "none.json")],
+        "zero budget": ["train", "--preset", "smoke", "--out", str(tmp_path / "d"), "--total-decisions", "0"],
+    }
+    for name, argv in cases.items():
+        assert main(argv) == 2, name
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, (name, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["corrupt"]
+    assert sorted(p.name for p in (corrupt_run / "checkpoints").iterdir()) == ["update_000001.pt"]
