@@ -90,8 +90,12 @@ def evaluate_chunk(
     planner: PlannerConfig = PlannerConfig(),
 ) -> pd.DataFrame:
     """Play one chunk of episodes (instance ``seeds``) with ``policy``; one row per episode."""
+    trained = None
     if policy not in POLICIES:
-        raise ValueError(f"unknown policy '{policy}' (choose from {', '.join(POLICIES)})")
+        from codesign_core.trained_policy import TrainedPolicy
+
+        trained = TrainedPolicy(policy)  # a checkpoint file or training folder (CorruptFileError if not)
+        talents = trained.talents
     talents = validate_talents(np.asarray(talents, float)[None, :])[0]
     seeds = np.asarray(seeds, dtype=np.int64)
     spec = EnvSpec(InstanceSpec(scale.n_tasks, scale.n_uavs), allow_late_arrivals=allow_late_arrivals)
@@ -99,7 +103,10 @@ def evaluate_chunk(
     core = BatchedMRTAFlood(spec, len(seeds))
     core.reset(seeds, talents)
     planned = np.zeros(len(seeds), dtype=np.int64)
-    if policy == ORTOOLS:
+    if trained is not None:
+        act = trained
+        torch_threads_one()
+    elif policy == ORTOOLS:
         plans = [plan_instance(core.instances[i], spec, talents, planner) for i in range(len(seeds))]
         planned = np.array([sum(1 for route in plan for action in route if action > 0) for plan in plans])
         act = PlanPolicy(plans)
@@ -110,7 +117,7 @@ def evaluate_chunk(
     wall = time.perf_counter() - start
     n_success = core.n_success
     return pd.DataFrame({
-        "policy": policy,
+        "policy": policy_label(policy),
         "range_km": talents[0],
         "speed_kmh": talents[1],
         "capacity": np.int64(talents[2]),
@@ -125,6 +132,23 @@ def evaluate_chunk(
         "planned_tasks": planned if policy == ORTOOLS else np.full(len(seeds), -1, dtype=np.int64),
         "plan_deviations": act.deviations.copy() if policy == ORTOOLS else np.zeros(len(seeds), dtype=np.int64),
     })[list(EVALUATION_COLUMNS)]
+
+
+def policy_label(policy: str) -> str:
+    """Table label of a policy: its name, or for a checkpoint its training folder's name."""
+    if policy in POLICIES:
+        return policy
+    from pathlib import Path
+
+    path = Path(policy)
+    folder = path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
+    return folder.name or str(path)
+
+
+def torch_threads_one() -> None:
+    import torch
+
+    torch.set_num_threads(1)
 
 
 def chunk_seeds(seeds: np.ndarray, chunk_size: int) -> list[np.ndarray]:

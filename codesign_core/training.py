@@ -166,7 +166,8 @@ def train(
     _, callback = model._setup_learn(total, callback=stats.callback, reset_num_timesteps=False)
     callback.on_training_start(locals(), globals())
     talents_meta = {"codesign": boundary is not None,
-                    "pinned_talents": [float(x) for x in pinned_talents] if pinned_talents is not None else []}
+                    "pinned_talents": [float(x) for x in pinned_talents] if pinned_talents is not None else [],
+                    "boundary": boundary.to_dict() if boundary is not None else {}}
     start = time.perf_counter() - (float(history["wall_s"].iloc[-1]) if len(history) else 0.0)
     rows = history.to_dict("records")
     while model.num_timesteps < total:

@@ -148,19 +148,24 @@ def evaluate(
     """Evaluate policies on the same instances at every scale (paper Fig. 6).
 
     Episode seeds of each scale derive from --seed, so every policy, in this run or another with the
-    same seed, plays the same instances. Chunks of episodes run in parallel (Ray by default) and are
+    same seed, plays the same instances. A --policy PATH (checkpoint or training folder) plays with its
+    learned (or pinned) talents; without --talents the heuristics get the first checkpoint's talents. Chunks of episodes run in parallel (Ray by default) and are
     cached: an interrupted evaluation resumes without replaying finished chunks.
     """
     from codesign_core.evaluation import POLICIES, parse_scales, parse_talents
 
+    checkpoint_talents = None
     for name in policy:
         if name not in POLICIES:
-            if Path(name).exists():
-                raise UsageError(f"--policy {name}: evaluating trained checkpoints arrives with the training stage")
-            raise UsageError(f"unknown policy '{name}' (choose from {', '.join(POLICIES)}, or a checkpoint path)")
-    if talents is None:
+            if not Path(name).exists():
+                raise UsageError(f"unknown policy '{name}' (choose from {', '.join(POLICIES)}, or a checkpoint path)")
+            from codesign_core.trained_policy import TrainedPolicy
+
+            trained = TrainedPolicy(name)  # refuses corrupt or foreign files before any work
+            checkpoint_talents = trained.talents if checkpoint_talents is None else checkpoint_talents
+    if talents is None and checkpoint_talents is None:
         raise UsageError("--talents fixed:RANGE_KM,SPEED_KMH,CAPACITY is required for heuristic and OR-Tools policies")
-    team = parse_talents(talents)
+    team = parse_talents(talents) if talents is not None else checkpoint_talents
     scale_list = [s.label for s in parse_scales(scales)] if scales is not None else None
     execution = _execution_overrides(executor, workers, ray_address)
     overrides = {

@@ -9,15 +9,18 @@ from rich.progress import Progress
 
 from codesign_core.config import RunConfig
 from codesign_core.env.instance import episode_seeds
-from codesign_core.evaluation import chunk_seeds, parse_scales, policy_seed
+from codesign_core.evaluation import POLICIES, chunk_seeds, parse_scales, policy_label, policy_seed
+from codesign_core.trained_policy import checkpoint_fingerprint
 from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 
 
 @flow(name="evaluate", log_prints=True)
 def evaluate_policies(config: dict, policies: list[str], talents: list[float], out_dir: str) -> dict[str, str]:
-    """Evaluate ``policies`` with fixed ``talents`` (range km, speed km/h, capacity) into ``out_dir``."""
+    """Evaluate ``policies`` into ``out_dir``: heuristics and OR-Tools with ``talents`` (range km, speed
+    km/h, capacity), checkpoints (paths) with their own learned or pinned talents."""
     cfg = RunConfig.model_validate(config)
     ev = cfg.evaluation
+    fingerprints = {p: ("" if p in POLICIES else checkpoint_fingerprint(p)) for p in policies}
     futures = []
     for scale in parse_scales(",".join(ev.scales)):
         seeds = episode_seeds(cfg.seed, scale.n_tasks, scale.n_uavs, ev.episodes)
@@ -25,13 +28,14 @@ def evaluate_policies(config: dict, policies: list[str], talents: list[float], o
             for policy in policies:
                 futures.append(evaluate_episodes.with_options(task_run_name=f"{policy}-{scale.label}-chunk{k}").submit(
                     policy, scale.n_tasks, scale.n_uavs, list(talents), chunk.tolist(),
-                    policy_seed(cfg.seed, scale, k), ev.allow_late_arrivals, ev.ortools_time_limit_s))
+                    policy_seed(cfg.seed, scale, k), ev.allow_late_arrivals, ev.ortools_time_limit_s,
+                    fingerprints[policy]))
     with Progress(transient=True) as progress:
         bar = progress.add_task(f"evaluating {len(policies)} policies", total=len(futures))
         for _ in as_completed(futures):
             progress.advance(bar)
     table = pd.concat([future.result() for future in futures], ignore_index=True)
-    order = {policy: i for i, policy in enumerate(policies)}
+    order = {policy_label(policy): i for i, policy in enumerate(policies)}
     table = table.sort_values(["n_tasks", "n_uavs", "policy"], kind="stable",
                               key=lambda col: col.map(order) if col.name == "policy" else col).reset_index(drop=True)
     paths = write_evaluation_outputs(table, out_dir)

@@ -17,8 +17,13 @@ from codesign_core.ortools_planner import PlannerConfig
 
 @task(name="evaluate-chunk", retries=2, cache_policy=INPUTS + TASK_SOURCE, persist_result=True)
 def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[float], seeds: list[int],
-                      seed: int, allow_late_arrivals: bool, ortools_time_limit_s: float) -> pd.DataFrame:
-    """Play one chunk of episodes with one policy (cached: a rerun skips finished chunks)."""
+                      seed: int, allow_late_arrivals: bool, ortools_time_limit_s: float,
+                      policy_fingerprint: str = "") -> pd.DataFrame:
+    """Play one chunk of episodes with one policy (cached: a rerun skips finished chunks).
+
+    ``policy_fingerprint`` (a checkpoint's SHA-256) is part of the cache key, so a retrained checkpoint
+    at the same path is evaluated anew.
+    """
     import os
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from codesign_core.io import CorruptFileError, read_table
@@ -100,3 +101,26 @@ def test_train_bad_input_exits_2(tmp_path, capsys):
         assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, (name, err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["corrupt"]
     assert sorted(p.name for p in (corrupt_run / "checkpoints").iterdir()) == ["update_000001.pt"]
+
+
+def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tmp_path):
+    from codesign_core.evaluation import Scale, evaluate_chunk
+    from codesign_core.env.instance import episode_seeds
+    from codesign_core.trained_policy import TrainedPolicy
+
+    run = tmp_path / "codesign"
+    assert main(["train", "--preset", "smoke", "--out", str(run)]) == 0
+    policy = TrainedPolicy(run)  # a folder: its latest checkpoint
+    assert policy.codesign and policy.boundary is not None
+    lo, hi = policy.boundary.range_min_km, policy.boundary.range_max_km
+    assert lo <= policy.talents[0] <= hi and policy.talents[2] == int(policy.talents[2])
+    table = evaluate_chunk(str(run), Scale(20, 2), np.zeros(3), episode_seeds(0, 20, 2, 4))
+    assert (table["policy"] == "codesign").all() and (table["range_km"] == policy.talents[0]).all()
+    assert (table["n_success"] <= table["reachability_bound"]).all()
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--preset", "smoke", "--out", str(out), "--policy", str(run), "--policy", "nearest",
+                 "--scales", "20x2", "--episodes", "4", "--executor", "threads"]) == 0
+    evaluation = read_table(out / "evaluation.parquet", "evaluation")
+    assert set(evaluation["policy"]) == {"codesign", "nearest"}
+    assert evaluation.groupby("policy")["range_km"].nunique().eq(1).all()
+    assert (evaluation["range_km"] == policy.talents[0]).all(), "heuristics play with the learned talents"

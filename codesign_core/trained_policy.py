@@ -1,0 +1,87 @@
+"""A trained policy as an evaluation policy on the batched core (deterministic: Gaussian mean, arg-max).
+
+Loads a checkpoint written by :mod:`codesign_core.training` (``weights_only=True``), or the latest one of
+a training folder. Its talents are the learned ones (the talent network's mean, decoded by the boundary
+the policy was trained against, which the checkpoint carries) or the pinned ones of a fixed-talent run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from codesign_core.boundary import TalentBoundary
+from codesign_core.config import TrainingConfig
+from codesign_core.env.core import BatchedMRTAFlood
+from codesign_core.env.observation import Observer
+from codesign_core.io import CorruptFileError
+from codesign_core.policy.network import ActorCritic
+from codesign_core.training import latest_checkpoint, load_checkpoint
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint file, or the latest checkpoint of a training folder."""
+    path = Path(path)
+    if path.is_dir():
+        found = latest_checkpoint(path)
+        if found is None:
+            raise CorruptFileError(f"{path} holds no checkpoint (expected {path}/checkpoints/update_*.pt)")
+        return found
+    if not path.is_file():
+        raise CorruptFileError(f"checkpoint not found: {path}")
+    return path
+
+
+def checkpoint_fingerprint(path: str | Path) -> str:
+    """SHA-256 of the checkpoint file (part of cache keys: a retrained policy is evaluated anew)."""
+    return hashlib.sha256(resolve_checkpoint(path).read_bytes()).hexdigest()
+
+
+class TrainedPolicy:
+    """Deterministic trained policy; ``talents`` (3,) = the team it was trained (or learned) to be."""
+
+    def __init__(self, path: str | Path):
+        self.path = resolve_checkpoint(path)
+        state = load_checkpoint(self.path)
+        try:
+            settings = TrainingConfig.model_validate(state["settings"])
+            self.net = ActorCritic(settings.policy_config())
+            self.net.load_state_dict({k.removeprefix("net."): v for k, v in state["policy"].items()})
+        except Exception as exc:  # noqa: BLE001 - any mismatch means the file is not one of ours
+            raise CorruptFileError(f"{self.path}: checkpoint does not fit the policy ({type(exc).__name__})") from None
+        self.net.eval()
+        self.codesign = bool(state.get("codesign"))
+        self.settings = settings
+        if self.codesign:
+            self.boundary = TalentBoundary.from_dict(state.get("boundary") or {})
+            y = self.net.talents.mean().detach().numpy()[None, :]
+            decoded = self.boundary.decode(y)
+            self.talents = np.array([decoded["range_km"][0], decoded["speed_kmh"][0], decoded["capacity"][0]], float)
+        else:
+            self.boundary = None
+            self.talents = np.asarray(state["pinned_talents"], dtype=float)
+        self._encoding = None
+        self._observer: Observer | None = None
+
+    def start(self, env: BatchedMRTAFlood) -> None:
+        """Encode the instances of a freshly reset core once (they stay fixed until the next reset)."""
+        self._observer = Observer(env, include_adjacency=False)
+        self._observer.refresh_static(np.arange(env.batch_size))
+        with torch.no_grad():
+            self._encoding = self.net.encode(self._tensors(self._observer.observe()))
+
+    def __call__(self, env: BatchedMRTAFlood) -> np.ndarray:
+        if self._encoding is None or self._observer is None or self._observer.env is not env:
+            self.start(env)
+        obs = self._tensors(self._observer.observe())
+        obs["first_decision"] = torch.zeros_like(obs["first_decision"])  # task decisions (the design is done)
+        with torch.no_grad():
+            logits, _ = self.net.decode(self._encoding, obs)
+        return logits.argmax(dim=-1).numpy()
+
+    @staticmethod
+    def _tensors(obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        return {key: torch.as_tensor(value).float() for key, value in obs.items()}
