@@ -161,6 +161,7 @@ class TrainingConfig(_Strict):
     moments: int = Field(3, ge=1, le=6)
     hops: int = Field(3, ge=0, le=6)
     encoder_layers: int = Field(2, ge=1, le=8)
+    decision_features: bool = Field(True, description="distance/slack/range-margin features in the pointer")
     checkpoint_every: int = Field(1, ge=1, description="updates between checkpoints")
     keep_checkpoints: int = Field(3, ge=1, description="most recent checkpoints kept on disk")
 
@@ -172,7 +173,8 @@ class TrainingConfig(_Strict):
         from codesign_core.policy.network import PolicyConfig
 
         return PolicyConfig(width=self.width, moments=self.moments, hops=self.hops,
-                            encoder_layers=self.encoder_layers, talent_initial_log_std=self.talent_initial_log_std)
+                            encoder_layers=self.encoder_layers, talent_initial_log_std=self.talent_initial_log_std,
+                            decision_features=self.decision_features)
 
 
 class RunConfig(_Strict):

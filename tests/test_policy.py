@@ -97,3 +97,15 @@ def test_grouped_decoding_equals_per_decision_decoding():
     for a, b in zip(grouped, expected):
         torch.testing.assert_close(a, b)
     assert per_row[0].shape == grouped[0].shape
+
+
+def test_decision_features_are_distance_slack_and_range_margin():
+    net = ActorCritic(PolicyConfig(width=16, heads=2))
+    obs = observations(n_tasks=10, n_uavs=2, batch=3, steps=0)
+    features = net.decision_features(obs)
+    assert features.shape == (3, 11, 3)
+    # at t = 0 every UAV is at the depot: zero distance to node 0, full range margin there
+    torch.testing.assert_close(features[:, 0, 0], torch.zeros(3))
+    torch.testing.assert_close(features[:, 0, 2], torch.ones(3))
+    allowed = obs["mask"][:, 1:].bool()
+    assert (features[:, 1:, 2][allowed] >= -1e-5).all() and (features[:, 1:, 1][allowed] >= -1e-5).all()

@@ -33,7 +33,7 @@ class AttentionDecoder(nn.Module):
         return self.node_projection(nodes)
 
     def forward(self, context: torch.Tensor, projected: torch.Tensor, mask: torch.Tensor,
-                instance: torch.Tensor | None = None) -> torch.Tensor:
+                instance: torch.Tensor | None = None, node_bias: torch.Tensor | None = None) -> torch.Tensor:
         """Masked logits (B, N+1) for B decisions.
 
         Args:
@@ -41,7 +41,8 @@ class AttentionDecoder(nn.Module):
             projected: (I, N+1, 3D) node projections of I instances (:meth:`project_nodes`).
             mask: (B, N+1) bool, True = allowed (at least one per row).
             instance: (B,) index of each decision's instance in ``projected``; default: row b uses
-                instance b. Decisions are grouped per instance (padded), so attention runs as batched
+                instance b.
+            node_bias: (B, N+1) optional per-decision score added inside the tanh (decision features). Decisions are grouped per instance (padded), so attention runs as batched
                 products against each instance's keys, with no per-decision copy of them.
         """
         b, d, h = context.shape[0], self.width, self.heads
@@ -69,7 +70,9 @@ class AttentionDecoder(nn.Module):
         scores = scores.masked_fill(~allowed[:, None], float("-inf"))
         glimpse = (torch.softmax(scores, dim=-1) @ v).transpose(1, 2).reshape(n_inst, steps, d)
         query = self.pointer_query(self.glimpse_out(glimpse))  # (I, T, D)
-        logits = self.clip * torch.tanh((query @ pointer_keys.transpose(1, 2)) / math.sqrt(d))  # (I, T, N+1)
-        rows = torch.empty((b, n_nodes), dtype=logits.dtype, device=logits.device)
-        rows[order] = logits[group, slot]
-        return rows.masked_fill(~mask, float("-inf"))
+        scores = (query @ pointer_keys.transpose(1, 2)) / math.sqrt(d)  # (I, T, N+1)
+        rows = torch.empty((b, n_nodes), dtype=scores.dtype, device=scores.device)
+        rows[order] = scores[group, slot]
+        if node_bias is not None:
+            rows = rows + node_bias  # inside the clipping: logits stay within [-C, C]
+        return (self.clip * torch.tanh(rows)).masked_fill(~mask, float("-inf"))

@@ -19,6 +19,7 @@ from codesign_core.policy.talent_net import TalentNetwork
 
 PEER_FEATURES = 7
 UAV_FEATURES, CLOCK_FEATURES, TALENT_FEATURES, COUNT_FEATURES = 4, 1, 3, 4
+DECISION_FEATURES = 3
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,13 @@ class PolicyConfig:
     clip: float = 10.0
     talent_hidden: int = 16
     talent_initial_log_std: float = -1.0
+    # Decision features: per node, the deciding UAV's distance to it, its deadline slack on arrival and
+    # its range margin for going there and back, fed to a small MLP whose output joins the pointer
+    # scores. They are functions of the observation; the area and horizon that turn normalized units
+    # back into km and hours are the environment's defaults.
+    decision_features: bool = True
+    area_km: float = 5.0
+    horizon_h: float = 2.0
 
 
 @dataclass
@@ -55,6 +63,27 @@ class ActorCritic(nn.Module):
         self.decoder = AttentionDecoder(d, config.heads, config.clip)
         self.critic = nn.Sequential(nn.Linear(2 * d, d), nn.Tanh(), nn.Linear(d, 1))
         self.talents = TalentNetwork(config.talent_hidden, 2, config.talent_initial_log_std)
+        self.decision_mlp = (nn.Sequential(nn.Linear(DECISION_FEATURES, 32), nn.ReLU(), nn.Linear(32, 1))
+                             if config.decision_features else None)
+
+    def decision_features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, N+1, 3): distance (in area sides), deadline slack on arrival and range margin (fractions of
+        the horizon and of R) of every node, depot first, for the deciding UAV."""
+        from codesign_core.env.observation import TALENT_SCALE
+
+        cfg = self.config
+        here = obs["uav"][:, None, 0:2]
+        depot = obs["depot"][:, None, :]
+        nodes_xy = torch.cat([depot, obs["task_features"][..., 0:2]], dim=1)
+        distance = torch.linalg.vector_norm(nodes_xy - here, dim=-1)  # area sides
+        back = torch.linalg.vector_norm(nodes_xy - depot, dim=-1)
+        speed_kmh = obs["talents"][:, 1:2] * float(TALENT_SCALE[1])
+        range_km = obs["talents"][:, 0:1] * float(TALENT_SCALE[0])
+        travel = distance * cfg.area_km / speed_kmh.clamp_min(1e-6) / cfg.horizon_h  # horizons
+        deadline = torch.cat([torch.ones_like(obs["time"]), obs["task_features"][..., 2]], dim=1)
+        slack = deadline - obs["time"] - travel
+        margin = obs["uav"][:, 2:3] - (distance + back) * cfg.area_km / range_km.clamp_min(1e-6)
+        return torch.stack([distance, slack, margin], dim=-1)
 
     def encode(self, obs: dict[str, torch.Tensor]) -> Encoding:
         """Encode the static part of the observation: tasks (GCAPCN) and the depot."""
@@ -83,7 +112,8 @@ class ActorCritic(nn.Module):
         """
         graph = encoding.graph if instance is None else encoding.graph[instance]
         context = self.context_vector(graph, obs)
-        logits = self.decoder(context, encoding.projected, obs["mask"].bool(), instance)
+        bias = self.decision_mlp(self.decision_features(obs)).squeeze(-1) if self.decision_mlp is not None else None
+        logits = self.decoder(context, encoding.projected, obs["mask"].bool(), instance, bias)
         value = self.critic(torch.cat([context, graph], dim=-1)).squeeze(-1)
         return logits, value
 
