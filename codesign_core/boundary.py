@@ -119,6 +119,15 @@ class TalentBoundary:
         capacity = np.clip(capacity, self.capacity_min, self.capacity_max).astype(np.int64)
         return {"range_km": range_km, "speed_kmh": speed_kmh, "capacity": capacity}
 
+    def within(self, talents: np.ndarray) -> np.ndarray:
+        """Whether talent vectors (n, 3) lie in the region the decoder can produce: range within the
+        bounds, speed within the band at that range, capacity at most the decoded capacity there."""
+        talents = np.atleast_2d(np.asarray(talents, dtype=float))
+        r, v, c = talents[:, 0], talents[:, 1], talents[:, 2]
+        lower, upper = self.speed_band(r)
+        decoded = np.clip(np.floor(self.capacity_surface(r, v)), self.capacity_min, self.capacity_max)
+        return (r >= self.range_min_km) & (r <= self.range_max_km) & (v >= lower) & (v <= upper) & (c <= decoded)
+
     def decode_frame(self, y: np.ndarray) -> pd.DataFrame:
         return pd.DataFrame(self.decode(y))
 

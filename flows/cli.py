@@ -15,6 +15,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 
 try:  # typer >= 0.2x vendors its own click; older releases use click itself
@@ -196,7 +197,8 @@ def train(
         typer.Option(help="Pin the talents, fixed:RANGE_KM,SPEED_KMH,CAPACITY (a fixed-talent baseline); default: co-design."),
     ] = None,
     total_decisions: Annotated[int | None, typer.Option(help="Training budget in decisions (overrides the preset).")] = None,
-    boundary: Annotated[Path | None, typer.Option(help="boundary.json to co-design against (default: compute or reuse).")] = None,
+    boundary: Annotated[Path | None, typer.Option(
+        help="boundary.json to co-design against (default: compute or reuse); with --talents, only checked against.")] = None,
     config: ConfigOpt = None,
     seed: SeedOpt = None,
 ) -> None:
@@ -212,9 +214,12 @@ def train(
 
     pinned = parse_talents(talents).tolist() if talents is not None else None
     if boundary is not None:
+        fitted = TalentBoundary.load(boundary)  # fail now, with a clear message, if it is missing or corrupt
         if pinned is not None:
-            raise UsageError("--boundary is for co-design; it cannot be combined with --talents")
-        TalentBoundary.load(boundary)  # fail now, with a clear message, if it is missing or corrupt
+            # a warning, not a refusal: Pareto points outside the 5-95 % speed band are achievable designs
+            if not fitted.within(np.asarray(pinned))[0]:
+                typer.echo(f"warning: talents {talents} lie outside the boundary model of {boundary}", err=True)
+            boundary = None
     cfg = resolve_config(preset.value, config, {"seed": seed, "training": {"total_decisions": total_decisions}})
     created = _prepare_out_dir(out)
     if not created and (checkpoint := latest_checkpoint(out)) is not None:

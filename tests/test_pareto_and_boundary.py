@@ -148,3 +148,11 @@ def test_boundary_json_round_trip_and_corrupt_files(tmp_path):
             TalentBoundary.load(path)
     with pytest.raises(CorruptFileError, match="not found"):
         TalentBoundary.load(tmp_path / "missing.json")
+
+
+def test_within_tells_decodable_talents():
+    inside = HAND_MADE.decode(np.array([[0.5, 0.5]]))
+    point = np.array([[inside["range_km"][0], inside["speed_kmh"][0], inside["capacity"][0]]])
+    assert HAND_MADE.within(point)[0]
+    assert not HAND_MADE.within(point * np.array([[1.0, 1.0, 3.0]]))[0]  # more packages than the surface allows
+    assert not HAND_MADE.within(np.array([[20.0, 30.0, 2.0]]))[0]  # beyond the range bounds

@@ -124,3 +124,15 @@ def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tm
     assert set(evaluation["policy"]) == {"codesign", "nearest"}
     assert evaluation.groupby("policy")["range_km"].nunique().eq(1).all()
     assert (evaluation["range_km"] == policy.talents[0]).all(), "heuristics play with the learned talents"
+
+
+def test_pinned_talents_off_the_boundary_warn(prefect_api, tmp_path, capsys):
+    from tests.test_pareto_and_boundary import HAND_MADE
+
+    boundary = tmp_path / "boundary.json"
+    HAND_MADE.save(boundary)
+    out = tmp_path / "off"
+    argv = ["train", "--preset", "smoke", "--out", str(out), "--talents", "fixed:20,30,2", "--boundary", str(boundary),
+            "--total-decisions", "512"]
+    assert main(argv) == 0
+    assert "warning: talents fixed:20,30,2 lie outside the boundary model" in capsys.readouterr().err
