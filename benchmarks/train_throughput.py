@@ -74,9 +74,18 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=512)
     parser.add_argument("--epochs", type=int, default=10)
     parser.add_argument("--updates", type=int, default=2)
+    parser.add_argument("--rollout", choices=["inprocess", "ray"], default="inprocess",
+                        help="where the episodes live: this process, or Ray actors (flows.ray_rollouts)")
+    parser.add_argument("--rollout-workers", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    env = TalentVecEnv(EnvSpec(InstanceSpec(50, 5)), args.n_envs, boundary=BOUNDARY, seed=0)
+    spec = EnvSpec(InstanceSpec(50, 5))
+    if args.rollout == "ray":
+        from flows.ray_rollouts import RayTalentVecEnv
+
+        env = RayTalentVecEnv(spec, args.n_envs, args.rollout_workers, boundary=BOUNDARY, seed=0)
+    else:
+        env = TalentVecEnv(spec, args.n_envs, boundary=BOUNDARY, seed=0)
     model = PPO(TalentInfusedPolicy, env, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.epochs,
                 gamma=1.0, learning_rate=5e-5, verbose=0, seed=0, rollout_buffer_class=InstanceRolloutBuffer)
     timer = PhaseTimer()
@@ -86,7 +95,7 @@ def main() -> None:
     total = time.perf_counter() - start
     update_s = total - timer.rollout_s
     print(json.dumps({
-        "benchmark": "train_throughput", "n_tasks": 50, "n_uavs": 5, "n_envs": args.n_envs,
+        "benchmark": "train_throughput", "rollout": args.rollout, "n_tasks": 50, "n_uavs": 5, "n_envs": args.n_envs,
         "n_steps": args.n_steps, "batch_size": args.batch_size, "epochs": args.epochs, "decisions": decisions,
         "rollout_decisions_per_s": round(decisions / timer.rollout_s, 1),
         "update_decisions_per_s": round(decisions / update_s, 1),

@@ -162,7 +162,8 @@ class TalentBoundary:
                 "deeper_than d: that still do with range and speed divided by 1 + d",
                 "samples": self.beyond_front_samples,
                 "fraction": self.beyond_front_fraction,
-                "deeper_than": {str(d): f for d, f in zip(BEYOND_DEPTHS, self.beyond_front_deep)},
+                "deeper_than": {str(d): f for d, f in zip(
+                    BEYOND_DEPTHS, self.beyond_front_deep or (float("nan"),) * len(BEYOND_DEPTHS))},
             },
         }
 
@@ -192,7 +193,7 @@ class TalentBoundary:
                 capacity_degree=int(cap["degree"]),
                 capacity_quantile=None if cap["quantile"] is None else float(cap["quantile"]),
                 beyond_front_fraction=float(data["beyond_front"]["fraction"]),
-                beyond_front_deep=tuple(float(data["beyond_front"]["deeper_than"][str(d)]) for d in BEYOND_DEPTHS),
+                beyond_front_deep=_deep_shares(data["beyond_front"]["deeper_than"]),
                 beyond_front_samples=int(data["beyond_front"]["samples"]),
                 n_pareto_points=int(data["n_pareto_points"]),
                 case=str(data["case"]),
@@ -229,6 +230,11 @@ class TalentBoundary:
             raise CorruptFileError("invalid talent boundary: capacity coefficients do not match its degree")
         if not 1 <= self.capacity_min <= self.capacity_max:
             raise CorruptFileError("invalid talent boundary: capacity bounds must satisfy 1 <= min <= max")
+
+
+def _deep_shares(deeper_than: Mapping) -> tuple[float, ...]:
+    shares = tuple(float(deeper_than[str(d)]) for d in BEYOND_DEPTHS)
+    return () if all(math.isnan(x) for x in shares) else shares
 
 
 def fit_boundary(

@@ -107,16 +107,25 @@ def _prune_checkpoints(folder: Path, keep: int) -> None:
         path.unlink(missing_ok=True)
 
 
+def in_process_env(spec: EnvSpec, n_envs: int, boundary, pinned_talents, seed: int) -> TalentVecEnv:
+    """The default rollout environment: the batched core in this process."""
+    return TalentVecEnv(spec, n_envs, boundary=boundary, pinned_talents=pinned_talents, seed=seed)
+
+
 def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents, env_seed: int,
-               seed: int = 0):
-    """The PPO model (policy, algorithm, VecEnv) for co-design or fixed talents."""
+               seed: int = 0, env_factory=in_process_env):
+    """The PPO model (policy, algorithm, VecEnv) for co-design or fixed talents.
+
+    ``env_factory(spec, n_envs, boundary, pinned_talents, seed)`` builds the rollout VecEnv (default: in
+    process; the orchestration layer offers Ray actors, ``flows.ray_rollouts``).
+    """
     from stable_baselines3 import PPO
 
     from codesign_core.policy.buffer import InstanceRolloutBuffer
     from codesign_core.policy.sb3_policy import TalentInfusedPolicy
 
     spec = EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs))
-    env = TalentVecEnv(spec, settings.n_envs, boundary=boundary, pinned_talents=pinned_talents, seed=env_seed)
+    env = env_factory(spec, settings.n_envs, boundary, pinned_talents, env_seed)
     policy_kwargs = dict(policy_config=settings.policy_config(), codesign=boundary is not None,
                          talent_log_prob_every_decision=settings.talent_log_prob_every_decision)
     return PPO(
@@ -135,6 +144,7 @@ def train(
     pinned_talents=None,
     seed: int = 0,
     on_update: Callable[[dict], None] | None = None,
+    env_factory=in_process_env,
 ) -> pd.DataFrame:
     """Train (or resume) into ``out_dir``; returns the training history (one row per update)."""
     from stable_baselines3.common.logger import configure
@@ -155,7 +165,7 @@ def train(
             history = read_table(history_path, HISTORY_TABLE)
             history = history[history["update"] <= updates].reset_index(drop=True)
     env_seed = int(np.random.SeedSequence([seed, updates]).generate_state(1)[0])
-    model = make_model(settings, boundary, pinned_talents, env_seed, seed)
+    model = make_model(settings, boundary, pinned_talents, env_seed, seed, env_factory)
     if state is not None:
         model.policy.load_state_dict(state["policy"])
         model.policy.optimizer.load_state_dict(state["optimizer"])

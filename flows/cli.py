@@ -53,6 +53,11 @@ class Executor(str, Enum):
     ray = "ray"
 
 
+class Rollout(str, Enum):
+    inprocess = "inprocess"
+    ray = "ray"
+
+
 class UsageError(ValueError):
     """Bad command-line input (exit code 2)."""
 
@@ -201,6 +206,11 @@ def train(
         help="boundary.json to co-design against (default: compute or reuse); with --talents, only checked against.")] = None,
     config: ConfigOpt = None,
     seed: SeedOpt = None,
+    rollout: Annotated[Rollout, typer.Option(
+        help="Where episodes live during rollouts: inprocess (fastest on one machine) or ray actors.")
+    ] = Rollout.inprocess,
+    rollout_workers: Annotated[int, typer.Option(help="Ray rollout actors (with --rollout ray).")] = 2,
+    ray_address: RayOpt = None,
 ) -> None:
     """Train one policy with talent-infused PPO (paper stage c).
 
@@ -229,8 +239,15 @@ def train(
                              "use another --out")
     from flows.train import train_flow
 
+    rollout_spec = None
+    if rollout == Rollout.ray:
+        if rollout_workers < 1 or cfg.training.n_envs % rollout_workers:
+            raise UsageError(f"--rollout-workers must divide the {cfg.training.n_envs} training envs")
+        rollout_spec = {"workers": rollout_workers, "ray_address": ray_address}
+    elif ray_address is not None:
+        raise UsageError("--ray-address needs --rollout ray")
     _run_flow(cfg, out, created, lambda: train_flow(cfg.model_dump(mode="json"), str(out),
-                                                    str(boundary) if boundary else None, pinned))
+                                                    str(boundary) if boundary else None, pinned, rollout_spec))
 
 
 @app.command("config")

@@ -10,12 +10,12 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from codesign_core.boundary import TalentBoundary
 from codesign_core.config import TrainingConfig
-from codesign_core.training import train
+from codesign_core.training import in_process_env, train
 
 
 @task(name="train-policy", cache_policy=NO_CACHE)
 def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned_talents: list[float] | None,
-                 seed: int) -> str:
+                 seed: int, ray_rollouts: dict | None = None) -> str:
     """Train a co-design (boundary) or fixed-talent (pinned) policy into ``out_dir``; returns the history path."""
     cfg = TrainingConfig.model_validate(settings)
     boundary = TalentBoundary.load(boundary_path) if boundary_path else None
@@ -29,5 +29,11 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
                 f"reward {row['mean_reward']:.2f} completion {row['completion_rate']:.3f} talents "
                 f"R {row['talent_range_km']:.1f} km v {row['talent_speed_kmh']:.1f} km/h C {row['talent_capacity']:.0f}"))
 
-        train(cfg, Path(out_dir), boundary=boundary, pinned_talents=pinned_talents, seed=seed, on_update=report)
+        factory = in_process_env
+        if ray_rollouts:
+            from flows.ray_rollouts import ray_env_factory
+
+            factory = ray_env_factory(ray_rollouts["workers"], ray_rollouts.get("ray_address"))
+        train(cfg, Path(out_dir), boundary=boundary, pinned_talents=pinned_talents, seed=seed, on_update=report,
+              env_factory=factory)
     return str(Path(out_dir) / "training_history.parquet")

@@ -136,3 +136,14 @@ def test_pinned_talents_off_the_boundary_warn(prefect_api, tmp_path, capsys):
             "--total-decisions", "512"]
     assert main(argv) == 0
     assert "warning: talents fixed:20,30,2 lie outside the boundary model" in capsys.readouterr().err
+
+
+def test_ray_rollout_workers_train_too(prefect_api, tmp_path):
+    out = tmp_path / "ray"
+    argv = ["train", "--preset", "smoke", "--out", str(out), "--rollout", "ray", "--rollout-workers", "2",
+            "--total-decisions", "1024"]
+    assert main(argv) == 0
+    history = read_table(out / "training_history.parquet", "training_history")
+    assert history["decisions"].tolist() == [512, 1024] and (history["episodes"] > 0).all()
+    assert main(["train", "--preset", "smoke", "--out", str(tmp_path / "x"), "--rollout", "ray",
+                 "--rollout-workers", "3"]) == 2  # 8 envs do not split over 3 workers

@@ -1,0 +1,111 @@
+"""Ray rollout workers: a VecEnv whose episodes live in Ray actors, each holding a batch of environments.
+
+For many-core machines or a cluster: each actor steps its own :class:`TalentVecEnv` (the batched core), the
+driver runs the policy on the stacked observations. One Ray round trip per step and actor, so on a
+single small machine the in-process VecEnv is faster (``benchmarks/train_throughput.py --rollout ray``
+measures both); the default is in-process.
+
+It lives with the orchestration code (``codesign_core`` never imports Ray); training takes it through
+``codesign_core.training.train(env_factory=...)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from codesign_core.boundary import TalentBoundary
+from codesign_core.env.codesign_vec_env import TalentVecEnv
+from codesign_core.env.core import EnvSpec
+
+
+class _Worker:
+    """Body of one rollout actor: a TalentVecEnv of ``n_envs`` episodes."""
+
+    def __init__(self, spec: EnvSpec, n_envs: int, boundary: dict | None, pinned_talents, seed: int, offset: int):
+        import os
+
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+        fitted = TalentBoundary.from_dict(boundary) if boundary else None
+        self.env = TalentVecEnv(spec, n_envs, boundary=fitted, pinned_talents=pinned_talents, seed=seed)
+        self.env._next_episode_id = offset  # disjoint episode ids across workers
+
+    def reset(self):
+        return self.env.reset()
+
+    def step(self, actions):
+        return self.env.step(actions)
+
+
+class RayTalentVecEnv(VecEnv):
+    """``num_envs`` episodes split over ``workers`` Ray actors (address: an existing cluster or local)."""
+
+    def __init__(self, spec: EnvSpec, num_envs: int, workers: int, boundary: TalentBoundary | None = None,
+                 pinned_talents=None, seed: int = 0, ray_address: str | None = None):
+        import ray
+
+        if workers < 1 or num_envs % workers:
+            raise ValueError("num_envs must be a positive multiple of workers")
+        if not ray.is_initialized():
+            kwargs = {"include_dashboard": False}
+            if ray_address is None:
+                kwargs |= {"num_cpus": workers, "object_store_memory": 200 * 1024**2}
+            ray.init(address=ray_address, **kwargs)
+        self._ray = ray
+        per = num_envs // workers
+        actor = ray.remote(num_cpus=1)(_Worker)
+        seeds = np.random.SeedSequence(seed).generate_state(workers)
+        self.workers = [actor.remote(spec, per, boundary.to_dict() if boundary else None, pinned_talents,
+                                     int(seeds[i]), i * (2**24 // workers)) for i in range(workers)]
+        self.per = per
+        probe = TalentVecEnv(spec, 1, boundary=boundary, pinned_talents=pinned_talents, seed=0)
+        super().__init__(num_envs, probe.observation_space, probe.action_space)
+        self.render_mode = None
+        self._actions = None
+
+    @staticmethod
+    def _stack(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+
+    def reset(self):
+        return self._stack(self._ray.get([w.reset.remote() for w in self.workers]))
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        chunks = [self._actions[i * self.per:(i + 1) * self.per] for i in range(len(self.workers))]
+        results = self._ray.get([w.step.remote(c) for w, c in zip(self.workers, chunks)])
+        obs = self._stack([r[0] for r in results])
+        rewards = np.concatenate([r[1] for r in results])
+        dones = np.concatenate([r[2] for r in results])
+        infos = [info for r in results for info in r[3]]
+        return obs, rewards, dones, infos
+
+    def close(self) -> None:
+        for worker in self.workers:
+            self._ray.kill(worker)
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        return [getattr(self, method_name)(*method_args, **method_kwargs)] * len(self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+
+def ray_env_factory(workers: int, ray_address: str | None = None):
+    """An ``env_factory`` for :func:`codesign_core.training.train` that puts the episodes on Ray actors."""
+
+    def factory(spec, n_envs, boundary, pinned_talents, seed):
+        return RayTalentVecEnv(spec, n_envs, workers, boundary=boundary, pinned_talents=pinned_talents, seed=seed,
+                               ray_address=ray_address)
+
+    return factory
