@@ -86,3 +86,35 @@ def plot_completion_boxes(evaluation: pd.DataFrame, path: Path, title: str) -> N
     fig.savefig(buffer, format="png", dpi=110)
     plt.close(fig)
     atomic_write_bytes(Path(path), buffer.getvalue())
+
+
+def plot_training_history(history: pd.DataFrame, path: Path, title: str, boundary: TalentBoundary | None = None) -> None:
+    """Paper Fig. 4: reward and the decoded talent mean per update; with a boundary, the talents' +-1 std
+    band (the Gaussian std in the normalized y space, decoded through the boundary at +-1 std)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.4))
+    x = history["decisions"].to_numpy() / 1e6
+    axes[0].plot(x, history["mean_reward"], lw=1)
+    axes[0].set_ylabel("mean episode reward")
+    panels = [("talent_speed_kmh", "nominal speed (km/h)"), ("talent_range_km", "flight range (km)"),
+              ("talent_capacity", "capacity (packages)")]
+    if boundary is not None and history["talent_y1"].notna().all():
+        y = history[["talent_y1", "talent_y2"]].to_numpy()
+        std = history[["talent_std_y1", "talent_std_y2"]].to_numpy()
+        low, high = boundary.decode(np.clip(y - std, 0, 1)), boundary.decode(np.clip(y + std, 0, 1))
+    else:
+        low = high = None
+    for ax, (column, label) in zip(axes[1:], panels):
+        ax.plot(x, history[column], lw=1.2)
+        if low is not None and column != "talent_capacity":
+            key = column.removeprefix("talent_")
+            ax.fill_between(x, np.minimum(low[key], high[key]), np.maximum(low[key], high[key]), alpha=0.2)
+        ax.set_ylabel(label)
+    for ax in axes:
+        ax.set_xlabel("decisions (millions)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(Path(path), buffer.getvalue())

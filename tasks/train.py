@@ -10,6 +10,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from codesign_core.boundary import TalentBoundary
 from codesign_core.config import TrainingConfig
+from codesign_core.figures import plot_training_history
 from codesign_core.training import in_process_env, train
 
 
@@ -34,6 +35,8 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
             from flows.ray_rollouts import ray_env_factory
 
             factory = ray_env_factory(ray_rollouts["workers"], ray_rollouts.get("ray_address"))
-        train(cfg, Path(out_dir), boundary=boundary, pinned_talents=pinned_talents, seed=seed, on_update=report,
-              env_factory=factory)
+        history = train(cfg, Path(out_dir), boundary=boundary, pinned_talents=pinned_talents, seed=seed,
+                        on_update=report, env_factory=factory)
+    kind = "co-design" if boundary is not None else f"fixed talents {pinned_talents}"
+    plot_training_history(history, Path(out_dir) / "training_history.png", f"Training history ({kind})", boundary)
     return str(Path(out_dir) / "training_history.parquet")
