@@ -45,34 +45,39 @@ class AttentionDecoder(nn.Module):
             node_bias: (B, N+1) optional per-decision score added inside the tanh (decision features). Decisions are grouped per instance (padded), so attention runs as batched
                 products against each instance's keys, with no per-decision copy of them.
         """
-        b, d, h = context.shape[0], self.width, self.heads
+        b, n_nodes = context.shape[0], projected.shape[1]
+        if instance is None:  # one decision per instance: the attention runs with T = 1, no regrouping
+            scores = self._scores(self.glimpse_query(context).unsqueeze(1), projected, mask.unsqueeze(1))[:, 0]
+        else:
+            n_inst = projected.shape[0]
+            order = torch.argsort(instance, stable=True)
+            counts = torch.bincount(instance, minlength=n_inst)
+            group = instance[order]
+            slot = torch.arange(b, device=context.device) - (torch.cumsum(counts, 0) - counts)[group]
+            steps = int(counts.max())
+
+            def pad(rows: torch.Tensor, fill) -> torch.Tensor:
+                out = rows.new_full((n_inst, steps, *rows.shape[1:]), fill)
+                return out.index_put((group, slot), rows[order])
+
+            # padded slots attend over all nodes; their output is discarded
+            padded = self._scores(pad(self.glimpse_query(context), 0.0), projected, pad(mask, True))
+            scores = torch.empty((b, n_nodes), dtype=padded.dtype, device=padded.device)
+            scores[order] = padded[group, slot]
+        if node_bias is not None:
+            scores = scores + node_bias  # inside the clipping: logits stay within [-C, C]
+        return (self.clip * torch.tanh(scores)).masked_fill(~mask, float("-inf"))
+
+    def _scores(self, queries: torch.Tensor, projected: torch.Tensor, allowed: torch.Tensor) -> torch.Tensor:
+        """Pointer scores before clipping, (I, T, N+1), for T glimpse queries (I, T, D) per instance."""
+        n_inst, steps, d = queries.shape
+        n_nodes, h = projected.shape[1], self.heads
         dk = d // h
-        if instance is None:
-            instance = torch.arange(b, device=context.device)
-        n_inst, n_nodes = projected.shape[0], projected.shape[1]
-        order = torch.argsort(instance, stable=True)
-        counts = torch.bincount(instance, minlength=n_inst)
-        starts = torch.cumsum(counts, 0) - counts
-        group = instance[order]
-        slot = torch.arange(b, device=context.device) - starts[group]
-        steps = int(counts.max())
-
-        def pad(rows: torch.Tensor, fill) -> torch.Tensor:
-            out = rows.new_full((n_inst, steps, *rows.shape[1:]), fill)
-            return out.index_put((group, slot), rows[order])
-
-        q = pad(self.glimpse_query(context), 0.0).view(n_inst, steps, h, dk).transpose(1, 2)  # (I, H, T, dk)
-        allowed = pad(mask, True)  # padded slots: all allowed (their output is discarded)
         keys, values, pointer_keys = projected.split(d, dim=-1)
+        q = queries.view(n_inst, steps, h, dk).transpose(1, 2)  # (I, H, T, dk)
         k = keys.view(n_inst, n_nodes, h, dk).permute(0, 2, 3, 1)  # (I, H, dk, N+1)
         v = values.view(n_inst, n_nodes, h, dk).transpose(1, 2)  # (I, H, N+1, dk)
-        scores = (q @ k) / math.sqrt(dk)  # (I, H, T, N+1)
-        scores = scores.masked_fill(~allowed[:, None], float("-inf"))
-        glimpse = (torch.softmax(scores, dim=-1) @ v).transpose(1, 2).reshape(n_inst, steps, d)
+        compat = ((q @ k) / math.sqrt(dk)).masked_fill(~allowed[:, None], float("-inf"))  # (I, H, T, N+1)
+        glimpse = (torch.softmax(compat, dim=-1) @ v).transpose(1, 2).reshape(n_inst, steps, d)
         query = self.pointer_query(self.glimpse_out(glimpse))  # (I, T, D)
-        scores = (query @ pointer_keys.transpose(1, 2)) / math.sqrt(d)  # (I, T, N+1)
-        rows = torch.empty((b, n_nodes), dtype=scores.dtype, device=scores.device)
-        rows[order] = scores[group, slot]
-        if node_bias is not None:
-            rows = rows + node_bias  # inside the clipping: logits stay within [-C, C]
-        return (self.clip * torch.tanh(rows)).masked_fill(~mask, float("-inf"))
+        return (query @ pointer_keys.transpose(1, 2)) / math.sqrt(d)

@@ -27,8 +27,9 @@ class HybridTalentTaskDistribution(Distribution):
     def proba_distribution(self, logits: torch.Tensor, talent_mean: torch.Tensor, talent_std: torch.Tensor,
                            flag: torch.Tensor) -> HybridTalentTaskDistribution:
         """``logits`` (B, N+1) masked; ``talent_mean``/``talent_std`` (B, 2); ``flag`` (B,) 1 = design step."""
-        self.task = Categorical(logits=logits)
-        self.talent = Normal(talent_mean, talent_std)
+        # argument validation off: it costs more than the rest of a single decision
+        self.task = Categorical(logits=logits, validate_args=False)
+        self.talent = Normal(talent_mean, talent_std, validate_args=False)
         self.flag = flag.float()
         return self
 

@@ -70,9 +70,10 @@ class TalentInfusedPolicy(ActorCriticPolicy):
                 cache[keys[i]] = (fresh.projected[j], fresh.graph[j], features[i])
         for key in set(cache) - set(keys):  # episodes that ended
             del cache[key]
-        projected = torch.stack([cache[key][0] for key in keys])
-        graph = torch.stack([cache[key][1] for key in keys])
-        return Encoding(projected, graph), inverse
+        rows = [keys[i] for i in inverse.tolist()]  # one encoding row per decision (a handful in rollouts)
+        projected = torch.stack([cache[key][0] for key in rows])
+        graph = torch.stack([cache[key][1] for key in rows])
+        return Encoding(projected, graph), None
 
     def _distribution(self, obs: dict[str, torch.Tensor]):
         obs = self._tensors(obs)
