@@ -147,3 +147,16 @@ def test_ray_rollout_workers_train_too(prefect_api, tmp_path):
     assert history["decisions"].tolist() == [512, 1024] and (history["episodes"] > 0).all()
     assert main(["train", "--preset", "smoke", "--out", str(tmp_path / "x"), "--rollout", "ray",
                  "--rollout-workers", "3"]) == 2  # 8 envs do not split over 3 workers
+
+
+def test_cli_refuses_code_running_checkpoints(tmp_path, capsys):
+    marker = Path("/tmp/codesign-exploit-marker")
+    marker.unlink(missing_ok=True)
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints" / "update_000001.pt").write_bytes(pickle.dumps(_Exploit()))
+    assert main(["evaluate", "--preset", "smoke", "--out", str(tmp_path / "ev"), "--policy", str(run)]) == 2
+    assert main(["train", "--preset", "smoke", "--out", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("error: ") == 2 and "Traceback" not in err
+    assert not marker.exists() and not (tmp_path / "ev").exists()
