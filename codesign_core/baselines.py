@@ -1,0 +1,43 @@
+"""Fixed-talent baselines picked from the Pareto front (paper section 4.C).
+
+Baseline 1 has more capacity and more speed than the co-designed talents; baseline 2 has less capacity
+and more range. Both are Pareto points, so each is a competitive best trade-off, better than the
+co-design in one or more talents. Among the candidates of each kind we take the one nearest to the
+co-designed talents (range and speed normalized by the front's spans), so the comparison isolates the
+trade-off rather than an extreme design. SRTA (paper section 4.D) uses one baseline with a higher payload.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from codesign_core.uav_model import TALENT_COLUMNS
+
+
+def _nearest(candidates: pd.DataFrame, talents: np.ndarray, front: pd.DataFrame) -> pd.Series:
+    span = (front[["range_km", "speed_kmh"]].max() - front[["range_km", "speed_kmh"]].min()).to_numpy()
+    span = np.where(span > 0, span, 1.0)
+    distance = np.linalg.norm((candidates[["range_km", "speed_kmh"]].to_numpy() - talents[:2]) / span, axis=1)
+    return candidates.iloc[int(np.argmin(distance))]
+
+
+def select_baselines(front: pd.DataFrame, codesign_talents, case: str = "mrta") -> dict[str, np.ndarray]:
+    """Baseline talents (range km, speed km/h, capacity) by name; raises ``ValueError`` if the front has no
+    design of a required kind."""
+    talents = np.asarray(codesign_talents, dtype=float)
+    r, v, c = talents
+    if case == "mrta":
+        kinds = {"more-capacity-more-speed": (front["capacity"] > c) & (front["speed_kmh"] > v),
+                 "less-capacity-more-range": (front["capacity"] < c) & (front["range_km"] > r)}
+    elif case == "srta":
+        kinds = {"more-capacity": front["capacity"] > c}
+    else:
+        raise ValueError(f"unknown case '{case}'")
+    chosen = {}
+    for name, mask in kinds.items():
+        if not mask.any():
+            raise ValueError(f"the Pareto front has no design with {name.replace('-', ' ')} than {talents.tolist()}")
+        row = _nearest(front[mask], talents, front)
+        chosen[name] = row[list(TALENT_COLUMNS)].to_numpy(dtype=float)
+    return chosen
