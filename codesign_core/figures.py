@@ -21,6 +21,16 @@ def _pyplot():
     return plt
 
 
+def _save(fig, path: Path) -> None:
+    """Lay out, render to PNG and write atomically; closes the figure."""
+    plt = _pyplot()
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(Path(path), buffer.getvalue())
+
+
 def plot_talent_front(pareto: pd.DataFrame, boundary: TalentBoundary, path: Path, title: str) -> None:
     """Paper Fig. 3: the Pareto points with the fitted capacity surface over the speed band (3D, left),
     and range vs speed coloured by capacity with the quantile band (right)."""
@@ -60,11 +70,7 @@ def plot_talent_front(pareto: pd.DataFrame, boundary: TalentBoundary, path: Path
     ax.legend(loc="upper right", fontsize=8)
     fig.colorbar(points, ax=ax, label="capacity (packages)")
     fig.suptitle(title)
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(Path(path), buffer.getvalue())
+    _save(fig, path)
 
 
 def plot_completion_boxes(evaluation: pd.DataFrame, path: Path, title: str) -> None:
@@ -81,11 +87,7 @@ def plot_completion_boxes(evaluation: pd.DataFrame, path: Path, title: str) -> N
     ax.set_ylim(0, 1.02)
     ax.set_title(title)
     ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(Path(path), buffer.getvalue())
+    _save(fig, path)
 
 
 def plot_training_history(history: pd.DataFrame, path: Path, title: str, boundary: TalentBoundary | None = None) -> None:
@@ -113,8 +115,4 @@ def plot_training_history(history: pd.DataFrame, path: Path, title: str, boundar
     for ax in axes:
         ax.set_xlabel("decisions (millions)")
     fig.suptitle(title)
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(Path(path), buffer.getvalue())
+    _save(fig, path)
