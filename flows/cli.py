@@ -53,6 +53,10 @@ class Executor(str, Enum):
     ray = "ray"
 
 
+#: training settings a resumed run must share with its checkpoint (the network and the problem it learns)
+RESUME_FIXED_SETTINGS = ("n_tasks", "n_uavs", "width", "moments", "hops", "encoder_layers", "decision_features")
+
+
 class Rollout(str, Enum):
     inprocess = "inprocess"
     ray = "ray"
@@ -237,6 +241,12 @@ def train(
         if state.get("codesign") != (pinned is None):
             raise UsageError(f"{out} holds a {'co-design' if state.get('codesign') else 'fixed-talent'} run; "
                              "use another --out")
+        if pinned is not None and [round(x, 9) for x in state.get("pinned_talents", [])] != [round(x, 9) for x in pinned]:
+            raise UsageError(f"{out} was trained with talents {state.get('pinned_talents')}; use another --out")
+        saved = state.get("settings", {})
+        changed = [key for key in RESUME_FIXED_SETTINGS if saved.get(key) != getattr(cfg.training, key)]
+        if changed:
+            raise UsageError(f"{out} was trained with other {', '.join(changed)}; use another --out to change them")
     from flows.train import train_flow
 
     rollout_spec = None

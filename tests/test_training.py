@@ -59,6 +59,8 @@ def test_fixed_talent_training_keeps_its_talents(prefect_api, tmp_path):
     state = load_checkpoint(sorted((out / "checkpoints").glob("*.pt"))[-1])
     assert state["codesign"] is False and state["pinned_talents"] == [9.4, 33.0, 3.0]
     assert main(["train", "--preset", "smoke", "--out", str(out)]) == 2  # a fixed-talent folder is not co-design
+    assert main(["train", "--preset", "smoke", "--out", str(out), "--talents", "fixed:9.4,33,4"]) == 2
+    assert main(["train", "--preset", "quick", "--out", str(out), "--talents", "fixed:9.4,33,3"]) == 2  # width
 
 
 class _Exploit:
