@@ -22,9 +22,10 @@ def _nearest(candidates: pd.DataFrame, talents: np.ndarray, front: pd.DataFrame)
     return candidates.iloc[int(np.argmin(distance))]
 
 
-def select_baselines(front: pd.DataFrame, codesign_talents, case: str = "mrta") -> dict[str, np.ndarray]:
-    """Baseline talents (range km, speed km/h, capacity) by name; raises ``ValueError`` if the front has no
-    design of a required kind."""
+def select_baselines(front: pd.DataFrame, codesign_talents, case: str = "mrta",
+                     strict: bool = True) -> dict[str, np.ndarray]:
+    """Baseline talents (range km, speed km/h, capacity) by name. If the front has no design of a kind,
+    raise ``ValueError`` (``strict``) or leave that kind out."""
     talents = np.asarray(codesign_talents, dtype=float)
     r, v, c = talents
     if case == "mrta":
@@ -37,6 +38,8 @@ def select_baselines(front: pd.DataFrame, codesign_talents, case: str = "mrta") 
     chosen = {}
     for name, mask in kinds.items():
         if not mask.any():
+            if not strict:
+                continue
             raise ValueError(f"the Pareto front has no design with {name.replace('-', ' ')} than {talents.tolist()}")
         row = _nearest(front[mask], talents, front)
         chosen[name] = row[list(TALENT_COLUMNS)].to_numpy(dtype=float)

@@ -123,16 +123,19 @@ def run(
     workers: WorkersOpt = None,
     ray_address: RayOpt = None,
 ) -> None:
-    """The reproduction pipeline for both cases (MRTA, SRTA), every stage implemented so far.
+    """The paper's reproduction for both cases (MRTA, SRTA): talent Pareto, co-design training, baselines
+    from the front, their training, evaluation on the same instances, PSO morphology finalization.
 
-    Today: talent Pareto front + boundary model per case, written to OUT/mrta/ and OUT/srta/.
+    Writes OUT/config.yaml, OUT/<case>/ (front, boundary, training folders, evaluation) and the run's
+    tables OUT/evaluation.parquet, OUT/morphology.parquet, OUT/costs.parquet.
     """
     overrides = {"seed": seed, "execution": _execution_overrides(executor, workers, ray_address)}
     cfg = resolve_config(preset.value, config, overrides)
     created = _prepare_out_dir(out)
     from flows.reproduce import reproduce
 
-    _run_flow(cfg, out, created, lambda: reproduce(cfg.model_dump(mode="json"), str(out)))
+    executor = "ray" if "ray" in (cfg.execution.executor, cfg.evaluation.executor) else "threads"
+    _run_flow(cfg, out, created, lambda: reproduce(cfg.model_dump(mode="json"), str(out)), executor=executor)
 
 
 @app.command()

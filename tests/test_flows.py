@@ -33,13 +33,30 @@ def test_pareto_command_writes_outputs_and_resolved_config(prefect_api, tmp_path
     assert (again / "boundary.json").read_text() == (out / "boundary.json").read_text()
 
 
-def test_run_command_covers_both_cases(prefect_api, tmp_path):
+def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path):
+    from codesign_core.io import read_table as read
+
     out = tmp_path / "run"
     assert main(["run", "--preset", "smoke", "--out", str(out)]) == 0
     mrta = _check_case_folder(out / "mrta", expected_runs=2)
     srta = _check_case_folder(out / "srta", expected_runs=2)
     assert srta["capacity"].max() > mrta["capacity"].max()  # SRTA bounds are 3.5x wider
     assert (out / "config.yaml").is_file()
+    evaluation = read(out / "evaluation.parquet", "evaluation")
+    assert set(evaluation["case"]) == {"mrta", "srta"}
+    assert (evaluation.loc[evaluation["case"] == "srta", "n_uavs"] == 1).all()
+    for case in ("mrta", "srta"):
+        policies = set(evaluation.loc[evaluation["case"] == case, "policy"])
+        assert {"codesign", "nearest", "edf", "feas-rnd", "ortools"} <= policies
+        assert any(p.startswith("baseline-") for p in policies)
+        # every policy plays the same instances
+        seeds = evaluation[evaluation["case"] == case].groupby("policy")["episode_seed"].apply(tuple)
+        assert seeds.nunique() == 1
+    morphology = read(out / "morphology.parquet", "morphology")
+    assert {"codesign"} <= set(morphology["policy"]) and morphology["feasible"].all()
+    assert (morphology["capacity"] == morphology["target_capacity"]).all()
+    costs = read(out / "costs.parquet", "costs")
+    assert {"talent-pareto", "train-codesign", "train-baselines", "evaluate", "finalize-morphology"} <= set(costs["stage"])
 
 
 def test_ray_and_process_executors_give_the_same_front_as_threads(prefect_api, tmp_path):

@@ -1,0 +1,46 @@
+"""Prefect tasks of the reproduction that are not stages of their own: baselines, finalization, tables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from prefect import task
+from prefect.cache_policies import INPUTS, NO_CACHE, TASK_SOURCE
+
+from codesign_core.baselines import select_baselines
+from codesign_core.finalization import finalize_morphology
+from codesign_core.io import read_table, write_table
+from codesign_core.trained_policy import TrainedPolicy
+from codesign_core.uav_model import MorphologyBounds
+
+
+@task(name="learned-talents", cache_policy=NO_CACHE)
+def learned_talents(training_dir: str) -> list[float]:
+    """The deterministic talents of a trained policy (range km, speed km/h, capacity)."""
+    return TrainedPolicy(training_dir).talents.tolist()
+
+
+@task(name="pick-baselines", cache_policy=NO_CACHE)
+def pick_baselines(pareto_path: str, talents: list[float], case: str) -> dict[str, list[float]]:
+    """Baseline talents from the front (paper 4.C); a kind the front cannot offer is left out."""
+    front = read_table(Path(pareto_path), "pareto")
+    chosen = select_baselines(front, np.asarray(talents), case, strict=False)
+    return {name: t.tolist() for name, t in chosen.items()}
+
+
+@task(name="finalize-morphology", cache_policy=INPUTS + TASK_SOURCE, persist_result=True)
+def finalize(target: list[float], bounds: dict, seed: int) -> dict:
+    """PSO morphology of target talents (paper eq. 9), as a table row."""
+    design = finalize_morphology(np.asarray(target), MorphologyBounds(tuple(bounds["lower"]), tuple(bounds["upper"])),
+                                 seed=seed)
+    return design.as_row(np.asarray(target))
+
+
+@task(name="write-run-tables", cache_policy=NO_CACHE)
+def write_run_tables(out_dir: str, evaluation: pd.DataFrame, morphology: pd.DataFrame, costs: pd.DataFrame) -> None:
+    out = Path(out_dir)
+    write_table(evaluation, out / "evaluation.parquet", "evaluation")
+    write_table(morphology, out / "morphology.parquet", "morphology")
+    write_table(costs, out / "costs.parquet", "costs")
