@@ -164,6 +164,8 @@ class TrainingConfig(_Strict):
     decision_features: bool = Field(True, description="distance/slack/range-margin features in the pointer")
     checkpoint_every: int = Field(1, ge=1, description="updates between checkpoints")
     keep_checkpoints: int = Field(3, ge=1, description="most recent checkpoints kept on disk")
+    executor: Literal["threads", "processes", "ray"] = Field(
+        "ray", description="where the reproduction's trainings run side by side (one training per core)")
 
     @property
     def decisions_per_update(self) -> int:

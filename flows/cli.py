@@ -7,10 +7,12 @@ of unexpected failures.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import sys
 import tempfile
+from collections.abc import Iterator
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
@@ -55,6 +57,10 @@ class Executor(str, Enum):
 
 #: training settings a resumed run must share with its checkpoint (the network and the problem it learns)
 RESUME_FIXED_SETTINGS = ("n_tasks", "n_uavs", "width", "moments", "hops", "encoder_layers", "decision_features")
+
+
+#: sub-folder of a run folder that holds Prefect's persisted task results (the resume cache)
+RESULTS_CACHE = ".task-results"
 
 
 class Rollout(str, Enum):
@@ -134,8 +140,10 @@ def run(
     created = _prepare_out_dir(out)
     from flows.reproduce import reproduce
 
-    executor = "ray" if "ray" in (cfg.execution.executor, cfg.evaluation.executor) else "threads"
-    _run_flow(cfg, out, created, lambda: reproduce(cfg.model_dump(mode="json"), str(out)), executor=executor)
+    runners = {cfg.execution.executor, cfg.evaluation.executor, cfg.training.executor} - {"threads"}
+    with _task_results_in(out / RESULTS_CACHE):
+        _run_flow(cfg, out, created, lambda: reproduce(cfg.model_dump(mode="json"), str(out)),
+                  executor=next(iter(sorted(runners)), "threads"))
 
 
 @app.command()
@@ -276,6 +284,24 @@ def _execution_overrides(executor: Executor | None, workers: int | None, ray_add
     if ray_address is not None:
         executor = Executor.ray
     return {"executor": executor.value if executor else None, "workers": workers, "ray_address": ray_address}
+
+
+@contextlib.contextmanager
+def _task_results_in(folder: Path) -> Iterator[None]:
+    """Persist cached task results (and their cache keys) under ``folder``, in this process and in every
+    worker it starts: a run folder then resumes wherever it is rerun, whatever PREFECT_HOME is."""
+    from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
+
+    name, previous = "PREFECT_LOCAL_STORAGE_PATH", os.environ.get("PREFECT_LOCAL_STORAGE_PATH")
+    os.environ[name] = str(folder.resolve())
+    try:
+        with temporary_settings({PREFECT_LOCAL_STORAGE_PATH: os.environ[name]}):
+            yield
+    finally:
+        if previous is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = previous
 
 
 def _prepare_out_dir(out: Path) -> bool:

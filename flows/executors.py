@@ -47,10 +47,11 @@ def _drain_prefect_workers(timeout_s: float = 10.0) -> None:
     EventsWorker.drain_all(timeout=timeout_s)
 
 
-def with_executor(flow, execution):
-    """``flow`` with the task runner that ``execution`` (an ExecutionConfig) asks for."""
+def with_executor(flow, execution, executor: str | None = None):
+    """``flow`` with the task runner of ``executor`` (default: ``execution.executor``), sized and
+    addressed by ``execution`` (an ExecutionConfig)."""
     return flow.with_options(
-        task_runner=make_task_runner(execution.executor, execution.workers, execution.ray_address)
+        task_runner=make_task_runner(executor or execution.executor, execution.workers, execution.ray_address)
     )
 
 

@@ -20,10 +20,10 @@ from codesign_core.config import CASES, RunConfig
 from codesign_core.evaluation import parse_scales
 from codesign_core.io import read_table
 from flows.evaluate import evaluate_policies
-from flows.executors import make_task_runner, with_executor
+from flows.executors import with_executor
 from flows.pareto import talent_pareto
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables
-from tasks.train import train_policy
+from flows.train import train_policies
 
 HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
 
@@ -39,10 +39,16 @@ def case_config(cfg: RunConfig, case: str) -> dict:
 
 @flow(name="reproduce", log_prints=True)
 def reproduce(config: dict, out_dir: str) -> dict[str, str]:
-    """Every stage for both cases into ``out_dir``; returns the paths of the run's tables."""
+    """Every stage for both cases into ``out_dir``; returns the paths of the run's tables.
+
+    Both cases' co-design trainings run side by side, then all their baselines, on the runner that
+    ``training.executor`` names (one training per worker); evaluations then run case by case.
+    """
     cfg = RunConfig.model_validate(config)
     out = Path(out_dir)
     costs, evaluations, designs = [], [], []
+    case_cfgs = {case: case_config(cfg, case) for case in CASES}
+    training = with_executor(train_policies, cfg.execution, cfg.training.executor)
 
     def timed(case: str, stage: str, start: float) -> None:
         costs.append({"case": case, "stage": stage, "wall_s": time.perf_counter() - start})
@@ -53,29 +59,30 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
         pareto_flow(config, case, str(out / case))
         timed(case, "talent-pareto", start)
 
+    start = time.perf_counter()
+    codesign_dirs = {case: str(out / case / "codesign") for case in CASES}
+    training({f"{case}-codesign": dict(settings=case_cfgs[case]["training"], out_dir=codesign_dirs[case],
+                                       boundary_path=str(out / case / "boundary.json"), pinned_talents=None,
+                                       seed=cfg.seed) for case in CASES})
     for case in CASES:
-        case_cfg = case_config(cfg, case)
-        training, seed = case_cfg["training"], cfg.seed
-        folder = out / case
-        start = time.perf_counter()
-        codesign_dir = str(folder / "codesign")
-        train_policy(training, codesign_dir, str(folder / "boundary.json"), None, seed)
         timed(case, "train-codesign", start)
-        talents = learned_talents(codesign_dir)
-        baselines = pick_baselines(str(folder / "pareto.parquet"), talents, case)
+    talents = {case: learned_talents(codesign_dirs[case]) for case in CASES}
+    baselines = {case: pick_baselines(str(out / case / "pareto.parquet"), talents[case], case) for case in CASES}
 
-        start = time.perf_counter()
-        runs = {name: str(folder / f"baseline-{name}") for name in baselines}
-        futures = [train_policy.submit(training, runs[name], None, t, seed) for name, t in baselines.items()]
-        for future in futures:
-            future.result()
+    start = time.perf_counter()
+    baseline_dirs = {case: {name: str(out / case / f"baseline-{name}") for name in baselines[case]} for case in CASES}
+    training({f"{case}-baseline-{name}": dict(settings=case_cfgs[case]["training"], out_dir=folder,
+                                             boundary_path=None, pinned_talents=baselines[case][name], seed=cfg.seed)
+              for case in CASES for name, folder in baseline_dirs[case].items()})
+    for case in CASES:
         timed(case, "train-baselines", start)
 
+    for case in CASES:
+        folder = out / case
         start = time.perf_counter()
-        evaluate = evaluate_policies.with_options(task_runner=make_task_runner(
-            cfg.evaluation.executor, cfg.execution.workers, cfg.execution.ray_address))
-        paths = evaluate(case_cfg, [codesign_dir, *runs.values(), *HEURISTICS_AND_PLANNER], talents,
-                         str(folder / "evaluation"))
+        evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
+        paths = evaluate(case_cfgs[case], [codesign_dirs[case], *baseline_dirs[case].values(), *HEURISTICS_AND_PLANNER],
+                         talents[case], str(folder / "evaluation"))
         table = read_table(Path(paths["evaluation"]), "evaluation")
         table.insert(0, "case", case)
         evaluations.append(table)
@@ -84,8 +91,9 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
         start = time.perf_counter()
         bounds = cfg.case_bounds(case)
         bounds_arg = {"lower": list(bounds.lower), "upper": list(bounds.upper)}
-        for policy, target in {"codesign": talents, **{f"baseline-{n}": t for n, t in baselines.items()}}.items():
-            row = finalize(list(target), bounds_arg, seed)
+        targets = {"codesign": talents[case], **{f"baseline-{n}": t for n, t in baselines[case].items()}}
+        for policy, target in targets.items():
+            row = finalize(list(target), bounds_arg, seed=cfg.seed)
             designs.append({"case": case, "policy": policy, **row})
         timed(case, "finalize-morphology", start)
 
