@@ -172,3 +172,24 @@ def summarize(evaluation: pd.DataFrame, resamples: int = 2000, seed: int = 0) ->
             "median": np.median(rates), "reachability_bound": bound,
         })
     return pd.DataFrame(rows)
+
+
+def paired_difference(evaluation: pd.DataFrame, policy: str, reference: str, resamples: int = 2000,
+                      seed: int = 0) -> pd.DataFrame:
+    """Per scale: mean completion of ``policy`` minus ``reference`` on the same instances (paired by
+    ``episode_seed``), with a 95 % bootstrap interval, and the episodes won / tied / lost."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for (n_tasks, n_uavs), group in evaluation.groupby(["n_tasks", "n_uavs"], sort=True):
+        pair = group.pivot_table(index="episode_seed", columns="policy", values="completion_rate")
+        if policy not in pair or reference not in pair:
+            continue
+        delta = (pair[policy] - pair[reference]).dropna().to_numpy()
+        if delta.size == 0:
+            continue
+        means = rng.choice(delta, size=(resamples, delta.size)).mean(axis=1)
+        rows.append({"n_tasks": n_tasks, "n_uavs": n_uavs, "policy": policy, "reference": reference,
+                     "episodes": delta.size, "mean_difference": delta.mean(),
+                     "ci_low": np.quantile(means, 0.025), "ci_high": np.quantile(means, 0.975),
+                     "wins": int((delta > 0).sum()), "ties": int((delta == 0).sum()), "losses": int((delta < 0).sum())})
+    return pd.DataFrame(rows)

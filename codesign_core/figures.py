@@ -73,20 +73,51 @@ def plot_talent_front(pareto: pd.DataFrame, boundary: TalentBoundary, path: Path
     _save(fig, path)
 
 
-def plot_completion_boxes(evaluation: pd.DataFrame, path: Path, title: str) -> None:
-    """Paper Fig. 6: completion-rate box plots of every policy at one scale, with the reachability bound."""
-    plt = _pyplot()
+def _completion_boxes(ax, evaluation: pd.DataFrame) -> None:
+    """Completion-rate box plots of every policy in ``evaluation`` (one scale) with the reachability bound."""
     policies = list(dict.fromkeys(evaluation["policy"]))
     data = [evaluation.loc[evaluation["policy"] == p, "completion_rate"].to_numpy() for p in policies]
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(policies), 4.2))
     ax.boxplot(data, showmeans=True)
-    ax.set_xticks(range(1, len(policies) + 1), policies)
+    ax.set_xticks(range(1, len(policies) + 1), policies, rotation=25, ha="right", fontsize=8)
     bound = (evaluation["reachability_bound"] / evaluation["n_tasks"]).mean()
     ax.axhline(bound, color="grey", linestyle="--", linewidth=1, label=f"reachability bound (mean {bound:.2f})")
     ax.set_ylabel("task completion rate")
     ax.set_ylim(0, 1.02)
-    ax.set_title(title)
     ax.legend(loc="lower right", fontsize=8)
+
+
+def plot_completion_boxes(evaluation: pd.DataFrame, path: Path, title: str) -> None:
+    """Paper Fig. 6 at one scale: completion-rate box plots of every policy, with the reachability bound."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * evaluation["policy"].nunique(), 4.4))
+    _completion_boxes(ax, evaluation)
+    ax.set_title(title)
+    _save(fig, path)
+
+
+def plot_completion_by_scale(evaluation: pd.DataFrame, path: Path, title: str) -> None:
+    """Paper Fig. 6/7: one panel of completion-rate box plots per scale (tasks x UAVs), side by side."""
+    plt = _pyplot()
+    scales = evaluation[["n_tasks", "n_uavs"]].drop_duplicates().sort_values(["n_tasks", "n_uavs"])
+    n_policies = evaluation["policy"].nunique()
+    fig, axes = plt.subplots(1, len(scales), figsize=(len(scales) * (1.4 + 1.0 * n_policies), 4.6), squeeze=False)
+    for ax, (n_tasks, n_uavs) in zip(axes[0], scales.itertuples(index=False)):
+        _completion_boxes(ax, evaluation[(evaluation["n_tasks"] == n_tasks) & (evaluation["n_uavs"] == n_uavs)])
+        ax.set_title(f"{n_tasks} tasks, {n_uavs} UAV{'s' if n_uavs > 1 else ''}")
+    fig.suptitle(title)
+    _save(fig, path)
+
+
+def plot_training_comparison(histories: dict[str, pd.DataFrame], path: Path, title: str) -> None:
+    """Completion rate of the training episodes per update, for each policy trained in one case."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    for name, history in histories.items():
+        ax.plot(history["decisions"].to_numpy() / 1e6, history["completion_rate"], lw=1.2, label=name)
+    ax.set_xlabel("decisions (millions)")
+    ax.set_ylabel("completion rate of training episodes")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
     _save(fig, path)
 
 

@@ -7,12 +7,10 @@ of unexpected failures.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Iterator
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
@@ -57,10 +55,6 @@ class Executor(str, Enum):
 
 #: training settings a resumed run must share with its checkpoint (the network and the problem it learns)
 RESUME_FIXED_SETTINGS = ("n_tasks", "n_uavs", "width", "moments", "hops", "encoder_layers", "decision_features")
-
-
-#: sub-folder of a run folder that holds Prefect's persisted task results (the resume cache)
-RESULTS_CACHE = ".task-results"
 
 
 class Rollout(str, Enum):
@@ -128,20 +122,35 @@ def run(
     executor: ExecutorOpt = None,
     workers: WorkersOpt = None,
     ray_address: RayOpt = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="OUT holds a run of another configuration: remove that run's outputs and start over.")] = False,
 ) -> None:
     """The paper's reproduction for both cases (MRTA, SRTA): talent Pareto, co-design training, baselines
     from the front, their training, evaluation on the same instances, PSO morphology finalization.
 
-    Writes OUT/config.yaml, OUT/<case>/ (front, boundary, training folders, evaluation) and the run's
-    tables OUT/evaluation.parquet, OUT/morphology.parquet, OUT/costs.parquet.
+    Writes OUT/config.yaml, OUT/<case>/ (front, boundary, training folders, evaluation), the run's
+    tables OUT/evaluation.parquet, OUT/morphology.parquet, OUT/costs.parquet, and the report
+    OUT/report.md, OUT/report.html, OUT/figures/. Rerunning the same command on the same OUT resumes:
+    finished stages are reused and interrupted trainings continue from their checkpoints. A folder
+    made with another configuration is refused unless --force.
     """
     overrides = {"seed": seed, "execution": _execution_overrides(executor, workers, ray_address)}
     cfg = resolve_config(preset.value, config, overrides)
     created = _prepare_out_dir(out)
+    from codesign_core.run_folder import TASK_RESULTS, check_run_folder, discard_run_outputs
+
+    if not created:
+        if force:
+            removed = discard_run_outputs(out)
+            if removed:
+                typer.echo(f"--force: removed the previous run's outputs from {out}", err=True)
+        else:
+            check_run_folder(out, cfg)
+    from flows.executors import task_results_in
     from flows.reproduce import reproduce
 
     runners = {cfg.execution.executor, cfg.evaluation.executor, cfg.training.executor} - {"threads"}
-    with _task_results_in(out / RESULTS_CACHE):
+    with task_results_in(out / TASK_RESULTS):
         _run_flow(cfg, out, created, lambda: reproduce(cfg.model_dump(mode="json"), str(out)),
                   executor=next(iter(sorted(runners)), "threads"))
 
@@ -271,6 +280,71 @@ def train(
                                                     str(boundary) if boundary else None, pinned, rollout_spec))
 
 
+@app.command()
+def report(run_dir: Annotated[Path, typer.Argument(help="A finished run folder (from `codesign run`).", show_default=False)]) -> None:
+    """Rebuild a run's report from its tables: OUT/figures/*.png, OUT/report.md, OUT/report.html.
+
+    Reads config.yaml, each case's pareto.parquet, boundary.json and training histories, and
+    evaluation.parquet, morphology.parquet and costs.parquet; trains and evaluates nothing.
+    """
+    from codesign_core.report import build_report
+
+    paths = build_report(run_dir)
+    typer.echo(f"report in {paths['report_md']} and {paths['report_html']}")
+
+
+@app.command()
+def ui(
+    host: Annotated[str, typer.Option(help="Interface to bind; anything but 127.0.0.1 exposes the UI to the network.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(min=1, max=65535, help="Port of the UI and API.")] = 4200,
+) -> None:
+    """Start a Prefect server (UI + API) and print how to point runs at it.
+
+    In another shell, `export PREFECT_API_URL=http://HOST:PORT/api`; every `codesign` command then
+    reports to this server and its task graph shows in the UI. Stop with Ctrl-C.
+    """
+    import subprocess
+
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        typer.echo(f"warning: binding {host} makes the Prefect UI and API reachable from the network, "
+                   "without authentication", err=True)
+    url = f"http://{host}:{port}"
+    typer.echo(f"Prefect UI: {url}\nIn another shell:  export PREFECT_API_URL={url}/api")
+    command = [sys.executable, "-m", "prefect", "server", "start", "--host", host, "--port", str(port)]
+    env = {**os.environ, "PREFECT_SERVER_ANALYTICS_ENABLED": "false", "PREFECT_UI_API_URL": f"{url}/api"}
+    raise typer.Exit(subprocess.call(command, env=env))
+
+
+@app.command()
+def serve(
+    runs_root: Annotated[Path, typer.Option(help="Each deployment writes its run folder under this folder.")] = Path("runs"),
+    paper_cron: Annotated[str, typer.Option(help="Cron schedule (UTC) of the paper reproduction.")] = "0 2 * * 0",
+) -> None:
+    """Serve the reproduction's deployments from this process: smoke-on-demand, quick-on-demand and
+    paper-weekly (cron, default Sundays 02:00 UTC). One flow run at a time.
+
+    Needs a Prefect server: `codesign ui` in another shell and `export PREFECT_API_URL=...`. Trigger a
+    run with `prefect deployment run 'reproduce-preset/quick-on-demand'` or from the UI.
+    """
+    from prefect.settings import PREFECT_API_URL
+
+    if not PREFECT_API_URL.value():
+        raise UsageError("no Prefect server: start one with `codesign ui` and export PREFECT_API_URL")
+    from prefect.client.schemas.schedules import CronSchedule
+    from pydantic import ValidationError
+
+    try:
+        CronSchedule(cron=paper_cron)
+    except ValidationError:
+        raise UsageError(f"--paper-cron '{paper_cron}' is not a valid cron expression") from None
+    _prepare_out_dir(runs_root)
+    from prefect import serve as prefect_serve
+
+    from flows.deployments import reproduction_deployments
+
+    prefect_serve(*reproduction_deployments(runs_root, paper_cron), limit=1)
+
+
 @app.command("config")
 def show_config(preset: PresetOpt = Preset.quick, config: ConfigOpt = None) -> None:
     """Print the resolved configuration (preset <- --config file) as YAML."""
@@ -284,24 +358,6 @@ def _execution_overrides(executor: Executor | None, workers: int | None, ray_add
     if ray_address is not None:
         executor = Executor.ray
     return {"executor": executor.value if executor else None, "workers": workers, "ray_address": ray_address}
-
-
-@contextlib.contextmanager
-def _task_results_in(folder: Path) -> Iterator[None]:
-    """Persist cached task results (and their cache keys) under ``folder``, in this process and in every
-    worker it starts: a run folder then resumes wherever it is rerun, whatever PREFECT_HOME is."""
-    from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
-
-    name, previous = "PREFECT_LOCAL_STORAGE_PATH", os.environ.get("PREFECT_LOCAL_STORAGE_PATH")
-    os.environ[name] = str(folder.resolve())
-    try:
-        with temporary_settings({PREFECT_LOCAL_STORAGE_PATH: os.environ[name]}):
-            yield
-    finally:
-        if previous is None:
-            os.environ.pop(name, None)
-        else:
-            os.environ[name] = previous
 
 
 def _prepare_out_dir(out: Path) -> bool:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Iterator
+from pathlib import Path
 
 #: environment every worker gets: one BLAS/OpenMP thread (oversubscription on 2 cores is catastrophic)
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -83,3 +84,21 @@ def shared_prefect_api(executor: str) -> Iterator[str | None]:
         else:
             os.environ["PREFECT_API_URL"] = previous
         server.stop()
+
+
+@contextlib.contextmanager
+def task_results_in(folder: Path) -> Iterator[None]:
+    """Persist cached task results (and their cache keys) under ``folder``, in this process and in every
+    worker it starts: a run folder then resumes wherever it is rerun, whatever PREFECT_HOME is."""
+    from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
+
+    name, previous = "PREFECT_LOCAL_STORAGE_PATH", os.environ.get("PREFECT_LOCAL_STORAGE_PATH")
+    os.environ[name] = str(folder.resolve())
+    try:
+        with temporary_settings({PREFECT_LOCAL_STORAGE_PATH: os.environ[name]}):
+            yield
+    finally:
+        if previous is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = previous

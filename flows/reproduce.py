@@ -5,7 +5,7 @@ Per case: talent Pareto + boundary -> co-design training -> baselines picked fro
 the same instances -> PSO morphology finalization of every trained design. The SRTA case trains one UAV
 and is evaluated with one UAV at the MRTA scales' task counts. Then the run's tables:
 ``evaluation.parquet`` (with a ``case`` column), ``morphology.parquet``, ``costs.parquet`` (wall seconds
-per stage).
+per stage), and the report (figures, report.md, report.html, Prefect artifacts).
 """
 
 from __future__ import annotations
@@ -16,16 +16,20 @@ from pathlib import Path
 import pandas as pd
 from prefect import flow
 
-from codesign_core.config import CASES, RunConfig
+from codesign_core.config import CASES, RunConfig, resolve_config
 from codesign_core.evaluation import parse_scales
-from codesign_core.io import read_table
+from codesign_core.io import atomic_write_text, read_table
+from codesign_core.run_folder import TASK_RESULTS, check_run_folder, discard_run_outputs
 from flows.evaluate import evaluate_policies
-from flows.executors import with_executor
+from flows.executors import task_results_in, with_executor
 from flows.pareto import talent_pareto
+from tasks.report import report
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables
 from flows.train import train_policies
 
 HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
+#: the ``case`` of a cost row whose stage ran both cases side by side
+BOTH_CASES = "+".join(CASES)
 
 
 def case_config(cfg: RunConfig, case: str) -> dict:
@@ -64,8 +68,7 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
     training({f"{case}-codesign": dict(settings=case_cfgs[case]["training"], out_dir=codesign_dirs[case],
                                        boundary_path=str(out / case / "boundary.json"), pinned_talents=None,
                                        seed=cfg.seed) for case in CASES})
-    for case in CASES:
-        timed(case, "train-codesign", start)
+    timed(BOTH_CASES, "train-codesign", start)
     talents = {case: learned_talents(codesign_dirs[case]) for case in CASES}
     baselines = {case: pick_baselines(str(out / case / "pareto.parquet"), talents[case], case) for case in CASES}
 
@@ -74,8 +77,7 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
     training({f"{case}-baseline-{name}": dict(settings=case_cfgs[case]["training"], out_dir=folder,
                                              boundary_path=None, pinned_talents=baselines[case][name], seed=cfg.seed)
               for case in CASES for name, folder in baseline_dirs[case].items()})
-    for case in CASES:
-        timed(case, "train-baselines", start)
+    timed(BOTH_CASES, "train-baselines", start)
 
     for case in CASES:
         folder = out / case
@@ -98,4 +100,25 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
         timed(case, "finalize-morphology", start)
 
     write_run_tables(str(out), pd.concat(evaluations, ignore_index=True), pd.DataFrame(designs), pd.DataFrame(costs))
-    return {name: str(out / f"{name}.parquet") for name in ("evaluation", "morphology", "costs")}
+    paths = report(str(out))
+    return {**{name: str(out / f"{name}.parquet") for name in ("evaluation", "morphology", "costs")}, **paths}
+
+
+@flow(name="reproduce-preset", log_prints=True)
+def reproduce_preset(preset: str = "quick", out_dir: str = "runs/quick", config_file: str | None = None,
+                     seed: int | None = None, force: bool = False) -> dict[str, str]:
+    """The reproduction by preset name, for deployments (``codesign serve``, ``deployments/prefect.yaml``).
+
+    Same contract as ``codesign run``: the folder's configuration must match (or ``force``), a rerun
+    resumes, task results persist inside ``out_dir``.
+    """
+    cfg = resolve_config(preset, Path(config_file) if config_file else None, {"seed": seed})
+    out = Path(out_dir)
+    if force:
+        discard_run_outputs(out)
+    else:
+        check_run_folder(out, cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "config.yaml", cfg.to_yaml())
+    with task_results_in(out / TASK_RESULTS):
+        return reproduce(cfg.model_dump(mode="json"), str(out))

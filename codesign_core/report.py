@@ -1,0 +1,364 @@
+"""The run report: the paper's figures and tables, rebuilt from the tables of one run folder.
+
+``build_report(folder)`` reads ``config.yaml``, each case's front, boundary and training histories, and
+the run's ``evaluation``, ``morphology`` and ``costs`` tables; it writes ``figures/*.png``,
+``report.md`` and ``report.html`` (the same content), atomically. Nothing here trains or evaluates: the
+report of a finished run can be rebuilt at any time (``codesign report DIR``).
+
+What the paper reports is quoted beside our numbers (:data:`PAPER_COMPLETION`, :data:`PAPER_COSTS`), read
+from its text (section 4); its figures are not in the reference material, so medians read off its box
+plots are the ones the text states.
+"""
+
+from __future__ import annotations
+
+import html
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from codesign_core.boundary import BEYOND_DEPTHS, TalentBoundary
+from codesign_core.config import CASES
+from codesign_core.evaluation import paired_difference, summarize
+from codesign_core.figures import (plot_completion_by_scale, plot_talent_front, plot_training_comparison,
+                                   plot_training_history)
+from codesign_core.io import CorruptFileError, atomic_write_text, read_table
+from codesign_core.uav_model import MORPHOLOGY_COLUMNS
+
+CASE_TITLES = {"mrta": "Multi-robot task allocation (MRTA)", "srta": "Single-robot task allocation (SRTA)"}
+CODESIGN = "codesign"
+
+#: median task completion the paper states (section 4.E-F), by (case, tasks, policy kind)
+PAPER_COMPLETION: dict[tuple[str, int, str], str] = {
+    ("mrta", 50, "codesign"): "≈ 0.90",
+    ("mrta", 50, "baseline"): "≈ 0.83",
+    ("srta", 50, "codesign"): "> 0.90 (above the MRTA co-design)",
+    ("srta", 100, "codesign"): "≈ 0.65",
+    ("srta", 150, "codesign"): "< 0.50",
+}
+
+#: compute cost of each stage in the paper (section 4.G; i9-12900K, 24 threads, RTX 3080 Ti)
+PAPER_COSTS: dict[str, str] = {
+    "talent-pareto": "6.7 min (6 x NSGA-II) + 3.5 s (boundary)",
+    "train-codesign": "9 h 57 min",
+    "train-baselines": "6 h 49 min per fixed-talent training",
+    "evaluate": "not reported",
+    "finalize-morphology": "2.3 min (MDPSO)",
+}
+
+TALENT_COLUMNS = ("range_km", "speed_kmh", "capacity")
+
+
+class ReportInputError(CorruptFileError):
+    """The folder is not a finished run folder (a table or file is missing or unreadable)."""
+
+
+@dataclass
+class RunResults:
+    """Everything the report reads from one run folder."""
+
+    folder: Path
+    config: dict
+    fronts: dict[str, pd.DataFrame]
+    boundaries: dict[str, TalentBoundary]
+    histories: dict[str, dict[str, pd.DataFrame]]  # case -> policy -> training history
+    evaluation: pd.DataFrame
+    morphology: pd.DataFrame
+    costs: pd.DataFrame
+    cases: list[str] = field(default_factory=list)
+
+
+def load_run(folder: Path) -> RunResults:
+    """Read a finished run folder; :class:`ReportInputError` names the first missing or bad file."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ReportInputError(f"run folder not found: {folder}")
+    config_path = folder / "config.yaml"
+    try:
+        config = yaml.safe_load(config_path.read_text()) or {}
+    except FileNotFoundError:
+        raise ReportInputError(f"{folder} is not a run folder (no config.yaml)") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        raise ReportInputError(f"cannot read {config_path}") from None
+    if not isinstance(config, dict):
+        raise ReportInputError(f"{config_path} does not hold a configuration mapping")
+    tables = {}
+    for name in ("evaluation", "morphology", "costs"):
+        path = folder / f"{name}.parquet"
+        if not path.is_file():
+            raise ReportInputError(f"{folder} has no {name}.parquet: the run has not finished (rerun it to resume)")
+        tables[name] = read_table(path, name)
+    cases = [case for case in CASES if case in set(tables["evaluation"]["case"])]
+    fronts, boundaries, histories = {}, {}, {}
+    for case in cases:
+        fronts[case] = read_table(folder / case / "pareto.parquet", "pareto")
+        boundaries[case] = TalentBoundary.load(folder / case / "boundary.json")
+        histories[case] = {}
+        for training in sorted((folder / case).glob("*/training_history.parquet")):
+            histories[case][training.parent.name] = read_table(training, "training_history")
+        ordered = sorted(histories[case], key=lambda name: (name != CODESIGN, name))
+        histories[case] = {name: histories[case][name] for name in ordered}
+    return RunResults(folder, config, fronts, boundaries, histories, tables["evaluation"], tables["morphology"],
+                      tables["costs"], cases)
+
+
+# ------------------------------------------------------------------------------------------------ tables
+def completion_table(evaluation: pd.DataFrame, case: str, seed: int = 0) -> pd.DataFrame:
+    """Per scale and policy: episodes, mean completion with its 95 % bootstrap interval, median, the
+    reachability bound, and the paper's stated median where it states one."""
+    rows = evaluation[evaluation["case"] == case]
+    summary = summarize(rows, seed=seed)
+    order = {policy: i for i, policy in enumerate(dict.fromkeys(rows["policy"]))}
+    summary = summary.sort_values(["n_tasks", "n_uavs", "policy"], key=lambda col: col.map(order)
+                                  if col.name == "policy" else col).reset_index(drop=True)
+    kinds = summary["policy"].map(lambda p: "codesign" if p == CODESIGN else
+                                  "baseline" if p.startswith("baseline-") else p)
+    summary["paper_median"] = [PAPER_COMPLETION.get((case, int(n), kind), "")
+                               for n, kind in zip(summary["n_tasks"], kinds)]
+    return summary
+
+
+def codesign_advantage(evaluation: pd.DataFrame, case: str, seed: int = 0) -> pd.DataFrame:
+    """Paired co-design minus every other policy, per scale (same instances)."""
+    rows = evaluation[evaluation["case"] == case]
+    others = [p for p in dict.fromkeys(rows["policy"]) if p != CODESIGN]
+    frames = [paired_difference(rows, CODESIGN, other, seed=seed) for other in others]
+    frames = [frame for frame in frames if len(frame)]
+    if not frames:
+        return pd.DataFrame()
+    return pd.concat(frames, ignore_index=True).sort_values(["n_tasks", "n_uavs"], kind="stable").reset_index(drop=True)
+
+
+def design_table(morphology: pd.DataFrame, case: str) -> pd.DataFrame:
+    """Paper Table 2: target talents, the PSO morphology and the talents it achieves, per policy."""
+    return morphology[morphology["case"] == case].reset_index(drop=True)
+
+
+def cost_table(costs: pd.DataFrame, histories: dict[str, dict[str, pd.DataFrame]]) -> pd.DataFrame:
+    """Wall time per stage (as measured by the flow), the training time of each policy, and the paper's."""
+    rows = []
+    for stage, group in costs.groupby("stage", sort=False):
+        per_case = ", ".join(f"{case} {wall:.0f} s" for case, wall in zip(group["case"], group["wall_s"]))
+        # stages that ran both cases side by side carry the same wall time once per case
+        total = group["wall_s"].max() if group["wall_s"].nunique() == 1 else group["wall_s"].sum()
+        rows.append({"stage": stage, "wall_s": float(total), "detail": per_case, "paper": PAPER_COSTS.get(stage, "")})
+    for case, policies in histories.items():
+        for policy, history in policies.items():
+            if len(history):
+                rows.append({"stage": f"  training {case}/{policy}", "wall_s": float(history["wall_s"].iloc[-1]),
+                             "detail": f"{int(history['decisions'].iloc[-1]):,} decisions, "
+                                       f"{history['decisions'].iloc[-1] / history['wall_s'].iloc[-1]:.0f} decisions/s",
+                             "paper": ""})
+    return pd.DataFrame(rows)
+
+
+# ------------------------------------------------------------------------------------------------ figures
+def write_figures(run: RunResults) -> dict[str, Path]:
+    """The paper's figures from this run, under ``folder/figures``; returns name -> path."""
+    figures = run.folder / "figures"
+    paths: dict[str, Path] = {}
+    for case in run.cases:
+        label = case.upper()
+        paths[f"pareto_{case}"] = figures / f"pareto_{case}.png"
+        plot_talent_front(run.fronts[case], run.boundaries[case], paths[f"pareto_{case}"],
+                          f"{label} talent Pareto front and boundary model (paper Fig. 3)")
+        histories = run.histories[case]
+        if CODESIGN in histories:
+            paths[f"training_{case}"] = figures / f"training_{case}.png"
+            plot_training_history(histories[CODESIGN], paths[f"training_{case}"],
+                                  f"{label} co-design training history (paper Fig. {4 if case == 'mrta' else 5})",
+                                  run.boundaries[case])
+        if histories:
+            paths[f"training_compared_{case}"] = figures / f"training_compared_{case}.png"
+            plot_training_comparison(histories, paths[f"training_compared_{case}"],
+                                     f"{label}: co-design and fixed-talent baselines during training")
+        paths[f"completion_{case}"] = figures / f"completion_{case}.png"
+        plot_completion_by_scale(run.evaluation[run.evaluation["case"] == case], paths[f"completion_{case}"],
+                                 f"{label} task completion on unseen instances (paper Fig. {6 if case == 'mrta' else 7})")
+    return paths
+
+
+# ------------------------------------------------------------------------------------------------ text
+def _markdown_table(frame: pd.DataFrame, formats: dict[str, str] | None = None) -> str:
+    formats = formats or {}
+    header = "| " + " | ".join(frame.columns) + " |"
+    rule = "|" + "|".join("---" for _ in frame.columns) + "|"
+    lines = [header, rule]
+    for row in frame.itertuples(index=False):
+        cells = []
+        for column, value in zip(frame.columns, row):
+            if column in formats and isinstance(value, (int, float, np.integer, np.floating)) and np.isfinite(value):
+                cells.append(format(value, formats[column]))
+            else:
+                cells.append(str(value))
+        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
+    return "\n".join(lines)
+
+
+def _completion_markdown(summary: pd.DataFrame) -> str:
+    shown = pd.DataFrame({
+        "scale": [f"{t}/{u}" for t, u in zip(summary["n_tasks"], summary["n_uavs"])],
+        "policy": summary["policy"],
+        "episodes": summary["episodes"],
+        "mean [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
+                           zip(summary["mean"], summary["ci_low"], summary["ci_high"])],
+        "median": summary["median"].map(lambda x: f"{x:.3f}"),
+        "bound": summary["reachability_bound"].map(lambda x: f"{x:.3f}"),
+        "paper median": summary["paper_median"],
+    })
+    return _markdown_table(shown)
+
+
+def _advantage_markdown(advantage: pd.DataFrame) -> str:
+    shown = pd.DataFrame({
+        "scale": [f"{t}/{u}" for t, u in zip(advantage["n_tasks"], advantage["n_uavs"])],
+        "co-design minus": advantage["reference"],
+        "mean difference [95 % CI]": [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" for m, lo, hi in
+                                      zip(advantage["mean_difference"], advantage["ci_low"], advantage["ci_high"])],
+        "wins / ties / losses": [f"{w} / {t} / {loss}" for w, t, loss in
+                                 zip(advantage["wins"], advantage["ties"], advantage["losses"])],
+    })
+    return _markdown_table(shown)
+
+
+def _design_markdown(designs: pd.DataFrame) -> str:
+    columns = {"policy": "policy", "target_range_km": "target range km", "target_speed_kmh": "target speed km/h",
+               "target_capacity": "target capacity", "range_km": "range km", "speed_kmh": "speed km/h",
+               "capacity": "capacity", "error": "error"}
+    columns |= {name: name for name in MORPHOLOGY_COLUMNS if name != "packages"}
+    shown = designs[[c for c in columns if c in designs]].rename(columns=columns)
+    formats = {name: ".3f" for name in shown.columns} | {"error": ".1e", "target capacity": ".0f", "capacity": ".0f",
+                                                         "motor_power_w": ".0f", "battery_energy_wh": ".0f"}
+    return _markdown_table(shown, formats)
+
+
+def _front_summary(front: pd.DataFrame, boundary: TalentBoundary) -> str:
+    spans = (f"range {front['range_km'].min():.1f}-{front['range_km'].max():.1f} km, speed "
+             f"{front['speed_kmh'].min():.1f}-{front['speed_kmh'].max():.1f} km/h, "
+             f"{front['capacity'].min():.0f}-{front['capacity'].max():.0f} packages")
+    text = (f"{len(front)} Pareto designs ({spans}); capacity surface of degree {boundary.capacity_degree}"
+            f"{'' if boundary.capacity_quantile is None else f' fitted to the {boundary.capacity_quantile:g} quantile'}"
+            f", R² {boundary.capacity_r2:.3f}")
+    if np.isfinite(boundary.beyond_front_fraction):
+        deep = dict(zip(BEYOND_DEPTHS, boundary.beyond_front_deep))
+        text += (f"; of {boundary.beyond_front_samples:,} decoded talents, {100 * boundary.beyond_front_fraction:.1f} % "
+                 f"dominate a Pareto point ({100 * deep.get(0.01, np.nan):.1f} % by more than 1 %)")
+    return text + "."
+
+
+def _learned_talents(history: pd.DataFrame) -> str:
+    last = history.iloc[-1]
+    text = (f"{last['talent_range_km']:.2f} km, {last['talent_speed_kmh']:.1f} km/h, "
+            f"{last['talent_capacity']:.0f} packages after {int(last['decisions']):,} decisions")
+    if np.isfinite(last.get("talent_y1", np.nan)):  # learned talents (a fixed-talent run has none)
+        text += f" (talent std in y space {last['talent_std_y1']:.3f} / {last['talent_std_y2']:.3f})"
+    return text
+
+
+def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) -> str:
+    """The report as Markdown; figures are linked relative to the run folder."""
+    cfg = run.config
+    training, evaluation = cfg.get("training", {}), cfg.get("evaluation", {})
+    pareto = cfg.get("pareto", {})
+    generated = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [
+        f"# Co-design reproduction report: preset `{cfg.get('preset', '?')}`, seed {cfg.get('seed', '?')}",
+        "",
+        f"Run folder `{run.folder}`, report generated {generated}. Budgets: NSGA-II {pareto.get('runs')} runs x "
+        f"population {pareto.get('pop_size')} x {pareto.get('generations')} generations; "
+        f"{int(training.get('total_decisions', 0)):,} training decisions per policy "
+        f"({training.get('n_tasks')} tasks, {training.get('n_uavs')} UAVs for MRTA, 1 UAV for SRTA); "
+        f"{evaluation.get('episodes')} unseen evaluation episodes per scale, the same instances for every policy; "
+        f"OR-Tools {evaluation.get('ortools_time_limit_s')} s per instance. The paper: 6 x 120 x 40, about 20M "
+        "decisions, 250 episodes.",
+        "",
+        "Completion rate = tasks served before their deadline / tasks. *bound* = the mean reachability bound "
+        "(tasks a UAV could serve flying straight from the depot, on time and with range to return). "
+        "Intervals are 95 % bootstrap intervals of the mean over episodes; differences are paired on the same "
+        "instances.",
+        "",
+    ]
+    for case in run.cases:
+        title = CASE_TITLES[case]
+        lines += [f"## {title}", "", "### Talent Pareto front", "",
+                  _front_summary(run.fronts[case], run.boundaries[case]), ""]
+        if f"pareto_{case}" in figures:
+            lines += [f"![{case} Pareto front](figures/{figures[f'pareto_{case}'].name})", ""]
+        histories = run.histories[case]
+        lines += ["### Training", ""]
+        for name, history in histories.items():
+            if len(history):
+                lines.append(f"- `{name}`: {_learned_talents(history)}; last update's training completion "
+                             f"{history['completion_rate'].iloc[-1]:.3f}.")
+        lines.append("")
+        for key in (f"training_{case}", f"training_compared_{case}"):
+            if key in figures:
+                lines += [f"![{key}](figures/{figures[key].name})", ""]
+        lines += ["### Task completion on unseen instances", "",
+                  _completion_markdown(completion_table(run.evaluation, case, seed)), ""]
+        advantage = codesign_advantage(run.evaluation, case, seed)
+        if len(advantage):
+            lines += ["Co-design against every other policy, paired on the same instances:", "",
+                      _advantage_markdown(advantage), ""]
+        if f"completion_{case}" in figures:
+            lines += [f"![{case} completion](figures/{figures[f'completion_{case}'].name})", ""]
+        lines += ["### Designs (paper Table 2)", "",
+                  "Target talents, the morphology PSO finds for them (package count fixed to the target "
+                  "capacity) and the talents that morphology achieves; *error* is the normalized distance.", "",
+                  _design_markdown(design_table(run.morphology, case)), ""]
+    lines += ["## Compute cost (paper section 4.G)", "",
+              "Wall time of each stage on this machine, as the flow measured it; stages that train both "
+              "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti.",
+              "", _cost_markdown(cost_table(run.costs, run.histories)), ""]
+    return "\n".join(lines)
+
+
+def _cost_markdown(costs: pd.DataFrame) -> str:
+    shown = pd.DataFrame({"stage": costs["stage"], "wall time": costs["wall_s"].map(_duration),
+                          "detail": costs["detail"], "paper": costs["paper"]})
+    return _markdown_table(shown)
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.1f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.1f} min"
+    return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60)} min"
+
+
+HTML_PAGE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; max-width: 78rem; margin: 2rem auto; padding: 0 1rem; line-height: 1.45; }}
+table {{ border-collapse: collapse; margin: 0.6rem 0 1.2rem; font-size: 0.9rem; }}
+th, td {{ border: 1px solid #ccc; padding: 0.25rem 0.55rem; text-align: left; }}
+th {{ background: #f2f2f2; }}
+img {{ max-width: 100%; }}
+code {{ background: #f5f5f5; padding: 0 0.2rem; }}
+</style></head><body>
+{body}
+</body></html>
+"""
+
+
+def markdown_to_html(markdown_text: str, title: str) -> str:
+    """A standalone HTML page of the Markdown report (tables and images kept)."""
+    import markdown
+
+    body = markdown.markdown(markdown_text, extensions=["tables"])
+    return HTML_PAGE.format(title=html.escape(title), body=body)
+
+
+def build_report(folder: Path, seed: int = 0) -> dict[str, Path]:
+    """Figures, ``report.md`` and ``report.html`` of a finished run folder; returns their paths."""
+    run = load_run(folder)
+    figures = write_figures(run)
+    text = report_markdown(run, figures, seed)
+    atomic_write_text(run.folder / "report.md", text)
+    atomic_write_text(run.folder / "report.html", markdown_to_html(text, "Co-design reproduction report"))
+    return {"report_md": run.folder / "report.md", "report_html": run.folder / "report.html", **figures}

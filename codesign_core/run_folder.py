@@ -1,0 +1,90 @@
+"""The run folder's contract: one configuration per folder, so a rerun resumes and never mixes results.
+
+A reproduction writes its resolved configuration to ``DIR/config.yaml`` before any stage. Rerunning on
+the same folder with the same configuration resumes (finished stages are reused, training continues from
+its checkpoints). A different configuration is refused, because the folder's tables, checkpoints and
+cached results would then describe two experiments; ``discard_run_outputs`` (``--force``) removes the
+previous run's outputs first. Where the work runs (``execution``, the evaluation and training executors)
+does not change results, so it may differ between the runs.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from codesign_core.config import CASES, RunConfig
+
+#: sub-folder of a run folder holding Prefect's persisted task results (the resume cache)
+TASK_RESULTS = ".task-results"
+#: what a reproduction writes into its folder (and all that ``discard_run_outputs`` removes)
+RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.parquet", "morphology.parquet",
+                                "costs.parquet", "report.md", "report.html", "config.yaml")
+#: settings that say where work runs, not what is computed
+PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"))
+
+
+class RunFolderError(ValueError):
+    """The folder holds a run of another configuration, or an unreadable one (one-line message)."""
+
+
+def _without_placement(config: dict[str, Any]) -> dict[str, Any]:
+    data = {key: dict(value) if isinstance(value, dict) else value for key, value in config.items()}
+    for path in PLACEMENT_KEYS:
+        holder = data
+        for key in path[:-1]:
+            holder = holder.get(key, {})
+        holder.pop(path[-1], None)
+    return data
+
+
+def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
+    if isinstance(old, dict) and isinstance(new, dict):
+        keys = list(dict.fromkeys([*old, *new]))
+        return [d for key in keys for d in _differences(old.get(key), new.get(key), f"{prefix}{key}.")]
+    return [] if old == new else [prefix.rstrip(".")]
+
+
+def saved_config(folder: Path) -> RunConfig | None:
+    """The configuration a previous run wrote into ``folder`` (None: no previous run)."""
+    path = Path(folder) / "config.yaml"
+    if not path.exists():
+        return None
+    try:
+        return RunConfig.model_validate(yaml.safe_load(path.read_text()))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, ValidationError):
+        raise RunFolderError(f"{path} is unreadable or not a codesign configuration; "
+                             "use another --out, or --force to replace that run") from None
+
+
+def check_run_folder(folder: Path, config: RunConfig) -> None:
+    """Refuse ``folder`` if it holds a run made with a configuration other than ``config``."""
+    previous = saved_config(folder)
+    if previous is None:
+        return
+    changed = _differences(_without_placement(previous.model_dump(mode="json")),
+                           _without_placement(config.model_dump(mode="json")))
+    if changed:
+        shown = ", ".join(changed[:4]) + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
+        raise RunFolderError(f"{folder} holds a run made with another configuration ({shown} differ); "
+                             "use another --out, or --force to replace that run")
+
+
+def discard_run_outputs(folder: Path) -> list[Path]:
+    """Remove what a previous reproduction wrote into ``folder`` (only :data:`RUN_OUTPUTS`); returns
+    the removed paths. Anything else in the folder is left alone."""
+    removed = []
+    for name in RUN_OUTPUTS:
+        path = Path(folder) / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.exists() or path.is_symlink():
+            path.unlink()
+        else:
+            continue
+        removed.append(path)
+    return removed

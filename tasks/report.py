@@ -1,0 +1,39 @@
+"""Prefect task of the report stage: build the report files and publish them as Prefect artifacts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from prefect import task
+from prefect.artifacts import create_markdown_artifact, create_table_artifact
+from prefect.cache_policies import NO_CACHE
+
+from codesign_core.report import build_report, completion_table, cost_table, load_run
+
+#: Prefect artifact keys (lowercase letters, digits and dashes only)
+REPORT_ARTIFACT = "codesign-report"
+
+
+@task(name="build-report", cache_policy=NO_CACHE)
+def report(run_dir: str) -> dict[str, str]:
+    """Figures, report.md and report.html of the run; the report and its tables as artifacts."""
+    paths = build_report(Path(run_dir))
+    run = load_run(Path(run_dir))
+    description = f"co-design reproduction report of {run_dir}"
+    create_markdown_artifact(key=REPORT_ARTIFACT, markdown=paths["report_md"].read_text(), description=description)
+    for case in run.cases:
+        table = completion_table(run.evaluation, case)
+        create_table_artifact(key=f"completion-{case}", table=_records(table),
+                              description=f"{case.upper()} completion rates per scale and policy ({run_dir})")
+        designs = run.morphology[run.morphology["case"] == case]
+        create_table_artifact(key=f"designs-{case}", table=_records(designs),
+                              description=f"{case.upper()} talents and PSO morphology per policy ({run_dir})")
+    create_table_artifact(key="compute-costs", table=_records(cost_table(run.costs, run.histories)),
+                          description=f"wall time per stage ({run_dir})")
+    return {name: str(path) for name, path in paths.items()}
+
+
+def _records(frame) -> list[dict]:
+    """JSON-safe rows (numpy scalars -> Python numbers) for a table artifact."""
+    return [{key: (value.item() if hasattr(value, "item") else value) for key, value in row.items()}
+            for row in frame.to_dict("records")]

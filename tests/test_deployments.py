@@ -1,0 +1,133 @@
+"""UI and scheduling: `codesign ui` serves a Prefect server on 127.0.0.1, `codesign serve` registers the
+reproduction's deployments, and a triggered smoke deployment runs to completion. Also checks that
+deployments/prefect.yaml and docker/ point at things that exist."""
+
+from __future__ import annotations
+
+import inspect
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _wait(predicate, timeout_s: float, what: str, proc: subprocess.Popen | None = None, log: Path | None = None):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc is not None and proc.poll() is not None:
+            pytest.fail(f"{what}: process exited with {proc.returncode}:\n{log.read_text()[-3000:] if log else ''}")
+        try:
+            value = predicate()
+        except httpx.HTTPError:
+            value = None
+        if value:
+            return value
+        time.sleep(1.0)
+    pytest.fail(f"timed out after {timeout_s:.0f} s waiting for {what}:\n{log.read_text()[-3000:] if log else ''}")
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+@pytest.fixture(scope="module")
+def prefect_server(tmp_path_factory):
+    """`codesign ui` on a free port, in its own PREFECT_HOME; yields (api_url, env for clients)."""
+    home = tmp_path_factory.mktemp("prefect-home")
+    port = _free_port()
+    env = {key: value for key, value in os.environ.items() if key not in ("PREFECT_API_URL", "PREFECT_HOME")}
+    env |= {"PREFECT_HOME": str(home), "PREFECT_SERVER_ANALYTICS_ENABLED": "false", "PREFECT_LOGGING_LEVEL": "INFO"}
+    log = home / "server.log"
+    with log.open("w") as sink:
+        proc = subprocess.Popen([sys.executable, "-m", "flows.cli", "ui", "--port", str(port)], cwd=ROOT, env=env,
+                                stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
+    api = f"http://127.0.0.1:{port}/api"
+    try:
+        _wait(lambda: httpx.get(f"{api}/health", timeout=5).status_code == 200, 180, "the Prefect server", proc, log)
+        assert f"PREFECT_API_URL={api}" in log.read_text()
+        yield api, env | {"PREFECT_API_URL": api}
+    finally:
+        _stop(proc)
+
+
+def test_ui_listens_on_loopback_only(prefect_server):
+    api, _ = prefect_server
+    port = int(api.rsplit(":", 1)[1].split("/")[0])
+    addresses = {info[4][0] for info in socket.getaddrinfo(socket.gethostname(), None)} - {"127.0.0.1", "::1"}
+    for address in addresses:  # another interface of this machine must not answer
+        with socket.socket(socket.AF_INET6 if ":" in address else socket.AF_INET) as sock:
+            sock.settimeout(2)
+            assert sock.connect_ex((address, port)) != 0, f"the UI answers on {address}"
+
+
+def test_serve_registers_deployments_and_a_triggered_smoke_run_completes(prefect_server, tmp_path):
+    api, env = prefect_server
+    runs = tmp_path / "runs"
+    log = tmp_path / "serve.log"
+    with log.open("w") as sink:
+        proc = subprocess.Popen([sys.executable, "-m", "flows.cli", "serve", "--runs-root", str(runs)], cwd=ROOT,
+                                env=env, stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        def deployments():
+            response = httpx.post(f"{api}/deployments/filter", json={}, timeout=10)
+            return {d["name"]: d for d in response.json()} if response.status_code == 200 else None
+
+        found = _wait(lambda: (d := deployments()) and len(d) == 3 and d, 120, "the deployments", proc, log)
+        assert set(found) == {"smoke-on-demand", "quick-on-demand", "paper-weekly"}
+        schedules = found["paper-weekly"]["schedules"]
+        assert [s["schedule"]["cron"] for s in schedules] == ["0 2 * * 0"]
+        assert not found["quick-on-demand"]["schedules"]
+
+        run = httpx.post(f"{api}/deployments/{found['smoke-on-demand']['id']}/create_flow_run", json={}, timeout=10)
+        assert run.status_code == 201, run.text
+        run_id = run.json()["id"]
+
+        def final_state():
+            state = httpx.get(f"{api}/flow_runs/{run_id}", timeout=10).json()["state"]["type"]
+            return state if state in ("COMPLETED", "FAILED", "CRASHED", "CANCELLED") else None
+
+        assert _wait(final_state, 540, "the smoke flow run", proc, log) == "COMPLETED", log.read_text()[-4000:]
+    finally:
+        _stop(proc)
+    out = runs / "smoke-on-demand"
+    for name in ("config.yaml", "evaluation.parquet", "morphology.parquet", "costs.parquet", "report.md",
+                 "report.html", "mrta/pareto.parquet", "srta/boundary.json", "figures/completion_mrta.png"):
+        assert (out / name).is_file(), name
+
+
+def test_prefect_yaml_declares_the_served_deployments():
+    from flows import deployments
+    from flows.reproduce import reproduce_preset
+
+    spec = yaml.safe_load((ROOT / "deployments" / "prefect.yaml").read_text())
+    declared = {d["name"]: d for d in spec["deployments"]}
+    assert set(declared) == set(deployments.DEPLOYMENTS)
+    parameters = set(inspect.signature(reproduce_preset.fn).parameters)
+    for name, (preset, cron, _) in deployments.DEPLOYMENTS.items():
+        entry = declared[name]
+        module, function = entry["entrypoint"].split(":")
+        assert (ROOT / module).is_file() and function == "reproduce_preset"
+        assert entry["parameters"]["preset"] == preset and set(entry["parameters"]) <= parameters
+        assert [s["cron"] for s in entry.get("schedules", [])] == ([cron] if cron else [])
+        assert entry["work_pool"]["name"] == spec["deployments"][0]["work_pool"]["name"]
