@@ -33,7 +33,7 @@ def test_pareto_command_writes_outputs_and_resolved_config(prefect_api, tmp_path
     assert (again / "boundary.json").read_text() == (out / "boundary.json").read_text()
 
 
-def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path):
+def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, monkeypatch, capsys):
     from codesign_core.io import read_table as read
 
     out = tmp_path / "run"
@@ -57,6 +57,57 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path):
     assert (morphology["capacity"] == morphology["target_capacity"]).all()
     costs = read(out / "costs.parquet", "costs")
     assert {"talent-pareto", "train-codesign", "train-baselines", "evaluate", "finalize-morphology"} <= set(costs["stage"])
+    report = (out / "report.md").read_text()
+    for heading in ("Talent Pareto front", "Task completion on unseen instances", "Designs (paper Table 2)",
+                    "Compute cost (paper section 4.G)"):
+        assert report.count(heading) >= 1, heading
+    assert "≈ 0.90" in report  # the paper's number beside ours
+    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert {f"{kind}_{case}.png" for kind in ("pareto", "training", "completion") for case in ("mrta", "srta")} <= set(figures)
+    assert "<table>" in (out / "report.html").read_text()
+    _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypatch)
+    _check_report_rebuilds_from_tables(out)
+    _check_other_configuration_is_refused(out, tmp_path, capsys)
+
+
+def _forbid(monkeypatch, target: str):
+    def refuse(*args, **kwargs):
+        raise AssertionError(f"{target} ran again on a finished run folder")
+
+    monkeypatch.setattr(target, refuse)
+
+
+def _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypatch):
+    """The same command again (here in-process, on threads) reuses every finished stage."""
+    checkpoints = {p: p.stat().st_mtime_ns for p in out.rglob("checkpoints/*.pt")}
+    for target in ("tasks.pareto.run_nsga2", "tasks.evaluate.evaluate_chunk", "tasks.reproduce.finalize_morphology",
+                   "stable_baselines3.PPO.train", "stable_baselines3.PPO.collect_rollouts"):
+        _forbid(monkeypatch, target)
+    in_process = tmp_path / "threads.yaml"  # where work runs may change between the runs; results may not
+    in_process.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n")
+    assert main(["run", "--preset", "smoke", "--out", str(out), "--config", str(in_process)]) == 0
+    assert read_table(out / "evaluation.parquet", "evaluation").drop(columns="wall_s").equals(
+        evaluation.drop(columns="wall_s"))
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("checkpoints/*.pt")} == checkpoints
+    monkeypatch.undo()
+
+
+def _check_report_rebuilds_from_tables(out):
+    (out / "report.md").unlink()
+    for figure in (out / "figures").glob("*.png"):
+        figure.unlink()
+    assert main(["report", str(out)]) == 0
+    assert "Task completion on unseen instances" in (out / "report.md").read_text()
+    assert (out / "figures" / "completion_srta.png").is_file()
+
+
+def _check_other_configuration_is_refused(out, tmp_path, capsys):
+    capsys.readouterr()
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    assert main(["run", "--preset", "smoke", "--out", str(out), "--seed", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "another configuration (seed differ)" in err and "--force" in err and "\n" not in err.strip()
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
 
 
 def test_ray_and_process_executors_give_the_same_front_as_threads(prefect_api, tmp_path):

@@ -1,0 +1,45 @@
+"""The run folder's contract: one configuration per folder; --force removes only the run's own outputs."""
+
+from __future__ import annotations
+
+import pytest
+
+from codesign_core.config import resolve_config
+from codesign_core.run_folder import RUN_OUTPUTS, RunFolderError, check_run_folder, discard_run_outputs
+
+
+def test_same_configuration_and_other_placement_are_accepted(tmp_path):
+    cfg = resolve_config("smoke")
+    check_run_folder(tmp_path, cfg)  # empty folder
+    (tmp_path / "config.yaml").write_text(cfg.to_yaml())
+    check_run_folder(tmp_path, cfg)
+    elsewhere = resolve_config("smoke", overrides={"execution": {"executor": "ray", "workers": 7},
+                                                   "evaluation": {"executor": "threads"}})
+    check_run_folder(tmp_path, elsewhere)
+
+
+@pytest.mark.parametrize("overrides, named", [({"seed": 3}, "seed"), ({"training": {"total_decisions": 9}},
+                                                                     "training.total_decisions")])
+def test_other_configuration_is_refused_by_name(tmp_path, overrides, named):
+    (tmp_path / "config.yaml").write_text(resolve_config("smoke").to_yaml())
+    with pytest.raises(RunFolderError, match=f"another configuration \\({named} differ\\)"):
+        check_run_folder(tmp_path, resolve_config("smoke", overrides=overrides))
+
+
+def test_unreadable_saved_configuration_is_refused(tmp_path):
+    (tmp_path / "config.yaml").write_text("pareto: [runs: 3\n")
+    with pytest.raises(RunFolderError, match="unreadable"):
+        check_run_folder(tmp_path, resolve_config("smoke"))
+
+
+def test_discard_removes_only_the_runs_outputs(tmp_path):
+    for name in RUN_OUTPUTS:
+        path = tmp_path / name
+        if "." in name and not name.startswith("."):
+            path.write_text("x")
+        else:
+            (path / "inner").mkdir(parents=True)
+    (tmp_path / "notes.txt").write_text("mine")
+    removed = discard_run_outputs(tmp_path)
+    assert len(removed) == len(RUN_OUTPUTS)
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
