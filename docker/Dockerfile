@@ -17,8 +17,9 @@ COPY flows ./flows
 COPY deployments ./deployments
 RUN pip install .
 
-RUN useradd --create-home codesign
+# Deployments run from /opt/codesign (their entrypoint is flows/reproduce.py) and write to
+# /opt/codesign/runs, a volume owned by the unprivileged user.
+RUN useradd --create-home codesign && mkdir -p /opt/codesign/runs && chown codesign /opt/codesign/runs
 USER codesign
-WORKDIR /home/codesign
 ENTRYPOINT ["codesign"]
 CMD ["--help"]

@@ -30,13 +30,25 @@ def make_task_runner(executor: str, workers: int | None = None, ray_address: str
     if executor == "ray":
         from prefect_ray.task_runners import RayTaskRunner
 
-        env = {**WORKER_ENV, **{k: v for k, v in os.environ.items() if k.startswith("PREFECT_")}}
-        init_kwargs = {"runtime_env": {"env_vars": env}, "include_dashboard": False}
-        if ray_address is None:
-            # local cluster sized to the machine; small object store (results are small tables)
-            init_kwargs |= {"num_cpus": workers, "object_store_memory": 200 * 1024**2}
-        return RayTaskRunner(address=ray_address, init_kwargs=init_kwargs)
+        address, init_kwargs = ray_init_arguments(workers, ray_address)
+        return RayTaskRunner(address=address, init_kwargs=init_kwargs)
     raise ValueError(f"unknown executor '{executor}' (choose from threads, processes, ray)")
+
+
+def ray_init_arguments(workers: int, ray_address: str | None = None) -> tuple[str | None, dict]:
+    """The one place that decides how Ray starts: ``(address, ray.init keyword arguments)``.
+
+    An address (``--ray-address``, else the ``RAY_ADDRESS`` environment variable) joins that cluster as
+    it is. Without one, a local cluster is started, sized to ``workers`` CPUs, without the dashboard and
+    with a small object store (results are small tables). Every Ray worker gets one BLAS thread and this
+    process's ``PREFECT_*`` settings, so all of them report to the same Prefect API.
+    """
+    address = ray_address or os.environ.get("RAY_ADDRESS") or None
+    env = {**WORKER_ENV, **{k: v for k, v in os.environ.items() if k.startswith("PREFECT_")}}
+    kwargs: dict = {"runtime_env": {"env_vars": env}}
+    if address is None:
+        kwargs |= {"num_cpus": workers, "include_dashboard": False, "object_store_memory": 200 * 1024**2}
+    return address, kwargs
 
 
 def _drain_prefect_workers(timeout_s: float = 10.0) -> None:

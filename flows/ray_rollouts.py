@@ -49,10 +49,10 @@ class RayTalentVecEnv(VecEnv):
         if workers < 1 or num_envs % workers:
             raise ValueError("num_envs must be a positive multiple of workers")
         if not ray.is_initialized():
-            kwargs = {"include_dashboard": False}
-            if ray_address is None:
-                kwargs |= {"num_cpus": workers, "object_store_memory": 200 * 1024**2}
-            ray.init(address=ray_address, **kwargs)
+            from flows.executors import ray_init_arguments
+
+            address, kwargs = ray_init_arguments(workers, ray_address)
+            ray.init(address=address, **kwargs)
         self._ray = ray
         per = num_envs // workers
         actor = ray.remote(num_cpus=1)(_Worker)

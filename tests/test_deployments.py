@@ -131,3 +131,29 @@ def test_prefect_yaml_declares_the_served_deployments():
         assert entry["parameters"]["preset"] == preset and set(entry["parameters"]) <= parameters
         assert [s["cron"] for s in entry.get("schedules", [])] == ([cron] if cron else [])
         assert entry["work_pool"]["name"] == spec["deployments"][0]["work_pool"]["name"]
+
+
+def test_docker_files_are_consistent_with_the_project():
+    compose = yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
+    services = compose["services"]
+    assert set(services) == {"prefect-server", "ray-head", "worker"}
+    for service in services.values():
+        assert service["build"] == {"context": "..", "dockerfile": "docker/Dockerfile"}
+        for port in service.get("ports", []):
+            assert port.startswith("127.0.0.1:"), f"{port} is published beyond the loopback interface"
+    worker = services["worker"]
+    assert worker["environment"]["PREFECT_API_URL"] == "http://prefect-server:4200/api"
+    assert worker["environment"]["RAY_ADDRESS"].startswith("ray://ray-head:")
+    assert "--pool codesign" in " ".join(worker["entrypoint"])
+    assert any(v.endswith(":/opt/codesign/runs") for v in worker["volumes"])
+    pool = yaml.safe_load((ROOT / "deployments" / "prefect.yaml").read_text())["deployments"][0]["work_pool"]["name"]
+    assert pool == "codesign"
+
+    dockerfile = (ROOT / "docker" / "Dockerfile").read_text().splitlines()
+    assert any("torch==2.13.0" in line and "whl/cpu" in line for line in dockerfile)
+    for line in dockerfile:
+        if line.startswith("COPY "):
+            for source in line.split()[1:-1]:
+                assert (ROOT / source).exists(), f"Dockerfile copies {source}, which does not exist"
+    assert any(line.startswith("USER ") and "root" not in line for line in dockerfile)
+    assert services["ray-head"]["volumes"] == worker["volumes"], "Ray tasks must see the worker's run folders"
