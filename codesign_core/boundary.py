@@ -215,7 +215,10 @@ class TalentBoundary:
             raise CorruptFileError(f"cannot read boundary file {path}: {exc}") from None
         if not isinstance(data, dict):
             raise CorruptFileError(f"invalid talent boundary in {path}: not a JSON object")
-        return cls.from_dict(data)
+        try:
+            return cls.from_dict(data)
+        except CorruptFileError as exc:
+            raise CorruptFileError(f"{path}: {exc}") from None
 
     def _validate(self) -> None:
         numbers = [self.range_min_km, self.range_max_km, *self.speed_lower_coef, *self.speed_upper_coef,

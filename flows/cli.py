@@ -326,11 +326,8 @@ def serve(
     Needs a Prefect server: `codesign ui` in another shell and `export PREFECT_API_URL=...`. Trigger a
     run with `prefect deployment run 'reproduce-preset/quick-on-demand'` or from the UI.
     """
-    from prefect.settings import PREFECT_API_URL
-
-    if not PREFECT_API_URL.value():
-        raise UsageError("no Prefect server: start one with `codesign ui` and export PREFECT_API_URL")
     from prefect.client.schemas.schedules import CronSchedule
+    from prefect.settings import PREFECT_API_URL
     from pydantic import ValidationError
 
     try:
@@ -338,6 +335,8 @@ def serve(
     except ValidationError:
         raise UsageError(f"--paper-cron '{paper_cron}' is not a valid cron expression") from None
     _prepare_out_dir(runs_root)
+    if not PREFECT_API_URL.value():
+        raise UsageError("no Prefect server: start one with `codesign ui` and export PREFECT_API_URL")
     from prefect import serve as prefect_serve
 
     from flows.deployments import reproduction_deployments

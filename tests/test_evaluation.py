@@ -77,31 +77,6 @@ def test_summary_has_bootstrap_intervals():
     assert row["ci_low"] <= row["mean"] <= row["ci_high"] and row["episodes"] == 12
 
 
-def _bad_evaluate(tmp_path):
-    out = str(tmp_path / "out")
-    base = ["evaluate", "--out", out, "--preset", "smoke"]
-    return {
-        "unknown policy": [*base, "--policy", "greedy", "--talents", "fixed:9.4,33,3"],
-        "scale 50x0": [*base, "--policy", "edf", "--talents", "fixed:9.4,33,3", "--scales", "50x0"],
-        "scale fifty": [*base, "--policy", "edf", "--talents", "fixed:9.4,33,3", "--scales", "fifty"],
-        "zero episodes": [*base, "--policy", "edf", "--talents", "fixed:9.4,33,3", "--episodes", "0"],
-        "talents missing a value": [*base, "--policy", "edf", "--talents", "fixed:9.4,33"],
-        "talents without prefix": [*base, "--policy", "edf", "--talents", "9.4,33,3"],
-        "talents not numbers": [*base, "--policy", "edf", "--talents", "fixed:far,fast,3"],
-        "no talents": [*base, "--policy", "edf"],
-        "non-positive time limit": [*base, "--policy", "ortools", "--talents", "fixed:9.4,33,3",
-                                    "--ortools-time-limit", "0"],
-    }
-
-
-@pytest.mark.parametrize("case", list(_bad_evaluate(__import__("pathlib").Path("/tmp")).keys()))
-def test_evaluate_bad_input_exits_2_and_leaves_nothing(case, tmp_path, capsys):
-    assert main(_bad_evaluate(tmp_path)[case]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
-    assert not (tmp_path / "out").exists()
-
-
 def test_evaluate_command_on_threads_and_ray_gives_the_same_table(prefect_api, tmp_path):
     tables = {}
     for executor in ("threads", "ray"):

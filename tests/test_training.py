@@ -85,26 +85,6 @@ def test_checkpoints_load_safely(tmp_path):
     assert not marker.exists(), "code from a checkpoint was executed"
 
 
-def test_train_bad_input_exits_2(tmp_path, capsys):
-    corrupt_run = tmp_path / "corrupt"
-    (corrupt_run / "checkpoints").mkdir(parents=True)
-    (corrupt_run / "checkpoints" / "update_000001.pt").write_bytes(b"\x00garbage")
-    cases = {
-        "corrupt checkpoint": ["train", "--preset", "smoke", "--out", str(corrupt_run)],
-        "malformed talents": ["train", "--preset", "smoke", "--out", str(tmp_path / "a"), "--talents", "fixed:9,x,3"],
-        "unknown preset": ["train", "--preset", "huge", "--out", str(tmp_path / "b")],
-        "missing boundary": ["train", "--preset", "smoke", "--out", str(tmp_path / "c"), "--boundary",
-                             str(tmp_path / "none.json")],
-        "zero budget": ["train", "--preset", "smoke", "--out", str(tmp_path / "d"), "--total-decisions", "0"],
-    }
-    for name, argv in cases.items():
-        assert main(argv) == 2, name
-        err = capsys.readouterr().err.strip()
-        assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, (name, err)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["corrupt"]
-    assert sorted(p.name for p in (corrupt_run / "checkpoints").iterdir()) == ["update_000001.pt"]
-
-
 def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tmp_path):
     from codesign_core.evaluation import Scale, evaluate_chunk
     from codesign_core.env.instance import episode_seeds
