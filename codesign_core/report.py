@@ -44,6 +44,7 @@ PAPER_COMPLETION: dict[tuple[str, int, str], str] = {
 #: compute cost of each stage in the paper (section 4.G; i9-12900K, 24 threads, RTX 3080 Ti)
 PAPER_COSTS: dict[str, str] = {
     "talent-pareto": "6.7 min (6 x NSGA-II) + 3.5 s (boundary)",
+    "train": "9 h 57 min co-design; 6 h 49 min per fixed-talent training",
     "train-codesign": "9 h 57 min",
     "train-baselines": "6 h 49 min per fixed-talent training",
     "evaluate": "not reported",
@@ -152,7 +153,7 @@ def cost_table(costs: pd.DataFrame, histories: dict[str, dict[str, pd.DataFrame]
                 rows.append({"stage": f"  training {case}/{policy}", "wall_s": float(history["wall_s"].iloc[-1]),
                              "detail": f"{int(history['decisions'].iloc[-1]):,} decisions, "
                                        f"{history['decisions'].iloc[-1] / history['wall_s'].iloc[-1]:.0f} decisions/s",
-                             "paper": ""})
+                             "paper": "9 h 57 min" if policy == CODESIGN else "6 h 49 min"})
     return pd.DataFrame(rows)
 
 

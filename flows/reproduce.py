@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 from prefect import flow
+from prefect.futures import as_completed
 
 from codesign_core.config import CASES, RunConfig, resolve_config
 from codesign_core.evaluation import parse_scales
@@ -25,7 +26,7 @@ from flows.executors import task_results_in, with_executor
 from flows.pareto import talent_pareto
 from tasks.report import report
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables
-from flows.train import train_policies
+from tasks.train import train_policy
 
 HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
 #: the ``case`` of a cost row whose stage ran both cases side by side
@@ -41,12 +42,44 @@ def case_config(cfg: RunConfig, case: str) -> dict:
     return config
 
 
+@flow(name="train-policies", log_prints=True)
+def train_policies(cases: dict[str, dict]) -> dict[str, dict]:
+    """Every training of the reproduction, as soon as it can start: each case's co-design first, and
+    the moment one finishes, that case's baselines (picked from its front around the learned talents).
+
+    Args:
+        cases: case -> {"settings": training settings, "folder": the case folder (with pareto.parquet
+            and boundary.json), "seed": training seed}.
+
+    Returns:
+        case -> {"talents": learned talents, "baselines": baseline name -> pinned talents}.
+    """
+    codesign = {}
+    for case, spec in cases.items():
+        future = train_policy.with_options(task_run_name=f"train-{case}-codesign").submit(
+            spec["settings"], f"{spec['folder']}/codesign", f"{spec['folder']}/boundary.json", None, spec["seed"])
+        codesign[future] = case
+    results, baseline_futures = {}, []
+    for future in as_completed(list(codesign)):
+        future.result()
+        case, spec = codesign[future], cases[codesign[future]]
+        talents = learned_talents(f"{spec['folder']}/codesign")
+        baselines = pick_baselines(f"{spec['folder']}/pareto.parquet", talents, case)
+        results[case] = {"talents": talents, "baselines": baselines}
+        for name, pinned in baselines.items():
+            baseline_futures.append(train_policy.with_options(task_run_name=f"train-{case}-baseline-{name}").submit(
+                spec["settings"], f"{spec['folder']}/baseline-{name}", None, pinned, spec["seed"]))
+    for future in baseline_futures:
+        future.result()
+    return {case: results[case] for case in cases}
+
+
 @flow(name="reproduce", log_prints=True)
 def reproduce(config: dict, out_dir: str) -> dict[str, str]:
     """Every stage for both cases into ``out_dir``; returns the paths of the run's tables.
 
-    Both cases' co-design trainings run side by side, then all their baselines, on the runner that
-    ``training.executor`` names (one training per worker); evaluations then run case by case.
+    All trainings run side by side on the runner that ``training.executor`` names (one training per
+    worker, see :func:`train_policies`); evaluations then run case by case.
     """
     cfg = RunConfig.model_validate(config)
     out = Path(out_dir)
@@ -64,20 +97,13 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
         timed(case, "talent-pareto", start)
 
     start = time.perf_counter()
+    trained = training({case: {"settings": case_cfgs[case]["training"], "folder": str(out / case), "seed": cfg.seed}
+                        for case in CASES})
+    timed(BOTH_CASES, "train", start)
     codesign_dirs = {case: str(out / case / "codesign") for case in CASES}
-    training({f"{case}-codesign": dict(settings=case_cfgs[case]["training"], out_dir=codesign_dirs[case],
-                                       boundary_path=str(out / case / "boundary.json"), pinned_talents=None,
-                                       seed=cfg.seed) for case in CASES})
-    timed(BOTH_CASES, "train-codesign", start)
-    talents = {case: learned_talents(codesign_dirs[case]) for case in CASES}
-    baselines = {case: pick_baselines(str(out / case / "pareto.parquet"), talents[case], case) for case in CASES}
-
-    start = time.perf_counter()
+    talents = {case: trained[case]["talents"] for case in CASES}
+    baselines = {case: trained[case]["baselines"] for case in CASES}
     baseline_dirs = {case: {name: str(out / case / f"baseline-{name}") for name in baselines[case]} for case in CASES}
-    training({f"{case}-baseline-{name}": dict(settings=case_cfgs[case]["training"], out_dir=folder,
-                                             boundary_path=None, pinned_talents=baselines[case][name], seed=cfg.seed)
-              for case in CASES for name, folder in baseline_dirs[case].items()})
-    timed(BOTH_CASES, "train-baselines", start)
 
     for case in CASES:
         folder = out / case

@@ -26,18 +26,3 @@ def train_flow(config: dict, out_dir: str, boundary_path: str | None = None,
     return train_policy(cfg.training.model_dump(mode="json"), out_dir, boundary_path, pinned_talents, cfg.seed,
                         ray_rollouts)
 
-
-@flow(name="train-policies", log_prints=True)
-def train_policies(jobs: dict[str, dict]) -> dict[str, str]:
-    """Train several policies side by side (one task each, on the flow's task runner).
-
-    Args:
-        jobs: name -> keyword arguments of :func:`tasks.train.train_policy` (settings, out_dir,
-            boundary_path, pinned_talents, seed).
-
-    Returns:
-        name -> path of that policy's training history.
-    """
-    futures = {name: train_policy.with_options(task_run_name=f"train-{name}").submit(**job)
-               for name, job in jobs.items()}
-    return {name: future.result() for name, future in futures.items()}

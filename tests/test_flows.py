@@ -56,7 +56,7 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     assert {"codesign"} <= set(morphology["policy"]) and morphology["feasible"].all()
     assert (morphology["capacity"] == morphology["target_capacity"]).all()
     costs = read(out / "costs.parquet", "costs")
-    assert {"talent-pareto", "train-codesign", "train-baselines", "evaluate", "finalize-morphology"} <= set(costs["stage"])
+    assert {"talent-pareto", "train", "evaluate", "finalize-morphology"} <= set(costs["stage"])
     report = (out / "report.md").read_text()
     for heading in ("Talent Pareto front", "Task completion on unseen instances", "Designs (paper Table 2)",
                     "Compute cost (paper section 4.G)"):
