@@ -31,8 +31,8 @@ SCALES = (Scale(50, 5), Scale(100, 10), Scale(150, 15))
 
 
 def _job(args):
-    label, talents, policy, scale, seeds, time_limit = args
-    table = evaluate_chunk(policy, scale, talents, seeds, planner=PlannerConfig(time_limit_s=time_limit))
+    label, talents, policy, scale, seeds, planner = args
+    table = evaluate_chunk(policy, scale, talents, seeds, planner=planner)
     table["talent_point"] = label
     return table
 
@@ -43,10 +43,12 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--episodes", type=int, default=250)
     parser.add_argument("--ortools-episodes", type=int, default=20)
-    parser.add_argument("--ortools-time-limit", type=float, default=2.0)
+    parser.add_argument("--ortools-solution-limit", type=int, default=PlannerConfig.solution_limit)
+    parser.add_argument("--ortools-time-limit", type=float, default=PlannerConfig.time_limit_s)
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     args = parser.parse_args()
     boundary = TalentBoundary.load(args.boundary)
+    planner = PlannerConfig(solution_limit=args.ortools_solution_limit, time_limit_s=args.ortools_time_limit)
     jobs = []
     for label, y in POINTS.items():
         decoded = boundary.decode(np.array([y]))
@@ -54,9 +56,9 @@ def main() -> None:
         for scale in SCALES:
             seeds = episode_seeds(0, scale.n_tasks, scale.n_uavs, args.episodes)
             for policy in ("feas-rnd", "edf", "nearest"):
-                jobs.append((label, talents, policy, scale, seeds, args.ortools_time_limit))
+                jobs.append((label, talents, policy, scale, seeds, planner))
             for chunk in np.array_split(seeds[: args.ortools_episodes], max(1, args.ortools_episodes // 5)):
-                jobs.append((label, talents, "ortools", scale, chunk, args.ortools_time_limit))
+                jobs.append((label, talents, "ortools", scale, chunk, planner))
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         table = pd.concat(list(pool.map(_job, jobs)), ignore_index=True)
     write_table(table, args.out / "calibration.parquet", table="calibration")

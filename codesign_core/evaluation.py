@@ -8,7 +8,8 @@ Rows of the evaluation table (:data:`EVALUATION_COLUMNS`): the policy and its ta
 episode seed, successes, completion rate, the instance's reachability bound (tasks a UAV could serve
 flying straight from the depot; no policy can exceed it), decisions, wall seconds per episode (the
 chunk's wall time shared equally by its episodes: lock-step episodes have no separate times) and, for the
-OR-Tools planner, planned tasks and plan deviations.
+OR-Tools planner, planned tasks, plan deviations and whether its search was stopped by the time cap
+rather than its solution limit (only then is a plan machine-dependent).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ POLICIES: tuple[str, ...] = (*HEURISTICS, ORTOOLS)
 EVALUATION_COLUMNS: tuple[str, ...] = (
     "policy", "range_km", "speed_kmh", "capacity", "n_tasks", "n_uavs", "episode_seed", "n_success",
     "completion_rate", "reachability_bound", "decisions", "wall_s", "planned_tasks", "plan_deviations",
+    "planner_time_capped",
 )
 
 
@@ -103,13 +105,15 @@ def evaluate_chunk(
     core = BatchedMRTAFlood(spec, len(seeds))
     core.reset(seeds, talents)
     planned = np.zeros(len(seeds), dtype=np.int64)
+    capped = np.zeros(len(seeds), dtype=bool)
     if trained is not None:
         act = trained
         torch_threads_one()
     elif policy == ORTOOLS:
         plans = [plan_instance(core.instances[i], spec, talents, planner) for i in range(len(seeds))]
-        planned = np.array([sum(1 for route in plan for action in route if action > 0) for plan in plans])
-        act = PlanPolicy(plans)
+        planned = np.array([plan.planned_tasks for plan in plans], dtype=np.int64)
+        capped = np.array([plan.time_capped for plan in plans])
+        act = PlanPolicy([plan.routes for plan in plans])
     else:
         act = make_heuristic(policy, seed)
     while not core.done.all():
@@ -131,6 +135,7 @@ def evaluate_chunk(
         "wall_s": wall / len(seeds),
         "planned_tasks": planned if policy == ORTOOLS else np.full(len(seeds), -1, dtype=np.int64),
         "plan_deviations": act.deviations.copy() if policy == ORTOOLS else np.zeros(len(seeds), dtype=np.int64),
+        "planner_time_capped": capped,
     })[list(EVALUATION_COLUMNS)]
 
 

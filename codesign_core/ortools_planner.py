@@ -22,11 +22,17 @@ plan is then *replayed* through the environment (:class:`PlanPolicy`), which sco
 same rules as every other policy; a UAV that finished its plan while tasks are still allowed to it has to
 take one (the environment has no "stay" action): it takes the nearest, and the replay counts such
 decisions as plan deviations.
+
+Determinism: the search stops after ``solution_limit`` solutions (single-threaded, so the same instance
+gives the same plan on any machine and under any load). ``time_limit_s`` is only a safety cap; a search it
+stops depends on the machine's speed, and :class:`Plan` says so (``time_capped``, a column of the
+evaluation table).
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,7 +48,8 @@ SECONDS_PER_HOUR = 3600.0
 class PlannerConfig:
     """Search budget and reload-node model of the OR-Tools planner."""
 
-    time_limit_s: float = 2.0
+    solution_limit: int = 100  # the search budget: deterministic
+    time_limit_s: float = 30.0  # safety cap (a capped search is machine-dependent)
     budget_fractions: tuple[float, ...] = (1 / 3, 2 / 3, 1.0)  # trip-length budgets, as fractions of R
     extra_reloads: int = 2  # reload copies per budget beyond the trips the fleet can need
     first_solution: str = "PARALLEL_CHEAPEST_INSERTION"
@@ -50,12 +57,27 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         if not self.time_limit_s > 0:
             raise ValueError("time_limit_s must be > 0")
+        if self.solution_limit < 1:
+            raise ValueError("solution_limit must be >= 1")
         if not self.budget_fractions or not all(0 < f <= 1 for f in self.budget_fractions):
             raise ValueError("budget_fractions must lie in (0, 1]")
 
 
-def plan_instance(instance: Instance, spec: EnvSpec, talents, config: PlannerConfig = PlannerConfig()) -> list[list[int]]:
-    """Routes for one instance: per UAV, the environment actions in order (task j -> j + 1, reload -> 0)."""
+@dataclass(frozen=True)
+class Plan:
+    """The planner's answer for one instance."""
+
+    routes: list[list[int]]  # per UAV, the environment actions in order (task j -> j + 1, reload -> 0)
+    solutions: int  # solutions the search went through
+    time_capped: bool  # stopped by the time cap before the solution limit (machine-dependent)
+
+    @property
+    def planned_tasks(self) -> int:
+        return sum(1 for route in self.routes for action in route if action > 0)
+
+
+def plan_instance(instance: Instance, spec: EnvSpec, talents, config: PlannerConfig = PlannerConfig()) -> Plan:
+    """Plan one instance with OR-Tools; see :class:`Plan`."""
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     range_km, speed_kmh, capacity = float(talents[0]), float(talents[1]), int(talents[2])
@@ -128,18 +150,23 @@ def plan_instance(instance: Instance, spec: EnvSpec, talents, config: PlannerCon
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, config.first_solution)
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    params.solution_limit = config.solution_limit
     params.time_limit.FromMilliseconds(int(config.time_limit_s * 1000))
+    start = time.perf_counter()
     solution = routing.SolveWithParameters(params)
+    solutions = int(routing.solver().Solutions())
+    # the status says SUCCESS whichever limit stopped the search; guided local search never ends by itself
+    time_capped = solutions < config.solution_limit and time.perf_counter() - start >= 0.95 * config.time_limit_s
     routes: list[list[int]] = [[] for _ in range(n_uavs)]
     if solution is None:
-        return routes
+        return Plan(routes, solutions, time_capped)
     for vehicle in range(n_uavs):
         index = solution.Value(routing.NextVar(routing.Start(vehicle)))
         while not routing.IsEnd(index):
             n = node(index)
             routes[vehicle].append(0 if is_reload[n] else n)
             index = solution.Value(routing.NextVar(index))
-    return routes
+    return Plan(routes, solutions, time_capped)
 
 
 class PlanPolicy:

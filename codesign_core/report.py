@@ -260,6 +260,12 @@ def _learned_talents(history: pd.DataFrame) -> str:
     return text
 
 
+def _ortools_budget(evaluation: dict) -> str:
+    if "ortools_solution_limit" in evaluation:
+        return (f"{evaluation['ortools_solution_limit']} solutions (capped at {evaluation.get('ortools_time_limit_s')} s)")
+    return f"{evaluation.get('ortools_time_limit_s')} s"
+
+
 def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) -> str:
     """The report as Markdown; figures are linked relative to the run folder."""
     cfg = run.config
@@ -274,7 +280,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         f"{int(training.get('total_decisions', 0)):,} training decisions per policy "
         f"({training.get('n_tasks')} tasks, {training.get('n_uavs')} UAVs for MRTA, 1 UAV for SRTA); "
         f"{evaluation.get('episodes')} unseen evaluation episodes per scale, the same instances for every policy; "
-        f"OR-Tools {evaluation.get('ortools_time_limit_s')} s per instance. The paper: 6 x 120 x 40, about 20M "
+        f"OR-Tools {_ortools_budget(evaluation)} per instance. The paper: 6 x 120 x 40, about 20M "
         "decisions, 250 episodes.",
         "",
         "Completion rate = tasks served before their deadline / tasks. *bound* = the mean reachability bound "

@@ -170,7 +170,10 @@ def evaluate(
     preset: PresetOpt = Preset.quick,
     config: ConfigOpt = None,
     seed: SeedOpt = None,
-    ortools_time_limit: Annotated[float | None, typer.Option(help="OR-Tools search seconds per instance.")] = None,
+    ortools_solution_limit: Annotated[int | None, typer.Option(
+        help="OR-Tools search budget per instance, in solutions (deterministic).")] = None,
+    ortools_time_limit: Annotated[float | None, typer.Option(
+        help="Safety cap in seconds on one OR-Tools search (a capped plan depends on the machine).")] = None,
     executor: ExecutorOpt = None,
     workers: WorkersOpt = None,
     ray_address: RayOpt = None,
@@ -201,6 +204,7 @@ def evaluate(
     overrides = {
         "seed": seed,
         "evaluation": {"scales": scale_list, "episodes": episodes, "ortools_time_limit_s": ortools_time_limit,
+                       "ortools_solution_limit": ortools_solution_limit,
                        "executor": execution.pop("executor")},
         "execution": execution,
     }

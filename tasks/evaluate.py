@@ -17,7 +17,7 @@ from codesign_core.ortools_planner import PlannerConfig
 
 @task(name="evaluate-chunk", retries=2, cache_policy=INPUTS + TASK_SOURCE, persist_result=True)
 def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[float], seeds: list[int],
-                      seed: int, allow_late_arrivals: bool, ortools_time_limit_s: float,
+                      seed: int, allow_late_arrivals: bool, ortools_solution_limit: int, ortools_time_limit_s: float,
                       policy_fingerprint: str = "") -> pd.DataFrame:
     """Play one chunk of episodes with one policy (cached: a rerun skips finished chunks).
 
@@ -29,7 +29,8 @@ def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[floa
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     return evaluate_chunk(policy, Scale(n_tasks, n_uavs), np.asarray(talents), np.asarray(seeds, dtype=np.int64),
                           seed=seed, allow_late_arrivals=allow_late_arrivals,
-                          planner=PlannerConfig(time_limit_s=ortools_time_limit_s))
+                          planner=PlannerConfig(solution_limit=ortools_solution_limit,
+                                                time_limit_s=ortools_time_limit_s))
 
 
 @task(name="write-evaluation", cache_policy=NO_CACHE)

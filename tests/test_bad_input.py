@@ -134,6 +134,8 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "evaluate: zero episodes": ([*ev, "--policy", "edf", *team, "--episodes", "0"], "evaluation.episodes"),
         "evaluate: talents without prefix": ([*ev, "--policy", "edf", "--talents", "9.4,33,3"], "9.4,33,3"),
         "evaluate: talents not numbers": ([*ev, "--policy", "edf", "--talents", "fixed:far,fast,3"], "far"),
+        "evaluate: zero OR-Tools solutions": ([*ev, "--policy", "ortools", *team, "--ortools-solution-limit", "0"],
+                                              "ortools_solution_limit"),
         "evaluate: zero OR-Tools time": ([*ev, "--policy", "ortools", *team, "--ortools-time-limit", "0"],
                                          "ortools_time_limit_s"),
         # train

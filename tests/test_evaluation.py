@@ -64,7 +64,7 @@ def test_ortools_plan_is_feasible_when_replayed():
     seeds = episode_seeds(0, 20, 2, 3)
     from codesign_core.ortools_planner import PlannerConfig
 
-    table = evaluate_chunk("ortools", Scale(20, 2), TALENTS, seeds, planner=PlannerConfig(time_limit_s=0.5))
+    table = evaluate_chunk("ortools", Scale(20, 2), TALENTS, seeds, planner=PlannerConfig(solution_limit=20))
     # the planner's approximations are conservative: every planned task succeeds in the environment
     assert (table["planned_tasks"] > 0).all()
     assert (table["n_success"] >= table["planned_tasks"]).all()
@@ -88,3 +88,16 @@ def test_evaluate_command_on_threads_and_ray_gives_the_same_table(prefect_api, t
         assert (out / "completion_20x2.png").is_file() and (out / "evaluation_summary.parquet").is_file()
     assert tables["ray"].equals(tables["threads"])
     assert tables["ray"]["policy"].tolist() == ["nearest"] * 4 + ["feas-rnd"] * 4
+
+
+def test_ortools_plans_are_deterministic_under_a_solution_limit():
+    from codesign_core.ortools_planner import PlannerConfig
+
+    seeds = episode_seeds(5, 30, 3, 2)
+    runs = [evaluate_chunk("ortools", Scale(30, 3), TALENTS, seeds, planner=PlannerConfig(solution_limit=30))
+            for _ in range(2)]
+    assert not runs[0]["planner_time_capped"].any()
+    assert runs[0].drop(columns="wall_s").equals(runs[1].drop(columns="wall_s"))
+    capped = evaluate_chunk("ortools", Scale(30, 3), TALENTS, seeds[:1],
+                            planner=PlannerConfig(solution_limit=10**6, time_limit_s=0.2))
+    assert capped["planner_time_capped"].all()  # stopped by the cap: flagged as machine-dependent

@@ -11,7 +11,8 @@ boundary:
 evaluation:
   scales: ["50x5", "100x10", "150x15"]  # paper section 4.C
   episodes: 250
-  ortools_time_limit_s: 2.0
+  ortools_solution_limit: 100
+  ortools_time_limit_s: 30.0
 training:  # paper section 4.B / the authors' settings: ~350k episodes, ~20M decisions
   n_tasks: 50
   n_uavs: 5

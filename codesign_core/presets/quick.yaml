@@ -10,7 +10,8 @@ pareto:
 evaluation:
   scales: ["50x5", "100x10", "150x15"]
   episodes: 100
-  ortools_time_limit_s: 1.0
+  ortools_solution_limit: 50
+  ortools_time_limit_s: 20.0
 training:
   n_tasks: 50
   n_uavs: 5

@@ -10,7 +10,8 @@ evaluation:
   scales: ["20x2", "50x5"]
   episodes: 6
   chunk_size: 3
-  ortools_time_limit_s: 0.5
+  ortools_solution_limit: 10
+  ortools_time_limit_s: 5.0
 training:
   n_tasks: 20
   n_uavs: 2
