@@ -6,10 +6,11 @@ chunk is one batched core advanced to the end, so a chunk is the unit of paralle
 
 Rows of the evaluation table (:data:`EVALUATION_COLUMNS`): the policy and its talents, the scale, the
 episode seed, successes, completion rate, the instance's reachability bound (tasks a UAV could serve
-flying straight from the depot; no policy can exceed it), decisions, wall seconds per episode (the
-chunk's wall time shared equally by its episodes: lock-step episodes have no separate times) and, for the
-OR-Tools planner, planned tasks, plan deviations and whether its search was stopped by the time cap
-rather than its solution limit (only then is a plan machine-dependent).
+flying straight from the depot; no policy can exceed it), decisions and, for the OR-Tools planner, planned tasks, plan deviations and whether its search was stopped by the time cap
+rather than its solution limit (only then is a plan machine-dependent). :func:`evaluate_chunk` also
+returns ``wall_s``, the chunk's wall time shared equally by its episodes (lock-step episodes have no
+separate times); it is written apart (:data:`TIMING_COLUMNS`), so that the results table of a
+configuration and seed is the same bit for bit on every run and executor.
 """
 
 from __future__ import annotations
@@ -30,9 +31,11 @@ ORTOOLS = "ortools"
 POLICIES: tuple[str, ...] = (*HEURISTICS, ORTOOLS)
 EVALUATION_COLUMNS: tuple[str, ...] = (
     "policy", "range_km", "speed_kmh", "capacity", "n_tasks", "n_uavs", "episode_seed", "n_success",
-    "completion_rate", "reachability_bound", "decisions", "wall_s", "planned_tasks", "plan_deviations",
+    "completion_rate", "reachability_bound", "decisions", "planned_tasks", "plan_deviations",
     "planner_time_capped",
 )
+#: the measured columns, kept apart from the results so that the results are reproducible bit for bit
+TIMING_COLUMNS: tuple[str, ...] = ("policy", "n_tasks", "n_uavs", "episode_seed", "wall_s")
 
 
 @dataclass(frozen=True, order=True)
@@ -136,7 +139,7 @@ def evaluate_chunk(
         "planned_tasks": planned if policy == ORTOOLS else np.full(len(seeds), -1, dtype=np.int64),
         "plan_deviations": act.deviations.copy() if policy == ORTOOLS else np.zeros(len(seeds), dtype=np.int64),
         "planner_time_capped": capped,
-    })[list(EVALUATION_COLUMNS)]
+    })[[*EVALUATION_COLUMNS, "wall_s"]]
 
 
 def policy_label(policy: str) -> str:

@@ -9,7 +9,7 @@ import pandas as pd
 from prefect import task
 from prefect.cache_policies import INPUTS, NO_CACHE, TASK_SOURCE
 
-from codesign_core.evaluation import Scale, evaluate_chunk, summarize
+from codesign_core.evaluation import EVALUATION_COLUMNS, TIMING_COLUMNS, Scale, evaluate_chunk, summarize
 from codesign_core.figures import plot_completion_boxes
 from codesign_core.io import write_table
 from codesign_core.ortools_planner import PlannerConfig
@@ -35,9 +35,13 @@ def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[floa
 
 @task(name="write-evaluation", cache_policy=NO_CACHE)
 def write_evaluation_outputs(table: pd.DataFrame, out_dir: str) -> dict[str, str]:
-    """evaluation.parquet, evaluation_summary.parquet and one box-plot PNG per scale."""
+    """evaluation.parquet (results), evaluation_timing.parquet (wall seconds per episode),
+    evaluation_summary.parquet and one box-plot PNG per scale."""
     out = Path(out_dir)
-    paths = {"evaluation": out / "evaluation.parquet", "summary": out / "evaluation_summary.parquet"}
+    paths = {"evaluation": out / "evaluation.parquet", "timing": out / "evaluation_timing.parquet",
+             "summary": out / "evaluation_summary.parquet"}
+    write_table(table[list(TIMING_COLUMNS)], paths["timing"], table="evaluation_timing")
+    table = table[list(EVALUATION_COLUMNS)]
     write_table(table, paths["evaluation"], table="evaluation")
     write_table(summarize(table), paths["summary"], table="evaluation_summary")
     for (n_tasks, n_uavs), group in table.groupby(["n_tasks", "n_uavs"], sort=True):

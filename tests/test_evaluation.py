@@ -54,7 +54,7 @@ def test_every_policy_plays_the_same_instances_and_respects_the_bound():
     seeds = episode_seeds(3, 20, 2, 4)
     tables = {p: evaluate_chunk(p, Scale(20, 2), TALENTS, seeds, seed=1) for p in ["feas-rnd", "edf", "nearest"]}
     for table in tables.values():
-        assert list(table.columns) == list(EVALUATION_COLUMNS)
+        assert list(table.columns) == [*EVALUATION_COLUMNS, "wall_s"]
         assert table["episode_seed"].tolist() == seeds.tolist()
         assert (table["n_success"] <= table["reachability_bound"]).all()
     assert np.array_equal(episode_seeds(3, 20, 2, 4), seeds) and not np.array_equal(episode_seeds(4, 20, 2, 4), seeds)
@@ -75,19 +75,6 @@ def test_summary_has_bootstrap_intervals():
     table = evaluate_chunk("nearest", Scale(20, 2), TALENTS, episode_seeds(0, 20, 2, 12))
     row = summarize(table).iloc[0]
     assert row["ci_low"] <= row["mean"] <= row["ci_high"] and row["episodes"] == 12
-
-
-def test_evaluate_command_on_threads_and_ray_gives_the_same_table(prefect_api, tmp_path):
-    tables = {}
-    for executor in ("threads", "ray"):
-        out = tmp_path / executor
-        argv = ["evaluate", "--out", str(out), "--preset", "smoke", "--policy", "nearest", "--policy", "feas-rnd",
-                "--talents", "fixed:9.4,33,3", "--scales", "20x2", "--episodes", "4", "--executor", executor]
-        assert main(argv) == 0, executor
-        tables[executor] = read_table(out / "evaluation.parquet", table="evaluation").drop(columns="wall_s")
-        assert (out / "completion_20x2.png").is_file() and (out / "evaluation_summary.parquet").is_file()
-    assert tables["ray"].equals(tables["threads"])
-    assert tables["ray"]["policy"].tolist() == ["nearest"] * 4 + ["feas-rnd"] * 4
 
 
 def test_ortools_plans_are_deterministic_under_a_solution_limit():

@@ -55,7 +55,7 @@ def uninterrupted(tmp_path_factory, prefect_api):
     out = tmp / "out"
     assert main(["evaluate", "--out", str(out), "--config", str(_one_episode_chunks(tmp)), "--executor", "threads",
                  *EVAL_ARGS]) == 0
-    return read_table(out / "evaluation.parquet", "evaluation").drop(columns="wall_s")
+    return read_table(out / "evaluation.parquet", "evaluation")
 
 
 def _wait_for(predicate, proc: subprocess.Popen, timeout_s: float, what: str):
@@ -85,7 +85,7 @@ def test_sigkill_during_a_ray_evaluation_then_rerun_replays_no_finished_chunk(un
     after = _results(storage)
     assert len(after) == 2 * CHUNKS  # two policies x CHUNKS one-episode chunks, each computed once
     assert {p: after[p] for p in finished} == finished, "a finished chunk was computed again"
-    table = read_table(out / "evaluation.parquet", "evaluation").drop(columns="wall_s")
+    table = read_table(out / "evaluation.parquet", "evaluation")
     pd.testing.assert_frame_equal(table, uninterrupted)
 
 
@@ -113,7 +113,7 @@ def test_a_killed_ray_worker_is_retried_and_the_table_is_complete(uninterrupted,
     victim = _wait_for(lambda: _evaluation_workers(proc.pid), proc, 300, "a Ray worker running a chunk")[0]
     os.kill(victim, signal.SIGKILL)
     assert proc.wait(timeout=300) == 0, proc.stderr.read()[-3000:]
-    table = read_table(out / "evaluation.parquet", "evaluation").drop(columns="wall_s")
+    table = read_table(out / "evaluation.parquet", "evaluation")
     pd.testing.assert_frame_equal(table, uninterrupted)
 
 

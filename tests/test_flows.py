@@ -86,8 +86,7 @@ def _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypa
     in_process = tmp_path / "threads.yaml"  # where work runs may change between the runs; results may not
     in_process.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n")
     assert main(["run", "--preset", "smoke", "--out", str(out), "--config", str(in_process)]) == 0
-    assert read_table(out / "evaluation.parquet", "evaluation").drop(columns="wall_s").equals(
-        evaluation.drop(columns="wall_s"))
+    assert read_table(out / "evaluation.parquet", "evaluation").equals(evaluation)
     assert {p: p.stat().st_mtime_ns for p in out.rglob("checkpoints/*.pt")} == checkpoints
     monkeypatch.undo()
 
@@ -108,14 +107,3 @@ def _check_other_configuration_is_refused(out, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "another configuration (seed differ)" in err and "--force" in err and "\n" not in err.strip()
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
-
-
-def test_ray_and_process_executors_give_the_same_front_as_threads(prefect_api, tmp_path):
-    results = {}
-    for executor in ("threads", "processes", "ray"):
-        out = tmp_path / executor
-        argv = ["pareto", "--preset", "smoke", "--out", str(out), "--seed", "11", "--executor", executor,
-                "--workers", "2"]
-        assert main(argv) == 0, executor
-        results[executor] = read_table(out / "pareto.parquet", table="pareto")
-    assert results["ray"].equals(results["threads"]) and results["processes"].equals(results["threads"])

@@ -1,0 +1,61 @@
+"""Determinism: the same configuration and seed give bit-identical result files on every run and every
+executor, and identical training histories (but for the measured ``wall_s``) in one process set-up.
+
+Each run below keeps its Prefect task results in a fresh folder, so nothing is served from a cache:
+every file is recomputed.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+import torch
+
+from codesign_core.config import resolve_config
+from codesign_core.io import read_table
+from codesign_core.training import latest_checkpoint, load_checkpoint, train
+from flows.cli import main
+from flows.executors import task_results_in
+
+
+def _recompute(tmp_path, name: str, argv: list[str]):
+    out, results = tmp_path / name, tmp_path / f"{name}-results"
+    with task_results_in(results):
+        assert main([*argv, "--out", str(out)]) == 0, name
+    assert any(results.iterdir()), f"{name}: task results went elsewhere (a cache could have served them)"
+    return out
+
+
+def test_pareto_and_boundary_files_are_identical_across_runs_and_executors(prefect_api, tmp_path):
+    argv = ["pareto", "--preset", "smoke", "--seed", "11", "--workers", "2"]
+    runs = {name: _recompute(tmp_path, name, [*argv, "--executor", executor])
+            for name, executor in [("threads", "threads"), ("threads-again", "threads"), ("processes", "processes"),
+                                   ("ray", "ray")]}
+    for name, out in runs.items():
+        for file in ("pareto.parquet", "boundary.json"):
+            assert (out / file).read_bytes() == (runs["threads"] / file).read_bytes(), (name, file)
+
+
+def test_evaluation_file_is_identical_across_runs_and_executors(prefect_api, tmp_path):
+    argv = ["evaluate", "--preset", "smoke", "--policy", "nearest", "--policy", "feas-rnd", "--policy", "ortools",
+            "--talents", "fixed:9.4,33,3", "--scales", "20x2,30x3", "--episodes", "4", "--seed", "2"]
+    runs = {name: _recompute(tmp_path, name, [*argv, "--executor", executor])
+            for name, executor in [("threads", "threads"), ("threads-again", "threads"), ("ray", "ray")]}
+    reference = (runs["threads"] / "evaluation.parquet").read_bytes()
+    for name, out in runs.items():
+        assert (out / "evaluation.parquet").read_bytes() == reference, name
+        assert (out / "completion_20x2.png").is_file() and (out / "evaluation_timing.parquet").is_file()
+    table = read_table(runs["ray"] / "evaluation.parquet", "evaluation")
+    assert not table["planner_time_capped"].any(), "a capped OR-Tools search would be machine-dependent"
+    assert table["policy"].tolist()[:12] == ["nearest"] * 4 + ["feas-rnd"] * 4 + ["ortools"] * 4
+
+
+def test_training_histories_and_weights_are_identical_in_one_process(tmp_path):
+    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 1024})
+    histories, weights = [], []
+    for name in ("first", "second"):
+        out = tmp_path / name
+        histories.append(train(settings, out, pinned_talents=[9.4, 33.0, 3.0], seed=7).drop(columns="wall_s"))
+        weights.append(load_checkpoint(latest_checkpoint(out))["policy"])
+    pd.testing.assert_frame_equal(histories[0], histories[1])
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][key], weights[1][key]) for key in weights[0])
