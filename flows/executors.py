@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -101,9 +102,16 @@ def shared_prefect_api(executor: str) -> Iterator[str | None]:
 @contextlib.contextmanager
 def task_results_in(folder: Path) -> Iterator[None]:
     """Persist cached task results (and their cache keys) under ``folder``, in this process and in every
-    worker it starts: a run folder then resumes wherever it is rerun, whatever PREFECT_HOME is."""
+    worker it starts: a run folder then resumes wherever it is rerun, whatever PREFECT_HOME is. Files in
+    ``folder`` that are not codesign's JSON/Parquet records are set aside first (never decoded)."""
     from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
 
+    from tasks.results import set_aside_foreign_records
+
+    refused = set_aside_foreign_records(folder)
+    if refused:
+        print(f"warning: {len(refused)} file(s) in {folder} were not written by codesign (a task result must be "
+              f"JSON or Parquet) and were moved to {refused[0].parent}; those stages are recomputed", file=sys.stderr)
     name, previous = "PREFECT_LOCAL_STORAGE_PATH", os.environ.get("PREFECT_LOCAL_STORAGE_PATH")
     os.environ[name] = str(folder.resolve())
     try:

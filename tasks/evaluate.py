@@ -7,15 +7,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from prefect import task
-from prefect.cache_policies import INPUTS, NO_CACHE, TASK_SOURCE
+from prefect.cache_policies import NO_CACHE
 
 from codesign_core.evaluation import EVALUATION_COLUMNS, TIMING_COLUMNS, Scale, evaluate_chunk, summarize
 from codesign_core.figures import plot_completion_boxes
 from codesign_core.io import write_table
 from codesign_core.ortools_planner import PlannerConfig
+from tasks.results import CACHED
 
 
-@task(name="evaluate-chunk", retries=2, cache_policy=INPUTS + TASK_SOURCE, persist_result=True)
+@task(name="evaluate-chunk", retries=2, **CACHED)
 def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[float], seeds: list[int],
                       seed: int, allow_late_arrivals: bool, ortools_solution_limit: int, ortools_time_limit_s: float,
                       policy_fingerprint: str = "") -> pd.DataFrame:

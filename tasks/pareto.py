@@ -1,8 +1,9 @@
 """Prefect tasks of the talent-Pareto stage (paper stage b).
 
-Cached on their inputs and their source code (``INPUTS + TASK_SOURCE``) with persisted results, so a
-rerun of the same stage recomputes nothing that finished. Arguments are plain dicts and numbers so that
-they hash stably and travel to Ray workers without Prefect-specific types.
+Cached on their inputs and their source code with persisted results (:data:`tasks.results.CACHED`:
+JSON/Parquet, never pickle), so a rerun of the same stage recomputes nothing that finished. Arguments
+are plain dicts and numbers so that they hash stably and travel to Ray workers without Prefect-specific
+types.
 """
 
 from __future__ import annotations
@@ -11,15 +12,14 @@ from pathlib import Path
 
 import pandas as pd
 from prefect import task
-from prefect.cache_policies import INPUTS, NO_CACHE, TASK_SOURCE
+from prefect.cache_policies import NO_CACHE
 
 from codesign_core.boundary import TalentBoundary, fit_boundary
 from codesign_core.figures import plot_talent_front
 from codesign_core.io import write_table
 from codesign_core.pareto import merge_fronts, run_nsga2
 from codesign_core.uav_model import MorphologyBounds, UAVConstants
-
-CACHED = dict(cache_policy=INPUTS + TASK_SOURCE, persist_result=True)
+from tasks.results import CACHED
 
 
 @task(name="nsga2-run", retries=1, **CACHED)

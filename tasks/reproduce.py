@@ -7,13 +7,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from prefect import task
-from prefect.cache_policies import INPUTS, NO_CACHE, TASK_SOURCE
+from prefect.cache_policies import NO_CACHE
 
 from codesign_core.baselines import select_baselines
 from codesign_core.finalization import finalize_morphology
 from codesign_core.io import read_table, write_table
 from codesign_core.trained_policy import TrainedPolicy
 from codesign_core.uav_model import MorphologyBounds
+from tasks.results import CACHED
 
 
 @task(name="learned-talents", cache_policy=NO_CACHE)
@@ -30,7 +31,7 @@ def pick_baselines(pareto_path: str, talents: list[float], case: str) -> dict[st
     return {name: t.tolist() for name, t in chosen.items()}
 
 
-@task(name="finalize-morphology", cache_policy=INPUTS + TASK_SOURCE, persist_result=True)
+@task(name="finalize-morphology", **CACHED)
 def finalize(target: list[float], bounds: dict, seed: int) -> dict:
     """PSO morphology of target talents (paper eq. 9), as a table row."""
     design = finalize_morphology(np.asarray(target), MorphologyBounds(tuple(bounds["lower"]), tuple(bounds["upper"])),
