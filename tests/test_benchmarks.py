@@ -27,3 +27,9 @@ def test_env_throughput_benchmark_prints_its_figures():
 def test_pareto_stage_benchmark_prints_its_figures():
     out = _run("pareto_stage.py", "--runs", "2", "--pop-size", "40", "--generations", "5", "--repeats", "1")
     assert {"core_sequential_wall_s", "core_process_pool_wall_s", "pareto_points"} <= set(out)
+
+
+def test_invariant_soak_benchmark_reports_what_it_checked():
+    out = _run("invariant_soak.py", "--batches", "1", "--batch-size", "8")
+    assert out["violations"] == 0 and out["episodes"] == 2 * 4 * 3 * 8
+    assert out["decisions"] > 0 and out["feasibility_mask"]["steps_checked"] > 0

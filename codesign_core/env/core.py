@@ -74,6 +74,15 @@ def validate_talents(talents: np.ndarray) -> np.ndarray:
     return talents
 
 
+class InvariantViolation(AssertionError):
+    """An environment invariant (DESIGN section 5) does not hold."""
+
+
+def _require(condition, message: str) -> None:
+    if not bool(condition):
+        raise InvariantViolation(message)
+
+
 class BatchedMRTAFlood:
     """B episodes of MRTA-Flood in lock-step.
 
@@ -274,22 +283,23 @@ class BatchedMRTAFlood:
         return ok.sum(axis=1)
 
     def check_invariants(self) -> None:
-        """Raise ``AssertionError`` if any DESIGN section 5 invariant is broken (used by tests)."""
-        assert (self.uav_range_km >= -EPS).all(), "range below 0"
+        """Raise :class:`InvariantViolation` naming the first DESIGN section 5 invariant that is broken
+        (explicit checks, not ``assert``: they also hold under ``python -O``)."""
+        _require((self.uav_range_km >= -EPS).all(), "range below 0")
         capacity = self.talents[:, 2:3]
-        assert ((self.uav_capacity >= 0) & (self.uav_capacity <= capacity)).all(), "capacity outside [0, C]"
+        _require(((self.uav_capacity >= 0) & (self.uav_capacity <= capacity)).all(), "capacity outside [0, C]")
         served = (self.task_outcome == SUCCESS) | (self.task_outcome == LATE)
-        assert not (served & ~self.task_claimed).any(), "task served without being claimed"
+        _require(not (served & ~self.task_claimed).any(), "task served without being claimed")
         success = self.task_outcome == SUCCESS
-        assert (self.task_arrival_h[success] <= self.instances.deadline_h[success] + EPS).all(), "late success"
+        _require((self.task_arrival_h[success] <= self.instances.deadline_h[success] + EPS).all(), "late success")
         in_flight = self.uav_pending_task >= 0
         rows = np.repeat(self._rows[:, None], self.spec.n_uavs, axis=1)
         counts = np.zeros_like(self.task_claimed, dtype=np.int64)
         np.add.at(counts, (rows[in_flight], self.uav_pending_task[in_flight]), 1)
-        assert (counts <= 1).all(), "a task is flown to by two UAVs"
-        assert not (served & (counts > 0)).any(), "a served task is flown to again"
-        assert (self.task_claimed.sum(axis=1) <= self.decisions).all(), "more claims than decisions"
+        _require((counts <= 1).all(), "a task is flown to by two UAVs")
+        _require(not (served & (counts > 0)).any(), "a served task is flown to again")
+        _require((self.task_claimed.sum(axis=1) <= self.decisions).all(), "more claims than decisions")
         if not self.spec.allow_late_arrivals:
-            assert not (self.task_outcome == LATE).any(), "late arrival under the feasibility-preserving mask"
+            _require(not (self.task_outcome == LATE).any(), "late arrival under the feasibility-preserving mask")
         running = ~self.done
-        assert self.mask[running].any(axis=1).all(), "a running episode has an all-false mask"
+        _require(self.mask[running].any(axis=1).all(), "a running episode has an all-false mask")
