@@ -65,9 +65,22 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert {f"{kind}_{case}.png" for kind in ("pareto", "training", "completion") for case in ("mrta", "srta")} <= set(figures)
     assert "<table>" in (out / "report.html").read_text()
+    _check_report_published_as_artifacts()
     _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypatch)
     _check_report_rebuilds_from_tables(out)
     _check_other_configuration_is_refused(out, tmp_path, capsys)
+
+
+def _check_report_published_as_artifacts():
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
+
+    keys = ["codesign-report", "completion-mrta", "completion-srta", "designs-mrta", "designs-srta", "compute-costs"]
+    with get_client(sync_client=True) as client:
+        found = client.read_artifacts(artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=keys)))
+    assert {artifact.key for artifact in found} == set(keys)
+    report = next(artifact for artifact in found if artifact.key == "codesign-report")
+    assert "Task completion on unseen instances" in report.data
 
 
 def _forbid(monkeypatch, target: str):
