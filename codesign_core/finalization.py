@@ -18,7 +18,14 @@ from pymoo.algorithms.soo.nonconvex.pso import PSO
 from pymoo.core.problem import Problem
 from pymoo.optimize import minimize
 
-from codesign_core.uav_model import MORPHOLOGY_COLUMNS, PACKAGES_INDEX, TALENT_COLUMNS, MorphologyBounds, UAVConstants, evaluate
+from codesign_core.uav_model import (
+    MORPHOLOGY_COLUMNS,
+    PACKAGES_INDEX,
+    TALENT_COLUMNS,
+    MorphologyBounds,
+    UAVConstants,
+    evaluate,
+)
 
 CONTINUOUS = [i for i in range(len(MORPHOLOGY_COLUMNS)) if i != PACKAGES_INDEX]
 

@@ -24,8 +24,12 @@ import yaml
 from codesign_core.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.config import CASES
 from codesign_core.evaluation import paired_difference, summarize
-from codesign_core.figures import (plot_completion_by_scale, plot_talent_front, plot_training_comparison,
-                                   plot_training_history)
+from codesign_core.figures import (
+    plot_completion_by_scale,
+    plot_talent_front,
+    plot_training_comparison,
+    plot_training_history,
+)
 from codesign_core.io import CorruptFileError, atomic_write_text, read_table
 from codesign_core.uav_model import MORPHOLOGY_COLUMNS
 

@@ -27,11 +27,11 @@ import pandas as pd
 import torch
 
 from codesign_core.boundary import TalentBoundary
+from codesign_core.config import TrainingConfig
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.io import CorruptFileError, atomic_write_bytes, read_table, write_table
-from codesign_core.config import TrainingConfig
 
 CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
 HISTORY_TABLE = "training_history"

@@ -23,7 +23,9 @@ try:  # typer >= 0.2x vendors its own click; older releases use click itself
 except ImportError:  # pragma: no cover
     from click.exceptions import UsageError as ClickUsageError
 
-from codesign_core.config import ConfigError, RunConfig, resolve_config
+from pydantic import ValidationError
+
+from codesign_core.config import ConfigError, RunConfig, format_validation_error, resolve_config
 from codesign_core.io import CorruptFileError, atomic_write_text
 
 app = typer.Typer(
@@ -295,6 +297,46 @@ def report(run_dir: Annotated[Path, typer.Argument(help="A finished run folder (
 
     paths = build_report(run_dir)
     typer.echo(f"report in {paths['report_md']} and {paths['report_html']}")
+
+
+@app.command()
+def nested(
+    run_dir: Annotated[Path, typer.Option("--run", help="A finished run folder (from `codesign run`).")],
+    candidates: Annotated[int, typer.Option(min=1, max=64, help="Pareto designs the outer search tries.")] = 4,
+    total_decisions: Annotated[int | None, typer.Option(
+        help="Training budget of each candidate (default: the run's, for a like-for-like cost).")] = None,
+) -> None:
+    """Nested co-design against the run's decomposed one (DESIGN section 8): train fixed-talent
+    policies on Pareto designs spread over the MRTA front, evaluate them with the co-design on the
+    same instances, and report whether both find the same best talents and what each cost.
+
+    Writes RUN/nested/: candidate training folders, evaluation/, nested.parquet, summary.json.
+    Rerunning resumes (trainings from their checkpoints, evaluation chunks from the cache).
+    """
+    from codesign_core.run_folder import TASK_RESULTS, saved_config
+    from codesign_core.training import latest_checkpoint
+
+    previous = saved_config(run_dir) if run_dir.is_dir() else None
+    if previous is None:
+        raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
+    if not (run_dir / "mrta" / "pareto.parquet").is_file() or latest_checkpoint(run_dir / "mrta" / "codesign") is None:
+        raise UsageError(f"--run {run_dir} has no MRTA front and co-design training yet; finish `codesign run` first")
+    data = previous.model_dump(mode="json")
+    if total_decisions is not None:
+        data["training"]["total_decisions"] = total_decisions
+    try:
+        cfg = RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc)) from None
+    out = run_dir / "nested"
+    created = _prepare_out_dir(out)
+    from flows.executors import task_results_in, with_executor
+    from flows.nested import nested_codesign
+
+    flow = with_executor(nested_codesign, cfg.execution, cfg.training.executor)
+    with task_results_in(run_dir / TASK_RESULTS):
+        _run_flow(cfg, out, created, lambda: flow(cfg.model_dump(mode="json"), str(run_dir), candidates),
+                  executor=cfg.training.executor)
 
 
 @app.command()

@@ -152,6 +152,10 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "report: unfinished run": (["report", str(unfinished)], "has not finished"),
         "report: truncated Parquet": (["report", str(truncated_table)], "evaluation.parquet"),
         "report: Parquet of another table": (["report", str(foreign_table)], "is not a 'evaluation' table"),
+        # nested
+        "nested: not a run folder": (["nested", "--run", str(tmp / "no_run")], "not a run folder"),
+        "nested: run without a co-design": (["nested", "--run", str(unfinished)], "no MRTA front"),
+        "nested: zero candidates": (["nested", "--run", str(unfinished), "--candidates", "0"], "--candidates"),
         # serve, ui, config
         "serve: invalid cron": (["serve", "--runs-root", str(tmp / "runs"), "--paper-cron", "every sunday"], "cron"),
         "serve: runs root is a file": (["serve", "--runs-root", str(a_file)], "not a folder"),
