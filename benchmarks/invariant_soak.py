@@ -19,7 +19,7 @@ from codesign_core.env.soak import run_invariant_soak  # noqa: E402
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--batches", type=int, default=2, help="batches per scale, policy and mask mode")
+    parser.add_argument("--batches", type=int, default=5, help="batches per scale, policy and mask mode")
     parser.add_argument("--batch-size", type=int, default=220, help="episodes per batch")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()

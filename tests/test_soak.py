@@ -11,9 +11,9 @@ from codesign_core.env.soak import run_invariant_soak
 @pytest.mark.slow
 @pytest.mark.parametrize("late", [False, True])
 def test_invariant_soak(late):
-    report = run_invariant_soak(batches=2, batch_size=220, allow_late_arrivals=late)
+    report = run_invariant_soak(batches=5, batch_size=220, allow_late_arrivals=late)
     assert report.violations == []
-    assert report.episodes >= 5000  # x2 parametrizations: >= 10,000 episodes in all
+    assert report.episodes >= 13_000  # x2 parametrizations: >= 26,000 episodes in all
     print(f"soak: {report.as_dict()}")
 
 
