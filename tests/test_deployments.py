@@ -99,7 +99,11 @@ def test_serve_registers_deployments_and_a_triggered_smoke_run_completes(prefect
         assert [s["schedule"]["cron"] for s in schedules] == ["0 2 * * 0"]
         assert not found["quick-on-demand"]["schedules"]
 
-        run = httpx.post(f"{api}/deployments/{found['smoke-on-demand']['id']}/create_flow_run", json={}, timeout=10)
+        # in-process executors: this test is about scheduling (Ray has tests of its own), and it is faster
+        threads = tmp_path / "threads.yaml"
+        threads.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n")
+        run = httpx.post(f"{api}/deployments/{found['smoke-on-demand']['id']}/create_flow_run",
+                         json={"parameters": {"config_file": str(threads)}}, timeout=10)
         assert run.status_code == 201, run.text
         run_id = run.json()["id"]
 
