@@ -113,9 +113,12 @@ def plot_training_comparison(histories: dict[str, pd.DataFrame], path: Path, tit
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.0))
     for name, history in histories.items():
-        ax.plot(history["decisions"].to_numpy() / 1e6, history["completion_rate"], lw=1.2, label=name)
+        x, y = history["decisions"].to_numpy() / 1e6, history["completion_rate"]
+        window = max(1, len(history) // 20)  # per-update rates are noisy: a rolling mean over ~5 % of training
+        line, = ax.plot(x, y.rolling(window, min_periods=1).mean(), lw=1.4, label=name)
+        ax.plot(x, y, lw=0.6, alpha=0.25, color=line.get_color())
     ax.set_xlabel("decisions (millions)")
-    ax.set_ylabel("completion rate of training episodes")
+    ax.set_ylabel("completion rate of training episodes\n(rolling mean; raw per update faint)")
     ax.set_title(title)
     ax.legend(fontsize=8)
     _save(fig, path)
