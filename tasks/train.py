@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from prefect import task
+from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -22,13 +22,20 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
     boundary = TalentBoundary.load(boundary_path) if boundary_path else None
     columns = [TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed:,.0f}/{task.total:,.0f}"),
                TimeElapsedColumn(), TimeRemainingColumn()]
+    logger = get_run_logger()
     with Progress(*columns) as progress:
         bar = progress.add_task("training", total=cfg.total_decisions)
+        next_log = [0.0]  # without a terminal (a Ray or pool worker) the bar is silent: log every 10 % instead
 
         def report(row: dict) -> None:
-            progress.update(bar, completed=row["decisions"], description=(
-                f"reward {row['mean_reward']:.2f} completion {row['completion_rate']:.3f} talents "
-                f"R {row['talent_range_km']:.1f} km v {row['talent_speed_kmh']:.1f} km/h C {row['talent_capacity']:.0f}"))
+            status = (f"reward {row['mean_reward']:.2f} completion {row['completion_rate']:.3f} talents "
+                      f"R {row['talent_range_km']:.1f} km v {row['talent_speed_kmh']:.1f} km/h C {row['talent_capacity']:.0f}")
+            progress.update(bar, completed=row["decisions"], description=status)
+            done = row["decisions"] / cfg.total_decisions
+            if not progress.console.is_terminal and done >= next_log[0]:
+                logger.info(f"{Path(out_dir).parent.name}/{Path(out_dir).name}: {row['decisions']:,}/{cfg.total_decisions:,} decisions "
+                            f"({100 * min(done, 1):.0f} %), {status}")
+                next_log[0] = done + 0.1
 
         factory = in_process_env
         if ray_rollouts:
