@@ -13,6 +13,7 @@ plots are the ones the text states.
 from __future__ import annotations
 
 import html
+import json
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -75,6 +76,8 @@ class RunResults:
     morphology: pd.DataFrame
     costs: pd.DataFrame
     cases: list[str] = field(default_factory=list)
+    nested: pd.DataFrame | None = None  # from `codesign nested`, if it ran
+    nested_summary: dict | None = None
 
 
 def load_run(folder: Path) -> RunResults:
@@ -107,8 +110,15 @@ def load_run(folder: Path) -> RunResults:
             histories[case][training.parent.name] = read_table(training, "training_history")
         ordered = sorted(histories[case], key=lambda name: (name != CODESIGN, name))
         histories[case] = {name: histories[case][name] for name in ordered}
-    return RunResults(folder, config, fronts, boundaries, histories, tables["evaluation"], tables["morphology"],
-                      tables["costs"], cases)
+    run = RunResults(folder, config, fronts, boundaries, histories, tables["evaluation"], tables["morphology"],
+                     tables["costs"], cases)
+    if (folder / "nested" / "nested.parquet").is_file():
+        run.nested = read_table(folder / "nested" / "nested.parquet", "nested")
+        try:
+            run.nested_summary = json.loads((folder / "nested" / "summary.json").read_text())
+        except (OSError, ValueError):
+            raise ReportInputError(f"cannot read {folder / 'nested' / 'summary.json'}") from None
+    return run
 
 
 # ------------------------------------------------------------------------------------------------ tables
@@ -321,11 +331,33 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
                   "Target talents, the morphology PSO finds for them (package count fixed to the target "
                   "capacity) and the talents that morphology achieves; *error* is the normalized distance.", "",
                   _design_markdown(design_table(run.morphology, case)), ""]
+    if run.nested is not None and run.nested_summary is not None:
+        lines += _nested_markdown(run.nested, run.nested_summary)
     lines += ["## Compute cost (paper section 4.G)", "",
               "Wall time of each stage on this machine, as the flow measured it; stages that train both "
               "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti.",
               "", _cost_markdown(cost_table(run.costs, run.histories)), ""]
     return "\n".join(lines)
+
+
+def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
+    shown = pd.DataFrame({
+        "policy": table["policy"], "kind": table["kind"],
+        "talents": [f"{r:.2f} km, {v:.1f} km/h, {c:.0f}" for r, v, c in
+                    zip(table["range_km"], table["speed_kmh"], table["capacity"])],
+        "completion [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
+                                 zip(table["mean"], table["ci_low"], table["ci_high"])],
+        "training": table["training_wall_s"].map(_duration),
+    })
+    low, high = summary["codesign_minus_best_candidate_ci"]
+    return ["## Nested co-design (DESIGN section 8)", "",
+            f"{summary['candidates']} fixed-talent trainings on Pareto designs spread over the MRTA front, "
+            f"evaluated with the co-design on the same instances at the training scale. Cost ratio "
+            f"{summary['cost_ratio']:.1f} (their training time / the co-design's; the paper estimates "
+            f"{summary['paper_estimated_cost_ratio']:.0f}). Best candidate: `{summary['best_candidate']}`"
+            f"{' (the one nearest the co-designed talents)' if summary['best_is_nearest_candidate'] else ''}; "
+            f"co-design minus it: {summary['codesign_minus_best_candidate']:+.3f} [{low:+.3f}, {high:+.3f}].", "",
+            _markdown_table(shown), ""]
 
 
 def _cost_markdown(costs: pd.DataFrame) -> str:

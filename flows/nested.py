@@ -14,6 +14,7 @@ from codesign_core.nested import nested_comparison, spread_designs
 from codesign_core.uav_model import TALENT_COLUMNS
 from flows.evaluate import evaluate_policies
 from flows.executors import with_executor
+from tasks.report import report
 from tasks.train import train_policy
 
 
@@ -21,7 +22,7 @@ from tasks.train import train_policy
 def nested_codesign(config: dict, run_dir: str, candidates: int) -> dict[str, str]:
     """Train ``candidates`` fixed-talent policies on Pareto designs spread over the MRTA front of
     ``run_dir`` (in parallel, on this flow's task runner), evaluate them and the run's co-design at the
-    training scale, and write ``run_dir/nested/{nested.parquet, summary.json}``."""
+    training scale, write ``run_dir/nested/{nested.parquet, summary.json}`` and rebuild the run's report."""
     cfg = RunConfig.model_validate(config)
     run, out = Path(run_dir), Path(run_dir) / "nested"
     front = read_table(run / "mrta" / "pareto.parquet", "pareto")
@@ -52,4 +53,5 @@ def nested_codesign(config: dict, run_dir: str, candidates: int) -> dict[str, st
           f"{[round(x, 2) for x in summary['codesign_talents']]}; co-design - best "
           f"{summary['codesign_minus_best_candidate']:+.3f}; cost ratio {summary['cost_ratio']:.1f} "
           f"(paper's estimate {summary['paper_estimated_cost_ratio']:.0f})")
+    report(str(run))  # the run's report gains its nested section
     return {"nested": str(out / "nested.parquet"), "summary": str(out / "summary.json")}

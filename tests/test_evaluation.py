@@ -9,8 +9,6 @@ from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, episode_seeds
 from codesign_core.evaluation import EVALUATION_COLUMNS, Scale, evaluate_chunk, parse_scales, parse_talents, summarize
 from codesign_core.heuristics import make_heuristic
-from codesign_core.io import read_table
-from flows.cli import main
 
 TALENTS = np.array([9.4, 33.0, 3.0])
 

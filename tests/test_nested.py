@@ -62,3 +62,4 @@ def test_nested_command_on_a_smoke_run(prefect_api, tmp_path):
     assert set(table["policy"]) == {"codesign", "candidate-0", "candidate-1"}
     summary = json.loads((run / "nested" / "summary.json").read_text())
     assert summary["candidates"] == 2 and summary["cost_ratio"] > 0
+    assert "## Nested co-design" in (run / "report.md").read_text()

@@ -86,8 +86,8 @@ def test_checkpoints_load_safely(tmp_path):
 
 
 def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tmp_path):
-    from codesign_core.evaluation import Scale, evaluate_chunk
     from codesign_core.env.instance import episode_seeds
+    from codesign_core.evaluation import Scale, evaluate_chunk
     from codesign_core.trained_policy import TrainedPolicy
 
     run = tmp_path / "codesign"
