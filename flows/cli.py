@@ -68,7 +68,8 @@ class UsageError(ValueError):
     """Bad command-line input (exit code 2)."""
 
 
-PresetOpt = Annotated[Preset, typer.Option(help="Budget preset: smoke (seconds), quick (minutes), paper (paper's budget).")]
+PresetOpt = Annotated[Preset, typer.Option(
+    help="Budget preset: smoke (every stage, tiny), quick (the paper's effect, under an hour on 2 cores), paper.")]
 ConfigOpt = Annotated[
     Path | None, typer.Option("--config", help="YAML file overriding the preset (see `codesign config`).")
 ]
@@ -121,9 +122,12 @@ def run(
     preset: PresetOpt = Preset.quick,
     config: ConfigOpt = None,
     seed: SeedOpt = None,
-    executor: ExecutorOpt = None,
+    executor: Annotated[Executor | None, typer.Option(
+        help="Where the NSGA-II runs go: threads (default), processes, ray. Trainings and evaluations "
+             "use training.executor and evaluation.executor (Ray by default).")] = None,
     workers: WorkersOpt = None,
-    ray_address: RayOpt = None,
+    ray_address: Annotated[str | None, typer.Option(
+        help="An existing Ray cluster for every Ray stage (default: RAY_ADDRESS, else a local one).")] = None,
     force: Annotated[bool, typer.Option(
         "--force", help="OUT holds a run of another configuration: remove that run's outputs and start over.")] = False,
 ) -> None:
