@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import inspect
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -74,7 +75,13 @@ def prefect_server(tmp_path_factory):
 def test_ui_listens_on_loopback_only(prefect_server):
     api, _ = prefect_server
     port = int(api.rsplit(":", 1)[1].split("/")[0])
-    addresses = {info[4][0] for info in socket.getaddrinfo(socket.gethostname(), None)} - {"127.0.0.1", "::1"}
+    try:
+        addresses = {info[4][0] for info in socket.getaddrinfo(socket.gethostname(), None)}
+    except socket.gaierror:  # a host name that does not resolve: check the interfaces' addresses instead
+        addresses = set()
+    if shutil.which("hostname"):
+        addresses |= set(subprocess.run(["hostname", "-I"], capture_output=True, text=True).stdout.split())
+    addresses -= {"127.0.0.1", "::1"}
     for address in addresses:  # another interface of this machine must not answer
         with socket.socket(socket.AF_INET6 if ":" in address else socket.AF_INET) as sock:
             sock.settimeout(2)
