@@ -50,8 +50,6 @@ PAPER_COMPLETION: dict[tuple[str, int, str], str] = {
 PAPER_COSTS: dict[str, str] = {
     "talent-pareto": "6.7 min (6 x NSGA-II) + 3.5 s (boundary)",
     "train": "9 h 57 min co-design; 6 h 49 min per fixed-talent training",
-    "train-codesign": "9 h 57 min",
-    "train-baselines": "6 h 49 min per fixed-talent training",
     "evaluate": "not reported",
     "finalize-morphology": "2.3 min (MDPSO)",
 }
@@ -158,9 +156,8 @@ def cost_table(costs: pd.DataFrame, histories: dict[str, dict[str, pd.DataFrame]
     rows = []
     for stage, group in costs.groupby("stage", sort=False):
         per_case = ", ".join(f"{case} {wall:.0f} s" for case, wall in zip(group["case"], group["wall_s"]))
-        # stages that ran both cases side by side carry the same wall time once per case
-        total = group["wall_s"].max() if group["wall_s"].nunique() == 1 else group["wall_s"].sum()
-        rows.append({"stage": stage, "wall_s": float(total), "detail": per_case, "paper": PAPER_COSTS.get(stage, "")})
+        # a stage that ran both cases side by side has one row, case "mrta+srta"
+        rows.append({"stage": stage, "wall_s": float(group["wall_s"].sum()), "detail": per_case, "paper": PAPER_COSTS.get(stage, "")})
     for case, policies in histories.items():
         for policy, history in policies.items():
             if len(history):
@@ -399,7 +396,11 @@ def markdown_to_html(markdown_text: str, title: str) -> str:
 
 def build_report(folder: Path, seed: int = 0) -> dict[str, Path]:
     """Figures, ``report.md`` and ``report.html`` of a finished run folder; returns their paths."""
-    run = load_run(folder)
+    return write_report(load_run(folder), seed)
+
+
+def write_report(run: RunResults, seed: int = 0) -> dict[str, Path]:
+    """Figures, ``report.md`` and ``report.html`` of a loaded run; returns their paths."""
     figures = write_figures(run)
     text = report_markdown(run, figures, seed)
     atomic_write_text(run.folder / "report.md", text)

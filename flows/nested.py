@@ -15,6 +15,7 @@ from codesign_core.uav_model import TALENT_COLUMNS
 from flows.evaluate import evaluate_policies
 from flows.executors import with_executor
 from tasks.report import report
+from tasks.reproduce import learned_talents
 from tasks.train import train_policy
 
 
@@ -40,7 +41,8 @@ def nested_codesign(config: dict, run_dir: str, candidates: int) -> dict[str, st
     eval_config = cfg.model_dump(mode="json")
     eval_config["evaluation"]["scales"] = [scale]
     evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
-    paths = evaluate(eval_config, [str(codesign_dir), *map(str, folders.values())], [9.0, 30.0, 3.0],
+    # every policy here is a checkpoint flying its own talents; the talents argument is for heuristics
+    paths = evaluate(eval_config, [str(codesign_dir), *map(str, folders.values())], learned_talents(str(codesign_dir)),
                      str(out / "evaluation"))
     evaluation = read_table(Path(paths["evaluation"]), "evaluation")
     wall = {name: float(read_table(folder / "training_history.parquet", "training_history")["wall_s"].iloc[-1])

@@ -8,7 +8,7 @@ from prefect import task
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
 from prefect.cache_policies import NO_CACHE
 
-from codesign_core.report import build_report, completion_table, cost_table, load_run
+from codesign_core.report import completion_table, cost_table, load_run, write_report
 
 #: Prefect artifact keys (lowercase letters, digits and dashes only)
 REPORT_ARTIFACT = "codesign-report"
@@ -17,8 +17,8 @@ REPORT_ARTIFACT = "codesign-report"
 @task(name="build-report", cache_policy=NO_CACHE)
 def report(run_dir: str) -> dict[str, str]:
     """Figures, report.md and report.html of the run; the report and its tables as artifacts."""
-    paths = build_report(Path(run_dir))
     run = load_run(Path(run_dir))
+    paths = write_report(run)
     description = f"co-design reproduction report of {run_dir}"
     create_markdown_artifact(key=REPORT_ARTIFACT, markdown=paths["report_md"].read_text(), description=description)
     for case in run.cases:
