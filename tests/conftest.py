@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-from pathlib import Path
 
 import pytest
 
@@ -13,9 +12,6 @@ os.environ.setdefault("PREFECT_HOME", _PREFECT_HOME)
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
 os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
-
-REFERENCE_DIR = Path(__file__).resolve().parents[2] / "shared" / "reference"
-
 
 @pytest.fixture(scope="session")
 def prefect_api():
@@ -44,12 +40,6 @@ def paper_budget_fronts():
 @pytest.fixture(scope="session")
 def reference_front():
     """The authors' published front (289 designs), talents with positive signs."""
-    import pandas as pd
+    from codesign_core.data import reference_front as load
 
-    path = REFERENCE_DIR / "talent_pareto_reference.csv"
-    if not path.is_file():
-        pytest.fail(f"reference front missing: {path} (../shared must sit beside the checkout)")
-    raw = pd.read_csv(path)
-    return pd.DataFrame(
-        {"range_km": -raw["neg_range_km"], "speed_kmh": -raw["neg_speed_kmh"], "capacity": -raw["neg_packages"]}
-    )
+    return load()
