@@ -61,13 +61,17 @@ def saved_config(folder: Path) -> RunConfig | None:
                              "use another --out, or --force to replace that run") from None
 
 
-def check_run_folder(folder: Path, config: RunConfig) -> None:
-    """Refuse ``folder`` if it holds a run made with a configuration other than ``config``."""
+def check_run_folder(folder: Path, config: RunConfig, allowed: tuple[str, ...] = ()) -> None:
+    """Refuse ``folder`` if it holds a run made with a configuration other than ``config``.
+
+    Placement settings (:data:`PLACEMENT_KEYS`) and the dotted keys in ``allowed`` may differ.
+    """
     previous = saved_config(folder)
     if previous is None:
         return
     changed = _differences(_without_placement(previous.model_dump(mode="json")),
                            _without_placement(config.model_dump(mode="json")))
+    changed = [key for key in changed if key not in allowed]
     if changed:
         shown = ", ".join(changed[:4]) + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
         raise RunFolderError(f"{folder} holds a run made with another configuration ({shown} differ); "

@@ -8,9 +8,8 @@ of unexpected failures.
 from __future__ import annotations
 
 import os
-import shutil
 import sys
-import tempfile
+from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
@@ -27,6 +26,14 @@ from pydantic import ValidationError
 
 from codesign_core.config import ConfigError, RunConfig, format_validation_error, resolve_config
 from codesign_core.io import CorruptFileError, atomic_write_text
+from codesign_core.output_folder import (
+    check_out_path,
+    claim_folder,
+    folder_lock,
+    read_marker,
+    remove_if_without_results,
+)
+from flows.interrupts import exit_after_interrupt, install_sigterm_handler, interrupt_exit_code
 
 app = typer.Typer(
     name="codesign",
@@ -80,6 +87,9 @@ ExecutorOpt = Annotated[
 ]
 WorkersOpt = Annotated[int | None, typer.Option(help="Parallel workers (default: CPU count).")]
 RayOpt = Annotated[str | None, typer.Option(help="Address of an existing Ray cluster (with --executor ray).")]
+ForceOpt = Annotated[bool, typer.Option(
+    "--force", help="OUT holds this command's results of another configuration: remove them (only what "
+                    "codesign wrote there) and start over.")]
 
 
 @app.command()
@@ -95,6 +105,7 @@ def pareto(
     executor: ExecutorOpt = None,
     workers: WorkersOpt = None,
     ray_address: RayOpt = None,
+    force: ForceOpt = False,
 ) -> None:
     """Talent Pareto front and boundary model (paper stage b) for one case.
 
@@ -108,12 +119,12 @@ def pareto(
         "execution": _execution_overrides(executor, workers, ray_address),
     }
     cfg = resolve_config(preset.value, config, overrides)
-    created = _prepare_out_dir(out)
     from flows.executors import with_executor
     from flows.pareto import talent_pareto
 
     flow = with_executor(talent_pareto, cfg.execution)
-    _run_flow(cfg, out, created, lambda: flow(cfg.model_dump(mode="json"), case.value, str(out)))
+    _run_flow(cfg, out, "pareto", lambda: flow(cfg.model_dump(mode="json"), case.value, str(out)),
+              arguments={"case": case.value}, force=force)
 
 
 @app.command()
@@ -128,8 +139,7 @@ def run(
     workers: WorkersOpt = None,
     ray_address: Annotated[str | None, typer.Option(
         help="An existing Ray cluster for every Ray stage (default: RAY_ADDRESS, else a local one).")] = None,
-    force: Annotated[bool, typer.Option(
-        "--force", help="OUT holds a run of another configuration: remove that run's outputs and start over.")] = False,
+    force: ForceOpt = False,
 ) -> None:
     """The paper's reproduction for both cases (MRTA, SRTA): talent Pareto, co-design training, baselines
     from the front, their training, evaluation on the same instances, PSO morphology finalization.
@@ -142,23 +152,17 @@ def run(
     """
     overrides = {"seed": seed, "execution": _execution_overrides(executor, workers, ray_address)}
     cfg = resolve_config(preset.value, config, overrides)
-    created = _prepare_out_dir(out)
-    from codesign_core.run_folder import TASK_RESULTS, check_run_folder, discard_run_outputs
-
-    if not created:
-        if force:
-            removed = discard_run_outputs(out)
-            if removed:
-                typer.echo(f"--force: removed the previous run's outputs from {out}", err=True)
-        else:
-            check_run_folder(out, cfg)
+    from codesign_core.run_folder import TASK_RESULTS
     from flows.executors import task_results_in
     from flows.reproduce import reproduce
 
     runners = {cfg.execution.executor, cfg.evaluation.executor, cfg.training.executor} - {"threads"}
-    with task_results_in(out / TASK_RESULTS):
-        _run_flow(cfg, out, created, lambda: reproduce(cfg.model_dump(mode="json"), str(out)),
-                  executor=next(iter(sorted(runners)), "threads"))
+
+    def reproduction() -> None:
+        with task_results_in(out / TASK_RESULTS):
+            reproduce(cfg.model_dump(mode="json"), str(out))
+
+    _run_flow(cfg, out, "run", reproduction, force=force, executor=next(iter(sorted(runners)), "threads"))
 
 
 @app.command()
@@ -183,6 +187,7 @@ def evaluate(
     executor: ExecutorOpt = None,
     workers: WorkersOpt = None,
     ray_address: RayOpt = None,
+    force: ForceOpt = False,
 ) -> None:
     """Evaluate policies on the same instances at every scale (paper Fig. 6).
 
@@ -215,7 +220,6 @@ def evaluate(
         "execution": execution,
     }
     cfg = resolve_config(preset.value, config, overrides)
-    created = _prepare_out_dir(out)
     from flows.evaluate import evaluate_policies
     from flows.executors import make_task_runner
 
@@ -223,8 +227,11 @@ def evaluate(
     flow = evaluate_policies.with_options(
         task_runner=make_task_runner(cfg.evaluation.executor, ex.workers, ex.ray_address)
     )
-    _run_flow(cfg, out, created, lambda: flow(cfg.model_dump(mode="json"), list(dict.fromkeys(policy)),
-                                                team.tolist(), str(out)), executor=cfg.evaluation.executor)
+    policies = list(dict.fromkeys(policy))
+    identity = {"policies": [name if name in POLICIES else os.path.abspath(name) for name in policies],
+                "talents": [float(x) for x in team]}
+    _run_flow(cfg, out, "evaluate", lambda: flow(cfg.model_dump(mode="json"), policies, team.tolist(), str(out)),
+              arguments=identity, force=force, executor=cfg.evaluation.executor)
 
 
 @app.command()
@@ -245,6 +252,7 @@ def train(
     ] = Rollout.inprocess,
     rollout_workers: Annotated[int, typer.Option(help="Ray rollout actors (with --rollout ray).")] = 2,
     ray_address: RayOpt = None,
+    force: ForceOpt = False,
 ) -> None:
     """Train one policy with talent-infused PPO (paper stage c).
 
@@ -254,7 +262,6 @@ def train(
     """
     from codesign_core.boundary import TalentBoundary
     from codesign_core.evaluation import parse_talents
-    from codesign_core.training import latest_checkpoint, load_checkpoint
 
     pinned = parse_talents(talents).tolist() if talents is not None else None
     if boundary is not None:
@@ -265,18 +272,6 @@ def train(
                 typer.echo(f"warning: talents {talents} lie outside the boundary model of {boundary}", err=True)
             boundary = None
     cfg = resolve_config(preset.value, config, {"seed": seed, "training": {"total_decisions": total_decisions}})
-    created = _prepare_out_dir(out)
-    if not created and (checkpoint := latest_checkpoint(out)) is not None:
-        state = load_checkpoint(checkpoint)  # a corrupt or foreign checkpoint stops here, before any work
-        if state.get("codesign") != (pinned is None):
-            raise UsageError(f"{out} holds a {'co-design' if state.get('codesign') else 'fixed-talent'} run; "
-                             "use another --out")
-        if pinned is not None and [round(x, 9) for x in state.get("pinned_talents", [])] != [round(x, 9) for x in pinned]:
-            raise UsageError(f"{out} was trained with talents {state.get('pinned_talents')}; use another --out")
-        saved = state.get("settings", {})
-        changed = [key for key in RESUME_FIXED_SETTINGS if saved.get(key) != getattr(cfg.training, key)]
-        if changed:
-            raise UsageError(f"{out} was trained with other {', '.join(changed)}; use another --out to change them")
     from flows.train import train_flow
 
     rollout_spec = None
@@ -286,8 +281,11 @@ def train(
         rollout_spec = {"workers": rollout_workers, "ray_address": ray_address}
     elif ray_address is not None:
         raise UsageError("--ray-address needs --rollout ray")
-    _run_flow(cfg, out, created, lambda: train_flow(cfg.model_dump(mode="json"), str(out),
-                                                    str(boundary) if boundary else None, pinned, rollout_spec))
+    identity = {"talents": pinned, "boundary": _file_digest(boundary) if boundary is not None else None}
+    _run_flow(cfg, out, "train", lambda: train_flow(cfg.model_dump(mode="json"), str(out),
+                                                    str(boundary) if boundary else None, pinned, rollout_spec),
+              arguments=identity, force=force, ray_address=ray_address,
+              check=lambda: _check_resumable_training(out, cfg, pinned))
 
 
 @app.command()
@@ -297,9 +295,16 @@ def report(run_dir: Annotated[Path, typer.Argument(help="A finished run folder (
     Reads config.yaml, each case's pareto.parquet, boundary.json and training histories, and
     evaluation.parquet, morphology.parquet and costs.parquet; trains and evaluates nothing.
     """
-    from codesign_core.report import build_report
+    from codesign_core.report import load_run, write_report
 
-    paths = build_report(run_dir)
+    if not run_dir.is_dir():
+        raise UsageError(f"run folder not found: {run_dir}" if not run_dir.exists() else f"{run_dir} is not a folder")
+    if (marker := read_marker(run_dir)) is not None and marker["command"] != "run":
+        raise UsageError(f"{run_dir} holds the outputs of `codesign {marker['command']}`, not a run")
+    run = load_run(run_dir)  # every table checked before anything is written
+    check_out_path(run_dir, "RUN_DIR")  # and the folder writable
+    with folder_lock(run_dir):
+        paths = write_report(run)
     typer.echo(f"report in {paths['report_md']} and {paths['report_html']}")
 
 
@@ -309,6 +314,7 @@ def nested(
     candidates: Annotated[int, typer.Option(min=1, max=64, help="Pareto designs the outer search tries.")] = 4,
     total_decisions: Annotated[int | None, typer.Option(
         help="Training budget of each candidate (default: the run's, for a like-for-like cost).")] = None,
+    force: ForceOpt = False,
 ) -> None:
     """Nested co-design against the run's decomposed one (DESIGN section 8): train fixed-talent
     policies on Pareto designs spread over the MRTA front, evaluate them with the co-design on the
@@ -332,15 +338,17 @@ def nested(
         cfg = RunConfig.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(format_validation_error(exc)) from None
-    out = run_dir / "nested"
-    created = _prepare_out_dir(out)
     from flows.executors import task_results_in, with_executor
     from flows.nested import nested_codesign
 
     flow = with_executor(nested_codesign, cfg.execution, cfg.training.executor)
-    with task_results_in(run_dir / TASK_RESULTS):
-        _run_flow(cfg, out, created, lambda: flow(cfg.model_dump(mode="json"), str(run_dir), candidates),
-                  executor=cfg.training.executor)
+
+    def nested_search() -> None:
+        with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
+            flow(cfg.model_dump(mode="json"), str(run_dir), candidates)
+
+    _run_flow(cfg, run_dir / "nested", "nested", nested_search, arguments={"candidates": candidates},
+              force=force, inside=run_dir, executor=cfg.training.executor)
 
 
 @app.command()
@@ -358,11 +366,17 @@ def ui(
     if host not in ("127.0.0.1", "localhost", "::1"):
         typer.echo(f"warning: binding {host} makes the Prefect UI and API reachable from the network, "
                    "without authentication", err=True)
+    from flows.services import check_port_free
+
+    check_port_free(host, port)
     url = f"http://{host}:{port}"
     typer.echo(f"Prefect UI: {url}\nIn another shell:  export PREFECT_API_URL={url}/api")
     command = [sys.executable, "-m", "prefect", "server", "start", "--host", host, "--port", str(port)]
     env = {**os.environ, "PREFECT_SERVER_ANALYTICS_ENABLED": "false", "PREFECT_UI_API_URL": f"{url}/api"}
-    raise typer.Exit(subprocess.call(command, env=env))
+    code = subprocess.call(command, env=env)  # an interrupt stops the server with the rest of the tree (main)
+    if code != 0:
+        typer.echo(f"error: the Prefect server stopped with exit code {code}", err=True)
+    raise typer.Exit(code)
 
 
 @app.command()
@@ -384,7 +398,7 @@ def serve(
         CronSchedule(cron=paper_cron)
     except ValidationError:
         raise UsageError(f"--paper-cron '{paper_cron}' is not a valid cron expression") from None
-    _prepare_out_dir(runs_root)
+    check_out_path(runs_root, "--runs-root")
     if not PREFECT_API_URL.value():
         raise UsageError("no Prefect server: start one with `codesign ui` and export PREFECT_API_URL")
     from prefect import serve as prefect_serve
@@ -409,39 +423,54 @@ def _execution_overrides(executor: Executor | None, workers: int | None, ray_add
     return {"executor": executor.value if executor else None, "workers": workers, "ray_address": ray_address}
 
 
-def _prepare_out_dir(out: Path) -> bool:
-    """Check that ``out`` can hold results, creating nothing; returns whether it must be created."""
-    if out.exists():
-        if not out.is_dir():
-            raise UsageError(f"--out {out} exists and is not a folder")
-        probe_parent, created = out, False
-    else:
-        ancestor = out.parent
-        while not ancestor.exists():
-            ancestor = ancestor.parent
-        if not ancestor.is_dir():
-            raise UsageError(f"--out {out} lies under {ancestor}, which is a file")
-        probe_parent, created = ancestor, True
-    try:  # a real write probe: os.access() says yes to root even where writes fail
-        tempfile.TemporaryDirectory(dir=probe_parent, prefix=".codesign-probe-").cleanup()
-    except OSError as exc:
-        raise UsageError(f"--out {out} is not writable ({exc.strerror or exc})") from None
-    return created
+def _file_digest(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _run_flow(cfg: RunConfig, out: Path, created: bool, run, executor: str | None = None) -> None:
-    """Write config.yaml, then ``run()`` the flow; on failure remove ``out`` if this command created it."""
+def _check_resumable_training(out: Path, cfg: RunConfig, pinned: list[float] | None) -> None:
+    """Refuse to resume a training folder whose checkpoint is of another kind, talents or network."""
+    from codesign_core.training import latest_checkpoint, load_checkpoint
+
+    if (checkpoint := latest_checkpoint(out)) is None:
+        return
+    state = load_checkpoint(checkpoint)  # a corrupt or foreign checkpoint stops here, before any work
+    if state.get("codesign") != (pinned is None):
+        raise UsageError(f"{out} holds a {'co-design' if state.get('codesign') else 'fixed-talent'} run; "
+                         "use another --out")
+    if pinned is not None and [round(x, 9) for x in state.get("pinned_talents", [])] != [round(x, 9) for x in pinned]:
+        raise UsageError(f"{out} was trained with talents {state.get('pinned_talents')}; use another --out")
+    saved = state.get("settings", {})
+    changed = [key for key in RESUME_FIXED_SETTINGS if saved.get(key) != getattr(cfg.training, key)]
+    if changed:
+        raise UsageError(f"{out} was trained with other {', '.join(changed)}; use another --out to change them")
+
+
+def _run_flow(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any], *, arguments: dict | None = None,
+              force: bool = False, inside: Path | None = None, executor: str | None = None,
+              ray_address: str | None = None, check: Callable[[], None] | None = None) -> None:
+    """Claim ``out`` for ``command`` (``codesign_core.output_folder``), write config.yaml, ``run()`` the flow.
+
+    The services the flow needs are checked first, so nothing is written when they do not answer. A
+    failure before any result leaves no folder behind that this command created; an interrupt (and any
+    failure after results exist) keeps everything, so rerunning the command resumes.
+    """
     from flows.executors import shared_prefect_api
+    from flows.services import check_services
 
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "config.yaml", cfg.to_yaml())
-        with shared_prefect_api(executor or cfg.execution.executor):
-            run()
-    except BaseException:
-        if created:
-            shutil.rmtree(out, ignore_errors=True)
-        raise
+    check_services(cfg, ray_address)
+    with claim_folder(out, command, cfg, arguments, force, inside) as created:
+        try:
+            if check is not None:
+                check()
+            atomic_write_text(out / "config.yaml", cfg.to_yaml())
+            with shared_prefect_api(executor or cfg.execution.executor):
+                run()
+        except BaseException as exc:
+            if created and interrupt_exit_code(exc) is None:
+                remove_if_without_results(out)
+            raise
     typer.echo(f"results in {out}")
 
 
@@ -450,25 +479,26 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
     os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
     command = typer.main.get_command(app)
+    install_sigterm_handler()
     try:
-        command.main(args=argv, prog_name="codesign", standalone_mode=False)
+        code = command.main(args=argv, prog_name="codesign", standalone_mode=False)
     except typer.Exit as exc:
         return exc.exit_code
-    except typer.Abort:
-        typer.echo("aborted", err=True)
-        return 130
     except ClickUsageError as exc:
         typer.echo(f"error: {exc.format_message()}", err=True)
         return 2
     except (UsageError, ConfigError, CorruptFileError, ValueError) as exc:
         typer.echo(f"error: {exc}", err=True)
         return 2
-    except Exception as exc:
-        if os.environ.get("CODESIGN_DEBUG"):
+    except BaseException as exc:
+        if (interrupted := interrupt_exit_code(exc)) is not None:
+            exit_after_interrupt(interrupted, "interrupted: finished results are kept; rerun the same command "
+                                              "to resume")
+        if not isinstance(exc, Exception) or os.environ.get("CODESIGN_DEBUG"):
             raise
         typer.echo(f"error: unexpected failure: {type(exc).__name__}: {exc} (set CODESIGN_DEBUG=1 for details)", err=True)
         return 1
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":

@@ -20,7 +20,8 @@ from prefect.futures import as_completed
 from codesign_core.config import CASES, RunConfig, resolve_config
 from codesign_core.evaluation import parse_scales
 from codesign_core.io import atomic_write_text, read_table
-from codesign_core.run_folder import TASK_RESULTS, check_run_folder, discard_run_outputs
+from codesign_core.output_folder import claim_folder
+from codesign_core.run_folder import TASK_RESULTS
 from flows.evaluate import evaluate_policies
 from flows.executors import task_results_in, with_executor
 from flows.pareto import talent_pareto
@@ -140,11 +141,7 @@ def reproduce_preset(preset: str = "quick", out_dir: str = "runs/quick", config_
     """
     cfg = resolve_config(preset, Path(config_file) if config_file else None, {"seed": seed})
     out = Path(out_dir)
-    if force:
-        discard_run_outputs(out)
-    else:
-        check_run_folder(out, cfg)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "config.yaml", cfg.to_yaml())
-    with task_results_in(out / TASK_RESULTS):
-        return reproduce(cfg.model_dump(mode="json"), str(out))
+    with claim_folder(out, "run", cfg, force=force):
+        atomic_write_text(out / "config.yaml", cfg.to_yaml())
+        with task_results_in(out / TASK_RESULTS):
+            return reproduce(cfg.model_dump(mode="json"), str(out))

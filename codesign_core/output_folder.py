@@ -1,0 +1,270 @@
+"""Output folders: which command owns a folder, one writer at a time, nothing overwritten that is not ours.
+
+Every writing command (``run``, ``pareto``, ``train``, ``evaluate``, ``nested``, ``report``) works in one
+output folder and claims it first (:func:`claim_folder`):
+
+* **Ownership.** A folder a command creates gets a marker file, :data:`MARKER`, naming the command and
+  the arguments that define its experiment beyond the configuration (the case of ``pareto``, the pinned
+  talents of ``train``, the policies of ``evaluate``, ...). A command works only in a new or empty folder,
+  or in a folder whose marker names the same command. A folder holding anything codesign did not write,
+  or the outputs of another command, is refused; so is a folder inside another command's folder (a
+  ``pareto --out`` into a run's ``mrta/`` would replace the front under trained policies).
+* **Same experiment, or refused.** In its own folder, a command resumes only with the same configuration
+  (see :func:`codesign_core.run_folder.check_run_folder`) and the same arguments. ``--force`` removes what
+  the command wrote there (:data:`OUTPUTS`) and nothing else, and never applies to a folder codesign did
+  not make.
+* **One writer.** The claim holds an exclusive ``flock`` on :data:`LOCK` while the command runs. A second
+  writer is refused with the holder's process id and command line. The kernel releases the lock when
+  its process ends, however it ends (SIGKILL included), so a stale lock file never blocks anyone.
+
+Folders written before markers existed (a valid ``config.yaml`` and nothing but the command's outputs)
+are adopted as they are.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import fnmatch
+import json
+import os
+import shutil
+import socket
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from codesign_core.config import CASES, RunConfig
+from codesign_core.io import atomic_write_text
+from codesign_core.run_folder import TASK_RESULTS, RunFolderError, check_run_folder, saved_config
+
+#: the marker naming the command that owns a folder (JSON)
+MARKER = ".codesign-folder.json"
+#: the lock file a running command holds (``flock``; its content names the holder)
+LOCK = ".codesign.lock"
+MARKER_VERSION = 1
+#: what each command writes into its folder (``fnmatch`` patterns of top-level entries)
+OUTPUTS: dict[str, tuple[str, ...]] = {
+    "run": (*CASES, "figures", TASK_RESULTS, f"{TASK_RESULTS}-refused", "evaluation.parquet", "morphology.parquet",
+            "costs.parquet", "report.md", "report.html", "config.yaml", "nested"),
+    "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", "config.yaml"),
+    "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
+              "config.yaml"),
+    "evaluate": ("evaluation.parquet", "evaluation_timing.parquet", "evaluation_summary.parquet",
+                 "completion_*.png", "config.yaml"),
+    "nested": ("candidate-*", "evaluation", "nested.parquet", "summary.json", "config.yaml"),
+}
+#: entries of any codesign folder that are bookkeeping, not outputs (``.NAME.*.tmp``: an atomic write cut short)
+BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, ".*.tmp", ".codesign-probe-*")
+#: budget settings a command may raise on resume without changing what it computes so far
+EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions",)}
+
+
+class FolderInUseError(RunFolderError):
+    """Another codesign process is writing the folder."""
+
+
+def _matches(name: str, patterns: tuple[str, ...]) -> bool:
+    return any(fnmatch.fnmatchcase(name, pattern) for pattern in patterns)
+
+
+def _listing(names: list[str], limit: int = 3) -> str:
+    shown = ", ".join(sorted(names)[:limit])
+    return shown + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def read_marker(folder: Path) -> dict[str, Any] | None:
+    """The marker of ``folder`` (None: no marker). A marker that is not codesign's raises RunFolderError."""
+    path = Path(folder) / MARKER
+    if not path.exists() and not path.is_symlink():
+        return None
+    try:
+        if not path.is_file() or path.stat().st_size > 1 << 20:
+            raise ValueError
+        data = json.loads(path.read_text())
+        if not isinstance(data, dict) or data.get("command") not in OUTPUTS or not isinstance(data.get("arguments"), dict):
+            raise ValueError
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        raise RunFolderError(f"{path} is unreadable or not a codesign marker; use another --out") from None
+    return data
+
+
+def owning_folder(path: Path) -> Path | None:
+    """The nearest folder above ``path`` (not ``path`` itself) that a codesign command owns, or None."""
+    for parent in Path(os.path.abspath(path)).parents:
+        if (parent / MARKER).is_file():
+            return parent
+    return None
+
+
+def check_out_path(out: Path, option: str = "--out") -> bool:
+    """Refuse an output path that cannot be a folder of results; returns whether it must be created.
+
+    Creates nothing: a write probe (a temporary folder, removed at once) checks that the place is
+    writable, because ``os.access`` says yes to root even where writes fail.
+    """
+    if str(out) == "":
+        raise RunFolderError(f"{option} is empty; name a folder")
+    if out.is_symlink() and not out.exists():
+        raise RunFolderError(f"{option} {out} is a dangling symlink or a symlink loop")
+    if out.exists():
+        if not out.is_dir():
+            raise RunFolderError(f"{option} {out} exists and is not a folder")
+        probe_parent, created = out, False
+    else:
+        ancestor = out.parent
+        while not ancestor.exists():
+            if ancestor.is_symlink():
+                raise RunFolderError(f"{option} {out} lies under {ancestor}, a dangling symlink or a symlink loop")
+            ancestor = ancestor.parent
+        if not ancestor.is_dir():
+            raise RunFolderError(f"{option} {out} lies under {ancestor}, which is a file")
+        probe_parent, created = ancestor, True
+    try:
+        tempfile.TemporaryDirectory(dir=probe_parent, prefix=".codesign-probe-").cleanup()
+    except OSError as exc:
+        raise RunFolderError(f"{option} {out} is not writable ({exc.strerror or exc})") from None
+    return created
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path, command_line: str | None = None) -> Iterator[None]:
+    """Hold the exclusive writer lock of ``folder`` (an existing folder) while the block runs."""
+    path = Path(folder) / LOCK
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+    except OSError as exc:
+        raise RunFolderError(f"cannot lock {folder} ({exc.strerror or exc})") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise FolderInUseError(f"{folder} is being written by another codesign process "
+                                   f"({_holder(fd)}); wait for it or use another --out") from None
+        holder = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.strftime("%Y-%m-%d %H:%M:%S"),
+                  "command": command_line or " ".join(["codesign", *sys.argv[1:]])}
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(holder).encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock
+
+
+def _holder(fd: int) -> str:
+    try:
+        data = json.loads(os.pread(fd, 4096, 0).decode() or "{}")
+        return f"pid {int(data['pid'])} on {data['host']} since {data['since']}: {str(data['command'])[:120]}"
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError, OSError):
+        return "holder unknown"
+
+
+def discard_outputs(folder: Path, command: str) -> list[Path]:
+    """Remove what ``command`` writes into ``folder`` (:data:`OUTPUTS`); anything else stays."""
+    removed = []
+    for entry in sorted(Path(folder).iterdir()):
+        if not _matches(entry.name, OUTPUTS[command]):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+        removed.append(entry)
+    return removed
+
+
+def remove_if_without_results(folder: Path) -> bool:
+    """Remove ``folder`` if it holds nothing but bookkeeping and ``config.yaml`` (a command that failed
+    before its first result); returns whether it was removed."""
+    folder = Path(folder)
+    if any(not _matches(p.name, (*BOOKKEEPING, "config.yaml")) for p in folder.iterdir()):
+        return False
+    shutil.rmtree(folder, ignore_errors=True)
+    return True
+
+
+def _differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    return [key for key in dict.fromkeys([*old, *new]) if old.get(key) != new.get(key)]
+
+
+def _check_contents(folder: Path, command: str, config: RunConfig, arguments: dict[str, Any], force: bool) -> bool:
+    """Refuse ``folder`` unless ``command`` may write it; returns whether --force must clear it first."""
+    entries = [p.name for p in folder.iterdir() if not _matches(p.name, BOOKKEEPING)]
+    marker = read_marker(folder)
+    if marker is None and not entries:
+        return False
+    foreign = [name for name in entries if not _matches(name, OUTPUTS[command])]
+    if marker is None:
+        if not foreign and _holds_codesign_config(folder):
+            marker = {"command": command, "arguments": arguments}  # a folder from before markers: adopt it
+        elif not foreign and (folder / "config.yaml").exists():
+            raise RunFolderError(f"{folder / 'config.yaml'} is unreadable or not a codesign configuration; "
+                                 "use a new or empty folder")
+        else:
+            raise RunFolderError(f"{folder} holds files codesign did not write ({_listing(foreign or entries)}); "
+                                 "use a new or empty folder" + (" (--force removes only what codesign wrote)"
+                                                                if force else ""))
+    if marker["command"] != command:
+        raise RunFolderError(f"{folder} holds the outputs of `codesign {marker['command']}`; "
+                             f"`codesign {command}` would overwrite them; use another --out")
+    if foreign:
+        raise RunFolderError(f"{folder} holds files codesign did not write ({_listing(foreign)}); move them away "
+                             "or use another --out")
+    if force:
+        return True
+    changed = _differences(marker["arguments"], arguments)
+    if changed:
+        raise RunFolderError(f"{folder} holds results of another `codesign {command}` ({', '.join(changed)} "
+                             "differ); use another --out, or --force to replace them")
+    check_run_folder(folder, config, allowed=EXTENSIBLE.get(command, ()))
+    return False
+
+
+def _holds_codesign_config(folder: Path) -> bool:
+    try:
+        return saved_config(folder) is not None
+    except RunFolderError:
+        return False
+
+
+@contextlib.contextmanager
+def claim_folder(out: Path, command: str, config: RunConfig, arguments: dict[str, Any] | None = None,
+                 force: bool = False, inside: Path | None = None) -> Iterator[bool]:
+    """Claim ``out`` for ``command`` while the block runs; yields whether this call created the folder.
+
+    Checks the path (:func:`check_out_path`), refuses a folder inside another codesign folder (except
+    ``inside``, the one folder a command may nest in), creates the folder, takes the writer lock
+    (:func:`folder_lock`), refuses contents that are not this experiment's (:func:`_check_contents`),
+    clears them under ``force``, and writes the marker. Raises :class:`RunFolderError` (one line) on
+    refusal; a folder this call created is removed again if the claim is refused.
+    """
+    out = Path(out)
+    arguments = json.loads(json.dumps(arguments or {}))  # the form it takes in the marker file
+    created = check_out_path(out)
+    owner = owning_folder(out)
+    if owner is not None and (inside is None or Path(os.path.abspath(owner)) != Path(os.path.abspath(inside))):
+        raise RunFolderError(f"--out {out} lies inside {owner}, the folder of another codesign command; "
+                             "use a folder outside it")
+    if not created:
+        _check_contents(out, command, config, arguments, force)  # refuse before writing even the lock file
+    out.mkdir(parents=True, exist_ok=True)
+    held = contextlib.ExitStack()
+    try:
+        held.enter_context(folder_lock(out))
+        # again, under the lock: another writer may have finished meanwhile
+        if _check_contents(out, command, config, arguments, force):
+            removed = discard_outputs(out, command)
+            if removed:
+                print(f"--force: removed {len(removed)} output(s) of the previous `codesign {command}` from {out}",
+                      file=sys.stderr)
+        atomic_write_text(out / MARKER, json.dumps({"version": MARKER_VERSION, "command": command,
+                                                    "arguments": arguments}, indent=2, sort_keys=True))
+    except BaseException:
+        held.close()
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    with held:
+        yield created
