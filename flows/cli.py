@@ -33,7 +33,12 @@ from codesign_core.output_folder import (
     read_marker,
     remove_if_without_results,
 )
-from flows.interrupts import exit_after_interrupt, install_sigterm_handler, interrupt_exit_code
+from flows.interrupts import (
+    exit_after_interrupt,
+    install_signal_handlers,
+    received_signal,
+    restore_signal_handlers,
+)
 
 app = typer.Typer(
     name="codesign",
@@ -467,19 +472,34 @@ def _run_flow(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any], *
             atomic_write_text(out / "config.yaml", cfg.to_yaml())
             with shared_prefect_api(executor or cfg.execution.executor):
                 run()
-        except BaseException as exc:
-            if created and interrupt_exit_code(exc) is None:
+        except BaseException:
+            if created and received_signal() is None:
                 remove_if_without_results(out)
             raise
     typer.echo(f"results in {out}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point: maps bad input to exit code 2 and a one-line message."""
+    """Console entry point: bad input -> one line and exit code 2; an interrupt -> 130 (SIGINT) or 143
+    (SIGTERM), with every child process stopped and finished work kept."""
     os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
     os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
+    previous = install_signal_handlers()
+    try:
+        code = _dispatch(argv)
+    except BaseException:
+        if received_signal() is None:
+            restore_signal_handlers(previous)
+            raise
+        code = 1
+    if (signum := received_signal()) is not None:
+        exit_after_interrupt(128 + signum, "interrupted: finished results are kept; rerun the same command to resume")
+    restore_signal_handlers(previous)
+    return code
+
+
+def _dispatch(argv: list[str] | None) -> int:
     command = typer.main.get_command(app)
-    install_sigterm_handler()
     try:
         code = command.main(args=argv, prog_name="codesign", standalone_mode=False)
     except typer.Exit as exc:
@@ -490,11 +510,8 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ConfigError, CorruptFileError, ValueError) as exc:
         typer.echo(f"error: {exc}", err=True)
         return 2
-    except BaseException as exc:
-        if (interrupted := interrupt_exit_code(exc)) is not None:
-            exit_after_interrupt(interrupted, "interrupted: finished results are kept; rerun the same command "
-                                              "to resume")
-        if not isinstance(exc, Exception) or os.environ.get("CODESIGN_DEBUG"):
+    except Exception as exc:
+        if received_signal() is not None or os.environ.get("CODESIGN_DEBUG"):
             raise
         typer.echo(f"error: unexpected failure: {type(exc).__name__}: {exc} (set CODESIGN_DEBUG=1 for details)", err=True)
         return 1

@@ -1,9 +1,9 @@
 """Interrupts (Ctrl-C, SIGTERM): keep finished work, stop every child process, exit 130 / 143.
 
-Python turns SIGINT into ``KeyboardInterrupt``; :func:`install_sigterm_handler` turns SIGTERM into
-:class:`Terminated` (a ``KeyboardInterrupt``, so Prefect and Ray unwind the same way for both). Prefect's
-own SIGTERM bridge raises ``TerminationSignal`` inside a flow run; :func:`interrupt_exit_code` reads
-all three. After an interrupt, :func:`stop_descendants` stops what the command started: Prefect's
+:func:`install_signal_handlers` turns SIGINT into ``KeyboardInterrupt`` and SIGTERM into
+:class:`Terminated` (a ``KeyboardInterrupt``, so Prefect and Ray unwind the same way for both) and
+records which arrived (Prefect's own SIGTERM bridge inside a flow run re-sends the signal to the handler
+it replaced, so it is recorded too). After an interrupt, :func:`stop_descendants` stops what the command started: Prefect's
 temporary server (uvicorn), the local Ray cluster (GCS, raylet, workers), process-pool workers,
 ``prefect server start`` under ``codesign ui``.
 
@@ -25,31 +25,33 @@ EXIT_SIGTERM = 128 + signal.SIGTERM
 class Terminated(KeyboardInterrupt):
     """The process received SIGTERM."""
 
-    signal = signal.SIGTERM
+
+#: the signals this process received (SIGINT, SIGTERM), in order
+_received: list[int] = []
 
 
-def _raise_terminated(signum, frame) -> None:
-    raise Terminated()
+def _on_signal(signum, frame) -> None:
+    _received.append(signum)
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
 
-def install_sigterm_handler() -> None:
-    """Make SIGTERM unwind the stack like Ctrl-C does (so ``finally`` blocks and context managers run)."""
-    signal.signal(signal.SIGTERM, _raise_terminated)
+def install_signal_handlers() -> dict[int, object]:
+    """Record SIGINT and SIGTERM, and make both unwind the stack like Ctrl-C (``finally`` blocks and
+    context managers run). Libraries may turn the ``KeyboardInterrupt`` into something else (typer
+    returns exit code 130 for both signals); :func:`received_signal` still knows which came.
+    Returns the handlers it replaced (for :func:`restore_signal_handlers`)."""
+    _received.clear()
+    return {signum: signal.signal(signum, _on_signal) for signum in (signal.SIGINT, signal.SIGTERM)}
 
 
-def interrupt_exit_code(exc: BaseException) -> int | None:
-    """130 or 143 if ``exc`` (or what it was raised from) is an interrupt, else None."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        seen.add(id(exc))
-        if isinstance(exc, Terminated):
-            return EXIT_SIGTERM
-        if isinstance(exc, KeyboardInterrupt):
-            return EXIT_SIGINT
-        if type(exc).__name__ == "TerminationSignal" and isinstance(getattr(exc, "signal", None), int):
-            return 128 + int(exc.signal)  # Prefect's SIGTERM bridge inside a flow run
-        exc = exc.__cause__ or exc.__context__
-    return None
+def restore_signal_handlers(previous: dict[int, object]) -> None:
+    for signum, handler in previous.items():
+        signal.signal(signum, handler)
+
+
+def received_signal() -> int | None:
+    """The first interrupting signal this process received since :func:`install_signal_handlers`."""
+    return _received[0] if _received else None
 
 
 def stop_descendants(grace_s: float = 10.0) -> int:

@@ -1,0 +1,134 @@
+"""Interrupts (Ctrl-C = SIGINT, SIGTERM) keep finished work, exit 130 / 143, leave no child process behind,
+and the rerun resumes.
+
+Each command runs as a real ``codesign`` process with a unique tag in its environment; every process it
+starts (Prefect's temporary server, Ray, ``prefect server start``) inherits the tag, so a survivor is
+found by scanning ``/proc`` for it after the command has exited.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+from codesign_core.io import read_table
+
+TAG = "CODESIGN_TEST_TAG"
+
+
+def _start(args: list[str], tmp_path: Path, log: str) -> tuple[subprocess.Popen, str]:
+    tag = uuid.uuid4().hex
+    env = {**os.environ, TAG: tag, "PREFECT_HOME": str(tmp_path / "prefect-home")}
+    env.pop("PREFECT_API_URL", None)  # the command starts (and must stop) its own temporary server
+    with open(tmp_path / log, "w") as handle:  # the child keeps its own copy of the descriptor
+        process = subprocess.Popen([sys.executable, "-m", "flows.cli", *args], env=env, stdout=handle,
+                                   stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parents[1])
+    return process, tag
+
+
+def _tagged_processes(tag: str) -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if f"{TAG}={tag}".encode() in (entry / "environ").read_bytes():
+                found.append(int(entry.name))
+        except OSError:
+            continue
+    return found
+
+
+def _wait_for(condition, timeout_s: float, process: subprocess.Popen, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if process.poll() is not None:
+            pytest.fail(f"the command ended (code {process.returncode}) before {what}")
+        if time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(0.2)
+
+
+def _assert_no_survivors(tag: str) -> None:
+    deadline = time.monotonic() + 5  # reparented processes may need a moment to be reaped
+    while (alive := _tagged_processes(tag)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not alive, f"processes outlived the command: {alive}"
+
+
+def _checkpoints(folder: Path) -> list[Path]:
+    return sorted((folder / "checkpoints").glob("update_*.pt")) if (folder / "checkpoints").is_dir() else []
+
+
+TRAIN = ["train", "--preset", "smoke", "--talents", "fixed:9,30,3", "--total-decisions", "8192"]
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["sigint", "sigterm"])
+def test_interrupted_first_training_keeps_its_checkpoints_stops_its_children_and_resumes(tmp_path, signum, code):
+    out = tmp_path / "train"  # a new folder: the command creates it
+    process, tag = _start([*TRAIN, "--out", str(out)], tmp_path, "first.log")
+    _wait_for(lambda: len(_checkpoints(out)) >= 2, 180, process, "two checkpoints")
+    process.send_signal(signum)
+    assert process.wait(timeout=60) == code, (tmp_path / "first.log").read_text()[-2000:]
+    _assert_no_survivors(tag)
+    kept = _checkpoints(out)
+    assert kept and (out / "config.yaml").is_file(), "the interrupt removed finished work"
+    assert "interrupted" in (tmp_path / "first.log").read_text()
+
+    rerun, tag = _start([*TRAIN, "--out", str(out)], tmp_path, "rerun.log")
+    assert rerun.wait(timeout=300) == 0, (tmp_path / "rerun.log").read_text()[-2000:]
+    _assert_no_survivors(tag)
+    history = read_table(out / "training_history.parquet", "training_history")
+    assert history["update"].tolist() == list(range(1, len(history) + 1))
+    assert history["decisions"].iloc[-1] >= 8192
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _answers(port: int) -> bool:
+    try:
+        socket.create_connection(("127.0.0.1", port), timeout=1).close()
+        return True
+    except OSError:
+        return False
+
+
+def test_sigterm_stops_codesign_ui_and_its_prefect_server(tmp_path):
+    port = _free_port()
+    process, tag = _start(["ui", "--port", str(port)], tmp_path, "ui.log")
+    _wait_for(lambda: _answers(port), 120, process, "the Prefect server to listen")
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=60) == 143, (tmp_path / "ui.log").read_text()[-2000:]
+    _assert_no_survivors(tag)
+    assert not _answers(port)
+
+
+@pytest.mark.slow
+def test_sigterm_during_a_reproduction_keeps_the_fronts_and_stops_ray(tmp_path):
+    out = tmp_path / "run"
+    args = ["run", "--preset", "smoke", "--out", str(out)]
+    process, tag = _start(args, tmp_path, "run.log")
+    _wait_for(lambda: (out / "mrta" / "pareto.parquet").is_file() and list(out.glob("*/codesign/checkpoints/*.pt")),
+              600, process, "a front and a co-design checkpoint")
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=120) == 143, (tmp_path / "run.log").read_text()[-2000:]
+    _assert_no_survivors(tag)
+    front = (out / "mrta" / "pareto.parquet").read_bytes()
+    rerun, tag = _start(args, tmp_path, "rerun.log")
+    assert rerun.wait(timeout=900) == 0, (tmp_path / "rerun.log").read_text()[-2000:]
+    _assert_no_survivors(tag)
+    assert (out / "mrta" / "pareto.parquet").read_bytes() == front
+    assert (out / "report.md").is_file()
