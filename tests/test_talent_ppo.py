@@ -1,4 +1,4 @@
-"""Talent-infused PPO pieces (DESIGN section 7): design step, hybrid distribution, SB3 policy."""
+"""Talent-infused PPO pieces (docs/design.md §7): design step, hybrid distribution, SB3 policy."""
 
 from __future__ import annotations
 
@@ -44,6 +44,53 @@ def test_rollout_log_probs_equal_re_evaluated_ones_before_an_update():
         torch.testing.assert_close(log_prob, data.old_log_prob, rtol=1e-5, atol=1e-5)  # PPO ratio = 1
         design = data.observations["first_decision"][:, 0] > 0
         assert design.any() and (~design).any()
+
+
+@pytest.mark.parametrize("codesign", [True, False])
+def test_rollout_log_probs_equal_re_evaluated_ones_after_updates(codesign):
+    """PPO stays on-policy: episodes running across ``train()`` are re-encoded with the new parameters, so
+    every stored log-prob equals the one PPO's first epoch re-evaluates (gradient path, before its step)."""
+    torch.manual_seed(0)
+    model = make_model(codesign=codesign)
+    _, callback = model._setup_learn(total_timesteps=4 * model.n_steps * model.n_envs, callback=None)
+    previous: set[float] = set()
+    for update in range(4):
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=model.n_steps)
+        ids = set(model.rollout_buffer.observations["episode_id"].reshape(-1).tolist())
+        assert update == 0 or ids & previous, "no episode ran across the update: nothing tested"
+        previous = ids
+        model.policy.set_training_mode(True)
+        for data in model.rollout_buffer.get(batch_size=model.batch_size):
+            _, log_prob, _ = model.policy.evaluate_actions(data.observations, data.actions)
+            assert log_prob.requires_grad
+            torch.testing.assert_close(log_prob.detach(), data.old_log_prob, rtol=0, atol=1e-5,
+                                       msg=lambda m, k=update: f"after {k} updates: PPO ratio != 1\n{m}")
+        model.train()
+
+
+def test_policy_drops_cached_encodings_when_its_parameters_change():
+    torch.manual_seed(0)
+    model = make_model(codesign=False)  # task decisions from the first observation on
+    policy = model.policy
+    obs = {k: torch.as_tensor(v) for k, v in model.env.reset().items()}
+
+    def rollout_and_fresh(actions):
+        with torch.no_grad():  # the rollout path (cached encodings)
+            cached = policy.evaluate_actions(obs, actions)[1]
+        return cached, policy.evaluate_actions(obs, actions)[1].detach()  # gradient path (fresh encodings)
+
+    with torch.no_grad():
+        actions = policy(obs)[0]
+    before, _ = rollout_and_fresh(actions)
+    with torch.no_grad():
+        for p in policy.net.encoder.parameters():  # an in-place change, as an optimizer step makes
+            p.mul_(1.5)
+    cached, fresh = rollout_and_fresh(actions)
+    torch.testing.assert_close(cached, fresh, rtol=0, atol=1e-5)
+    assert not torch.allclose(before, cached)
+    policy.load_state_dict(make_model(codesign=False, seed=1).policy.state_dict())
+    cached, fresh = rollout_and_fresh(actions)
+    torch.testing.assert_close(cached, fresh, rtol=0, atol=1e-5)
 
 
 def test_talents_are_constant_within_an_episode_and_decoded_from_y():

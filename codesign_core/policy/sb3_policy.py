@@ -32,6 +32,8 @@ class TalentInfusedPolicy(ActorCriticPolicy):
     def _build(self, lr_schedule) -> None:
         self.net = ActorCritic(self.policy_config)
         self._rollout_cache: dict[int, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+        self._rollout_cache_version: tuple[int, ...] | None = None
+        self._net_parameters = tuple(self.net.parameters())
         self.action_dist = HybridTalentTaskDistribution(self.talent_log_prob_every_decision and self.codesign)
         params = [p for name, p in self.net.named_parameters() if self.codesign or not name.startswith("talents.")]
         if not self.codesign:
@@ -48,7 +50,10 @@ class TalentInfusedPolicy(ActorCriticPolicy):
 
         Returns (encoding of the distinct instances, (B,) instance index of each row or None).
 
-        During rollouts (no gradient) encodings are also kept across calls, one per running episode.
+        During rollouts (no gradient) encodings are also kept across calls, one per running episode, for as
+        long as the network's parameters are unchanged: any in-place change of a parameter (an optimizer
+        step, ``load_state_dict``) drops them, so episodes running across a PPO update are re-encoded with
+        the new parameters and the log-probs stored for PPO belong to the policy it updates (ratio 1).
         """
         if "episode_id" not in obs:
             return self.net.encode(obs), None
@@ -58,6 +63,10 @@ class TalentInfusedPolicy(ActorCriticPolicy):
         first = first.scatter_reduce(0, inverse, torch.arange(ids.numel(), device=ids.device), reduce="amin")
         if torch.is_grad_enabled():
             return self.net.encode({k: v[first] for k, v in obs.items()}), inverse
+        version = self._parameter_version()
+        if version != self._rollout_cache_version:
+            self._rollout_cache.clear()
+            self._rollout_cache_version = version
         cache = self._rollout_cache
         keys = unique.tolist()
         features = obs["task_features"][first]
@@ -74,6 +83,11 @@ class TalentInfusedPolicy(ActorCriticPolicy):
         projected = torch.stack([cache[key][0] for key in rows])
         graph = torch.stack([cache[key][1] for key in rows])
         return Encoding(projected, graph), None
+
+    def _parameter_version(self) -> tuple[int, ...]:
+        """In-place version counter and storage of every network parameter: changes whenever one does
+        (optimizer steps and ``load_state_dict`` modify parameters in place; ``.to()`` moves their data)."""
+        return tuple(v for p in self._net_parameters for v in (p._version, p.data_ptr()))
 
     def _distribution(self, obs: dict[str, torch.Tensor]):
         obs = self._tensors(obs)
