@@ -1,4 +1,4 @@
-"""Talent boundary model (paper eq. 4, 6-8; DESIGN section 4) and the talent decoder.
+"""Talent boundary model (paper eq. 3, 5, 7-8; docs/design.md §4) and the talent decoder.
 
 Fitted on the Pareto front with scikit-learn, stored as plain JSON coefficients (never pickle):
 
@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from codesign_core.io import SCHEMA_VERSION, CorruptFileError, atomic_write_text
+from codesign_core.io import SCHEMA_VERSION, CorruptFileError, atomic_write_text, read_json_file
+from codesign_core.limits import MAX_CAPACITY, MAX_RANGE_KM, MAX_SPEED_KMH, is_whole_number
 from codesign_core.pareto import beyond_front_mask
 
 #: relative depths at which the beyond-front share is also reported (see :func:`measure_beyond_front`)
@@ -179,18 +180,20 @@ class TalentBoundary:
             if data.get("schema_version") != SCHEMA_VERSION:
                 raise ValueError(f"schema version {data.get('schema_version')} (expected {SCHEMA_VERSION})")
             band, cap, rng = data["speed_band"], data["capacity_surface"], data["range_km"]
+            if len(band["quantiles"]) != 2:
+                raise ValueError("speed_band.quantiles must hold two levels")
             boundary = cls(
                 range_min_km=float(rng["min"]),
                 range_max_km=float(rng["max"]),
                 speed_quantiles=(float(band["quantiles"][0]), float(band["quantiles"][1])),
-                speed_degree=int(band["degree"]),
+                speed_degree=_whole(band["degree"], "speed_band.degree"),
                 speed_lower_coef=tuple(float(c) for c in band["lower_coef"]),
                 speed_upper_coef=tuple(float(c) for c in band["upper_coef"]),
                 capacity_coef=tuple(float(c) for c in cap["coef"]),
                 capacity_r2=float(cap["r2"]),
-                capacity_min=int(cap["min"]),
-                capacity_max=int(cap["max"]),
-                capacity_degree=int(cap["degree"]),
+                capacity_min=_whole(cap["min"], "capacity_surface.min"),
+                capacity_max=_whole(cap["max"], "capacity_surface.max"),
+                capacity_degree=_whole(cap["degree"], "capacity_surface.degree"),
                 capacity_quantile=None if cap["quantile"] is None else float(cap["quantile"]),
                 beyond_front_fraction=float(data["beyond_front"]["fraction"]),
                 beyond_front_deep=_deep_shares(data["beyond_front"]["deeper_than"]),
@@ -198,21 +201,22 @@ class TalentBoundary:
                 n_pareto_points=int(data["n_pareto_points"]),
                 case=str(data["case"]),
             )
-        except (KeyError, TypeError, IndexError, ValueError, AttributeError) as exc:
+        except KeyError as exc:
+            raise CorruptFileError(f"invalid talent boundary: missing field {exc}") from None
+        except (TypeError, IndexError, ValueError, AttributeError, OverflowError) as exc:
             raise CorruptFileError(f"invalid talent boundary: {exc}") from None
         boundary._validate()
         return boundary
 
     @classmethod
     def load(cls, path: str | Path) -> TalentBoundary:
-        """Read a boundary written by :meth:`save`; a missing or malformed file raises ``CorruptFileError``."""
+        """Read a boundary written by :meth:`save`; a missing or malformed file raises ``CorruptFileError``.
+
+        The file must be a regular file of at most 16 MiB of JSON nested at most 64 levels
+        (:func:`codesign_core.io.read_json_file`), and its model must pass :meth:`from_dict`'s checks.
+        """
         path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise CorruptFileError(f"boundary file not found: {path}") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise CorruptFileError(f"cannot read boundary file {path}: {exc}") from None
+        data = read_json_file(path, "boundary file")
         if not isinstance(data, dict):
             raise CorruptFileError(f"invalid talent boundary in {path}: not a JSON object")
         try:
@@ -221,18 +225,68 @@ class TalentBoundary:
             raise CorruptFileError(f"{path}: {exc}") from None
 
     def _validate(self) -> None:
-        numbers = [self.range_min_km, self.range_max_km, *self.speed_lower_coef, *self.speed_upper_coef,
-                   *self.capacity_coef]
-        if not all(math.isfinite(x) for x in numbers):
-            raise CorruptFileError("invalid talent boundary: non-finite coefficient")
-        if not 0 < self.range_min_km <= self.range_max_km:
-            raise CorruptFileError("invalid talent boundary: range bounds must satisfy 0 < min <= max")
-        if len(self.speed_lower_coef) != self.speed_degree + 1 or len(self.speed_upper_coef) != self.speed_degree + 1:
-            raise CorruptFileError("invalid talent boundary: speed band coefficients do not match its degree")
-        if not 1 <= self.capacity_degree <= 6 or len(self.capacity_coef) != len(capacity_exponents(self.capacity_degree)):
-            raise CorruptFileError("invalid talent boundary: capacity coefficients do not match its degree")
-        if not 1 <= self.capacity_min <= self.capacity_max:
-            raise CorruptFileError("invalid talent boundary: capacity bounds must satisfy 1 <= min <= max")
+        """The checks of a loaded boundary; each failure names the JSON field (``CorruptFileError``).
+
+        Range bounds finite with 0 < min <= max <= 1000 km; speed band of degree 1-3 whose lower and upper
+        speeds stay finite and within (0, 500] km/h over the whole range (sampled at 101 ranges); quantile
+        levels 0 < low < high < 1; capacity surface of degree 1-6, finite over the band, capacity bounds
+        whole numbers 1 <= min <= max <= 1000 (the talent limits of :mod:`codesign_core.limits`).
+        """
+        def bad(field: str, problem: str) -> CorruptFileError:
+            return CorruptFileError(f"invalid talent boundary: {field}: {problem}")
+
+        for field, value in (("range_km.min", self.range_min_km), ("range_km.max", self.range_max_km)):
+            if not math.isfinite(value) or not 0 < value <= MAX_RANGE_KM:
+                raise bad(field, f"{value!r} is not a range in (0, {MAX_RANGE_KM:g}] km")
+        if not self.range_min_km <= self.range_max_km:
+            raise bad("range_km", f"min {self.range_min_km!r} exceeds max {self.range_max_km!r}")
+        lo, hi = self.speed_quantiles
+        if not 0.0 < lo < hi < 1.0:
+            raise bad("speed_band.quantiles", f"levels must satisfy 0 < low < high < 1, got {[lo, hi]}")
+        if not 1 <= self.speed_degree <= 3:
+            raise bad("speed_band.degree", f"must be 1, 2 or 3, got {self.speed_degree}")
+        for field, coef in (("speed_band.lower_coef", self.speed_lower_coef),
+                            ("speed_band.upper_coef", self.speed_upper_coef)):
+            if len(coef) != self.speed_degree + 1:
+                raise bad(field, f"{len(coef)} coefficients do not match degree {self.speed_degree}")
+            if not all(math.isfinite(c) for c in coef):
+                raise bad(field, "non-finite coefficient")
+        if not 1 <= self.capacity_degree <= 6:
+            raise bad("capacity_surface.degree", f"must lie in 1..6, got {self.capacity_degree}")
+        if len(self.capacity_coef) != len(capacity_exponents(self.capacity_degree)):
+            raise bad("capacity_surface.coef", f"{len(self.capacity_coef)} coefficients do not match degree "
+                      f"{self.capacity_degree}")
+        if not all(math.isfinite(c) for c in self.capacity_coef):
+            raise bad("capacity_surface.coef", "non-finite coefficient")
+        if self.capacity_quantile is not None and not 0.0 < self.capacity_quantile < 1.0:
+            raise bad("capacity_surface.quantile", f"must lie in (0, 1), got {self.capacity_quantile!r}")
+        if not 1 <= self.capacity_min <= self.capacity_max <= MAX_CAPACITY:
+            raise bad("capacity_surface.min/max", f"must satisfy 1 <= min <= max <= {MAX_CAPACITY}, got "
+                      f"{self.capacity_min}, {self.capacity_max}")
+        ranges = np.linspace(self.range_min_km, self.range_max_km, 101)
+        with np.errstate(all="ignore"):
+            x = speed_band_features(ranges, self.speed_degree)
+            for field, coef in (("speed_band.lower_coef", self.speed_lower_coef),
+                                ("speed_band.upper_coef", self.speed_upper_coef)):
+                speeds = x @ np.asarray(coef)
+                wrong = ~(np.isfinite(speeds) & (speeds > 0) & (speeds <= MAX_SPEED_KMH))
+                if wrong.any():
+                    i = int(np.flatnonzero(wrong)[0])
+                    raise bad(field, f"speed {speeds[i]:.4g} km/h at range {ranges[i]:.4g} km is outside "
+                              f"(0, {MAX_SPEED_KMH:g}] km/h")
+            lower, upper = self.speed_band(ranges)
+            grid = np.linspace(0.0, 1.0, 21)
+            r = np.repeat(ranges, grid.size)
+            v = np.repeat(lower, grid.size) + np.tile(grid, ranges.size) * np.repeat(upper - lower, grid.size)
+            if not np.isfinite(self.capacity_surface(r, v)).all():
+                raise bad("capacity_surface.coef", "the surface overflows within the speed band")
+
+
+def _whole(value, field: str) -> int:
+    """A whole number read from a boundary file (an integral float is accepted, 2.5 or true is not)."""
+    if not is_whole_number(value):
+        raise ValueError(f"{field} must be a whole number, got {value!r}")
+    return int(value)
 
 
 def _deep_shares(deeper_than: Mapping) -> tuple[float, ...]:

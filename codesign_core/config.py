@@ -2,8 +2,11 @@
 
 A configuration is resolved in layers: preset YAML <- user YAML file (``--config``) <- command-line
 options. Unknown keys, wrong types and out-of-range values are refused with a one-line
-:class:`ConfigError` that names the offending key. Every run writes the resolved configuration next to
-its results (``config.yaml``).
+:class:`ConfigError` that names the offending key. Every float must be finite (NaN and infinities are
+refused everywhere, ``uav:`` constants included, which must also be >= 0); evaluation scales and package
+bounds keep to :mod:`codesign_core.limits`; a ``--config`` file must be a regular file of at most 16 MiB,
+nested at most 64 levels. Every run writes the resolved configuration next to its results
+(``config.yaml``).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from codesign_core.limits import MAX_CAPACITY
 from codesign_core.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyBounds, UAVConstants, srta_bounds
 
 PRESETS: tuple[str, ...] = ("smoke", "quick", "paper")
@@ -27,7 +31,10 @@ class ConfigError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    """Base of every configuration model: unknown keys refused, and every float finite (NaN and
+    infinities are refused, in every field, list, tuple and mapping of floats)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 Interval = Annotated[tuple[float, float], Field(description="[lower, upper]")]
@@ -52,6 +59,8 @@ class BoundsConfig(_Strict):
         lo, hi = self.packages
         if lo != int(lo) or hi != int(hi):
             raise ValueError("packages bounds must be whole numbers")
+        if hi > MAX_CAPACITY:  # the package count is the capacity talent
+            raise ValueError(f"packages bounds must not exceed {MAX_CAPACITY} packages (the capacity limit)")
         return self
 
     def to_bounds(self) -> MorphologyBounds:
@@ -120,7 +129,10 @@ class ExecutionConfig(_Strict):
 
 
 class EvaluationConfig(_Strict):
-    """Evaluation on fixed instances: scales, episodes per scale, chunking, OR-Tools budget, executor."""
+    """Evaluation on fixed instances: scales, episodes per scale, chunking, OR-Tools budget, executor.
+
+    ``scales`` are ``TASKSxUAVS`` with at most 10,000 tasks and 1,000 UAVs each
+    (:data:`codesign_core.limits.MAX_TASKS`, :data:`codesign_core.limits.MAX_UAVS`)."""
 
     scales: list[str] = ["50x5", "100x10", "150x15"]
     episodes: int = Field(250, ge=1, le=100_000)
@@ -141,15 +153,16 @@ class EvaluationConfig(_Strict):
 
 
 class TrainingConfig(_Strict):
-    """Talent-infused PPO (DESIGN section 7). The paper: lr 5e-5, 15 envs x 2000 steps, batch 500, 10 epochs,
-    gamma 1, about 20M decisions."""
+    """Talent-infused PPO (docs/design.md §7). The paper: lr 5e-5, 15 envs x 2000 steps, batch 500, 10 epochs,
+    gamma 1, about 20M decisions. Every float must be finite (``ent_coef``, ``vf_coef``, ``max_grad_norm``
+    included); at most 10^12 decisions."""
 
     n_tasks: int = Field(50, ge=1, le=1000)
     n_uavs: int = Field(5, ge=1, le=100)
-    total_decisions: int = Field(1_000_000, ge=1)
+    total_decisions: int = Field(1_000_000, ge=1, le=10**12)
     n_envs: int = Field(16, ge=1, le=4096)
     n_steps: int = Field(128, ge=2, le=100_000)
-    batch_size: int = Field(512, ge=2)
+    batch_size: int = Field(512, ge=2, le=10**7)
     n_epochs: int = Field(10, ge=1, le=100)
     learning_rate: float = Field(3e-4, gt=0.0, le=1.0)
     gamma: float = Field(1.0, gt=0.0, le=1.0)
@@ -165,8 +178,8 @@ class TrainingConfig(_Strict):
     hops: int = Field(3, ge=0, le=6)
     encoder_layers: int = Field(2, ge=1, le=8)
     decision_features: bool = Field(True, description="distance/slack/range-margin features in the pointer")
-    checkpoint_every: int = Field(1, ge=1, description="updates between checkpoints")
-    keep_checkpoints: int = Field(3, ge=1, description="most recent checkpoints kept on disk")
+    checkpoint_every: int = Field(1, ge=1, le=10**6, description="updates between checkpoints")
+    keep_checkpoints: int = Field(3, ge=1, le=1000, description="most recent checkpoints kept on disk")
     executor: Literal["threads", "processes", "ray"] = Field(
         "ray", description="where the reproduction's trainings run side by side (one training per core)")
 
@@ -187,7 +200,7 @@ class RunConfig(_Strict):
 
     preset: str = "custom"
     seed: int = Field(0, ge=0, le=2**32 - 1)
-    uav: dict[str, float] = Field(default_factory=dict, description="overrides of UAVConstants")
+    uav: dict[str, float] = Field(default_factory=dict, description="overrides of UAVConstants (finite, >= 0)")
     mrta: MrtaCaseConfig = MrtaCaseConfig()
     srta: SrtaCaseConfig = SrtaCaseConfig()
     pareto: ParetoConfig = ParetoConfig()
@@ -203,6 +216,9 @@ class RunConfig(_Strict):
         unknown = sorted(set(value) - known)
         if unknown:
             raise ValueError(f"unknown UAV constant(s): {', '.join(unknown)}")
+        negative = sorted(name for name, number in value.items() if number < 0)
+        if negative:  # finiteness is checked by the model (allow_inf_nan=False)
+            raise ValueError(f"UAV constant(s) must be >= 0: {', '.join(negative)}")
         return value
 
     def uav_constants(self) -> UAVConstants:
@@ -238,18 +254,14 @@ def preset_dict(name: str) -> dict[str, Any]:
 
 
 def read_yaml_file(path: Path) -> dict[str, Any]:
-    """Read a user YAML file with the safe loader; its top level must be a mapping."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"config file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"cannot read config file {path}: {exc}") from None
-    except yaml.YAMLError as exc:
-        where = getattr(exc, "problem_mark", None)
-        line = f" (line {where.line + 1})" if where is not None else ""
-        raise ConfigError(f"config file {path} is not valid YAML{line}") from None
+    """Read a user YAML file with the safe loader; its top level must be a mapping.
+
+    Only a regular file of at most 16 MiB, nested at most 64 levels, is read (:func:`codesign_core.io.read_yaml_file`):
+    a FIFO, a device (``/dev/zero``), a larger file or a deeper document raises :class:`ConfigError`.
+    """
+    from codesign_core.io import read_yaml_file as read_user_yaml
+
+    data = read_user_yaml(Path(path), "config file", error=ConfigError)
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -1,4 +1,4 @@
-"""Policy evaluation on fixed instances (DESIGN sections 5, 8; paper section 4.C).
+"""Policy evaluation on fixed instances (docs/design.md §5, §8; paper section 4.C).
 
 Every policy is scored on the same instances: the episode seeds of a scale are derived from the master
 seed and the scale only (:func:`codesign_core.env.instance.episode_seeds`). Episodes run in chunks; a
@@ -22,9 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from codesign_core.env.core import BatchedMRTAFlood, EnvSpec, validate_talents
+from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.heuristics import HEURISTICS, make_heuristic
+from codesign_core.limits import MAX_TASKS, MAX_UAVS, check_scale, check_talents
 from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
 
 ORTOOLS = "ortools"
@@ -40,10 +41,14 @@ TIMING_COLUMNS: tuple[str, ...] = ("policy", "n_tasks", "n_uavs", "episode_seed"
 
 @dataclass(frozen=True, order=True)
 class Scale:
-    """A team/task scale: ``n_tasks`` tasks, ``n_uavs`` UAVs."""
+    """A team/task scale: ``n_tasks`` tasks in [1, 10,000], ``n_uavs`` UAVs in [1, 1,000]
+    (:data:`~codesign_core.limits.MAX_TASKS`, :data:`~codesign_core.limits.MAX_UAVS`); ``ValueError`` otherwise."""
 
     n_tasks: int
     n_uavs: int
+
+    def __post_init__(self) -> None:
+        check_scale(self.n_tasks, self.n_uavs)
 
     @property
     def label(self) -> str:
@@ -51,12 +56,19 @@ class Scale:
 
 
 def parse_scales(text: str) -> list[Scale]:
-    """``"50x5,100x10"`` -> scales; raises ``ValueError`` naming the malformed entry."""
+    """``"50x5,100x10"`` -> scales; raises ``ValueError`` naming the malformed entry.
+
+    Each scale is ``TASKSxUAVS`` with 1 to 10,000 tasks and 1 to 1,000 UAVs (:data:`MAX_TASKS`,
+    :data:`MAX_UAVS`): a bigger episode would not fit in memory or time.
+    """
     scales = []
     for part in str(text).split(","):
-        match = re.fullmatch(r"\s*(\d+)\s*x\s*(\d+)\s*", part)
+        match = re.fullmatch(r"\s*([0-9]+)\s*x\s*([0-9]+)\s*", part)
         if not match or int(match[1]) < 1 or int(match[2]) < 1:
             raise ValueError(f"malformed scale '{part.strip()}': expected TASKSxUAVS with both >= 1, e.g. 50x5")
+        if int(match[1]) > MAX_TASKS or int(match[2]) > MAX_UAVS:
+            raise ValueError(f"scale '{part.strip()}' is too large: at most {MAX_TASKS:,} tasks and "
+                             f"{MAX_UAVS:,} UAVs per scale")
         scales.append(Scale(int(match[1]), int(match[2])))
     if len(set(scales)) != len(scales):
         raise ValueError(f"duplicate scale in '{text}'")
@@ -64,7 +76,11 @@ def parse_scales(text: str) -> list[Scale]:
 
 
 def parse_talents(text: str) -> np.ndarray:
-    """``"fixed:RANGE,SPEED,CAPACITY"`` (km, km/h, packages) -> (3,) array; ``ValueError`` if malformed."""
+    """``"fixed:RANGE,SPEED,CAPACITY"`` (km, km/h, packages) -> (3,) array; ``ValueError`` if malformed.
+
+    Limits (:func:`codesign_core.limits.check_talents`): range in (0, 1000] km, speed in (0, 500] km/h,
+    capacity a whole number in [1, 1000].
+    """
     match = re.fullmatch(r"fixed:([^,]+),([^,]+),([^,]+)", str(text).strip())
     if not match:
         raise ValueError(f"malformed talents '{text}': expected fixed:RANGE_KM,SPEED_KMH,CAPACITY, e.g. fixed:9.4,33,3")
@@ -73,7 +89,7 @@ def parse_talents(text: str) -> np.ndarray:
     except ValueError:
         raise ValueError(f"malformed talents '{text}': RANGE_KM, SPEED_KMH and CAPACITY must be numbers") from None
     try:
-        return validate_talents(values[None, :])[0]
+        return check_talents(values)
     except ValueError as exc:
         raise ValueError(f"talents '{text}': {exc}") from None
 
@@ -94,15 +110,25 @@ def evaluate_chunk(
     allow_late_arrivals: bool = False,
     planner: PlannerConfig = PlannerConfig(),
 ) -> pd.DataFrame:
-    """Play one chunk of episodes (instance ``seeds``) with ``policy``; one row per episode."""
+    """Play one chunk of episodes (instance ``seeds``) with ``policy``; one row per episode.
+
+    ``seeds``: a non-empty 1-d sequence of non-negative integers (instance seeds); ``seed``: a
+    non-negative integer (the stochastic policy's). Floats, bools and strings raise ``ValueError``, as do
+    talents outside :func:`codesign_core.limits.check_talents`' limits.
+    """
+    seeds = _integer_seeds(seeds)
+    if not _is_integer(seed) or int(seed) < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    label = policy_label(policy)
     trained = None
     if policy not in POLICIES:
         from codesign_core.trained_policy import TrainedPolicy
 
         trained = TrainedPolicy(policy)  # a checkpoint file or training folder (CorruptFileError if not)
         talents = trained.talents
-    talents = validate_talents(np.asarray(talents, float)[None, :])[0]
-    seeds = np.asarray(seeds, dtype=np.int64)
+    talents = check_talents(np.asarray(talents, float))
+    if talents.shape != (3,):
+        raise ValueError(f"talents must be (range_km, speed_kmh, capacity), got shape {talents.shape}")
     spec = EnvSpec(InstanceSpec(scale.n_tasks, scale.n_uavs), allow_late_arrivals=allow_late_arrivals)
     start = time.perf_counter()
     core = BatchedMRTAFlood(spec, len(seeds))
@@ -124,7 +150,7 @@ def evaluate_chunk(
     wall = time.perf_counter() - start
     n_success = core.n_success
     return pd.DataFrame({
-        "policy": policy_label(policy),
+        "policy": label,
         "range_km": talents[0],
         "speed_kmh": talents[1],
         "capacity": np.int64(talents[2]),
@@ -142,15 +168,62 @@ def evaluate_chunk(
     })[[*EVALUATION_COLUMNS, "wall_s"]]
 
 
+def _is_integer(value) -> bool:
+    """A Python or numpy integer, or a 0-d integer array; not a bool, float or string."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _integer_seeds(seeds) -> np.ndarray:
+    """Episode seeds as int64, refusing floats (no silent truncation), bools, strings and negatives."""
+    values = np.asarray(seeds)
+    if values.ndim != 1 or values.size == 0:
+        raise ValueError(f"seeds must be a non-empty 1-d sequence of integers, got shape {values.shape}")
+    if values.dtype == object:
+        if not all(_is_integer(x) for x in values):
+            raise ValueError("seeds must be integers, got " + repr(next(x for x in values if not _is_integer(x))))
+        if any(not 0 <= int(x) < 2**63 for x in values):
+            raise ValueError("seeds must be integers in [0, 2**63)")
+        return values.astype(np.int64)
+    if values.dtype == bool or not np.issubdtype(values.dtype, np.integer):
+        raise ValueError(f"seeds must be integers, got {values.dtype} values such as {values[0]!r}")
+    if (values < 0).any() or (values.dtype == np.uint64 and (values >= 2**63).any()):
+        raise ValueError("seeds must be integers in [0, 2**63)")
+    return values.astype(np.int64)
+
+
 def policy_label(policy: str) -> str:
-    """Table label of a policy: its name, or for a checkpoint its training folder's name."""
+    """Table label of a policy: its name, or for a checkpoint its training folder's name.
+
+    A training folder named like a built-in policy (``feas-rnd``, ``edf``, ``nearest``, ``ortools``) raises
+    ``ValueError``: its rows would be taken for the heuristic's.
+    """
     if policy in POLICIES:
         return policy
     from pathlib import Path
 
     path = Path(policy)
     folder = path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
-    return folder.name or str(path)
+    label = folder.name or str(path)
+    if label in POLICIES:
+        raise ValueError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
+                         f"built-in policy '{label}'; rename the training folder")
+    return label
+
+
+def check_policy_labels(policies) -> list[str]:
+    """The table labels of ``policies`` (names and checkpoint paths), refusing two policies that would
+    share a label: e.g. two training folders both named ``codesign`` (their rows would be merged).
+    The same string twice counts once. Raises ``ValueError`` naming both policies."""
+    seen: dict[str, str] = {}
+    for policy in dict.fromkeys(str(p) for p in policies):
+        label = policy_label(policy)
+        if label in seen:
+            raise ValueError(f"policies {seen[label]} and {policy} would share the label '{label}' in the "
+                             "evaluation table; give their training folders different names")
+        seen[label] = policy
+    return list(seen)
 
 
 def torch_threads_one() -> None:

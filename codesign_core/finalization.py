@@ -1,4 +1,4 @@
-"""Morphology finalization (paper eq. 9, DESIGN section 1 d): the morphology whose talents are closest to
+"""Morphology finalization (paper eq. 9, docs/design.md §8): the morphology whose talents are closest to
 the learned ones.
 
     min_X ||(f_M(X) - Y*) / Y*||   s.t.   X_min <= X <= X_max,  g(X) <= 0

@@ -1,4 +1,4 @@
-"""Heuristic task-allocation policies on the batched core (DESIGN section 8), vectorized over episodes.
+"""Heuristic task-allocation policies on the batched core (docs/design.md §8), vectorized over episodes.
 
 Each policy maps the core's current state to one action per episode; every action is allowed by the
 mask. ``feas-rnd`` picks uniformly among allowed actions (the literature's Feas-RND); ``edf`` takes the

@@ -1,4 +1,4 @@
-"""Nested co-design, the brute-force alternative the paper estimates but never runs (DESIGN section 8).
+"""Nested co-design, the brute-force alternative the paper estimates but never runs (docs/design.md §8).
 
 Nested: an outer search over Pareto designs, each evaluated by an inner fixed-talent training and an
 evaluation; the best design wins. Decomposed (the paper): one talent-infused training learns the talents

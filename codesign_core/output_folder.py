@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from codesign_core.config import CASES, RunConfig
-from codesign_core.io import atomic_write_text
+from codesign_core.io import atomic_write_text, read_json_file
 from codesign_core.run_folder import TASK_RESULTS, RunFolderError, check_run_folder, saved_config
 
 #: the marker naming the command that owns a folder (JSON)
@@ -81,13 +81,11 @@ def read_marker(folder: Path) -> dict[str, Any] | None:
     path = Path(folder) / MARKER
     if not path.exists() and not path.is_symlink():
         return None
-    try:
-        if not path.is_file() or path.stat().st_size > 1 << 20:
-            raise ValueError
-        data = json.loads(path.read_text())
+    try:  # a regular file of bounded size only (a FIFO planted as the marker must not block)
+        data = read_json_file(path, "marker", error=RunFolderError)
         if not isinstance(data, dict) or data.get("command") not in OUTPUTS or not isinstance(data.get("arguments"), dict):
             raise ValueError
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+    except ValueError:
         raise RunFolderError(f"{path} is unreadable or not a codesign marker; use another --out") from None
     return data
 

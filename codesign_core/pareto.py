@@ -1,4 +1,4 @@
-"""Talent Pareto front (paper eq. 5, DESIGN section 4): maximize all talents subject to g <= 0.
+"""Talent Pareto front (paper eq. 4, docs/design.md §4): maximize all talents subject to g <= 0.
 
 :class:`TalentProblem` is *what* is optimized (pymoo ``Problem``, vectorized over the population);
 :func:`run_nsga2` is one NSGA-II run (*how*); :func:`merge_fronts` merges the final populations of the

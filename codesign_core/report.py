@@ -13,14 +13,12 @@ plots are the ones the text states.
 from __future__ import annotations
 
 import html
-import json
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import yaml
 
 from codesign_core.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.config import CASES
@@ -31,7 +29,7 @@ from codesign_core.figures import (
     plot_training_comparison,
     plot_training_history,
 )
-from codesign_core.io import CorruptFileError, atomic_write_text, read_table
+from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
 from codesign_core.uav_model import MORPHOLOGY_COLUMNS
 
 CASE_TITLES = {"mrta": "Multi-robot task allocation (MRTA)", "srta": "Single-robot task allocation (SRTA)"}
@@ -58,7 +56,40 @@ TALENT_COLUMNS = ("range_km", "speed_kmh", "capacity")
 
 
 class ReportInputError(CorruptFileError):
-    """The folder is not a finished run folder (a table or file is missing or unreadable)."""
+    """The folder is not a finished run folder (a table or file is missing, unreadable, empty or lacks a
+    column the report reads)."""
+
+
+#: the columns the report reads from each table (a table must also have at least one row)
+REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
+    "evaluation": ("case", "policy", "n_tasks", "n_uavs", "episode_seed", "completion_rate", "reachability_bound"),
+    "morphology": ("case", "policy"),
+    "costs": ("stage", "case", "wall_s"),
+    "pareto": ("range_km", "speed_kmh", "capacity"),
+    "training_history": ("decisions", "wall_s", "mean_reward", "completion_rate", "talent_range_km",
+                         "talent_speed_kmh", "talent_capacity", "talent_y1", "talent_y2", "talent_std_y1",
+                         "talent_std_y2"),
+    "nested": ("policy", "kind", "range_km", "speed_kmh", "capacity", "mean", "ci_low", "ci_high", "training_wall_s"),
+}
+#: the keys the report reads from nested/summary.json
+NESTED_SUMMARY_KEYS: tuple[str, ...] = (
+    "candidates", "cost_ratio", "paper_estimated_cost_ratio", "best_candidate", "best_is_nearest_candidate",
+    "codesign_minus_best_candidate", "codesign_minus_best_candidate_ci")
+
+
+def check_table(frame: pd.DataFrame, table: str, path: Path | str) -> pd.DataFrame:
+    """``frame`` (read from ``path``) must have a row and every column of ``REPORT_COLUMNS[table]``;
+    :class:`ReportInputError` otherwise."""
+    missing = [column for column in REPORT_COLUMNS[table] if column not in frame.columns]
+    if missing:
+        raise ReportInputError(f"{path} lacks the column(s) {', '.join(missing)} the report needs")
+    if frame.empty:
+        raise ReportInputError(f"{path} is empty: the report needs at least one row")
+    return frame
+
+
+def _read(path: Path, table: str) -> pd.DataFrame:
+    return check_table(read_table(path, table), table, path)
 
 
 @dataclass
@@ -84,12 +115,12 @@ def load_run(folder: Path) -> RunResults:
     if not folder.is_dir():
         raise ReportInputError(f"run folder not found: {folder}")
     config_path = folder / "config.yaml"
+    if not config_path.exists():
+        raise ReportInputError(f"{folder} is not a run folder (no config.yaml)")
     try:
-        config = yaml.safe_load(config_path.read_text()) or {}
-    except FileNotFoundError:
-        raise ReportInputError(f"{folder} is not a run folder (no config.yaml)") from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        raise ReportInputError(f"cannot read {config_path}") from None
+        config = read_yaml_file(config_path, "run configuration") or {}
+    except CorruptFileError as exc:
+        raise ReportInputError(f"cannot read {config_path}: {exc}") from None
     if not isinstance(config, dict):
         raise ReportInputError(f"{config_path} does not hold a configuration mapping")
     tables = {}
@@ -97,25 +128,33 @@ def load_run(folder: Path) -> RunResults:
         path = folder / f"{name}.parquet"
         if not path.is_file():
             raise ReportInputError(f"{folder} has no {name}.parquet: the run has not finished (rerun it to resume)")
-        tables[name] = read_table(path, name)
+        tables[name] = _read(path, name)
     cases = [case for case in CASES if case in set(tables["evaluation"]["case"])]
+    if not cases:
+        raise ReportInputError(f"{folder / 'evaluation.parquet'} holds no rows of a known case ({', '.join(CASES)})")
     fronts, boundaries, histories = {}, {}, {}
     for case in cases:
-        fronts[case] = read_table(folder / case / "pareto.parquet", "pareto")
+        fronts[case] = _read(folder / case / "pareto.parquet", "pareto")
         boundaries[case] = TalentBoundary.load(folder / case / "boundary.json")
         histories[case] = {}
         for training in sorted((folder / case).glob("*/training_history.parquet")):
-            histories[case][training.parent.name] = read_table(training, "training_history")
+            histories[case][training.parent.name] = _read(training, "training_history")
         ordered = sorted(histories[case], key=lambda name: (name != CODESIGN, name))
         histories[case] = {name: histories[case][name] for name in ordered}
     run = RunResults(folder, config, fronts, boundaries, histories, tables["evaluation"], tables["morphology"],
                      tables["costs"], cases)
     if (folder / "nested" / "nested.parquet").is_file():
-        run.nested = read_table(folder / "nested" / "nested.parquet", "nested")
+        run.nested = _read(folder / "nested" / "nested.parquet", "nested")
+        summary_path = folder / "nested" / "summary.json"
         try:
-            run.nested_summary = json.loads((folder / "nested" / "summary.json").read_text())
-        except (OSError, ValueError):
-            raise ReportInputError(f"cannot read {folder / 'nested' / 'summary.json'}") from None
+            run.nested_summary = read_json_file(summary_path, "nested summary")
+        except CorruptFileError as exc:
+            raise ReportInputError(f"cannot read {summary_path}: {exc}") from None
+        if not isinstance(run.nested_summary, dict):
+            raise ReportInputError(f"{summary_path} does not hold a JSON object")
+        missing = [key for key in NESTED_SUMMARY_KEYS if key not in run.nested_summary]
+        if missing:
+            raise ReportInputError(f"{summary_path} lacks {', '.join(missing)}")
     return run
 
 
@@ -347,7 +386,7 @@ def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
         "training": table["training_wall_s"].map(_duration),
     })
     low, high = summary["codesign_minus_best_candidate_ci"]
-    return ["## Nested co-design (DESIGN section 8)", "",
+    return ["## Nested co-design (docs/design.md §8)", "",
             f"{summary['candidates']} fixed-talent trainings on Pareto designs spread over the MRTA front, "
             f"evaluated with the co-design on the same instances at the training scale. Cost ratio "
             f"{summary['cost_ratio']:.1f} (their training time / the co-design's; the paper estimates "
@@ -400,7 +439,20 @@ def build_report(folder: Path, seed: int = 0) -> dict[str, Path]:
 
 
 def write_report(run: RunResults, seed: int = 0) -> dict[str, Path]:
-    """Figures, ``report.md`` and ``report.html`` of a loaded run; returns their paths."""
+    """Figures, ``report.md`` and ``report.html`` of a loaded run; returns their paths.
+
+    Every input table is checked first (:func:`check_table`: at least one row, every column the report
+    reads), so a bad table raises :class:`ReportInputError` before any figure or file is written.
+    """
+    check_table(run.evaluation, "evaluation", run.folder / "evaluation.parquet")
+    check_table(run.morphology, "morphology", run.folder / "morphology.parquet")
+    check_table(run.costs, "costs", run.folder / "costs.parquet")
+    for case in run.cases:
+        check_table(run.fronts[case], "pareto", run.folder / case / "pareto.parquet")
+        for name, history in run.histories.get(case, {}).items():
+            check_table(history, "training_history", run.folder / case / name / "training_history.parquet")
+    if run.nested is not None:
+        check_table(run.nested, "nested", run.folder / "nested" / "nested.parquet")
     figures = write_figures(run)
     text = report_markdown(run, figures, seed)
     atomic_write_text(run.folder / "report.md", text)

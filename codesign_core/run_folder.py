@@ -14,10 +14,10 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import ValidationError
 
 from codesign_core.config import CASES, RunConfig
+from codesign_core.io import read_yaml_file
 
 #: sub-folder of a run folder holding Prefect's persisted task results (the resume cache)
 TASK_RESULTS = ".task-results"
@@ -52,11 +52,11 @@ def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
 def saved_config(folder: Path) -> RunConfig | None:
     """The configuration a previous run wrote into ``folder`` (None: no previous run)."""
     path = Path(folder) / "config.yaml"
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         return None
-    try:
-        return RunConfig.model_validate(yaml.safe_load(path.read_text()))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, ValidationError):
+    try:  # a regular file of bounded size only: a FIFO planted as config.yaml must not block
+        return RunConfig.model_validate(read_yaml_file(path, "configuration", error=RunFolderError))
+    except (RunFolderError, ValidationError):
         raise RunFolderError(f"{path} is unreadable or not a codesign configuration; "
                              "use another --out, or --force to replace that run") from None
 

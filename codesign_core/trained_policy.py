@@ -41,9 +41,17 @@ def checkpoint_fingerprint(path: str | Path) -> str:
 
 
 class TrainedPolicy:
-    """Deterministic trained policy; ``talents`` (3,) = the team it was trained (or learned) to be."""
+    """Deterministic trained policy; ``talents`` (3,) = the team it was trained (or learned) to be;
+    ``label`` = its name in evaluation tables (the training folder's name).
+
+    A corrupt or foreign checkpoint raises ``CorruptFileError`` (see :func:`codesign_core.checkpoint.read_checkpoint`),
+    a training folder named like a built-in policy (``edf``, ...) ``ValueError``.
+    """
 
     def __init__(self, path: str | Path):
+        from codesign_core.evaluation import policy_label
+
+        self.label = policy_label(str(path))
         self.path = resolve_checkpoint(path)
         state = load_checkpoint(self.path)
         try:

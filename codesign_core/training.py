@@ -1,4 +1,4 @@
-"""Talent-infused PPO training loop (paper sections 2.C and 4.B; DESIGN section 7).
+"""Talent-infused PPO training loop (paper sections 2.C and 4.B; docs/design.md §7).
 
 One readable loop over Stable-Baselines3's PPO pieces: collect a rollout on the batched MRTA-Flood
 VecEnv, run PPO's update (SB3's own ``train()``, fed episode-grouped minibatches by
@@ -10,8 +10,17 @@ VecEnv, run PPO's update (SB3's own ``train()``, fed episode-grouped minibatches
 * Checkpoints are ``state_dict``s (policy, optimizer, counters) written atomically every
   ``checkpoint_every`` updates and loaded with ``torch.load(weights_only=True)``. A run restarted on the
   same folder resumes from the latest checkpoint: its history is cut back to that update, so no update is
-  duplicated or missing, and training continues until the requested budget. Episodes in flight at the
-  crash are not restored (they are restarted on fresh instances).
+  duplicated or missing, and training continues until the requested budget.
+* Resume is exact: a checkpoint also holds the rollout state (``"rollout"``: the VecEnv's whole state with
+  the episodes in flight and the instance-seed stream, SB3's last observations, the torch / numpy /
+  Python RNG states, SB3's counters), so the run resumed from the checkpoint of update k continues as the
+  uninterrupted run would: the same history after k (but ``wall_s``) and bit-identical weights. This holds
+  for the in-process env and for Ray rollout actors (``flows.ray_rollouts``), resumed with the same
+  ``n_envs`` and rollout mode (in process, or Ray with as many actors). A checkpoint without a rollout state
+  that fits (written before it existed, by an ``env_factory`` without ``get_state``, or with another
+  ``n_envs`` / rollout mode) still resumes, not exactly: the weights, optimizer and counters are restored
+  and the episodes in flight restart on new instances (a warning says so). Exactness also relies on the
+  policy dropping its cached encodings when its weights change (``TalentInfusedPolicy._encode``).
 """
 
 from __future__ import annotations
@@ -19,6 +28,7 @@ from __future__ import annotations
 import io
 import re
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -31,7 +41,7 @@ from codesign_core.config import TrainingConfig
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.io import CorruptFileError, atomic_write_bytes, read_table, write_table
+from codesign_core.io import atomic_write_bytes, read_table, write_table
 
 CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
 HISTORY_TABLE = "training_history"
@@ -74,17 +84,16 @@ def latest_checkpoint(folder: Path) -> Path | None:
 
 
 def load_checkpoint(path: Path) -> dict:
-    """Load a checkpoint safely (``weights_only=True``); anything else raises ``CorruptFileError``."""
-    try:
-        data = torch.load(Path(path), map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise CorruptFileError(f"checkpoint not found: {path}") from None
-    except Exception as exc:  # unpickling errors, truncated zip archives, foreign files
-        raise CorruptFileError(f"cannot load checkpoint {path}: not a codesign checkpoint "
-                               f"({type(exc).__name__})") from None
-    if not isinstance(data, dict) or data.get("kind") != "codesign_checkpoint" or "policy" not in data:
-        raise CorruptFileError(f"{path} is not a codesign checkpoint")
-    return data
+    """Load a checkpoint safely and check its layout; anything else raises ``CorruptFileError``.
+
+    See :func:`codesign_core.checkpoint.read_checkpoint`: a regular file of at most 1 GiB (packed and
+    unpacked: no zip bomb), ``torch.load(weights_only=True)``, every field a resume or an evaluation reads
+    present and valid (finite weights, talents within the limits), and the training folder's history
+    readable.
+    """
+    from codesign_core.checkpoint import read_checkpoint
+
+    return read_checkpoint(Path(path))
 
 
 def _save_checkpoint(path: Path, model, updates: int, settings: TrainingConfig, talents_meta: dict) -> None:
@@ -96,9 +105,98 @@ def _save_checkpoint(path: Path, model, updates: int, settings: TrainingConfig, 
         "policy": model.policy.state_dict(),
         "optimizer": model.policy.optimizer.state_dict(),
         "settings": settings.model_dump(mode="json"),
+        "rollout": _rollout_state(model),
         **talents_meta,
     }, buffer)
     atomic_write_bytes(path, buffer.getvalue())
+
+
+def _to_saved(value):
+    """numpy arrays -> tensors and numpy scalars -> Python scalars, recursively (``weights_only`` loads them)."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value).copy())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {key: _to_saved(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_to_saved(item) for item in value]
+    return value
+
+
+def _from_saved(value):
+    """The inverse of :func:`_to_saved` (tensors -> numpy arrays; lists stay lists)."""
+    if isinstance(value, torch.Tensor):
+        return value.numpy()
+    if isinstance(value, dict):
+        return {key: _from_saved(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_from_saved(item) for item in value]
+    return value
+
+
+def _rollout_state(model) -> dict:
+    """What the next rollout depends on besides the weights: the env, SB3's last observations, the RNGs
+    (SB3 samples actions with torch's global RNG, the episode-grouped buffer shuffles with numpy's), counters."""
+    import random
+
+    get_state = getattr(model.env, "get_state", None)
+    numpy_rng = np.random.get_state(legacy=False)
+    python_rng = random.getstate()
+    return {
+        "env": _to_saved(get_state()) if callable(get_state) else None,
+        "last_obs": _to_saved(model._last_obs),
+        "last_episode_starts": _to_saved(np.asarray(model._last_episode_starts, dtype=bool)),
+        "torch_rng": torch.get_rng_state(),
+        "numpy_rng": {**numpy_rng, "state": {"key": [int(x) for x in numpy_rng["state"]["key"]],
+                                             "pos": int(numpy_rng["state"]["pos"])}},
+        "python_rng": [python_rng[0], list(python_rng[1]), python_rng[2]],
+        "n_updates": int(model._n_updates),
+        "ep_info_buffer": [_to_saved(dict(info)) for info in (model.ep_info_buffer or [])],
+    }
+
+
+def _restore_rollout_state(model, saved) -> bool:
+    """Restore :func:`_rollout_state` after ``_setup_learn``; False (nothing restored, the episodes restart)
+    where it is missing, malformed or does not fit this env."""
+    import random
+
+    set_state = getattr(model.env, "set_state", None)
+    if not isinstance(saved, dict) or saved.get("env") is None or not callable(set_state):
+        return False
+    try:  # decode and check everything before anything changes
+        torch_rng = saved["torch_rng"]
+        if (not isinstance(torch_rng, torch.Tensor) or torch_rng.dtype != torch.uint8
+                or torch_rng.shape != torch.get_rng_state().shape):
+            raise TypeError("torch_rng")
+        numpy_rng = dict(saved["numpy_rng"])
+        numpy_rng["state"] = {"key": np.array(numpy_rng["state"]["key"], dtype=np.uint32),
+                              "pos": int(numpy_rng["state"]["pos"])}
+        np.random.RandomState().set_state(numpy_rng)  # raises if it is not an MT19937 state
+        version, internal, gauss = saved["python_rng"]
+        python_rng = (version, tuple(internal), gauss)
+        random.Random().setstate(python_rng)
+        n_updates = int(saved["n_updates"])
+        episodes = [dict(info) for info in saved["ep_info_buffer"]]
+        last_obs = _from_saved(saved["last_obs"])
+        starts = _from_saved(saved["last_episode_starts"])
+        n_envs, spaces = model.env.num_envs, model.observation_space.spaces
+        if (not isinstance(last_obs, dict) or last_obs.keys() != spaces.keys()
+                or any(np.shape(last_obs[key]) != (n_envs, *space.shape) for key, space in spaces.items())
+                or np.shape(starts) != (n_envs,)):
+            raise ValueError("last observations")
+        set_state(_from_saved(saved["env"]))  # checks before it changes anything
+    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError, OverflowError):
+        return False
+    torch.set_rng_state(torch_rng)
+    np.random.set_state(numpy_rng)
+    random.setstate(python_rng)
+    model._n_updates = n_updates
+    model.ep_info_buffer.clear()
+    model.ep_info_buffer.extend(episodes)
+    model._last_obs = last_obs
+    model._last_episode_starts = starts
+    return True
 
 
 def _prune_checkpoints(folder: Path, keep: int) -> None:
@@ -164,6 +262,7 @@ def train(
         if history_path.exists():
             history = read_table(history_path, HISTORY_TABLE)
             history = history[history["update"] <= updates].reset_index(drop=True)
+    # a checkpoint's rollout state, where it has one, then replaces the env's state (after _setup_learn)
     env_seed = int(np.random.SeedSequence([seed, updates]).generate_state(1)[0])
     model = make_model(settings, boundary, pinned_talents, env_seed, seed, env_factory)
     if state is not None:
@@ -174,6 +273,9 @@ def train(
     stats = EpisodeStats()
     total = int(settings.total_decisions)
     _, callback = model._setup_learn(total, callback=stats.callback, reset_num_timesteps=False)
+    if state is not None and not _restore_rollout_state(model, state.get("rollout")):
+        warnings.warn(f"{checkpoint.name} holds no rollout state that fits this run: resuming with the episodes "
+                      "in flight restarted on new instances (not exactly as the uninterrupted run)", stacklevel=2)
     callback.on_training_start(locals(), globals())
     talents_meta = {"codesign": boundary is not None,
                     "pinned_talents": [float(x) for x in pinned_talents] if pinned_talents is not None else [],

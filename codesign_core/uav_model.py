@@ -143,7 +143,7 @@ class MorphologyBounds:
         return np.asarray(self.upper, dtype=float)
 
 
-#: MRTA bounds (DESIGN section 3). Battery 50-180 Wh: the reference front's "battery_capacity" column
+#: MRTA bounds (docs/design.md §3). Battery 50-180 Wh: the reference front's "battery_capacity" column
 #: (175,691-180,000) reads as mWh. Payload 2-7 packages = the reference's 0.8-2.8 kg.
 MRTA_BOUNDS = MorphologyBounds(
     lower=(0.20, 0.26, 100.0, 50.0, 0.15, 2.0),

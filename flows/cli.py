@@ -201,7 +201,7 @@ def evaluate(
     learned (or pinned) talents; without --talents the heuristics get the first checkpoint's talents. Chunks of episodes run in parallel (Ray by default) and are
     cached: an interrupted evaluation resumes without replaying finished chunks.
     """
-    from codesign_core.evaluation import POLICIES, parse_scales, parse_talents
+    from codesign_core.evaluation import POLICIES, check_policy_labels, parse_scales, parse_talents
 
     checkpoint_talents = None
     for name in policy:
@@ -212,6 +212,7 @@ def evaluate(
 
             trained = TrainedPolicy(name)  # refuses corrupt or foreign files before any work
             checkpoint_talents = trained.talents if checkpoint_talents is None else checkpoint_talents
+    check_policy_labels(policy)  # two policies with one label would merge their rows
     if talents is None and checkpoint_talents is None:
         raise UsageError("--talents fixed:RANGE_KM,SPEED_KMH,CAPACITY is required for heuristic and OR-Tools policies")
     team = parse_talents(talents) if talents is not None else checkpoint_talents
@@ -321,7 +322,7 @@ def nested(
         help="Training budget of each candidate (default: the run's, for a like-for-like cost).")] = None,
     force: ForceOpt = False,
 ) -> None:
-    """Nested co-design against the run's decomposed one (DESIGN section 8): train fixed-talent
+    """Nested co-design against the run's decomposed one (docs/design.md §8): train fixed-talent
     policies on Pareto designs spread over the MRTA front, evaluate them with the co-design on the
     same instances, and report whether both find the same best talents and what each cost.
 
@@ -465,6 +466,8 @@ def _run_flow(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any], *
     from flows.services import check_services
 
     check_services(cfg, ray_address)
+    if check is not None and out.is_dir():
+        check()  # read-only, before the claim writes its marker and lock
     with claim_folder(out, command, cfg, arguments, force, inside) as created:
         try:
             if check is not None:

@@ -9,7 +9,7 @@ from rich.progress import Progress
 
 from codesign_core.config import RunConfig
 from codesign_core.env.instance import episode_seeds
-from codesign_core.evaluation import POLICIES, chunk_seeds, parse_scales, policy_label, policy_seed
+from codesign_core.evaluation import POLICIES, check_policy_labels, chunk_seeds, parse_scales, policy_label, policy_seed
 from codesign_core.trained_policy import checkpoint_fingerprint
 from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 
@@ -17,7 +17,9 @@ from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 @flow(name="evaluate", log_prints=True)
 def evaluate_policies(config: dict, policies: list[str], talents: list[float], out_dir: str) -> dict[str, str]:
     """Evaluate ``policies`` into ``out_dir``: heuristics and OR-Tools with ``talents`` (range km, speed
-    km/h, capacity), checkpoints (paths) with their own learned or pinned talents."""
+    km/h, capacity), checkpoints (paths) with their own learned or pinned talents. Two policies that would
+    share a table label (two training folders of the same name) raise ``ValueError`` before any work."""
+    check_policy_labels(policies)
     cfg = RunConfig.model_validate(config)
     ev = cfg.evaluation
     fingerprints = {p: ("" if p in POLICIES else checkpoint_fingerprint(p)) for p in policies}

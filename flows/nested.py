@@ -1,5 +1,5 @@
 """Flow ``nested-codesign``: the nested alternative (outer search over Pareto designs, inner fixed-talent
-trainings) against a finished reproduction's co-design, on the same instances (DESIGN section 8)."""
+trainings) against a finished reproduction's co-design, on the same instances (docs/design.md §8)."""
 
 from __future__ import annotations
 

@@ -3,7 +3,8 @@
 For many-core machines or a cluster: each actor steps its own :class:`TalentVecEnv` (the batched core), the
 driver runs the policy on the stacked observations. One Ray round trip per step and actor, so on a
 single small machine the in-process VecEnv is faster (``benchmarks/train_throughput.py --rollout ray``
-measures both); the default is in-process.
+measures both); the default is in-process. Like the in-process env it hands its whole state to training's
+checkpoints (:meth:`RayTalentVecEnv.get_state`), so a resumed training replays the same episodes.
 
 It lives with the orchestration code (``codesign_core`` never imports Ray); training takes it through
 ``codesign_core.training.train(env_factory=...)``.
@@ -38,6 +39,12 @@ class _Worker:
     def step(self, actions):
         return self.env.step(actions)
 
+    def get_state(self):
+        return self.env.get_state()
+
+    def set_state(self, state):
+        self.env.set_state(state)
+
 
 class RayTalentVecEnv(VecEnv):
     """``num_envs`` episodes split over ``workers`` Ray actors (address: an existing cluster or local)."""
@@ -60,6 +67,7 @@ class RayTalentVecEnv(VecEnv):
         self.workers = [actor.remote(spec, per, boundary.to_dict() if boundary else None, pinned_talents,
                                      int(seeds[i]), i * (2**24 // workers)) for i in range(workers)]
         self.per = per
+        self.spec, self.boundary, self.pinned_talents = spec, boundary, pinned_talents
         probe = TalentVecEnv(spec, 1, boundary=boundary, pinned_talents=pinned_talents, seed=0)
         super().__init__(num_envs, probe.observation_space, probe.action_space)
         self.render_mode = None
@@ -74,6 +82,22 @@ class RayTalentVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
+
+    def get_state(self) -> dict[str, Any]:
+        """Every actor's :meth:`TalentVecEnv.get_state` (exact resume of training, as in process)."""
+        return {"workers": self._ray.get([w.get_state.remote() for w in self.workers])}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a :meth:`get_state` of the same number of actors and envs; ``ValueError`` if it does not fit
+        (then no actor is changed)."""
+        parts = state.get("workers") if isinstance(state, dict) else None
+        if not isinstance(parts, list) or len(parts) != len(self.workers):
+            raise ValueError(f"environment state does not fit these {len(self.workers)} rollout actors")
+        checks = [TalentVecEnv(self.spec, self.per, boundary=self.boundary, pinned_talents=self.pinned_talents)
+                  for _ in parts]
+        for check, part in zip(checks, parts):
+            check.set_state(part)  # raises before any actor is touched
+        self._ray.get([w.set_state.remote(part) for w, part in zip(self.workers, parts)])
 
     def step_wait(self):
         chunks = [self._actions[i * self.per:(i + 1) * self.per] for i in range(len(self.workers))]

@@ -1,5 +1,9 @@
 """The bad-input matrix: every CLI command and the library API, fed values out of range or of the wrong
-type, malformed options, broken or foreign files, code-carrying pickles and unusable output paths.
+type, malformed options, broken or foreign files, code-carrying pickles and unusable output paths;
+numbers beyond the documented limits of ``codesign_core/limits.py`` (talents, scales), NaN and infinity
+in a config, deeply nested, oversized, FIFO and device inputs, boundary files that decode to garbage,
+incomplete checkpoints and zip bombs, report tables that cannot make a report, clashing policy labels,
+non-integer actions and seeds.
 
 CLI: exit code 2, one line ``error: ...`` naming the problem, no traceback, nothing created or changed
 under the test's folder, no code run from a file. API: a specific exception type, a message naming the
@@ -8,9 +12,12 @@ problem.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import io
 import os
 import pickle
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -43,10 +50,15 @@ def _truncated_torch_file(path: Path) -> Path:
     return path
 
 
+@functools.lru_cache(maxsize=1)
+def _smoke_yaml() -> str:
+    return resolve_config("smoke").to_yaml()  # every case builds every folder: resolve once
+
+
 def _run_folder(tmp: Path, name: str, *, evaluation: bytes | None = None) -> Path:
     folder = tmp / name
     folder.mkdir()
-    (folder / "config.yaml").write_text(resolve_config("smoke").to_yaml())
+    (folder / "config.yaml").write_text(_smoke_yaml())
     if evaluation is not None:
         (folder / "evaluation.parquet").write_bytes(evaluation)
     return folder
@@ -55,6 +67,117 @@ def _run_folder(tmp: Path, name: str, *, evaluation: bytes | None = None) -> Pat
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+def _huge_file(path: Path) -> Path:
+    """A sparse file 1 MiB over the 16 MiB limit on YAML/JSON inputs (no disk space, nothing to read)."""
+    from codesign_core.limits import MAX_TEXT_FILE_BYTES
+
+    with open(path, "wb") as handle:
+        handle.truncate(MAX_TEXT_FILE_BYTES + 2**20)
+    return path
+
+
+def _fifo(path: Path) -> Path:
+    os.mkfifo(path)  # opening it for reading would block until a writer comes: it must never be opened
+    return path
+
+
+def _boundary_json(path: Path, **changes) -> Path:
+    """A valid boundary file (the hand-made one of test_pareto_and_boundary) with ``section.key`` changes."""
+    import json
+
+    from codesign_core.boundary import TalentBoundary
+
+    data = TalentBoundary(range_min_km=4.0, range_max_km=14.0, speed_quantiles=(0.05, 0.95), speed_degree=1,
+                          speed_lower_coef=(30.0, -0.5), speed_upper_coef=(44.0, -1.0),
+                          capacity_coef=(12.0, -0.5, 0.0, 0.0, 0.0, 0.0), capacity_r2=1.0, capacity_min=2,
+                          capacity_max=7).to_dict()
+    for where, value in changes.items():
+        section, key = where.split("__")
+        data[section][key] = value
+    path.write_text(json.dumps(data))  # allow_nan: Infinity / NaN as Python writes them
+    return path
+
+
+@functools.lru_cache(maxsize=1)
+def _tiny_network() -> tuple[dict, dict]:
+    """(policy state dict, settings) of a tiny network, built once."""
+    from codesign_core.config import TrainingConfig
+    from codesign_core.policy.network import ActorCritic
+
+    settings = TrainingConfig(width=8, moments=1, hops=0, encoder_layers=1)
+    torch.manual_seed(0)
+    net = ActorCritic(settings.policy_config())
+    return {f"net.{k}": v for k, v in net.state_dict().items()}, settings.model_dump(mode="json")
+
+
+def _checkpoint_state(**changes) -> dict:
+    """The layout training writes, with a real (tiny) network: ``TrainedPolicy`` loads it as it is."""
+    policy, settings = _tiny_network()
+    state = {"kind": "codesign_checkpoint", "updates": 1, "num_timesteps": 64, "policy": dict(policy),
+             "optimizer": {"state": {}, "param_groups": []}, "settings": dict(settings),
+             "codesign": False, "pinned_talents": [9.4, 33.0, 3.0], "boundary": {}}
+    for key, value in changes.items():
+        if value is _DROP:
+            del state[key]
+        else:
+            state[key] = value
+    return state
+
+
+_DROP = object()
+
+
+def _checkpoint(path: Path, **changes) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(_checkpoint_state(**changes), path)
+    return path
+
+
+def _training_folder(folder: Path, history: bytes | None = None) -> Path:
+    """A training folder with a loadable checkpoint (and a raw ``training_history.parquet`` if given)."""
+    _checkpoint(folder / "checkpoints" / "update_000001.pt")
+    if history is not None:
+        (folder / "training_history.parquet").write_bytes(history)
+    return folder
+
+
+@functools.lru_cache(maxsize=1)
+def _zip_bomb_bytes() -> bytes:
+    import zipfile
+
+    buffer, packed = io.BytesIO(), io.BytesIO()
+    torch.save({"kind": "codesign_checkpoint", "policy": {"w": torch.zeros(2**21)}}, buffer)
+    with zipfile.ZipFile(buffer) as plain, zipfile.ZipFile(packed, "w", zipfile.ZIP_DEFLATED) as bomb:
+        for entry in plain.infolist():
+            bomb.writestr(entry.filename, plain.read(entry.filename))
+    return packed.getvalue()
+
+
+def _zip_bomb(path: Path) -> Path:
+    """A torch checkpoint whose zip entries are deflated: an 8 MiB tensor of zeros packs into ~10 kB.
+
+    torch.load inflates it (a real bomb would hold gigabytes); the loader must refuse it from the sizes
+    the zip directory declares, before inflating anything."""
+    path.write_bytes(_zip_bomb_bytes())
+    return path
+
+
+def _run_tables(tmp: Path, name: str, evaluation: pd.DataFrame) -> Path:
+    """A run folder with config.yaml and the run's three tables (evaluation as given)."""
+    from codesign_core.io import write_table
+
+    folder = _run_folder(tmp, name)
+    write_table(evaluation, folder / "evaluation.parquet", "evaluation")
+    write_table(pd.DataFrame({"case": ["mrta"], "policy": ["codesign"]}), folder / "morphology.parquet", "morphology")
+    write_table(pd.DataFrame({"stage": ["evaluate"], "case": ["mrta"], "wall_s": [1.0]}), folder / "costs.parquet",
+                "costs")
+    return folder
+
+
+EVALUATION_ROW = {"case": "mrta", "policy": "edf", "n_tasks": 50, "n_uavs": 5, "episode_seed": 1, "completion_rate": 0.5,
+                  "reachability_bound": 40}
 
 
 def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
@@ -78,6 +201,7 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     corrupt_run = tmp / "corrupt_run"
     (corrupt_run / "checkpoints").mkdir(parents=True)
     (corrupt_run / "checkpoints" / "update_000001.pt").write_bytes(b"\x00garbage")
+    (corrupt_run / "config.yaml").write_text(resolve_config("smoke").to_yaml())  # a training folder of codesign
     other_run = _run_folder(tmp, "other_run")
     broken_config_run = tmp / "broken_config_run"
     broken_config_run.mkdir()
@@ -91,6 +215,46 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     team = ["--talents", "fixed:9.4,33,3"]
     ev = ["evaluate", "--preset", "smoke", "--out", out, "--executor", "threads"]
     tr = ["train", "--preset", "smoke"]
+    # numbers beyond their documented limits (codesign_core/limits.py), NaN and infinity in a config
+    nan_uav = _write(tmp / "nan_uav.yaml", "uav:\n  air_density_kgm3: .nan\n")
+    inf_uav = _write(tmp / "inf_uav.yaml", "uav:\n  package_mass_kg: .inf\n")
+    inf_ent = _write(tmp / "inf_ent.yaml", "training:\n  ent_coef: .inf\n")
+    nan_vf = _write(tmp / "nan_vf.yaml", "training:\n  vf_coef: .nan\n")
+    inf_grad = _write(tmp / "inf_grad.yaml", "training:\n  max_grad_norm: .inf\n")
+    inf_bound = _write(tmp / "inf_bound.yaml", "mrta:\n  bounds:\n    arm_length_m: [0.2, 0.32]\n"
+                       "    arm_width_m: [0.26, 0.5]\n    motor_power_w: [100, .inf]\n    battery_energy_wh: [50, 180]\n"
+                       "    propeller_diameter_m: [0.15, 0.3]\n    packages: [2, 7]\n")
+    huge_scale = _write(tmp / "huge_scale.yaml", "evaluation:\n  scales: [20000x5]\n")
+    # files: deep nesting, devices, FIFOs, files over the size limit
+    deep_yaml = _write(tmp / "deep.yaml", "pareto: " + "[" * 1000 + "]" * 1000 + "\n")
+    deep_json = _write(tmp / "deep.json", "[" * 100_000 + "]" * 100_000)
+    huge_yaml, huge_json = _huge_file(tmp / "huge.yaml"), _huge_file(tmp / "huge.json")
+    fifo_yaml, fifo_json = _fifo(tmp / "fifo.yaml"), _fifo(tmp / "fifo.json")
+    # boundary files that parse but describe no usable boundary
+    inf_range = _boundary_json(tmp / "inf_range.json", range_km__max=float("inf"))
+    big_range = _boundary_json(tmp / "big_range.json", range_km__min=1e308, range_km__max=1e308)
+    overflow_coef = _boundary_json(tmp / "overflow_coef.json", speed_band__upper_coef=[1e308, 1e308])
+    negative_band = _boundary_json(tmp / "negative_band.json", speed_band__lower_coef=[-30.0, 0.5])
+    negative_degree = _boundary_json(tmp / "negative_degree.json", speed_band__degree=-1,
+                                     speed_band__lower_coef=[], speed_band__upper_coef=[])
+    negative_capacity_degree = _boundary_json(tmp / "negative_capacity_degree.json", capacity_surface__degree=-2)
+    # checkpoints: fields missing or invalid, a zip bomb, a training folder with a truncated history
+    no_settings = _checkpoint(tmp / "no_settings.pt", settings=_DROP)
+    no_updates = _checkpoint(tmp / "no_updates.pt", updates=_DROP)
+    no_policy = _checkpoint(tmp / "no_policy.pt", policy=_DROP)
+    nan_talents = _checkpoint(tmp / "nan_talents.pt", pinned_talents=[9.4, float("nan"), 3.0])
+    nan_weights = _checkpoint(tmp / "nan_weights.pt", policy={k: torch.full_like(v, float("nan")) if v.is_floating_point()
+                                                              else v for k, v in _tiny_network()[0].items()})
+    bomb = _zip_bomb(tmp / "bomb.pt")
+    truncated_history = _training_folder(tmp / "truncated_history", history=b"PAR1\x15\x04\x15")
+    # reports: tables that read but cannot make a report
+    empty_evaluation = _run_tables(tmp, "empty_evaluation", pd.DataFrame({k: pd.Series([], dtype=type(v))
+                                                                          for k, v in EVALUATION_ROW.items()}))
+    no_completion = _run_tables(tmp, "no_completion",
+                                pd.DataFrame([{k: v for k, v in EVALUATION_ROW.items() if k != "completion_rate"}]))
+    # labels: two policies that would share a row label
+    twins = [_training_folder(tmp / twin / "codesign") for twin in ("first", "second")]
+    edf_folder = _training_folder(tmp / "trained" / "edf")
     return {
         # pareto: numbers, types, config files, output paths
         "pareto: lower bound above upper": (["pareto", "--out", out, "--config", str(inverted)], "arm_length_m"),
@@ -156,6 +320,61 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "nested: not a run folder": (["nested", "--run", str(tmp / "no_run")], "not a run folder"),
         "nested: run without a co-design": (["nested", "--run", str(unfinished)], "no MRTA front"),
         "nested: zero candidates": (["nested", "--run", str(unfinished), "--candidates", "0"], "--candidates"),
+        # numbers: talents, UAV constants, PPO coefficients, bounds and scales within their limits
+        "evaluate: capacity of 2**63 packages": ([*ev, "--policy", "edf", "--talents", f"fixed:9.4,33,{2**63}"],
+                                                 "capacity must be a whole number of packages in [1, 1000]"),
+        "evaluate: range beyond 1000 km": ([*ev, "--policy", "edf", "--talents", "fixed:5000,33,3"], "(0, 1000] km"),
+        "train: speed beyond 500 km/h": ([*tr, "--out", out, "--talents", "fixed:9.4,900,3"], "(0, 500] km/h"),
+        "pareto: NaN UAV constant": (["pareto", "--out", out, "--config", str(nan_uav)], "uav.air_density_kgm3"),
+        "run: infinite UAV constant": (["run", "--out", out, "--config", str(inf_uav)], "uav.package_mass_kg"),
+        "train: infinite ent_coef": ([*tr, "--out", out, "--config", str(inf_ent)], "training.ent_coef"),
+        "train: NaN vf_coef": ([*tr, "--out", out, "--config", str(nan_vf)], "training.vf_coef"),
+        "train: infinite max_grad_norm": ([*tr, "--out", out, "--config", str(inf_grad)], "training.max_grad_norm"),
+        "pareto: infinite morphology bound": (["pareto", "--out", out, "--config", str(inf_bound)],
+                                              "mrta.bounds.motor_power_w"),
+        "evaluate: 10**8 tasks in a scale": ([*ev, "--policy", "edf", *team, "--scales", "100000000x5"], "10,000 tasks"),
+        "evaluate: 5000 UAVs in a scale": ([*ev, "--policy", "edf", *team, "--scales", "50x5000"], "1,000 UAVs"),
+        "run: too many tasks in the config's scales": (["run", "--out", out, "--config", str(huge_scale)],
+                                                        "evaluation.scales"),
+        # files: nesting, size, type
+        "pareto: deeply nested YAML config": (["pareto", "--out", out, "--config", str(deep_yaml)], "nested"),
+        "train: deeply nested JSON boundary": ([*tr, "--out", out, "--boundary", str(deep_json)], "nested"),
+        "pareto: /dev/zero as config": (["pareto", "--out", out, "--config", "/dev/zero"], "not a regular file"),
+        "train: /dev/zero as boundary": ([*tr, "--out", out, "--boundary", "/dev/zero"], "not a regular file"),
+        "config: config over 16 MiB": (["config", "--config", str(huge_yaml)], "too large"),
+        "train: boundary over 16 MiB": ([*tr, "--out", out, "--boundary", str(huge_json)], "too large"),
+        "pareto: FIFO as config": (["pareto", "--out", out, "--config", str(fifo_yaml)], "FIFO"),
+        "train: FIFO as boundary": ([*tr, "--out", out, "--boundary", str(fifo_json)], "FIFO"),
+        "evaluate: FIFO as checkpoint": ([*ev, "--policy", str(fifo_json)], "fifo.json"),
+        # boundary files
+        "train: boundary with an infinite range bound": ([*tr, "--out", out, "--boundary", str(inf_range)],
+                                                         "range_km.max"),
+        "train: boundary with 1e308 range bounds": ([*tr, "--out", out, "--boundary", str(big_range)], "range_km.min"),
+        "train: boundary whose speed band overflows": ([*tr, "--out", out, "--boundary", str(overflow_coef)],
+                                                       "speed_band.upper_coef"),
+        "train: boundary with a negative speed band": ([*tr, "--out", out, "--boundary", str(negative_band)],
+                                                       "speed_band.lower_coef"),
+        "train: boundary of negative degree": ([*tr, "--out", out, "--boundary", str(negative_degree)],
+                                               "speed_band.degree"),
+        "train: boundary of negative capacity degree": ([*tr, "--out", out, "--boundary",
+                                                         str(negative_capacity_degree)], "capacity_surface.degree"),
+        # checkpoints
+        "evaluate: checkpoint without settings": ([*ev, "--policy", str(no_settings)], "missing 'settings'"),
+        "evaluate: checkpoint without updates": ([*ev, "--policy", str(no_updates)], "missing 'updates'"),
+        "evaluate: checkpoint without policy": ([*ev, "--policy", str(no_policy)], "missing 'policy'"),
+        "evaluate: checkpoint with NaN talents": ([*ev, "--policy", str(nan_talents)], "pinned_talents"),
+        "evaluate: checkpoint with NaN weights": ([*ev, "--policy", str(nan_weights)], "NaN"),
+        "evaluate: zip-bomb checkpoint": ([*ev, "--policy", str(bomb)], "unpacks to"),
+        "evaluate: training folder with a truncated history": ([*ev, "--policy", str(truncated_history)],
+                                                               "training_history.parquet"),
+        # reports: every table checked before anything is written
+        "report: empty evaluation table": (["report", str(empty_evaluation)], "is empty"),
+        "report: evaluation table without completion_rate": (["report", str(no_completion)], "completion_rate"),
+        # labels
+        "evaluate: two training folders named codesign": ([*ev, *[a for t in twins for a in ("--policy", str(t))]],
+                                                          "share the label 'codesign'"),
+        "evaluate: training folder named like the edf heuristic": ([*ev, "--policy", "edf", "--policy",
+                                                                    str(edf_folder)], "built-in policy 'edf'"),
         # serve, ui, config
         "serve: invalid cron": (["serve", "--runs-root", str(tmp / "runs"), "--paper-cron", "every sunday"], "cron"),
         "serve: runs root is a file": (["serve", "--runs-root", str(a_file)], "not a folder"),
@@ -170,7 +389,24 @@ def _snapshot(root: Path) -> dict[str, tuple[int, int] | None]:
             for p in sorted(root.rglob("*"))}
 
 
+@contextlib.contextmanager
+def _time_limit(seconds: int):
+    """Fail (TimeoutError) instead of hanging when the block runs longer than ``seconds`` (SIGALRM)."""
+    def expired(signum, frame):
+        raise TimeoutError(f"the command did not return within {seconds} s (blocked on a FIFO or device?)")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 CLI_CASES = list(_cli_cases(Path(__import__("tempfile").mkdtemp(prefix="codesign-case-names-"))))
+
+
 
 
 @pytest.mark.parametrize("case", CLI_CASES)
@@ -178,7 +414,9 @@ def test_cli_bad_input(case, tmp_path, capsys):
     EXPLOIT_MARKER.unlink(missing_ok=True)
     argv, fragment = _cli_cases(tmp_path)[case]
     before = _snapshot(tmp_path)
-    assert main(argv) == 2
+    with _time_limit(60):  # a command that opened a FIFO (or read /dev/zero) would block here forever
+        code = main(argv)
+    assert code == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
     assert fragment in err, f"the message does not name the problem ({fragment!r}): {err}"
@@ -187,7 +425,7 @@ def test_cli_bad_input(case, tmp_path, capsys):
 
 
 def test_the_matrix_is_large_enough():
-    assert len(CLI_CASES) >= 30 and len(API_CASES) >= 10
+    assert len(CLI_CASES) >= 90 and len(API_CASES) >= 50
 
 
 # ------------------------------------------------------------------------------------------------ API
@@ -272,6 +510,155 @@ def _api_run_folder_other_config(tmp: Path):
     check_run_folder(tmp, resolve_config("quick"))
 
 
+def _env(**kwargs):
+    import gymnasium as gym
+
+    import codesign_core  # noqa: F401  (registers the environment)
+
+    return gym.make("MRTAFlood-v0", **{"n_tasks": 10, "n_uavs": 2,
+                                       "talents": {"range_km": 9.4, "speed_kmh": 33.0, "capacity": 3}, **kwargs})
+
+
+def _api_env_step(action):
+    def call(tmp: Path):
+        env = _env()
+        env.reset(seed=0)
+        env.step(action)
+
+    return call
+
+
+def _api_env_huge_capacity(tmp: Path):
+    _env(talents={"range_km": 9.4, "speed_kmh": 33.0, "capacity": 2**63})
+
+
+def _api_env_too_many_tasks(tmp: Path):
+    _env(n_tasks=20_000)
+
+
+def _api_evaluate_chunk(seeds, seed=0):
+    def call(tmp: Path):
+        from codesign_core.evaluation import Scale, evaluate_chunk
+
+        evaluate_chunk("nearest", Scale(10, 2), np.array([9.4, 33.0, 3.0]), seeds, seed=seed)
+
+    return call
+
+
+def _api_evaluate_chunk_huge_capacity(tmp: Path):
+    from codesign_core.evaluation import Scale, evaluate_chunk
+
+    evaluate_chunk("nearest", Scale(10, 2), np.array([9.4, 33.0, float(2**63)]), [0])
+
+
+def _api_talents_huge_capacity(tmp: Path):
+    from codesign_core.evaluation import parse_talents
+
+    parse_talents(f"fixed:9.4,33,{2**63}")
+
+
+def _api_scales_huge(tmp: Path):
+    from codesign_core.evaluation import parse_scales
+
+    parse_scales("50x5,100000000x5")
+
+
+def _api_config(overrides):
+    return lambda tmp: resolve_config("smoke", overrides=overrides)
+
+
+def _api_boundary(**changes):
+    def call(tmp: Path):
+        from codesign_core.boundary import TalentBoundary
+
+        TalentBoundary.load(_boundary_json(tmp / "b.json", **changes))
+
+    return call
+
+
+def _api_yaml_nested(tmp: Path):
+    from codesign_core.config import read_yaml_file
+
+    read_yaml_file(_write(tmp / "c.yaml", "pareto: " + "[" * 100 + "]" * 100 + "\n"))  # parses; too deep to accept
+
+
+def _api_yaml_self_reference(tmp: Path):
+    from codesign_core.config import read_yaml_file
+
+    read_yaml_file(_write(tmp / "c.yaml", "uav: &loop\n  - *loop\n"))  # a list that holds itself
+
+
+def _api_yaml_alias_bomb(tmp: Path):
+    from codesign_core.config import read_yaml_file
+
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 10)]  # 9**10 values
+    read_yaml_file(_write(tmp / "c.yaml", "\n".join(lines) + "\n"))
+
+
+def _api_json_fifo(tmp: Path):
+    from codesign_core.io import read_json_file
+
+    with _time_limit(30):
+        read_json_file(_fifo(tmp / "f.json"))
+
+
+def _api_checkpoint(**changes):
+    def call(tmp: Path):
+        from codesign_core.training import load_checkpoint
+
+        load_checkpoint(_checkpoint(tmp / "c.pt", **changes))
+
+    return call
+
+
+def _api_checkpoint_zip_bomb(tmp: Path):
+    from codesign_core.training import load_checkpoint
+
+    load_checkpoint(_zip_bomb(tmp / "c.pt"))
+
+
+def _api_checkpoint_truncated_history(tmp: Path):
+    from codesign_core.training import latest_checkpoint, load_checkpoint
+
+    folder = _training_folder(tmp / "run", history=b"PAR1\x15\x04")
+    load_checkpoint(latest_checkpoint(folder))  # what a resume does first
+
+
+def _api_labels_twins(tmp: Path):
+    from codesign_core.evaluation import check_policy_labels
+
+    check_policy_labels(["edf", str(_training_folder(tmp / "a" / "codesign")), str(_training_folder(tmp / "b" / "codesign"))])
+
+
+def _api_trained_policy_named_edf(tmp: Path):
+    from codesign_core.trained_policy import TrainedPolicy
+
+    TrainedPolicy(_training_folder(tmp / "edf"))
+
+
+def _api_report_empty_evaluation(tmp: Path):
+    from codesign_core.report import build_report
+
+    columns = {k: pd.Series([], dtype=type(v)) for k, v in EVALUATION_ROW.items()}
+    build_report(_run_tables(tmp, "run", pd.DataFrame(columns)))
+
+
+def _api_report_history_without_column(tmp: Path):
+    from codesign_core.report import RunResults, write_report
+
+    row = pd.DataFrame([EVALUATION_ROW])
+    front = pd.DataFrame({"range_km": [9.0], "speed_kmh": [33.0], "capacity": [3]})
+    history = pd.DataFrame({"decisions": [64], "wall_s": [1.0]})  # lacks the talent columns
+    run = RunResults(tmp, {}, {"mrta": front}, {}, {"mrta": {"codesign": history}}, row,
+                     pd.DataFrame({"case": ["mrta"], "policy": ["edf"]}),
+                     pd.DataFrame({"stage": ["x"], "case": ["mrta"], "wall_s": [1.0]}), ["mrta"])
+    try:
+        write_report(run)
+    finally:
+        assert not any(tmp.iterdir()), "write_report wrote something before refusing"
+
+
 def _errors():
     from codesign_core.config import ConfigError
     from codesign_core.io import CorruptFileError
@@ -295,6 +682,66 @@ API_CASES = {
     "finalize_morphology: NaN target": (_api_finalize_bad_target, "ValueError", "finite"),
     "build_report: missing folder": (_api_report_missing, "ReportInputError", "nothing"),
     "check_run_folder: other configuration": (_api_run_folder_other_config, "RunFolderError", "differ"),
+    # numbers
+    "parse_talents: capacity 2**63": (_api_talents_huge_capacity, "ValueError", "[1, 1000]"),
+    "parse_scales: 10**8 tasks": (_api_scales_huge, "ValueError", "10,000 tasks"),
+    "MRTAFlood-v0: capacity 2**63": (_api_env_huge_capacity, "ValueError", "capacity"),
+    "MRTAFlood-v0: 20,000 tasks": (_api_env_too_many_tasks, "ValueError", "tasks"),
+    "evaluate_chunk: capacity 2**63": (_api_evaluate_chunk_huge_capacity, "ValueError", "capacity"),
+    "resolve_config: NaN UAV constant": (_api_config({"uav": {"air_density_kgm3": float("nan")}}), "ConfigError",
+                                         "uav.air_density_kgm3"),
+    "resolve_config: negative UAV constant": (_api_config({"uav": {"figure_of_merit": -0.5}}), "ConfigError",
+                                              "figure_of_merit"),
+    "resolve_config: infinite ent_coef": (_api_config({"training": {"ent_coef": float("inf")}}), "ConfigError",
+                                          "training.ent_coef"),
+    "resolve_config: infinite OR-Tools cap": (_api_config({"evaluation": {"ortools_time_limit_s": float("inf")}}),
+                                              "ConfigError", "evaluation.ortools_time_limit_s"),
+    "resolve_config: NaN speed quantile": (_api_config({"boundary": {"speed_quantiles": [float("nan"), 0.9]}}),
+                                           "ConfigError", "boundary.speed_quantiles"),
+    "resolve_config: 5000 UAVs in a scale": (_api_config({"evaluation": {"scales": ["50x5000"]}}), "ConfigError",
+                                             "1,000 UAVs"),
+    # gymnasium actions, evaluation seeds: integers only
+    "MRTAFlood-v0.step: 2.7": (_api_env_step(2.7), "ValueError", "integer"),
+    "MRTAFlood-v0.step: '3'": (_api_env_step("3"), "ValueError", "integer"),
+    "MRTAFlood-v0.step: inf": (_api_env_step(float("inf")), "ValueError", "integer"),
+    "MRTAFlood-v0.step: True": (_api_env_step(True), "ValueError", "integer"),
+    "MRTAFlood-v0.step: 0-d float array": (_api_env_step(np.array(3.0)), "ValueError", "integer"),
+    "evaluate_chunk: float seeds": (_api_evaluate_chunk([1.5, 2.0]), "ValueError", "seeds must be integers"),
+    "evaluate_chunk: string seeds": (_api_evaluate_chunk(["1"]), "ValueError", "seeds must be integers"),
+    "evaluate_chunk: bool seeds": (_api_evaluate_chunk([True]), "ValueError", "seeds must be integers"),
+    "evaluate_chunk: float policy seed": (_api_evaluate_chunk([1], seed=0.5), "ValueError", "seed must be"),
+    # files
+    "read_yaml_file: 100 levels deep": (_api_yaml_nested, "ConfigError", "nested more than 64 levels"),
+    "read_yaml_file: self-referencing anchor": (_api_yaml_self_reference, "ConfigError", "nested more than 64"),
+    "read_yaml_file: alias bomb": (_api_yaml_alias_bomb, "ConfigError", "more than 1,000,000 values"),
+    "read_json_file: FIFO": (_api_json_fifo, "CorruptFileError", "FIFO"),
+    "TalentBoundary.load: infinite range": (_api_boundary(range_km__max=float("inf")), "CorruptFileError",
+                                            "range_km.max"),
+    "TalentBoundary.load: negative speed band": (_api_boundary(speed_band__upper_coef=[-44.0, 1.0]),
+                                                 "CorruptFileError", "speed_band.upper_coef"),
+    "TalentBoundary.load: negative degree": (_api_boundary(speed_band__degree=-1, speed_band__lower_coef=[],
+                                                           speed_band__upper_coef=[]), "CorruptFileError",
+                                             "speed_band.degree"),
+    "TalentBoundary.load: infinite capacity bound": (_api_boundary(capacity_surface__max=float("inf")),
+                                                     "CorruptFileError", "capacity_surface.max"),
+    "TalentBoundary.load: capacity above 1000": (_api_boundary(capacity_surface__max=10**6), "CorruptFileError",
+                                                 "capacity_surface.min/max"),
+    "load_checkpoint: no updates": (_api_checkpoint(updates=_DROP), "CorruptFileError", "missing 'updates'"),
+    "load_checkpoint: no settings, no policy": (_api_checkpoint(settings=_DROP, policy=_DROP), "CorruptFileError",
+                                                "missing 'policy', 'settings'"),
+    "load_checkpoint: invalid settings": (_api_checkpoint(settings={"width": 0}), "CorruptFileError", "settings"),
+    "load_checkpoint: NaN talents": (_api_checkpoint(pinned_talents=[float("nan"), 33.0, 3.0]), "CorruptFileError",
+                                     "pinned_talents"),
+    "load_checkpoint: co-design without boundary": (_api_checkpoint(codesign=True), "CorruptFileError", "boundary"),
+    "load_checkpoint: zip bomb": (_api_checkpoint_zip_bomb, "CorruptFileError", "unpacks to"),
+    "load_checkpoint: truncated training history": (_api_checkpoint_truncated_history, "CorruptFileError",
+                                                    "training_history.parquet"),
+    # labels, reports
+    "check_policy_labels: two folders named codesign": (_api_labels_twins, "ValueError", "share the label 'codesign'"),
+    "TrainedPolicy: folder named edf": (_api_trained_policy_named_edf, "ValueError", "built-in policy 'edf'"),
+    "build_report: empty evaluation table": (_api_report_empty_evaluation, "ReportInputError", "is empty"),
+    "write_report: history without talent columns": (_api_report_history_without_column, "ReportInputError",
+                                                     "talent_range_km"),
 }
 
 
@@ -308,3 +755,22 @@ def test_api_bad_input(case, tmp_path):
     message = str(caught.value)
     assert fragment in message and "\n" not in message, message
     assert not EXPLOIT_MARKER.exists(), "code from a file was executed"
+
+
+def test_values_at_the_limits_and_integer_types_are_still_accepted(tmp_path):
+    """The refusals above are not over-eager: limits are inclusive, numpy integers are integers."""
+    from codesign_core.evaluation import Scale, evaluate_chunk, parse_scales, parse_talents
+    from codesign_core.limits import MAX_CAPACITY, MAX_RANGE_KM, MAX_SPEED_KMH, MAX_TASKS, MAX_UAVS
+    from codesign_core.training import load_checkpoint
+
+    assert parse_talents(f"fixed:{MAX_RANGE_KM:g},{MAX_SPEED_KMH:g},{MAX_CAPACITY}").tolist() == [1000.0, 500.0, 1000.0]
+    assert parse_scales(f"{MAX_TASKS}x{MAX_UAVS}") == [Scale(10_000, 1_000)]
+    env = _env()
+    obs, _ = env.reset(seed=0)
+    for as_type in (np.int64, lambda a: np.array(a, dtype=np.int32)):  # numpy scalar, 0-d integer array
+        obs, _, terminated, _, _ = env.step(as_type(np.flatnonzero(obs["mask"])[0]))
+        assert not terminated
+    rows = evaluate_chunk("nearest", Scale(10, 2), np.array([9.4, 33.0, 3.0]), np.array([3, 4], dtype=np.uint32),
+                          seed=np.int64(1))
+    assert rows["episode_seed"].tolist() == [3, 4]
+    assert load_checkpoint(_checkpoint(tmp_path / "ok.pt"))["updates"] == 1

@@ -1,4 +1,4 @@
-"""MRTA-Flood environment (DESIGN section 5): API, checkers, rules, invariants, determinism."""
+"""MRTA-Flood environment (docs/design.md §5): API, checkers, rules, invariants, determinism."""
 
 from __future__ import annotations
 
@@ -235,3 +235,41 @@ def test_vec_env_auto_resets_with_terminal_observation():
             assert "terminal_observation" in infos[i] and rewards[i] == pytest.approx(10 * infos[i]["n_success"] / 20)
             assert obs["first_decision"][i, 0] == 1  # the next episode already started
     assert finished > 10
+
+
+@pytest.mark.parametrize("codesign", [True, False])
+def test_vec_env_state_restores_the_episodes_in_flight(codesign):
+    """``get_state`` / ``set_state`` (exact resume of training): an env given another env's state steps on
+    exactly as that one does, through episode ends and restarts; a state that does not fit changes nothing."""
+    from codesign_core.env.codesign_vec_env import TalentVecEnv
+    from tests.test_talent_ppo import BOUNDARY
+
+    spec = EnvSpec(InstanceSpec(12, 2))
+    talents = {"boundary": BOUNDARY} if codesign else {"pinned_talents": (9.4, 33.0, 3)}
+
+    def play(env, obs, rng, steps):
+        out = []
+        for _ in range(steps):
+            tasks = [rng.choice(np.flatnonzero(m)) for m in obs["mask"]]
+            obs, rewards, dones, infos = env.step(np.column_stack([tasks, rng.uniform(size=(3, 2))]))
+            out.append((obs, rewards, dones, [info.get("n_success") for info in infos]))
+        return obs, out
+
+    env = TalentVecEnv(spec, 3, seed=4, **talents)
+    obs, _ = play(env, env.reset(), np.random.default_rng(0), 9)
+    state = env.get_state()
+    _, expected = play(env, obs, np.random.default_rng(1), 60)
+    other = TalentVecEnv(spec, 3, seed=99, **talents)
+    other.reset()
+    other.set_state(state)
+    _, replayed = play(other, obs, np.random.default_rng(1), 60)
+    assert sum(int(d.sum()) for _, _, d, _ in expected) > 3  # episodes ended and restarted on the way
+    for (o1, r1, d1, s1), (o2, r2, d2, s2) in zip(expected, replayed):
+        assert o1.keys() == o2.keys() and all(np.array_equal(o1[k], o2[k]) for k in o1)
+        assert np.array_equal(r1, r2) and np.array_equal(d1, d2) and s1 == s2
+    smaller = TalentVecEnv(spec, 2, seed=5, **talents)
+    before = smaller.reset()
+    with pytest.raises(ValueError, match="does not fit"):
+        smaller.set_state(state)
+    after = smaller._observe()
+    assert all(np.array_equal(before[k], after[k]) for k in before)

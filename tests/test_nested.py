@@ -1,4 +1,4 @@
-"""Nested co-design (DESIGN section 8): candidate designs spread over the front, ranking and cost ratio."""
+"""Nested co-design (docs/design.md §8): candidate designs spread over the front, ranking and cost ratio."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Talent Pareto stage and boundary model (DESIGN section 4)."""
+"""Talent Pareto stage and boundary model (docs/design.md §4)."""
 
 from __future__ import annotations
 

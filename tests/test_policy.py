@@ -1,4 +1,4 @@
-"""Policy network (DESIGN section 6): shapes, masking, permutation equivariance, talent outputs."""
+"""Policy network (docs/design.md §6): shapes, masking, permutation equivariance, talent outputs."""
 
 from __future__ import annotations
 

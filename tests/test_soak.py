@@ -1,5 +1,5 @@
 """Invariant soak (slow, `make test-slow`): 10,000+ random and heuristic episodes across scales, checking
-every DESIGN section 5 invariant after every step (codesign_core/env/soak.py)."""
+every invariant of docs/design.md §5 after every step (codesign_core/env/soak.py)."""
 
 from __future__ import annotations
 

@@ -142,3 +142,96 @@ def test_cli_refuses_code_running_checkpoints(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("error: ") == 2 and "Traceback" not in err
     assert not marker.exists() and not (tmp_path / "ev").exists()
+
+
+def _assert_same_state(a, b, where="checkpoint"):
+    """Bit-identical nested checkpoint contents (tensors with torch.equal)."""
+    import torch
+
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and a.shape == b.shape, where
+        torch.testing.assert_close(a, b, rtol=0, atol=0, equal_nan=True, msg=where)  # exact; NaN where NaN
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for key in a:
+            _assert_same_state(a[key], b[key], f"{where}[{key!r}]")
+    elif isinstance(a, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_same_state(x, y, f"{where}[{i}]")
+    else:
+        assert a == b or (isinstance(a, float) and isinstance(b, float) and np.isnan(a) and np.isnan(b)), where
+
+
+@pytest.mark.parametrize("codesign", [True, False])
+def test_resume_is_exact_at_every_interruption_point(tmp_path, codesign):
+    """Resumed from the checkpoint of update k (1, 2, 4 of 6), training gives the uninterrupted history (but
+    wall_s) and a bit-identical final checkpoint: weights, optimizer, episodes in flight, RNG states."""
+    import shutil
+    import warnings
+
+    import pandas as pd
+
+    from codesign_core.config import resolve_config
+    from codesign_core.training import train
+    from tests.test_talent_ppo import BOUNDARY
+
+    settings = resolve_config("smoke").training.model_copy(
+        update={"total_decisions": 6 * 512, "checkpoint_every": 1, "keep_checkpoints": 10})
+    talents = {"boundary": BOUNDARY} if codesign else {"pinned_talents": [9.4, 33.0, 3.0]}
+    full = train(settings, tmp_path / "full", seed=3, **talents).drop(columns="wall_s")
+    assert full["update"].tolist() == list(range(1, 7))
+    final = load_checkpoint(tmp_path / "full" / "checkpoints" / "update_000006.pt")
+    for k, how in ((1, "crash"), (2, "budget"), (4, "crash")):
+        out = tmp_path / f"resumed-{k}"
+        if how == "budget":  # the run stops at k updates, and is then given the full budget
+            train(settings.model_copy(update={"total_decisions": k * 512}), out, seed=3, **talents)
+        else:  # a crash after the checkpoint of update k (history already has later rows: they are cut)
+            shutil.copytree(tmp_path / "full", out)
+            for path in (out / "checkpoints").glob("update_*.pt"):
+                if int(path.stem.split("_")[1]) > k:
+                    path.unlink()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            resumed = train(settings, out, seed=3, **talents).drop(columns="wall_s")
+        assert not [w for w in caught if "rollout state" in str(w.message)], f"k={k}: not an exact resume"
+        pd.testing.assert_frame_equal(resumed, full, obj=f"history resumed after update {k}")
+        resumed_final = load_checkpoint(out / "checkpoints" / "update_000006.pt")
+        for state in (resumed_final, final):  # training draws nothing from Python's RNG, but other libraries'
+            state["rollout"].pop("python_rng", None)  # threads in this process (Prefect's, Ray's) may
+        _assert_same_state(resumed_final, final, f"k={k}")
+
+
+@pytest.mark.parametrize("change", ["dropped", "malformed", "other n_envs"])
+def test_checkpoint_without_a_fitting_rollout_state_still_resumes(tmp_path, change):
+    """Checkpoints from before the rollout state (or with one that does not fit) resume as they used to:
+    weights and counters restored, episodes restarted, with a warning."""
+    import io
+    import warnings
+
+    import torch
+
+    from codesign_core.config import resolve_config
+    from codesign_core.training import train
+
+    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 2 * 512})
+    out = tmp_path / "old"
+    train(settings, out, pinned_talents=[9.4, 33.0, 3.0])
+    path = out / "checkpoints" / "update_000002.pt"
+    state = load_checkpoint(path)
+    assert "rollout" in state
+    if change == "dropped":
+        del state["rollout"]  # as written before checkpoints held the rollout state
+    elif change == "malformed":
+        state["rollout"] = {**state["rollout"], "env": {"core": {"done": torch.zeros(3)}}, "numpy_rng": 7}
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    path.write_bytes(buffer.getvalue())
+    n_envs = 4 if change == "other n_envs" else settings.n_envs
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        history = train(settings.model_copy(update={"total_decisions": 3 * 512, "n_envs": n_envs}), out,
+                        pinned_talents=[9.4, 33.0, 3.0])
+    assert history["update"].tolist() == list(range(1, len(history) + 1)) and len(history) >= 3
+    assert history["decisions"].iloc[-1] >= 3 * 512 and history["episodes"].iloc[-1] > 0
+    assert any("rollout state" in str(w.message) for w in caught)

@@ -1,4 +1,4 @@
-"""The morphology -> talent model f_M and the constraints g (DESIGN section 3)."""
+"""The morphology -> talent model f_M and the constraints g (docs/design.md §3)."""
 
 from __future__ import annotations
 

@@ -37,7 +37,7 @@ class TalentVecEnv(MRTAFloodVecEnv):
         self.action_space = spaces.Box(low=np.array([0.0, 0.0, 0.0], dtype=np.float32),
                                        high=np.array([float(n), 1.0, 1.0], dtype=np.float32))
         self.design_pending = np.zeros(num_envs, dtype=bool)
-        # episode ids let the learner encode each instance once (DESIGN section 7); float32-exact below 2**24
+        # episode ids let the learner encode each instance once (docs/design.md §7); float32-exact below 2**24
         self.observation_space = spaces.Dict({**self.observation_space.spaces, "episode_id": spaces.Box(
             0.0, float(EPISODE_ID_MODULUS), shape=(1,), dtype=np.float32)})
         self.episode_id = np.zeros(num_envs, dtype=np.int64)
@@ -75,6 +75,29 @@ class TalentVecEnv(MRTAFloodVecEnv):
     def reset(self):
         self._restart(np.arange(self.num_envs))
         return self._observe()
+
+    def get_state(self) -> dict[str, Any]:
+        """The batched state (:meth:`MRTAFloodVecEnv.get_state`), pending design steps and episode ids."""
+        return {**super().get_state(), "design_pending": self.design_pending.copy(),
+                "episode_id": self.episode_id.copy(), "next_episode_id": int(self._next_episode_id)}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a :meth:`get_state`; ``ValueError`` (nothing changed) if it does not fit this env."""
+        try:
+            design = np.asarray(state["design_pending"])
+            ids = np.asarray(state["episode_id"])
+            next_id = int(state["next_episode_id"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"environment state does not fit this env ({type(exc).__name__}: {exc})") from None
+        if (design.shape != self.design_pending.shape or design.dtype != bool
+                or ids.shape != self.episode_id.shape or ids.dtype != self.episode_id.dtype):
+            raise ValueError("environment state does not fit this env: design_pending / episode_id")
+        if design.any() and not self.codesign:
+            raise ValueError("environment state of a co-design env given to a fixed-talent env")
+        super().set_state(state)
+        self.design_pending[...] = design
+        self.episode_id[...] = ids
+        self._next_episode_id = next_id
 
     def step_wait(self):
         actions = np.asarray(self._actions, dtype=np.float64).reshape(self.num_envs, 3)

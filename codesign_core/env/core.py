@@ -1,4 +1,4 @@
-"""Batched MRTA-Flood core: B independent episodes advanced in lock-step (DESIGN section 5).
+"""Batched MRTA-Flood core: B independent episodes advanced in lock-step (docs/design.md §5).
 
 One :meth:`BatchedMRTAFlood.step` applies one decision to every running episode, then advances each
 episode's event clock to its next decision. The two transitions are compiled kernels
@@ -31,6 +31,7 @@ import numpy as np
 
 from codesign_core.env import kernels
 from codesign_core.env.instance import Instances, InstanceSpec, generate_instances
+from codesign_core.limits import check_talents
 
 #: task outcomes
 UNRESOLVED, SUCCESS, LATE, MISSED = kernels.UNRESOLVED, kernels.SUCCESS, kernels.LATE, kernels.MISSED
@@ -62,20 +63,16 @@ class EnvSpec:
 
 
 def validate_talents(talents: np.ndarray) -> np.ndarray:
-    """Talents (B, 3) = (range km, speed km/h, capacity packages): finite, positive, whole capacity."""
+    """Talents (B, 3) = (range km, speed km/h, capacity packages) within :mod:`codesign_core.limits`:
+    finite, positive, at most 1000 km, 500 km/h and 1000 packages, whole capacity."""
     talents = np.asarray(talents, dtype=float)
     if talents.ndim != 2 or talents.shape[1] != 3:
         raise ValueError(f"talents must have shape (B, 3) = (range_km, speed_kmh, capacity), got {talents.shape}")
-    if not np.isfinite(talents).all() or (talents[:, :2] <= 0).any():
-        raise ValueError("talents need a finite range_km > 0 and speed_kmh > 0")
-    capacity = talents[:, 2]
-    if (capacity < 1).any() or (capacity != np.round(capacity)).any():
-        raise ValueError("capacity must be a whole number of packages >= 1")
-    return talents
+    return check_talents(talents)
 
 
 class InvariantViolation(AssertionError):
-    """An environment invariant (DESIGN section 5) does not hold."""
+    """An environment invariant (docs/design.md §5) does not hold."""
 
 
 def _require(condition, message: str) -> None:
@@ -120,6 +117,39 @@ class BatchedMRTAFlood:
         self.mask = np.zeros((b, n + 1), dtype=bool)
         # episodes in which no UAV can reach any task: their only decision is a no-op 0 that ends them
         self.no_decision = np.zeros(b, dtype=bool)
+
+    # ------------------------------------------------------------------ state (exact resume of training)
+    #: arrays that, with the instances, make up the whole state of the B episodes
+    STATE_ARRAYS = ("talents", "task_depot_km", "task_outcome", "task_claimed", "task_arrival_h", "uav_xy_km",
+                    "uav_at_depot", "uav_free_h", "uav_range_km", "uav_capacity", "uav_retired", "uav_dest",
+                    "uav_pending_task", "time_h", "decider", "first_decision", "done", "decisions", "mask",
+                    "no_decision")
+    INSTANCE_ARRAYS = ("seeds", "depot_xy_km", "task_xy_km", "deadline_h")
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Copies of every episode array (instances under ``instance_*``): :meth:`set_state` restores them."""
+        state = {name: getattr(self, name).copy() for name in self.STATE_ARRAYS}
+        if self.instances is not None:
+            state.update({f"instance_{name}": getattr(self.instances, name).copy() for name in self.INSTANCE_ARRAYS})
+        return state
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore a :meth:`get_state` of a batch of the same spec and size; ``ValueError`` (nothing changed)
+        if it does not fit."""
+        expected = {name: getattr(self, name) for name in self.STATE_ARRAYS}
+        template = self.instances if self.instances is not None else generate_instances(
+            np.zeros(self.batch_size, dtype=np.int64), self.spec.instance)
+        expected.update({f"instance_{name}": getattr(template, name) for name in self.INSTANCE_ARRAYS})
+        for name, target in expected.items():
+            value = state.get(name) if isinstance(state, dict) else None
+            value = None if value is None else np.asarray(value)
+            if value is None or value.shape != target.shape or value.dtype != target.dtype:
+                raise ValueError(f"environment state does not fit this batch: {name} "
+                                 f"{'missing' if value is None else f'{value.dtype}{list(value.shape)}'}, "
+                                 f"expected {target.dtype}{list(target.shape)}")
+        for name in self.STATE_ARRAYS:
+            getattr(self, name)[...] = state[name]
+        self.instances = Instances(*(np.array(state[f"instance_{name}"]) for name in self.INSTANCE_ARRAYS))
 
     # ------------------------------------------------------------------ episode control
     def reset(self, seeds, talents, envs: np.ndarray | None = None) -> None:
@@ -273,7 +303,7 @@ class BatchedMRTAFlood:
     def reachability_bound(self) -> np.ndarray:
         """Tasks a UAV could serve flying straight from the depot at t=0, on time, able to return, (B,).
 
-        No policy can serve more (DESIGN section 8).
+        No policy can serve more (docs/design.md §8).
         """
         d = self.task_depot_km
         range_km, speed = self.talents[:, 0:1], self.talents[:, 1:2]
@@ -283,7 +313,7 @@ class BatchedMRTAFlood:
         return ok.sum(axis=1)
 
     def check_invariants(self) -> None:
-        """Raise :class:`InvariantViolation` naming the first DESIGN section 5 invariant that is broken
+        """Raise :class:`InvariantViolation` naming the first invariant of docs/design.md §5 that is broken
         (explicit checks, not ``assert``: they also hold under ``python -O``)."""
         _require((self.uav_range_km >= -EPS).all(), "range below 0")
         capacity = self.talents[:, 2:3]

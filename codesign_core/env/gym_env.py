@@ -11,12 +11,17 @@ from gymnasium import spaces
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec, validate_talents
 from codesign_core.env.instance import Instance, InstanceSpec
 from codesign_core.env.observation import Observer, observation_space
+from codesign_core.limits import check_scale, check_talents
 
 INVALID_ACTION_MODES = ("raise", "terminate")
 
 
 def talents_array(talents) -> np.ndarray:
-    """Talents as a (3,) array from a mapping {range_km, speed_kmh, capacity} or a 3-sequence."""
+    """Talents as a (3,) array from a mapping {range_km, speed_kmh, capacity} or a 3-sequence.
+
+    Range in (0, 1000] km, speed in (0, 500] km/h, capacity a whole number in [1, 1000]
+    (:func:`codesign_core.limits.check_talents`); ``ValueError`` otherwise.
+    """
     if isinstance(talents, Mapping):
         missing = {"range_km", "speed_kmh", "capacity"} - set(talents)
         if missing:
@@ -28,15 +33,32 @@ def talents_array(talents) -> np.ndarray:
         values = np.asarray(talents, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"talents must be numbers, got {talents!r}") from None
-    return validate_talents(values[None, :])[0]
+    return validate_talents(check_talents(values)[None, :])[0]
+
+
+def action_index(action, n_tasks: int) -> int:
+    """A step's action as an int: a Python or numpy integer, or a 0-d integer array.
+
+    Floats (even 3.0), strings, bools and anything else raise ``ValueError`` (no silent truncation).
+    Whether the index is allowed ([0, n_tasks] and the mask) is the core's to judge (``invalid_action``);
+    an integer beyond int64 is passed on as -1, which the core treats as any other forbidden action.
+    """
+    value = action
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"action must be an integer in [0, {n_tasks}], got {action!r}")  # noqa: TRY004 - gymnasium's contract
+    value = int(value)
+    return value if -2**63 <= value < 2**63 else -1
 
 
 class MRTAFloodEnv(gym.Env):
-    """Decentralized, asynchronous multi-UAV flood-response delivery (DESIGN section 5).
+    """Decentralized, asynchronous multi-UAV flood-response delivery (docs/design.md §5).
 
     Args:
-        n_tasks, n_uavs: sizes (> 0).
-        talents: {"range_km", "speed_kmh", "capacity"} of every UAV (capacity a whole number).
+        n_tasks, n_uavs: sizes, whole numbers in [1, 10,000] tasks and [1, 1,000] UAVs.
+        talents: {"range_km", "speed_kmh", "capacity"} of every UAV: range in (0, 1000] km, speed in
+            (0, 500] km/h, capacity a whole number in [1, 1000] packages.
         area_km, deadline_h, horizon_h: instance square side, deadline range (h), mission horizon (h).
         allow_late_arrivals: drop the on-time test from the mask (the authors' code); late = failure.
         invalid_action: "raise" (default) raises ``ValueError`` on a forbidden action; "terminate" ends
@@ -68,6 +90,7 @@ class MRTAFloodEnv(gym.Env):
         if len(deadline_h) != 2:
             raise ValueError("deadline_h must be (min, max) in hours")
         instance = InstanceSpec(n_tasks, n_uavs, float(area_km), float(deadline_h[0]), float(deadline_h[1]))
+        check_scale(n_tasks, n_uavs)
         self.spec_env = EnvSpec(instance, float(horizon_h), allow_late_arrivals=bool(allow_late_arrivals))
         self.talents = talents_array(talents)
         self.invalid_action = invalid_action
@@ -100,10 +123,7 @@ class MRTAFloodEnv(gym.Env):
     def step(self, action):
         if not self._started or self.core.done[0]:
             raise RuntimeError("the episode is over: call reset()")
-        try:
-            action = int(action)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be an integer in [0, {self.spec_env.n_tasks}], got {action!r}") from None
+        action = action_index(action, self.spec_env.n_tasks)
         reward, terminated, invalid = self.core.step(np.array([action]), self.invalid_action)
         info = {}
         if terminated[0]:

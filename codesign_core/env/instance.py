@@ -1,4 +1,4 @@
-"""MRTA-Flood instance generator (DESIGN section 5): a pure function of (seed, sizes, area, deadlines).
+"""MRTA-Flood instance generator (docs/design.md §5): a pure function of (seed, sizes, area, deadlines).
 
 Random numbers come from a counter-based generator (SplitMix64 over (seed, scale, stream, index)), so a
 batch of B instances is generated without a Python loop, and instance ``seed`` is the same whether it

@@ -1,4 +1,4 @@
-"""Observation of the deciding UAV (DESIGN section 5), built for a batch of episodes at once.
+"""Observation of the deciding UAV (docs/design.md §5), built for a batch of episodes at once.
 
 Everything is normalized to [0, 1]: positions by the area side, times by the mission horizon, remaining
 range and capacity by the UAV's own talents, talents by :data:`TALENT_SCALE`. Keys and shapes (N tasks,

@@ -1,4 +1,4 @@
-"""Invariant soak: many random and heuristic episodes across scales and talents, every DESIGN section 5
+"""Invariant soak: many random and heuristic episodes across scales and talents, every docs/design.md §5
 invariant checked after every step. Used by the slow test (tests/test_soak.py) and by
 benchmarks/invariant_soak.py, which reports what was checked."""
 

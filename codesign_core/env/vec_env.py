@@ -45,6 +45,38 @@ class MRTAFloodVecEnv(VecEnv):
         self._restart(np.arange(self.num_envs))
         return self.observer.observe()
 
+    def get_state(self) -> dict[str, Any]:
+        """Everything the next steps depend on: the episodes, the cached static parts of their observations
+        and the instance-seed stream (numpy arrays and plain Python values; :meth:`set_state` restores it)."""
+        observer = self.observer
+        static = {"task_features": observer.task_features.copy(), "depot": observer.depot.copy()}
+        if observer.adjacency is not None:
+            static["adjacency"] = observer.adjacency.copy()
+        return {"core": self.core.get_state(), "observer": static, "seed_rng": self._seed_rng.bit_generator.state}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a :meth:`get_state` of an env of the same spec and size; ``ValueError`` (nothing changed)
+        if it does not fit."""
+        try:
+            rng_state = state["seed_rng"]
+            rng = np.random.Generator(getattr(np.random, rng_state["bit_generator"])())
+            rng.bit_generator.state = rng_state
+            static = {key: np.asarray(value) for key, value in state["observer"].items()}
+            core = state["core"]
+        except (KeyError, TypeError, AttributeError, ValueError) as exc:
+            raise ValueError(f"environment state does not fit this env ({type(exc).__name__}: {exc})") from None
+        observer = self.observer
+        targets = {"task_features": observer.task_features, "depot": observer.depot}
+        if observer.adjacency is not None:
+            targets["adjacency"] = observer.adjacency
+        for key, target in targets.items():
+            if key not in static or static[key].shape != target.shape or static[key].dtype != target.dtype:
+                raise ValueError(f"environment state does not fit this env: observer {key}")
+        self.core.set_state(core)  # checks before it changes anything
+        for key, target in targets.items():
+            target[...] = static[key]
+        self._seed_rng = rng
+
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions).reshape(self.num_envs)
 

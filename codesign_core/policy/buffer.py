@@ -1,4 +1,4 @@
-"""Rollout buffer whose minibatches hold whole episodes (DESIGN section 7).
+"""Rollout buffer whose minibatches hold whole episodes (docs/design.md §7).
 
 Every decision carries its episode id (``obs["episode_id"]``). :meth:`InstanceRolloutBuffer.get` shuffles
 the *episodes* of the buffer and packs all decisions of each episode into the same minibatch, so the

@@ -3,7 +3,7 @@
 Per layer, for moments p = 1..P of the node features and Laplacian powers k = 0..K (true matrix powers,
 applied as k successive products), the capsules ``L^k (H^p)`` are concatenated and projected back to the
 embedding width; with a residual connection and layer normalization (our choice, for depth-stable
-training). Defaults P = 3, K = 3, L_e = 2 layers, width 128 (DESIGN section 6; the authors' code
+training). Defaults P = 3, K = 3, L_e = 2 layers, width 128 (docs/design.md §6; the authors' code
 silently used one layer and duplicated a capsule).
 
 Shapes: node features (B, N, 3) = (x, y, deadline) normalized; adjacency (B, N, N); output (B, N, D).
