@@ -307,8 +307,8 @@ def report(run_dir: Annotated[Path, typer.Argument(help="A finished run folder (
         raise UsageError(f"run folder not found: {run_dir}" if not run_dir.exists() else f"{run_dir} is not a folder")
     if (marker := read_marker(run_dir)) is not None and marker["command"] != "run":
         raise UsageError(f"{run_dir} holds the outputs of `codesign {marker['command']}`, not a run")
-    run = load_run(run_dir)  # every table checked before anything is written
-    check_out_path(run_dir, "RUN_DIR")  # and the folder writable
+    check_out_path(run_dir, "RUN_DIR")  # writable
+    run = load_run(run_dir)  # and every table checked, before anything is written
     with folder_lock(run_dir):
         paths = write_report(run)
     typer.echo(f"report in {paths['report_md']} and {paths['report_html']}")

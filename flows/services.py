@@ -60,7 +60,7 @@ def check_services(config, ray_address: str | None = None) -> None:
     """Check every service a command with ``config`` (a RunConfig) and ``ray_address`` would contact."""
     from prefect.settings import PREFECT_API_URL
 
-    if url := PREFECT_API_URL.value():
+    if url := os.environ.get("PREFECT_API_URL") or PREFECT_API_URL.value():  # the environment, or a profile
         check_prefect_api(url)
     uses_ray = "ray" in {config.execution.executor, config.evaluation.executor, config.training.executor}
     for address in (ray_address, config.execution.ray_address, os.environ.get("RAY_ADDRESS") if uses_ray else None):

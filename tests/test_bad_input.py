@@ -774,3 +774,75 @@ def test_values_at_the_limits_and_integer_types_are_still_accepted(tmp_path):
                           seed=np.int64(1))
     assert rows["episode_seed"].tolist() == [3, 4]
     assert load_checkpoint(_checkpoint(tmp_path / "ok.pt"))["updates"] == 1
+
+
+# ------------------------------------------------------------------------------------------------ places and services
+def _closed_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]  # nothing listens once the probe is closed
+
+
+def _place_and_service_cases(tmp: Path, monkeypatch) -> dict[str, tuple[list[str], str]]:
+    """Cases that need a place or a service set up around the command (argv, fragment)."""
+    import socket
+    import tempfile
+
+    loop = tmp / "loop"
+    loop.symlink_to(loop)
+    dangling = tmp / "dangling"
+    dangling.symlink_to(tmp / "nowhere")
+    finished = _run_tables(tmp, "finished_run", pd.DataFrame([EVALUATION_ROW]))
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+    busy_port = listener.getsockname()[1]
+    real_temporary_directory = tempfile.TemporaryDirectory
+
+    def write_probe(**kwargs):  # the run folder behaves as on a read-only mount (root may write anywhere)
+        if "finished_run" in str(kwargs.get("dir")):
+            raise OSError(30, "Read-only file system")
+        return real_temporary_directory(**kwargs)
+
+    monkeypatch.setattr("codesign_core.output_folder.tempfile.TemporaryDirectory", write_probe)
+    pareto = ["pareto", "--preset", "smoke", "--executor", "threads"]
+    return {
+        "pareto: --out a symlink loop": ([*pareto, "--out", str(loop)], "symlink loop"),
+        "pareto: --out a dangling symlink": ([*pareto, "--out", str(dangling)], "dangling symlink"),
+        "pareto: --out under a dangling symlink": ([*pareto, "--out", str(dangling / "sub")], "dangling symlink"),
+        "report: read-only run folder": (["report", str(finished)], "Read-only file system"),
+        "run: --ray-address nobody answers": (["run", "--preset", "smoke", "--out", str(tmp / "out"),
+                                               "--ray-address", f"127.0.0.1:{_closed_port()}"], "no Ray cluster"),
+        "run: --ray-address not host:port": (["run", "--preset", "smoke", "--out", str(tmp / "out"),
+                                              "--ray-address", "nohost"], "HOST:PORT"),
+        "ui: port already in use": (["ui", "--port", str(busy_port)], "in use"),
+        "pareto: PREFECT_API_URL at a closed port": ([*pareto, "--out", str(tmp / "out")], "does not answer"),
+    }, listener
+
+
+PLACE_AND_SERVICE_CASES = ["pareto: --out a symlink loop", "pareto: --out a dangling symlink",
+                           "pareto: --out under a dangling symlink", "report: read-only run folder",
+                           "run: --ray-address nobody answers", "run: --ray-address not host:port",
+                           "ui: port already in use", "pareto: PREFECT_API_URL at a closed port"]
+
+
+@pytest.mark.parametrize("case", PLACE_AND_SERVICE_CASES)
+def test_cli_refuses_unusable_places_and_silent_services(case, tmp_path, capsys, monkeypatch):
+    import time
+
+    cases, listener = _place_and_service_cases(tmp_path, monkeypatch)
+    argv, fragment = cases[case]
+    if "PREFECT_API_URL" in case:
+        monkeypatch.setenv("PREFECT_API_URL", f"http://127.0.0.1:{_closed_port()}/api")
+    before = _snapshot(tmp_path)
+    start = time.monotonic()
+    with listener, _time_limit(60):
+        code = main(argv)
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
+    assert fragment in err, f"the message does not name the problem ({fragment!r}): {err}"
+    assert _snapshot(tmp_path) == before, "something was created or changed"
+    assert time.monotonic() - start < 30, "a service that does not answer must be refused quickly"
