@@ -5,7 +5,8 @@ seed and the scale only (:func:`codesign_core.env.instance.episode_seeds`). Epis
 chunk is one batched core advanced to the end, so a chunk is the unit of parallel work and of caching.
 
 Rows of the evaluation table (:data:`EVALUATION_COLUMNS`): the policy and its talents, the scale, the
-episode seed, successes, completion rate, the instance's reachability bound (tasks a UAV could serve
+episode seed and the instance's digest (:func:`codesign_core.env.instance.instance_digest`: the same
+task count gives the same instances at every team size, so single- and multi-robot rows pair), successes, completion rate, the instance's reachability bound (tasks a UAV could serve
 flying straight from the depot; no policy can exceed it), decisions and, for the OR-Tools planner, planned tasks, plan deviations and whether its search was stopped by the time cap
 rather than its solution limit (only then is a plan machine-dependent). :func:`evaluate_chunk` also
 returns ``wall_s``, the chunk's wall time shared equally by its episodes (lock-step episodes have no
@@ -23,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
-from codesign_core.env.instance import InstanceSpec
+from codesign_core.env.instance import InstanceSpec, instance_digest
 from codesign_core.heuristics import HEURISTICS, make_heuristic
 from codesign_core.limits import MAX_TASKS, MAX_UAVS, check_scale, check_talents
 from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
@@ -31,7 +32,7 @@ from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instan
 ORTOOLS = "ortools"
 POLICIES: tuple[str, ...] = (*HEURISTICS, ORTOOLS)
 EVALUATION_COLUMNS: tuple[str, ...] = (
-    "policy", "range_km", "speed_kmh", "capacity", "n_tasks", "n_uavs", "episode_seed", "n_success",
+    "policy", "range_km", "speed_kmh", "capacity", "n_tasks", "n_uavs", "episode_seed", "instance_digest", "n_success",
     "completion_rate", "reachability_bound", "decisions", "planned_tasks", "plan_deviations",
     "planner_time_capped",
 )
@@ -157,6 +158,7 @@ def evaluate_chunk(
         "n_tasks": np.int64(scale.n_tasks),
         "n_uavs": np.int64(scale.n_uavs),
         "episode_seed": seeds,
+        "instance_digest": [instance_digest(core.instances[i]) for i in range(len(seeds))],
         "n_success": n_success.astype(np.int64),
         "completion_rate": n_success / scale.n_tasks,
         "reachability_bound": core.reachability_bound().astype(np.int64),

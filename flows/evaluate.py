@@ -25,7 +25,7 @@ def evaluate_policies(config: dict, policies: list[str], talents: list[float], o
     fingerprints = {p: ("" if p in POLICIES else checkpoint_fingerprint(p)) for p in policies}
     futures = []
     for scale in parse_scales(",".join(ev.scales)):
-        seeds = episode_seeds(cfg.seed, scale.n_tasks, scale.n_uavs, ev.episodes)
+        seeds = episode_seeds(cfg.seed, scale.n_tasks, ev.episodes)
         for k, chunk in enumerate(chunk_seeds(seeds, ev.chunk_size)):
             for policy in policies:
                 futures.append(evaluate_episodes.with_options(task_run_name=f"{policy}-{scale.label}-chunk{k}").submit(

@@ -49,17 +49,17 @@ def test_heuristics_choose_allowed_actions_by_their_rule(policy):
 
 
 def test_every_policy_plays_the_same_instances_and_respects_the_bound():
-    seeds = episode_seeds(3, 20, 2, 4)
+    seeds = episode_seeds(3, 20, 4)
     tables = {p: evaluate_chunk(p, Scale(20, 2), TALENTS, seeds, seed=1) for p in ["feas-rnd", "edf", "nearest"]}
     for table in tables.values():
         assert list(table.columns) == [*EVALUATION_COLUMNS, "wall_s"]
         assert table["episode_seed"].tolist() == seeds.tolist()
         assert (table["n_success"] <= table["reachability_bound"]).all()
-    assert np.array_equal(episode_seeds(3, 20, 2, 4), seeds) and not np.array_equal(episode_seeds(4, 20, 2, 4), seeds)
+    assert np.array_equal(episode_seeds(3, 20, 4), seeds) and not np.array_equal(episode_seeds(4, 20, 4), seeds)
 
 
 def test_ortools_plan_is_feasible_when_replayed():
-    seeds = episode_seeds(0, 20, 2, 3)
+    seeds = episode_seeds(0, 20, 3)
     from codesign_core.ortools_planner import PlannerConfig
 
     table = evaluate_chunk("ortools", Scale(20, 2), TALENTS, seeds, planner=PlannerConfig(solution_limit=20))
@@ -70,7 +70,7 @@ def test_ortools_plan_is_feasible_when_replayed():
 
 
 def test_summary_has_bootstrap_intervals():
-    table = evaluate_chunk("nearest", Scale(20, 2), TALENTS, episode_seeds(0, 20, 2, 12))
+    table = evaluate_chunk("nearest", Scale(20, 2), TALENTS, episode_seeds(0, 20, 12))
     row = summarize(table).iloc[0]
     assert row["ci_low"] <= row["mean"] <= row["ci_high"] and row["episodes"] == 12
 
@@ -78,7 +78,7 @@ def test_summary_has_bootstrap_intervals():
 def test_ortools_plans_are_deterministic_under_a_solution_limit():
     from codesign_core.ortools_planner import PlannerConfig
 
-    seeds = episode_seeds(5, 30, 3, 2)
+    seeds = episode_seeds(5, 30, 2)
     runs = [evaluate_chunk("ortools", Scale(30, 3), TALENTS, seeds, planner=PlannerConfig(solution_limit=30))
             for _ in range(2)]
     assert not runs[0]["planner_time_capped"].any()
@@ -86,3 +86,15 @@ def test_ortools_plans_are_deterministic_under_a_solution_limit():
     capped = evaluate_chunk("ortools", Scale(30, 3), TALENTS, seeds[:1],
                             planner=PlannerConfig(solution_limit=10**6, time_limit_s=0.2))
     assert capped["planner_time_capped"].all()  # stopped by the cap: flagged as machine-dependent
+
+
+def test_the_same_task_count_plays_the_same_instances_at_every_team_size():
+    from codesign_core.env.instance import generate_instances, instance_digest
+
+    seeds = episode_seeds(0, 50, 6)
+    assert np.array_equal(seeds, episode_seeds(0, 50, 6)) and not np.array_equal(seeds, episode_seeds(0, 100, 6))
+    multi, single = (evaluate_chunk("nearest", Scale(50, uavs), TALENTS, seeds) for uavs in (5, 1))
+    assert multi["instance_digest"].tolist() == single["instance_digest"].tolist()
+    assert multi["instance_digest"].nunique() == 6
+    other = generate_instances(seeds, InstanceSpec(100, 5))
+    assert instance_digest(other[0]) != multi["instance_digest"].iloc[0]

@@ -96,7 +96,7 @@ def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tm
     assert policy.codesign and policy.boundary is not None
     lo, hi = policy.boundary.range_min_km, policy.boundary.range_max_km
     assert lo <= policy.talents[0] <= hi and policy.talents[2] == int(policy.talents[2])
-    table = evaluate_chunk(str(run), Scale(20, 2), np.zeros(3), episode_seeds(0, 20, 2, 4))
+    table = evaluate_chunk(str(run), Scale(20, 2), np.zeros(3), episode_seeds(0, 20, 4))
     assert (table["policy"] == "codesign").all() and (table["range_km"] == policy.talents[0]).all()
     assert (table["n_success"] <= table["reachability_bound"]).all()
     out = tmp_path / "eval"

@@ -65,8 +65,10 @@ class InstanceSpec:
 
     @property
     def salt(self) -> int:
-        """Mixes the sizes into the random streams: a seed names a different instance at each scale."""
-        return (self.n_tasks << 20) ^ (self.n_uavs << 8)
+        """Mixes the task count into the random streams: a seed names a different instance at each task
+        count, and the same instance (depot, tasks, deadlines) whatever the team size, so the single- and
+        multi-robot cases are compared on the same instances."""
+        return self.n_tasks << 20
 
 
 @dataclass(frozen=True)
@@ -105,8 +107,20 @@ def generate_instances(seeds, spec: InstanceSpec = InstanceSpec()) -> Instances:
     return Instances(seeds.astype(np.int64), depot, tasks, deadlines)
 
 
-def episode_seeds(master_seed: int, n_tasks: int, n_uavs: int, episodes: int) -> np.ndarray:
-    """Evaluation instance seeds of one scale, derived from a master seed (same for every policy)."""
-    state = np.random.SeedSequence([int(master_seed), int(n_tasks), int(n_uavs)]).generate_state(2 * episodes, np.uint32)
+def episode_seeds(master_seed: int, n_tasks: int, episodes: int) -> np.ndarray:
+    """Evaluation instance seeds of one task count, derived from a master seed: the same for every policy
+    and every team size (50/5 and 50/1 play the same instances)."""
+    state = np.random.SeedSequence([int(master_seed), int(n_tasks)]).generate_state(2 * episodes, np.uint32)
     pairs = state.reshape(episodes, 2).astype(np.uint64)
     return ((pairs[:, 0] << np.uint64(31)) ^ pairs[:, 1]).astype(np.int64)
+
+
+def instance_digest(instance: Instance) -> str:
+    """A 16-hex-digit fingerprint of an instance (depot, task positions, deadlines as float64 bytes):
+    equal digests mean the same instance, so pairings across policies, cases and runs can be checked."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for array in (instance.depot_xy_km, instance.task_xy_km, instance.deadline_h):
+        digest.update(np.ascontiguousarray(array, dtype=np.float64).tobytes())
+    return digest.hexdigest()[:16]
