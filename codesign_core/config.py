@@ -180,6 +180,8 @@ class TrainingConfig(_Strict):
     decision_features: bool = Field(True, description="distance/slack/range-margin features in the pointer")
     checkpoint_every: int = Field(1, ge=1, le=10**6, description="updates between checkpoints")
     keep_checkpoints: int = Field(3, ge=1, le=1000, description="most recent checkpoints kept on disk")
+    seeds: int = Field(1, ge=1, le=32, description="independent training seeds of every learned policy "
+                                                  "of a reproduction (co-design and baselines, both cases)")
     executor: Literal["threads", "processes", "ray"] = Field(
         "ray", description="where the reproduction's trainings run side by side (one training per core)")
 
@@ -233,6 +235,12 @@ class RunConfig(_Strict):
             return cfg.bounds.to_bounds()
         mrta = self.mrta.bounds.to_bounds() if self.mrta.bounds is not None else MRTA_BOUNDS
         return mrta if case == "mrta" else srta_bounds(self.srta.upper_scale, mrta)
+
+    def training_seeds(self) -> list[int]:
+        """The training seeds of a reproduction: ``seed``, ``seed + 1``, ... (``training.seeds`` of them,
+        modulo 2**32); evaluation instances derive from ``seed`` alone, so every training seed plays the
+        same instances."""
+        return [(self.seed + k) % 2**32 for k in range(self.training.seeds)]
 
     def case_seed(self, case: str) -> int:
         """Master seed of one case's stages, derived from the run seed (MRTA and SRTA differ)."""

@@ -260,11 +260,14 @@ def summarize(evaluation: pd.DataFrame, resamples: int = 2000, seed: int = 0) ->
 def paired_difference(evaluation: pd.DataFrame, policy: str, reference: str, resamples: int = 2000,
                       seed: int = 0) -> pd.DataFrame:
     """Per scale: mean completion of ``policy`` minus ``reference`` on the same instances (paired by
-    ``episode_seed``), with a 95 % bootstrap interval, and the episodes won / tied / lost."""
+    ``episode_seed``, and by ``training_seed`` where the table has one: each training seed's policy
+    against the reference of the same seed), with a 95 % bootstrap interval of the mean over the pairs,
+    and the pairs won / tied / lost."""
     rng = np.random.default_rng(seed)
     rows = []
+    index = ["training_seed", "episode_seed"] if "training_seed" in evaluation else "episode_seed"
     for (n_tasks, n_uavs), group in evaluation.groupby(["n_tasks", "n_uavs"], sort=True):
-        pair = group.pivot_table(index="episode_seed", columns="policy", values="completion_rate")
+        pair = group.pivot_table(index=index, columns="policy", values="completion_rate")
         if policy not in pair or reference not in pair:
             continue
         delta = (pair[policy] - pair[reference]).dropna().to_numpy()

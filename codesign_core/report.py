@@ -100,13 +100,32 @@ class RunResults:
     config: dict
     fronts: dict[str, pd.DataFrame]
     boundaries: dict[str, TalentBoundary]
-    histories: dict[str, dict[str, pd.DataFrame]]  # case -> policy -> training history
+    histories: dict[str, dict[tuple[int, str], pd.DataFrame]]  # case -> (training seed, policy) -> history
     evaluation: pd.DataFrame
     morphology: pd.DataFrame
     costs: pd.DataFrame
     cases: list[str] = field(default_factory=list)
     nested: pd.DataFrame | None = None  # from `codesign nested`, if it ran
     nested_summary: dict | None = None
+
+
+def _training_histories(case_folder: Path) -> list[tuple[int, Path]]:
+    """(training seed, history path) of every training of a case: ``seed-<s>/<policy>/`` folders, or
+    ``<policy>/`` folders of a run made before training seeds (seed -1: unknown)."""
+    found = [(int(path.parent.parent.name.removeprefix("seed-")), path)
+             for path in case_folder.glob("seed-*/*/training_history.parquet")
+             if path.parent.parent.name.removeprefix("seed-").isdigit()]
+    if not found:
+        found = [(-1, path) for path in case_folder.glob("*/training_history.parquet")]
+    return sorted(found, key=lambda item: (item[0], item[1].parent.name))
+
+
+def first_seed_histories(histories: dict[tuple[int, str], pd.DataFrame]) -> dict[str, pd.DataFrame]:
+    """Policy -> training history of its first training seed (what the training figures show)."""
+    chosen: dict[str, pd.DataFrame] = {}
+    for (_, name), history in sorted(histories.items(), key=lambda item: item[0][0]):
+        chosen.setdefault(name, history)
+    return {name: chosen[name] for name in sorted(chosen, key=lambda name: (name != CODESIGN, name))}
 
 
 def load_run(folder: Path) -> RunResults:
@@ -137,10 +156,10 @@ def load_run(folder: Path) -> RunResults:
         fronts[case] = _read(folder / case / "pareto.parquet", "pareto")
         boundaries[case] = TalentBoundary.load(folder / case / "boundary.json")
         histories[case] = {}
-        for training in sorted((folder / case).glob("*/training_history.parquet")):
-            histories[case][training.parent.name] = _read(training, "training_history")
-        ordered = sorted(histories[case], key=lambda name: (name != CODESIGN, name))
-        histories[case] = {name: histories[case][name] for name in ordered}
+        for seed, training in _training_histories(folder / case):
+            histories[case][seed, training.parent.name] = _read(training, "training_history")
+        ordered = sorted(histories[case], key=lambda key: (key[1] != CODESIGN, key[1], key[0]))
+        histories[case] = {key: histories[case][key] for key in ordered}
     run = RunResults(folder, config, fronts, boundaries, histories, tables["evaluation"], tables["morphology"],
                      tables["costs"], cases)
     if (folder / "nested" / "nested.parquet").is_file():
@@ -185,12 +204,54 @@ def codesign_advantage(evaluation: pd.DataFrame, case: str, seed: int = 0) -> pd
     return pd.concat(frames, ignore_index=True).sort_values(["n_tasks", "n_uavs"], kind="stable").reset_index(drop=True)
 
 
+def over_training_seeds(evaluation: pd.DataFrame, case: str, seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The rliable-style aggregates of one case (:mod:`codesign_core.statistics`): per policy, the
+    interquartile mean and the mean of completion over training seeds (runs) and evaluation cells (scale
+    x instance, the strata), with stratified-bootstrap 95 % intervals; and the probability that the
+    co-design improves on each other policy, with its interval. A table without ``training_seed`` (a
+    run made before training seeds) counts as one seed."""
+    from codesign_core.statistics import aggregate_table, improvement_table
+
+    rows = evaluation[evaluation["case"] == case]
+    if "training_seed" not in rows:
+        rows = rows.assign(training_seed=0)
+    keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": ("n_tasks", "n_uavs", "episode_seed"),
+            "score_col": "completion_rate", "seed": seed}
+    aggregates = aggregate_table(rows, **keys)
+    improvements = improvement_table(rows, CODESIGN, **keys) if CODESIGN in set(rows["policy"]) else pd.DataFrame()
+    return aggregates, improvements
+
+
+def single_vs_multi_robot(evaluation: pd.DataFrame, policy: str = CODESIGN, resamples: int = 2000,
+                          seed: int = 0) -> pd.DataFrame:
+    """Per task count: the multi-robot team's completion minus the single robot's, both played by
+    ``policy`` on the same instances (paired by ``instance_digest``, and by training seed), with a 95 %
+    bootstrap interval of the mean difference. Empty for a table without instance digests (older runs)."""
+    if "instance_digest" not in evaluation or not {"mrta", "srta"} <= set(evaluation["case"]):
+        return pd.DataFrame()
+    rows = evaluation[evaluation["policy"] == policy]
+    keys = [k for k in ("training_seed", "n_tasks", "instance_digest") if k in rows]
+    multi = rows[rows["case"] == "mrta"].set_index(keys)
+    single = rows[rows["case"] == "srta"].set_index(keys)
+    paired = multi[["n_uavs", "completion_rate"]].join(single[["completion_rate"]], rsuffix="_single", how="inner")
+    rng = np.random.default_rng(seed)
+    out = []
+    for n_tasks, group in paired.groupby(level="n_tasks"):
+        delta = (group["completion_rate"] - group["completion_rate_single"]).to_numpy()
+        means = rng.choice(delta, size=(resamples, delta.size)).mean(axis=1)
+        out.append({"n_tasks": int(n_tasks), "n_uavs": int(group["n_uavs"].iloc[0]), "pairs": delta.size,
+                    "multi": group["completion_rate"].mean(), "single": group["completion_rate_single"].mean(),
+                    "mean_difference": delta.mean(), "ci_low": np.quantile(means, 0.025),
+                    "ci_high": np.quantile(means, 0.975)})
+    return pd.DataFrame(out)
+
+
 def design_table(morphology: pd.DataFrame, case: str) -> pd.DataFrame:
     """Paper Table 2: target talents, the PSO morphology and the talents it achieves, per policy."""
     return morphology[morphology["case"] == case].reset_index(drop=True)
 
 
-def cost_table(costs: pd.DataFrame, histories: dict[str, dict[str, pd.DataFrame]]) -> pd.DataFrame:
+def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], pd.DataFrame]]) -> pd.DataFrame:
     """Wall time per stage (as measured by the flow), the training time of each policy, and the paper's."""
     rows = []
     for stage, group in costs.groupby("stage", sort=False):
@@ -198,9 +259,10 @@ def cost_table(costs: pd.DataFrame, histories: dict[str, dict[str, pd.DataFrame]
         # a stage that ran both cases side by side has one row, case "mrta+srta"
         rows.append({"stage": stage, "wall_s": float(group["wall_s"].sum()), "detail": per_case, "paper": PAPER_COSTS.get(stage, "")})
     for case, policies in histories.items():
-        for policy, history in policies.items():
+        for (training_seed, policy), history in policies.items():
             if len(history):
-                rows.append({"stage": f"  training {case}/{policy}", "wall_s": float(history["wall_s"].iloc[-1]),
+                name = f"{case}/seed-{training_seed}/{policy}" if training_seed >= 0 else f"{case}/{policy}"
+                rows.append({"stage": f"  training {name}", "wall_s": float(history["wall_s"].iloc[-1]),
                              "detail": f"{int(history['decisions'].iloc[-1]):,} decisions, "
                                        f"{history['decisions'].iloc[-1] / history['wall_s'].iloc[-1]:.0f} decisions/s",
                              "paper": "9 h 57 min" if policy == CODESIGN else "6 h 49 min"})
@@ -217,7 +279,7 @@ def write_figures(run: RunResults) -> dict[str, Path]:
         paths[f"pareto_{case}"] = figures / f"pareto_{case}.png"
         plot_talent_front(run.fronts[case], run.boundaries[case], paths[f"pareto_{case}"],
                           f"{label} talent Pareto front and boundary model (paper Fig. 3)")
-        histories = run.histories[case]
+        histories = first_seed_histories(run.histories[case])
         if CODESIGN in histories:
             paths[f"training_{case}"] = figures / f"training_{case}.png"
             plot_training_history(histories[CODESIGN], paths[f"training_{case}"],
@@ -345,12 +407,12 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
                   _front_summary(run.fronts[case], run.boundaries[case]), ""]
         if f"pareto_{case}" in figures:
             lines += [f"![{case} Pareto front](figures/{figures[f'pareto_{case}'].name})", ""]
-        histories = run.histories[case]
         lines += ["### Training", ""]
-        for name, history in histories.items():
+        for (training_seed, name), history in run.histories[case].items():
             if len(history):
-                lines.append(f"- `{name}`: {_learned_talents(history)}; last update's training completion "
-                             f"{history['completion_rate'].iloc[-1]:.3f}.")
+                seed_text = f" (training seed {training_seed})" if training_seed >= 0 else ""
+                lines.append(f"- `{name}`{seed_text}: {_learned_talents(history)}; last update's training "
+                             f"completion {history['completion_rate'].iloc[-1]:.3f}.")
         lines.append("")
         for key in (f"training_{case}", f"training_compared_{case}"):
             if key in figures:
@@ -363,10 +425,22 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
                       _advantage_markdown(advantage), ""]
         if f"completion_{case}" in figures:
             lines += [f"![{case} completion](figures/{figures[f'completion_{case}'].name})", ""]
+        lines += _seed_markdown(*over_training_seeds(run.evaluation, case, seed))
         lines += ["### Designs (paper Table 2)", "",
                   "Target talents, the morphology PSO finds for them (package count fixed to the target "
                   "capacity) and the talents that morphology achieves; *error* is the normalized distance.", "",
                   _design_markdown(design_table(run.morphology, case)), ""]
+    single_multi = single_vs_multi_robot(run.evaluation, seed=seed)
+    if len(single_multi):
+        shown = pd.DataFrame({
+            "tasks": single_multi["n_tasks"], "team": single_multi["n_uavs"].map(lambda n: f"{n} UAVs"),
+            "pairs": single_multi["pairs"], "team completion": single_multi["multi"].map("{:.3f}".format),
+            "single robot": single_multi["single"].map("{:.3f}".format),
+            "team minus single [95 % CI]": [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" for m, lo, hi in zip(
+                single_multi["mean_difference"], single_multi["ci_low"], single_multi["ci_high"])]})
+        lines += ["## Single robot against the team (paper section 4.D)", "",
+                  ("Both co-designs on the same instances (same task count, same depot, tasks and deadlines; "
+                   "paired by instance digest and training seed)."), "", _markdown_table(shown), ""]
     if run.nested is not None and run.nested_summary is not None:
         lines += _nested_markdown(run.nested, run.nested_summary)
     lines += ["## Compute cost (paper section 4.G)", "",
@@ -374,6 +448,32 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
               "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti.",
               "", _cost_markdown(cost_table(run.costs, run.histories)), ""]
     return "\n".join(lines)
+
+
+def _seed_markdown(aggregates: pd.DataFrame, improvements: pd.DataFrame) -> list[str]:
+    runs = int(aggregates["n_runs"].max()) if len(aggregates) else 0
+    lines = ["### Over training seeds", "",
+             (f"{runs} training seed(s) per learned policy (heuristics and OR-Tools fly each seed's learned "
+              "talents). Interquartile mean (IQM) and mean of completion over seeds and evaluation cells "
+              "(scale x instance), with stratified-bootstrap 95 % intervals, and the probability that the "
+              "co-design completes more than each other policy (Agarwal et al. 2021, the rliable methods).")]
+    if runs < 2:
+        lines[-1] += (" **With one training seed these intervals reflect the evaluation instances only: "
+                      "they support no claim about training.**")
+    shown = pd.DataFrame({
+        "policy": aggregates["policy"], "seeds": aggregates["n_runs"],
+        "IQM [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
+                          zip(aggregates["iqm"], aggregates["iqm_low"], aggregates["iqm_high"])],
+        "mean [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
+                           zip(aggregates["mean"], aggregates["mean_low"], aggregates["mean_high"])]})
+    lines += ["", _markdown_table(shown), ""]
+    if len(improvements):
+        better = pd.DataFrame({
+            "co-design better than": improvements["policy"],
+            "P(improvement) [95 % CI]": [f"{p:.2f} [{lo:.2f}, {hi:.2f}]" for p, lo, hi in zip(
+                improvements["probability_of_improvement"], improvements["poi_low"], improvements["poi_high"])]})
+        lines += [_markdown_table(better), ""]
+    return lines
 
 
 def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
@@ -449,8 +549,9 @@ def write_report(run: RunResults, seed: int = 0) -> dict[str, Path]:
     check_table(run.costs, "costs", run.folder / "costs.parquet")
     for case in run.cases:
         check_table(run.fronts[case], "pareto", run.folder / case / "pareto.parquet")
-        for name, history in run.histories.get(case, {}).items():
-            check_table(history, "training_history", run.folder / case / name / "training_history.parquet")
+        for (training_seed, name), history in run.histories.get(case, {}).items():
+            folder = run.folder / case / (f"seed-{training_seed}" if training_seed >= 0 else "") / name
+            check_table(history, "training_history", folder / "training_history.parquet")
     if run.nested is not None:
         check_table(run.nested, "nested", run.folder / "nested" / "nested.parquet")
     figures = write_figures(run)

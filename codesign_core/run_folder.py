@@ -28,6 +28,12 @@ RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.par
 PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"))
 
 
+def seed_folder(case_folder: Path | str, training_seed: int) -> Path:
+    """Where a reproduction keeps one training seed's policies of a case: ``<case>/seed-<s>/`` (with
+    ``codesign/``, ``baseline-<name>/`` and ``evaluation/``)."""
+    return Path(case_folder) / f"seed-{int(training_seed)}"
+
+
 class RunFolderError(ValueError):
     """The folder holds a run of another configuration, or an unreadable one (one-line message)."""
 

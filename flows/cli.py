@@ -329,13 +329,14 @@ def nested(
     Writes RUN/nested/: candidate training folders, evaluation/, nested.parquet, summary.json.
     Rerunning resumes (trainings from their checkpoints, evaluation chunks from the cache).
     """
-    from codesign_core.run_folder import TASK_RESULTS, saved_config
+    from codesign_core.run_folder import TASK_RESULTS, saved_config, seed_folder
     from codesign_core.training import latest_checkpoint
 
     previous = saved_config(run_dir) if run_dir.is_dir() else None
     if previous is None:
         raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
-    if not (run_dir / "mrta" / "pareto.parquet").is_file() or latest_checkpoint(run_dir / "mrta" / "codesign") is None:
+    codesign_dir = seed_folder(run_dir / "mrta", previous.seed) / "codesign"
+    if not (run_dir / "mrta" / "pareto.parquet").is_file() or latest_checkpoint(codesign_dir) is None:
         raise UsageError(f"--run {run_dir} has no MRTA front and co-design training yet; finish `codesign run` first")
     data = previous.model_dump(mode="json")
     if total_decisions is not None:

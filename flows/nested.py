@@ -11,6 +11,7 @@ from prefect import flow
 from codesign_core.config import RunConfig
 from codesign_core.io import atomic_write_text, read_table, write_table
 from codesign_core.nested import nested_comparison, spread_designs
+from codesign_core.run_folder import seed_folder
 from codesign_core.uav_model import TALENT_COLUMNS
 from flows.evaluate import evaluate_policies
 from flows.executors import with_executor
@@ -36,7 +37,7 @@ def nested_codesign(config: dict, run_dir: str, candidates: int) -> dict[str, st
     for future in futures:
         future.result()
 
-    codesign_dir = run / "mrta" / "codesign"
+    codesign_dir = seed_folder(run / "mrta", cfg.seed) / "codesign"  # the run's first training seed
     scale = f"{cfg.training.n_tasks}x{cfg.training.n_uavs}"
     eval_config = cfg.model_dump(mode="json")
     eval_config["evaluation"]["scales"] = [scale]

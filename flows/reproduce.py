@@ -21,7 +21,7 @@ from codesign_core.config import CASES, RunConfig, resolve_config
 from codesign_core.evaluation import parse_scales
 from codesign_core.io import atomic_write_text, read_table
 from codesign_core.output_folder import claim_folder
-from codesign_core.run_folder import TASK_RESULTS
+from codesign_core.run_folder import TASK_RESULTS, seed_folder
 from flows.evaluate import evaluate_policies
 from flows.executors import task_results_in, with_executor
 from flows.pareto import talent_pareto
@@ -44,49 +44,59 @@ def case_config(cfg: RunConfig, case: str) -> dict:
 
 
 @flow(name="train-policies", log_prints=True)
-def train_policies(cases: dict[str, dict]) -> dict[str, dict]:
-    """Every training of the reproduction, as soon as it can start: each case's co-design first, and
-    the moment one finishes, that case's baselines (picked from its front around the learned talents).
+def train_policies(cases: dict[str, dict]) -> list[dict]:
+    """Every training of the reproduction, as soon as it can start: each case's co-design for every
+    training seed first, and the moment one finishes, the baselines of that case and seed (picked from
+    the case's front around the talents that seed learned), trained with the same seed.
 
     Args:
         cases: case -> {"settings": training settings, "folder": the case folder (with pareto.parquet
-            and boundary.json), "seed": training seed}.
+            and boundary.json), "seeds": the training seeds}.
 
     Returns:
-        case -> {"talents": learned talents, "baselines": baseline name -> pinned talents}.
+        one record per case and seed: {"case", "training_seed", "talents": learned talents,
+        "baselines": baseline name -> pinned talents}.
     """
     codesign = {}
     for case, spec in cases.items():
-        future = train_policy.with_options(task_run_name=f"train-{case}-codesign").submit(
-            spec["settings"], f"{spec['folder']}/codesign", f"{spec['folder']}/boundary.json", None, spec["seed"])
-        codesign[future] = case
+        for seed in spec["seeds"]:
+            folder = seed_folder(spec["folder"], seed)
+            future = train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-codesign").submit(
+                spec["settings"], f"{folder}/codesign", f"{spec['folder']}/boundary.json", None, seed)
+            codesign[future] = (case, seed)
     results, baseline_futures = {}, []
     for future in as_completed(list(codesign)):
         future.result()
-        case, spec = codesign[future], cases[codesign[future]]
-        talents = learned_talents(f"{spec['folder']}/codesign")
+        case, seed = codesign[future]
+        spec, folder = cases[case], seed_folder(cases[case]["folder"], seed)
+        talents = learned_talents(f"{folder}/codesign")
         baselines = pick_baselines(f"{spec['folder']}/pareto.parquet", talents, case)
-        results[case] = {"talents": talents, "baselines": baselines}
+        results[case, seed] = {"case": case, "training_seed": seed, "talents": talents, "baselines": baselines}
         for name, pinned in baselines.items():
-            baseline_futures.append(train_policy.with_options(task_run_name=f"train-{case}-baseline-{name}").submit(
-                spec["settings"], f"{spec['folder']}/baseline-{name}", None, pinned, spec["seed"]))
+            baseline_futures.append(train_policy.with_options(
+                task_run_name=f"train-{case}-seed{seed}-baseline-{name}").submit(
+                spec["settings"], f"{folder}/baseline-{name}", None, pinned, seed))
     for future in baseline_futures:
         future.result()
-    return {case: results[case] for case in cases}
+    return [results[case, seed] for case, spec in cases.items() for seed in spec["seeds"]]
 
 
 @flow(name="reproduce", log_prints=True)
 def reproduce(config: dict, out_dir: str) -> dict[str, str]:
     """Every stage for both cases into ``out_dir``; returns the paths of the run's tables.
 
-    All trainings run side by side on the runner that ``training.executor`` names (one training per
-    worker, see :func:`train_policies`); evaluations then run case by case.
+    Every learned policy (co-design and baselines) is trained once per training seed
+    (``training.seeds``), in ``<case>/seed-<s>/``; all trainings run side by side on the runner that
+    ``training.executor`` names (one training per worker, see :func:`train_policies`). Each seed's
+    policies are then evaluated with the heuristics and OR-Tools flying that seed's learned talents, on
+    the same instances for every seed and policy (rows carry ``training_seed``).
     """
     cfg = RunConfig.model_validate(config)
     out = Path(out_dir)
     costs, evaluations, designs = [], [], []
     case_cfgs = {case: case_config(cfg, case) for case in CASES}
     training = with_executor(train_policies, cfg.execution, cfg.training.executor)
+    seeds = cfg.training_seeds()
 
     def timed(case: str, stage: str, start: float) -> None:
         costs.append({"case": case, "stage": stage, "wall_s": time.perf_counter() - start})
@@ -98,32 +108,33 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
         timed(case, "talent-pareto", start)
 
     start = time.perf_counter()
-    trained = training({case: {"settings": case_cfgs[case]["training"], "folder": str(out / case), "seed": cfg.seed}
+    trained = training({case: {"settings": case_cfgs[case]["training"], "folder": str(out / case), "seeds": seeds}
                         for case in CASES})
     timed(BOTH_CASES, "train", start)
-    codesign_dirs = {case: str(out / case / "codesign") for case in CASES}
-    talents = {case: trained[case]["talents"] for case in CASES}
-    baselines = {case: trained[case]["baselines"] for case in CASES}
-    baseline_dirs = {case: {name: str(out / case / f"baseline-{name}") for name in baselines[case]} for case in CASES}
 
+    evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
     for case in CASES:
-        folder = out / case
         start = time.perf_counter()
-        evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
-        paths = evaluate(case_cfgs[case], [codesign_dirs[case], *baseline_dirs[case].values(), *HEURISTICS_AND_PLANNER],
-                         talents[case], str(folder / "evaluation"))
-        table = read_table(Path(paths["evaluation"]), "evaluation")
-        table.insert(0, "case", case)
-        evaluations.append(table)
+        for record in (r for r in trained if r["case"] == case):
+            seed, folder = record["training_seed"], seed_folder(out / case, record["training_seed"])
+            learned = [str(folder / "codesign"), *(str(folder / f"baseline-{name}") for name in record["baselines"])]
+            paths = evaluate(case_cfgs[case], [*learned, *HEURISTICS_AND_PLANNER], record["talents"],
+                             str(folder / "evaluation"))
+            table = read_table(Path(paths["evaluation"]), "evaluation")
+            table.insert(0, "case", case)
+            table.insert(1, "training_seed", seed)
+            evaluations.append(table)
         timed(case, "evaluate", start)
 
         start = time.perf_counter()
         bounds = cfg.case_bounds(case)
         bounds_arg = {"lower": list(bounds.lower), "upper": list(bounds.upper)}
-        targets = {"codesign": talents[case], **{f"baseline-{n}": t for n, t in baselines[case].items()}}
-        for policy, target in targets.items():
-            row = finalize(list(target), bounds_arg, seed=cfg.seed)
-            designs.append({"case": case, "policy": policy, **row})
+        for record in (r for r in trained if r["case"] == case):
+            targets = {"codesign": record["talents"],
+                       **{f"baseline-{n}": t for n, t in record["baselines"].items()}}
+            for policy, target in targets.items():
+                row = finalize(list(target), bounds_arg, cfg.uav, seed=cfg.seed)
+                designs.append({"case": case, "training_seed": record["training_seed"], "policy": policy, **row})
         timed(case, "finalize-morphology", start)
 
     write_run_tables(str(out), pd.concat(evaluations, ignore_index=True), pd.DataFrame(designs), pd.DataFrame(costs))

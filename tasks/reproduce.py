@@ -13,7 +13,7 @@ from codesign_core.baselines import select_baselines
 from codesign_core.finalization import finalize_morphology
 from codesign_core.io import read_table, write_table
 from codesign_core.trained_policy import TrainedPolicy
-from codesign_core.uav_model import MorphologyBounds
+from codesign_core.uav_model import MorphologyBounds, UAVConstants
 from tasks.results import CACHED
 
 
@@ -32,10 +32,11 @@ def pick_baselines(pareto_path: str, talents: list[float], case: str) -> dict[st
 
 
 @task(name="finalize-morphology", **CACHED)
-def finalize(target: list[float], bounds: dict, seed: int) -> dict:
-    """PSO morphology of target talents (paper eq. 9), as a table row."""
+def finalize(target: list[float], bounds: dict, uav: dict[str, float], seed: int) -> dict:
+    """PSO morphology of target talents (paper eq. 9), as a table row; ``uav`` overrides UAVConstants
+    (the run's ``uav:`` configuration, as in the Pareto stage)."""
     design = finalize_morphology(np.asarray(target), MorphologyBounds(tuple(bounds["lower"]), tuple(bounds["upper"])),
-                                 seed=seed)
+                                 UAVConstants(**uav), seed=seed)
     return design.as_row(np.asarray(target))
 
 

@@ -650,7 +650,7 @@ def _api_report_history_without_column(tmp: Path):
     row = pd.DataFrame([EVALUATION_ROW])
     front = pd.DataFrame({"range_km": [9.0], "speed_kmh": [33.0], "capacity": [3]})
     history = pd.DataFrame({"decisions": [64], "wall_s": [1.0]})  # lacks the talent columns
-    run = RunResults(tmp, {}, {"mrta": front}, {}, {"mrta": {"codesign": history}}, row,
+    run = RunResults(tmp, {}, {"mrta": front}, {}, {"mrta": {(0, "codesign"): history}}, row,
                      pd.DataFrame({"case": ["mrta"], "policy": ["edf"]}),
                      pd.DataFrame({"stage": ["x"], "case": ["mrta"], "wall_s": [1.0]}), ["mrta"])
     try:

@@ -45,6 +45,10 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     evaluation = read(out / "evaluation.parquet", "evaluation")
     assert set(evaluation["case"]) == {"mrta", "srta"}
     assert (evaluation.loc[evaluation["case"] == "srta", "n_uavs"] == 1).all()
+    assert (evaluation["training_seed"] == 0).all() and (out / "mrta" / "seed-0" / "codesign").is_dir()
+    # the single robot plays the team's instances: same task count, same digests
+    digests = evaluation[evaluation["policy"] == "codesign"].groupby(["case", "n_tasks"])["instance_digest"].apply(tuple)
+    assert all(digests["mrta", n] == digests["srta", n] for n in evaluation["n_tasks"].unique())
     for case in ("mrta", "srta"):
         policies = set(evaluation.loc[evaluation["case"] == case, "policy"])
         assert {"codesign", "nearest", "edf", "feas-rnd", "ortools"} <= policies
@@ -59,7 +63,7 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     assert {"talent-pareto", "train", "evaluate", "finalize-morphology"} <= set(costs["stage"])
     report = (out / "report.md").read_text()
     for heading in ("Talent Pareto front", "Task completion on unseen instances", "Designs (paper Table 2)",
-                    "Compute cost (paper section 4.G)"):
+                    "Compute cost (paper section 4.G)", "Over training seeds", "Single robot against the team"):
         assert report.count(heading) >= 1, heading
     assert "≈ 0.90" in report  # the paper's number beside ours
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))

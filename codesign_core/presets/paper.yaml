@@ -23,3 +23,4 @@ training:  # paper section 4.B / the authors' settings: ~350k episodes, ~20M dec
   n_epochs: 10
   learning_rate: 0.00005
   checkpoint_every: 5
+  seeds: 5  # independent training seeds of every learned policy: claims are made over seeds

@@ -1,0 +1,39 @@
+"""The report's claims over training seeds and its single- vs multi-robot pairing, on synthetic tables."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from codesign_core.report import over_training_seeds, single_vs_multi_robot
+
+
+def _rows(case: str, policy: str, n_uavs: int, seed: int, rates) -> pd.DataFrame:
+    return pd.DataFrame({"case": case, "policy": policy, "training_seed": seed, "n_tasks": 50, "n_uavs": n_uavs,
+                         "episode_seed": np.arange(len(rates)), "instance_digest": [f"d{i}" for i in range(len(rates))],
+                         "completion_rate": rates})
+
+
+def test_over_training_seeds_aggregates_runs_and_gives_the_probability_of_improvement():
+    table = pd.concat([
+        _rows("mrta", "codesign", 5, 0, [0.9, 0.8, 0.7]), _rows("mrta", "codesign", 5, 1, [0.9, 0.9, 0.8]),
+        _rows("mrta", "nearest", 5, 0, [0.8, 0.8, 0.6]), _rows("mrta", "nearest", 5, 1, [0.9, 0.7, 0.7]),
+    ], ignore_index=True)
+    aggregates, improvements = over_training_seeds(table, "mrta")
+    codesign = aggregates.set_index("policy").loc["codesign"]
+    assert codesign["n_runs"] == 2 and codesign["n_tasks"] == 3
+    assert np.isclose(codesign["mean"], np.mean([0.9, 0.8, 0.7, 0.9, 0.9, 0.8]))
+    assert codesign["iqm_low"] <= codesign["iqm"] <= codesign["iqm_high"]
+    # per cell (instance), P(codesign > nearest) over the 2 x 2 seed pairs, ties counting 1/2, then averaged
+    p = [np.mean([(x > y) + 0.5 * (x == y) for x in cx for y in cy]) for cx, cy in
+         (([0.9, 0.9], [0.8, 0.9]), ([0.8, 0.9], [0.8, 0.7]), ([0.7, 0.8], [0.6, 0.7]))]
+    assert np.isclose(improvements.set_index("policy").loc["nearest", "probability_of_improvement"], np.mean(p))
+
+
+def test_single_vs_multi_robot_pairs_the_same_instances():
+    table = pd.concat([_rows("mrta", "codesign", 5, 0, [0.9, 0.8, 0.7]), _rows("srta", "codesign", 1, 0, [0.5, 0.6, 0.1]),
+                       _rows("srta", "codesign", 1, 0, [0.0, 0.0, 0.0]).assign(n_tasks=100)], ignore_index=True)
+    paired = single_vs_multi_robot(table)
+    assert paired["n_tasks"].tolist() == [50] and paired["pairs"].tolist() == [3]
+    assert np.isclose(paired["mean_difference"].iloc[0], np.mean([0.4, 0.2, 0.6]))
+    assert single_vs_multi_robot(table.drop(columns="instance_digest")).empty
