@@ -166,7 +166,9 @@ class TrainingConfig(_Strict):
     n_epochs: int = Field(10, ge=1, le=100)
     learning_rate: float = Field(3e-4, gt=0.0, le=1.0)
     gamma: float = Field(1.0, gt=0.0, le=1.0)
-    gae_lambda: float = Field(1.0, gt=0.0, le=1.0)
+    gae_lambda: float = Field(1.0, gt=0.0, le=1.0, description=(
+        "GAE lambda; 1.0 = Monte-Carlo returns minus the critic's baseline (the reward comes at the episode's "
+        "end, gamma 1); `codesign ablate` compares 0.95"))
     clip_range: float = Field(0.2, gt=0.0, le=1.0)
     ent_coef: float = Field(0.0, ge=0.0)
     vf_coef: float = Field(0.5, ge=0.0)

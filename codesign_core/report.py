@@ -378,6 +378,19 @@ def _ortools_budget(evaluation: dict) -> str:
     return f"{evaluation.get('ortools_time_limit_s')} s"
 
 
+def _network_statement(training: dict) -> str:
+    """Which policy network and learning settings produced the run's numbers."""
+    network = ("the GCAPCN encoder and attention decoder plus a decision-feature MLP in the pointer (distance, "
+               "deadline slack, range margin; this project's default, not in the paper)"
+               if training.get("decision_features", True) else
+               "the paper's network: GCAPCN encoder and attention decoder only")
+    talent_log_prob = ("at every decision (the authors' code)" if training.get("talent_log_prob_every_decision")
+                       else "at the design step only (the paper)")
+    return (f"Policy network: {network}; width {training.get('width')}, {training.get('encoder_layers')} encoder "
+            f"layers. Talent log-probability counted {talent_log_prob}; GAE lambda {training.get('gae_lambda')}; "
+            f"{training.get('seeds', 1)} training seed(s) per learned policy.")
+
+
 def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) -> str:
     """The report as Markdown; figures are linked relative to the run folder."""
     cfg = run.config
@@ -394,6 +407,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         f"{evaluation.get('episodes')} unseen evaluation episodes per scale, the same instances for every policy; "
         f"OR-Tools {_ortools_budget(evaluation)} per instance. The paper: 6 x 120 x 40, about 20M "
         "decisions, 250 episodes.",
+        "",
+        _network_statement(training),
         "",
         "Completion rate = tasks served before their deadline / tasks. *bound* = the mean reachability bound "
         "(tasks a UAV could serve flying straight from the depot, on time and with range to return). "

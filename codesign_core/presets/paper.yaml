@@ -23,4 +23,5 @@ training:  # paper section 4.B / the authors' settings: ~350k episodes, ~20M dec
   n_epochs: 10
   learning_rate: 0.00005
   checkpoint_every: 5
+  decision_features: false  # the paper's network (GCAPCN + attention decoder only); quick keeps the extra features
   seeds: 5  # independent training seeds of every learned policy: claims are made over seeds
