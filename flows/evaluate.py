@@ -9,7 +9,15 @@ from rich.progress import Progress
 
 from codesign_core.config import RunConfig
 from codesign_core.env.instance import episode_seeds
-from codesign_core.evaluation import POLICIES, check_policy_labels, chunk_seeds, parse_scales, policy_label, policy_seed
+from codesign_core.evaluation import (
+    ORTOOLS,
+    POLICIES,
+    check_policy_labels,
+    chunk_seeds,
+    parse_scales,
+    policy_label,
+    policy_seed,
+)
 from codesign_core.trained_policy import checkpoint_fingerprint
 from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 
@@ -28,8 +36,13 @@ def evaluate_policies(config: dict, policies: list[str], talents: list[float], o
         seeds = episode_seeds(cfg.seed, scale.n_tasks, ev.episodes)
         for k, chunk in enumerate(chunk_seeds(seeds, ev.chunk_size)):
             for policy in policies:
+                played = chunk  # OR-Tools may play only the first ortools_episodes instances of a scale
+                if policy == ORTOOLS and ev.ortools_episodes is not None:
+                    played = chunk[: max(0, ev.ortools_episodes - k * ev.chunk_size)]
+                if played.size == 0:
+                    continue
                 futures.append(evaluate_episodes.with_options(task_run_name=f"{policy}-{scale.label}-chunk{k}").submit(
-                    policy, scale.n_tasks, scale.n_uavs, list(talents), chunk.tolist(),
+                    policy, scale.n_tasks, scale.n_uavs, list(talents), played.tolist(),
                     policy_seed(cfg.seed, scale, k), ev.allow_late_arrivals, ev.ortools_solution_limit, ev.ortools_time_limit_s,
                     fingerprints[policy]))
     with Progress(transient=True) as progress:

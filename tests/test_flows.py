@@ -124,3 +124,15 @@ def _check_other_configuration_is_refused(out, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "another configuration (seed differ)" in err and "--force" in err and "\n" not in err.strip()
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
+
+
+def test_ortools_may_play_only_the_first_instances_of_each_scale(prefect_api, tmp_path):
+    from codesign_core.config import resolve_config
+    from flows.evaluate import evaluate_policies
+
+    cfg = resolve_config("smoke", overrides={"evaluation": {"scales": ["20x2"], "episodes": 5, "chunk_size": 2,
+                                                            "ortools_episodes": 3, "executor": "threads"}})
+    paths = evaluate_policies(cfg.model_dump(mode="json"), ["nearest", "ortools"], [9.0, 30.0, 3.0], str(tmp_path))
+    table = read_table(paths["evaluation"], "evaluation")
+    nearest, ortools = (table[table["policy"] == name]["episode_seed"].tolist() for name in ("nearest", "ortools"))
+    assert len(nearest) == 5 and ortools == nearest[:3]
