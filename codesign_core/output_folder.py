@@ -1,7 +1,7 @@
 """Output folders: which command owns a folder, one writer at a time, nothing overwritten that is not ours.
 
-Every writing command (``run``, ``pareto``, ``train``, ``evaluate``, ``nested``, ``report``) works in one
-output folder and claims it first (:func:`claim_folder`):
+Every writing command (``run``, ``pareto``, ``train``, ``evaluate``, ``nested``, ``ablate``, ``report``) works
+in one output folder and claims it first (:func:`claim_folder`):
 
 * **Ownership.** A folder a command creates gets a marker file, :data:`MARKER`, naming the command and
   the arguments that define its experiment beyond the configuration (the case of ``pareto``, the pinned
@@ -49,13 +49,16 @@ MARKER_VERSION = 1
 #: what each command writes into its folder (``fnmatch`` patterns of top-level entries)
 OUTPUTS: dict[str, tuple[str, ...]] = {
     "run": (*CASES, "figures", TASK_RESULTS, f"{TASK_RESULTS}-refused", "evaluation.parquet", "morphology.parquet",
-            "costs.parquet", "report.md", "report.html", "config.yaml", "nested"),
+            "costs.parquet", "report.md", "report.html", "config.yaml", "nested", "ablations"),
     "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", "config.yaml"),
     "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
               "config.yaml"),
     "evaluate": ("evaluation.parquet", "evaluation_timing.parquet", "evaluation_summary.parquet",
                  "completion_*.png", "config.yaml"),
     "nested": ("candidate-*", "evaluation", "nested.parquet", "summary.json", "config.yaml"),
+    # the variant folders are the names of codesign_core.ablation.VARIANTS (tests/test_ablation.py checks)
+    "ablate": ("default", "paper-network", "talent-logprob-every-decision", "gae-*", "evaluation",
+               "ablations.parquet", "summary.json", "config.yaml"),
 }
 #: entries of any codesign folder that are bookkeeping, not outputs (``.NAME.*.tmp``: an atomic write cut short)
 BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, ".*.tmp", ".codesign-probe-*")

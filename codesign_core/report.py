@@ -70,6 +70,7 @@ REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
                          "talent_speed_kmh", "talent_capacity", "talent_y1", "talent_y2", "talent_std_y1",
                          "talent_std_y2"),
     "nested": ("policy", "kind", "range_km", "speed_kmh", "capacity", "mean", "ci_low", "ci_high", "training_wall_s"),
+    "ablations": ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate"),
 }
 #: the keys the report reads from nested/summary.json
 NESTED_SUMMARY_KEYS: tuple[str, ...] = (
@@ -107,6 +108,8 @@ class RunResults:
     cases: list[str] = field(default_factory=list)
     nested: pd.DataFrame | None = None  # from `codesign nested`, if it ran
     nested_summary: dict | None = None
+    ablations: pd.DataFrame | None = None  # from `codesign ablate`, if it ran: its evaluation rows
+    ablation_comparison: pd.DataFrame | None = None  # and their comparison (codesign_core.ablation)
 
 
 def _training_histories(case_folder: Path) -> list[tuple[int, Path]]:
@@ -174,7 +177,23 @@ def load_run(folder: Path) -> RunResults:
         missing = [key for key in NESTED_SUMMARY_KEYS if key not in run.nested_summary]
         if missing:
             raise ReportInputError(f"{summary_path} lacks {', '.join(missing)}")
+    if (folder / "ablations" / "ablations.parquet").is_file():
+        run.ablations, run.ablation_comparison = load_ablations(folder)
     return run
+
+
+def load_ablations(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``RUN/ablations/ablations.parquet`` (from `codesign ablate`) and its comparison
+    (:func:`codesign_core.ablation.ablation_comparison`); :class:`ReportInputError` for a table that lacks
+    a column or cannot be compared (a variant on other seeds or instances than the default's)."""
+    from codesign_core.ablation import ablation_comparison
+
+    path = Path(folder) / "ablations" / "ablations.parquet"
+    table = _read(path, "ablations")
+    try:
+        return table, ablation_comparison(table)
+    except ValueError as exc:
+        raise ReportInputError(f"{path} cannot be compared: {exc}") from None
 
 
 # ------------------------------------------------------------------------------------------------ tables
@@ -458,6 +477,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
                    "paired by instance digest and training seed)."), "", _markdown_table(shown), ""]
     if run.nested is not None and run.nested_summary is not None:
         lines += _nested_markdown(run.nested, run.nested_summary)
+    if run.ablation_comparison is not None:
+        lines += _ablation_markdown(run.ablation_comparison)
     lines += ["## Compute cost (paper section 4.G)", "",
               "Wall time of each stage on this machine, as the flow measured it; stages that train both "
               "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti.",
@@ -508,6 +529,27 @@ def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
             f"{summary['paper_estimated_cost_ratio']:.0f}). Best candidate: `{summary['best_candidate']}`"
             f"{' (the one nearest the co-designed talents)' if summary['best_is_nearest_candidate'] else ''}; "
             f"co-design minus it: {summary['codesign_minus_best_candidate']:+.3f} [{low:+.3f}, {high:+.3f}].", "",
+            _markdown_table(shown), ""]
+
+
+def _ablation_markdown(table: pd.DataFrame) -> list[str]:
+    def interval(m: float, lo: float, hi: float, form: str) -> str:
+        return "" if not np.isfinite(m) else f"{m:{form}} [{lo:{form}}, {hi:{form}}]"
+
+    shown = pd.DataFrame({
+        "variant": table["variant"], "what it changes": table["description"], "seeds": table["seeds"],
+        "IQM [95 % CI]": [interval(*v, ".3f") for v in zip(table["iqm"], table["iqm_low"], table["iqm_high"])],
+        "mean [95 % CI]": [interval(*v, ".3f") for v in zip(table["mean"], table["mean_low"], table["mean_high"])],
+        "default minus variant [95 % CI]": [interval(*v, "+.3f") for v in zip(
+            table["default_minus_variant"], table["difference_low"], table["difference_high"])],
+        "P(default > variant) [95 % CI]": [interval(*v, ".2f") for v in zip(
+            table["p_default_better"], table["p_default_better_low"], table["p_default_better_high"])]})
+    return ["## Ablations (docs/ablations.md)", "",
+            (f"The MRTA co-design retrained with one setting changed, {int(table['seeds'].min())} training seed(s) "
+             f"per variant, every variant on the same {int(table['cells'].iloc[0])} evaluation instances "
+             "(scale x episode). IQM and mean over seeds and instances with stratified-bootstrap intervals over "
+             "seeds; *default minus variant* is paired by training seed and instance (bootstrap over instances, "
+             "then seeds); P(default > variant) is the probability of improvement over seeds (rliable)."), "",
             _markdown_table(shown), ""]
 
 
@@ -569,6 +611,8 @@ def write_report(run: RunResults, seed: int = 0) -> dict[str, Path]:
             check_table(history, "training_history", folder / "training_history.parquet")
     if run.nested is not None:
         check_table(run.nested, "nested", run.folder / "nested" / "nested.parquet")
+    if run.ablations is not None:
+        check_table(run.ablations, "ablations", run.folder / "ablations" / "ablations.parquet")
     figures = write_figures(run)
     text = report_markdown(run, figures, seed)
     atomic_write_text(run.folder / "report.md", text)

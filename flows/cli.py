@@ -359,6 +359,67 @@ def nested(
 
 
 @app.command()
+def ablate(
+    run_dir: Annotated[Path, typer.Option("--run", help="A finished run folder (from `codesign run`).")],
+    variants: Annotated[str | None, typer.Option(
+        help="Comma-separated ablations (default: all): paper-network, talent-logprob-every-decision, gae-0.95.")] = None,
+    seeds: Annotated[int | None, typer.Option(min=2, max=32, help=(
+        "Training seeds per variant (default: the run's, at least 2); seeds the run lacks are trained for the "
+        "default variant too."))] = None,
+    total_decisions: Annotated[int | None, typer.Option(
+        help="Training budget of each variant (default: the run's; another budget retrains the default too).")] = None,
+    force: ForceOpt = False,
+) -> None:
+    """Ablations of the MRTA co-design (docs/ablations.md): train each variant (the paper's network, the
+    authors' talent log-prob, GAE lambda 0.95) for every training seed, evaluate them with the run's own
+    co-design on the same instances, and compare them over seeds (IQM, mean, paired difference,
+    probability of improvement, with intervals).
+
+    Writes RUN/ablations/: <variant>/seed-<s>/<variant>/ training folders, evaluation/, ablations.parquet,
+    summary.json; the run's report gains an "Ablations" section. Rerunning resumes.
+    """
+    from codesign_core.ablation import ablation_seeds, parse_variants, training_plan, unchanged_variants
+    from codesign_core.run_folder import TASK_RESULTS, saved_config
+    from codesign_core.training import latest_checkpoint
+
+    names = parse_variants(variants)  # before anything is read or written
+    previous = saved_config(run_dir) if run_dir.is_dir() else None
+    if previous is None:
+        raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
+    if not (run_dir / "mrta" / "boundary.json").is_file():
+        raise UsageError(f"--run {run_dir} has no MRTA boundary yet; finish `codesign run` first")
+    data = previous.model_dump(mode="json")
+    if total_decisions is not None:
+        data["training"]["total_decisions"] = total_decisions
+    try:
+        cfg = RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc)) from None
+    run_training = previous.training.model_dump(mode="json")
+    same = unchanged_variants(run_training, names)
+    if same:
+        raise UsageError(f"variant(s) {', '.join(same)} change nothing in this run's training settings; leave "
+                         "them out of --variants")
+    seed_list = ablation_seeds(previous.seed, previous.training.seeds, seeds)
+    same_budget = cfg.training == previous.training
+    plan = training_plan(run_dir, names, seed_list, previous.training_seeds(), same_budget)
+    missing = [str(item.folder) for item in plan if item.reused and latest_checkpoint(item.folder) is None]
+    if missing:
+        raise UsageError(f"--run {run_dir} has no co-design training in {missing[0]} yet; finish `codesign run` first")
+    from flows.ablate import ablate as ablate_flow
+    from flows.executors import task_results_in, with_executor
+
+    flow = with_executor(ablate_flow, cfg.execution, cfg.training.executor)
+
+    def ablations() -> None:
+        with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
+            flow(cfg.model_dump(mode="json"), str(run_dir), names, seed_list, previous.training_seeds(), same_budget)
+
+    _run_flow(cfg, run_dir / "ablations", "ablate", ablations, arguments={"variants": names, "seeds": seed_list},
+              force=force, inside=run_dir, executor=cfg.training.executor)
+
+
+@app.command()
 def ui(
     host: Annotated[str, typer.Option(help="Interface to bind; anything but 127.0.0.1 exposes the UI to the network.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(min=1, max=65535, help="Port of the UI and API.")] = 4200,

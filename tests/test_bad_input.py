@@ -320,6 +320,11 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "nested: not a run folder": (["nested", "--run", str(tmp / "no_run")], "not a run folder"),
         "nested: run without a co-design": (["nested", "--run", str(unfinished)], "no MRTA front"),
         "nested: zero candidates": (["nested", "--run", str(unfinished), "--candidates", "0"], "--candidates"),
+        # ablate
+        "ablate: unknown variant": (["ablate", "--run", str(unfinished), "--variants", "paper-network,gae-0.9"],
+                                    "choose from paper-network, talent-logprob-every-decision, gae-0.95"),
+        "ablate: one seed": (["ablate", "--run", str(unfinished), "--seeds", "1"], "--seeds"),
+        "ablate: run without a boundary": (["ablate", "--run", str(unfinished)], "no MRTA boundary"),
         # numbers: talents, UAV constants, PPO coefficients, bounds and scales within their limits
         "evaluate: capacity of 2**63 packages": ([*ev, "--policy", "edf", "--talents", f"fixed:9.4,33,{2**63}"],
                                                  "capacity must be a whole number of packages in [1, 1000]"),

@@ -1,0 +1,238 @@
+"""Ablations of the co-design training (docs/ablations.md): what this project's defaults change against
+the paper and the authors' code, measured over training seeds on the same evaluation instances.
+
+A *variant* is the run's training configuration with a few :class:`~codesign_core.config.TrainingConfig`
+settings overridden (:data:`VARIANTS`); the ``default`` variant is the run's own co-design. Every variant
+is trained for the same training seeds and evaluated on the same instances, and :func:`ablation_comparison`
+compares each with the default:
+
+* IQM and mean completion over training seeds x evaluation cells, with stratified-bootstrap intervals over
+  training seeds (:func:`codesign_core.statistics.aggregate_table`);
+* the probability that the default completes more than the variant, with its interval
+  (:func:`codesign_core.statistics.improvement_table`);
+* the paired mean difference default minus variant over the same (training seed, instance) pairs, with a
+  two-stage bootstrap interval (:func:`paired_seed_difference`: instances with replacement, then training
+  seeds with replacement within each instance), so that it reflects both the instances and the seeds.
+
+No Prefect, no Ray: the flow (``flows/ablate.py``) trains and evaluates, this module only plans folders and
+compares tables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from codesign_core.run_folder import seed_folder
+
+#: the run's own co-design, the reference every ablation is compared with
+DEFAULT = "default"
+#: the evaluation label of a co-design training folder (the run's ``seed-<s>/codesign``)
+CODESIGN_LABEL = "codesign"
+#: the columns the comparison reads from an ablation evaluation table
+EVALUATION_COLUMNS: tuple[str, ...] = ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed",
+                                       "completion_rate")
+CELL_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs", "episode_seed")
+#: columns of :func:`ablation_comparison`'s table
+COMPARISON_COLUMNS: tuple[str, ...] = (
+    "variant", "description", "overrides", "seeds", "cells", "iqm", "iqm_low", "iqm_high", "mean", "mean_low",
+    "mean_high", "pairs", "default_minus_variant", "difference_low", "difference_high",
+    "p_default_better", "p_default_better_low", "p_default_better_high",
+)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One ablation: the training settings it overrides and, in one line, what that changes."""
+
+    name: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+
+#: the registry: variant name -> what it overrides in the run's training settings
+VARIANTS: dict[str, Variant] = {v.name: v for v in (
+    Variant(DEFAULT, {}, "the run's own co-design (this project's defaults: decision-feature MLP in the pointer, "
+                         "talent log-prob at the design step only, GAE lambda 1.0)"),
+    Variant("paper-network", {"decision_features": False},
+            "the paper's network: GCAPCN encoder and attention decoder only, without the decision-feature MLP "
+            "(distance, deadline slack, range margin)"),
+    Variant("talent-logprob-every-decision", {"talent_log_prob_every_decision": True},
+            "talent log-prob and entropy counted at every decision (the authors' code), not at the design "
+            "step only (the paper)"),
+    Variant("gae-0.95", {"gae_lambda": 0.95}, "GAE lambda 0.95 instead of 1.0"),
+)}
+#: the ablations a user may ask for (the default variant is always trained and compared)
+ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
+
+
+def parse_variants(text: str | None) -> list[str]:
+    """``--variants`` (comma-separated names, None: all) -> the ablation names in registry order.
+
+    Raises ``ValueError`` (one line, listing the valid names) for an unknown or empty name."""
+    if text is None:
+        return list(ABLATIONS)
+    names = [name.strip() for name in text.split(",")]
+    unknown = [name for name in names if name not in ABLATIONS]
+    if unknown or not names:
+        shown = ", ".join(repr(name) for name in unknown) or "''"
+        raise ValueError(f"unknown variant(s) {shown} (choose from {', '.join(ABLATIONS)}; the default variant, "
+                         "the run's own co-design, is always compared)")
+    return [name for name in ABLATIONS if name in names]
+
+
+def variant_settings(training: dict[str, Any], name: str) -> dict[str, Any]:
+    """The training settings (a ``TrainingConfig`` dump) of variant ``name``, from the run's settings."""
+    return {**training, **VARIANTS[name].overrides}
+
+
+def unchanged_variants(training: dict[str, Any], names: list[str]) -> list[str]:
+    """The variants among ``names`` whose settings equal the run's (they would only repeat the default)."""
+    return [name for name in names if variant_settings(training, name) == training]
+
+
+def ablation_seeds(run_seed: int, run_seeds: int, seeds: int | None = None) -> list[int]:
+    """The training seeds of an ablation: ``seeds`` of them (default: the run's count, at least 2), numbered
+    like :meth:`codesign_core.config.RunConfig.training_seeds` (``run_seed``, ``run_seed + 1``, ...)."""
+    count = max(2, run_seeds) if seeds is None else int(seeds)
+    if count < 2:
+        raise ValueError("an ablation needs at least 2 training seeds")
+    return [(int(run_seed) + k) % 2**32 for k in range(count)]
+
+
+@dataclass(frozen=True)
+class PlannedTraining:
+    """One training of an ablation: variant, seed, its folder, and whether it is the run's own (reused)."""
+
+    variant: str
+    seed: int
+    folder: Path
+    reused: bool
+
+
+def training_plan(run_dir: Path, variants: list[str], seeds: list[int], run_training_seeds: list[int],
+                  same_budget: bool = True) -> list[PlannedTraining]:
+    """Where each (variant, seed) training lives, the default first.
+
+    The default variant of a seed the run trained, at the run's own settings (``same_budget``), is the
+    run's co-design ``RUN/mrta/seed-<s>/codesign`` (reused, not retrained); any other default seed is
+    trained into ``RUN/ablations/default/seed-<s>/codesign``. Variant ``v`` lives in
+    ``RUN/ablations/<v>/seed-<s>/<v>``, so each folder's name is its evaluation label (``codesign`` for the
+    default)."""
+    run_dir, out = Path(run_dir), Path(run_dir) / "ablations"
+    plan = []
+    for seed in seeds:
+        if same_budget and seed in run_training_seeds:
+            plan.append(PlannedTraining(DEFAULT, seed, seed_folder(run_dir / "mrta", seed) / CODESIGN_LABEL, True))
+        else:
+            plan.append(PlannedTraining(DEFAULT, seed, seed_folder(out / DEFAULT, seed) / CODESIGN_LABEL, False))
+    for name in variants:
+        plan += [PlannedTraining(name, seed, seed_folder(out / name, seed) / name, False) for seed in seeds]
+    return plan
+
+
+def label_variants(evaluation: pd.DataFrame) -> pd.DataFrame:
+    """An evaluation table of one ablation seed with its policy labels made variant names (the default's
+    training folder is labelled ``codesign``)."""
+    return evaluation.assign(policy=evaluation["policy"].replace({CODESIGN_LABEL: DEFAULT}))
+
+
+# ------------------------------------------------------------------------------------------ comparison
+def _check_evaluation(evaluation: pd.DataFrame) -> None:
+    missing = [column for column in EVALUATION_COLUMNS if column not in evaluation.columns]
+    if missing:
+        raise ValueError(f"the ablation table lacks the column(s) {', '.join(missing)}")
+    if evaluation.empty:
+        raise ValueError("the ablation table has no rows")
+    if DEFAULT not in set(evaluation["policy"]):
+        raise ValueError(f"the ablation table has no rows of the '{DEFAULT}' variant")
+
+
+def paired_seed_difference(evaluation: pd.DataFrame, reference: str, other: str, n_resamples: int = 2000,
+                           confidence: float = 0.95, seed: int = 0) -> dict[str, float]:
+    """Mean of ``reference - other`` over the same (training seed, instance) pairs, with a bootstrap interval.
+
+    Rows sharing a (training seed, cell) are averaged first; both policies must cover the same pairs
+    (``ValueError`` otherwise). The interval is the percentile interval of a two-stage bootstrap: each
+    resample draws the evaluation cells (instances) with replacement, then, within each drawn cell, the
+    training seeds with replacement (``numpy.random.Generator(PCG64(seed))``, deterministic). Returns
+    ``{"pairs", "mean_difference", "ci_low", "ci_high"}``.
+    """
+    keys = ["training_seed", *CELL_COLUMNS]
+    cells = evaluation.groupby(["policy", *keys], sort=True)["completion_rate"].mean()
+    x, y = cells.loc[reference], cells.loc[other]
+    if not x.index.equals(y.index):
+        raise ValueError(f"variants {reference!r} and {other!r} are not scored on the same (training seed, "
+                         f"instance) pairs ({len(x)} vs {len(y)})")
+    difference = (x - y).unstack(list(CELL_COLUMNS))  # (seeds, cells)
+    if difference.isna().any().any():
+        raise ValueError(f"some training seed of {reference!r} lacks an instance the others have")
+    matrix = difference.to_numpy(dtype=float)
+    n_seeds, n_cells = matrix.shape
+    rng = np.random.Generator(np.random.PCG64(seed))
+    means, chunk = [], max(1, (1 << 22) // matrix.size)
+    for start in range(0, n_resamples, chunk):
+        size = min(chunk, n_resamples - start)
+        columns = rng.integers(0, n_cells, size=(size, 1, n_cells))
+        rows = rng.integers(0, n_seeds, size=(size, n_seeds, n_cells))
+        means.append(matrix[rows, columns].mean(axis=(1, 2)))
+    alpha = (1.0 - confidence) / 2.0
+    low, high = np.quantile(np.concatenate(means), [alpha, 1.0 - alpha])
+    return {"pairs": int(matrix.size), "mean_difference": float(matrix.mean()), "ci_low": float(low),
+            "ci_high": float(high)}
+
+
+def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confidence: float = 0.95,
+                        seed: int = 0) -> pd.DataFrame:
+    """Every variant of an ablation table against the default, one row per variant (default first).
+
+    ``evaluation``: columns :data:`EVALUATION_COLUMNS`, ``policy`` holding variant names (the default as
+    ``default``), every variant scored for the same training seeds on the same instances. Per variant: the
+    seeds and evaluation cells, IQM and mean with stratified-bootstrap intervals over training seeds
+    (cells as strata), and, for the ablations, the paired mean difference default minus variant
+    (:func:`paired_seed_difference`) and P(default > variant) with its interval. The default's own row
+    has NaN there. Columns :data:`COMPARISON_COLUMNS`.
+    """
+    from codesign_core.statistics import aggregate_table, improvement_table
+
+    _check_evaluation(evaluation)
+    keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": CELL_COLUMNS,
+            "score_col": "completion_rate", "n_resamples": n_resamples, "confidence": confidence, "seed": seed}
+    aggregates = aggregate_table(evaluation, **keys).set_index("policy")
+    improvements = improvement_table(evaluation, DEFAULT, **keys).set_index("policy")
+    names = [name for name in VARIANTS if name in aggregates.index]
+    names += sorted(name for name in aggregates.index if name not in VARIANTS)  # from an older registry
+    rows = []
+    for name in names:
+        stats = aggregates.loc[name]
+        variant = VARIANTS.get(name, Variant(name, {}, "(not in this version's registry)"))
+        row = {"variant": name, "description": variant.description,
+               "overrides": ", ".join(f"{k}={v}" for k, v in variant.overrides.items()),
+               "seeds": int(stats["n_runs"]), "cells": int(stats["n_tasks"]),
+               **{k: float(stats[k]) for k in ("iqm", "iqm_low", "iqm_high", "mean", "mean_low", "mean_high")},
+               "pairs": 0, "default_minus_variant": np.nan, "difference_low": np.nan, "difference_high": np.nan,
+               "p_default_better": np.nan, "p_default_better_low": np.nan, "p_default_better_high": np.nan}
+        if name != DEFAULT:
+            difference = paired_seed_difference(evaluation, DEFAULT, name, n_resamples, confidence, seed)
+            better = improvements.loc[name]
+            row |= {"pairs": difference["pairs"], "default_minus_variant": difference["mean_difference"],
+                    "difference_low": difference["ci_low"], "difference_high": difference["ci_high"],
+                    "p_default_better": float(better["probability_of_improvement"]),
+                    "p_default_better_low": float(better["poi_low"]),
+                    "p_default_better_high": float(better["poi_high"])}
+        rows.append(row)
+    return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
+
+
+def ablation_summary(comparison: pd.DataFrame, training_wall_s: dict[str, dict[int, float]] | None = None,
+                     total_decisions: int | None = None) -> dict[str, Any]:
+    """A JSON-safe summary of a comparison (summary.json): one record per variant, and the budget."""
+    records = [{key: (None if isinstance(value, float) and not np.isfinite(value) else
+                      value.item() if hasattr(value, "item") else value) for key, value in row.items()}
+               for row in comparison.to_dict("records")]
+    walls = {name: {str(s): float(w) for s, w in per_seed.items()} for name, per_seed in (training_wall_s or {}).items()}
+    return {"total_decisions": total_decisions, "variants": records, "training_wall_s": walls}

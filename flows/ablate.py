@@ -1,0 +1,74 @@
+"""Flow ``ablate``: the co-design trained with a few settings changed (the paper's network, the authors'
+talent log-prob, GAE lambda 0.95) against the run's own co-design, over training seeds, on the same
+instances (docs/ablations.md)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+from prefect import flow
+
+from codesign_core.ablation import (
+    ablation_comparison,
+    ablation_summary,
+    label_variants,
+    training_plan,
+    variant_settings,
+)
+from codesign_core.config import RunConfig
+from codesign_core.io import atomic_write_text, read_table, write_table
+from flows.evaluate import evaluate_policies
+from flows.executors import with_executor
+from tasks.report import report
+from tasks.reproduce import learned_talents
+from tasks.train import train_policy
+
+
+@flow(name="ablate", log_prints=True)
+def ablate(config: dict, run_dir: str, variants: list[str], seeds: list[int], run_seeds: list[int],
+           same_budget: bool = True) -> dict[str, str]:
+    """Train every variant's MRTA co-design for every seed (side by side, on this flow's task runner; the
+    run's own co-design is reused where it exists at the same settings), evaluate each seed's variants on
+    the run's evaluation scales and instances, write ``run_dir/ablations/{ablations.parquet, summary.json}``
+    and rebuild the run's report. ``run_seeds``: the training seeds the run itself trained;
+    ``same_budget``: whether ``config``'s training settings are the run's (else the default is retrained)."""
+    cfg = RunConfig.model_validate(config)
+    run, out = Path(run_dir), Path(run_dir) / "ablations"
+    plan = training_plan(run, variants, seeds, run_seeds, same_budget)
+    settings = cfg.training.model_dump(mode="json")
+    boundary = str(run / "mrta" / "boundary.json")
+    futures = [train_policy.with_options(task_run_name=f"train-ablation-{item.variant}-seed{item.seed}").submit(
+        variant_settings(settings, item.variant), str(item.folder), boundary, None, item.seed)
+        for item in plan if not item.reused]
+    for future in futures:
+        future.result()
+
+    evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
+    eval_config = cfg.model_dump(mode="json")  # the run's evaluation scales and instances (cfg.seed)
+    tables = []
+    for seed in seeds:
+        folders = [item.folder for item in plan if item.seed == seed]  # the default first
+        paths = evaluate(eval_config, [str(f) for f in folders], learned_talents(str(folders[0])),
+                         str(out / "evaluation" / f"seed-{seed}"))
+        table = label_variants(read_table(Path(paths["evaluation"]), "evaluation"))
+        table.insert(0, "training_seed", seed)
+        tables.append(table)
+    evaluation = pd.concat(tables, ignore_index=True)
+    write_table(evaluation, out / "ablations.parquet", "ablations")
+    wall: dict[str, dict[int, float]] = {}
+    for item in plan:
+        history = read_table(item.folder / "training_history.parquet", "training_history")
+        wall.setdefault(item.variant, {})[item.seed] = float(history["wall_s"].iloc[-1])
+    comparison = ablation_comparison(evaluation)  # the report's bootstrap seed (0): the same intervals
+    summary = ablation_summary(comparison, wall, cfg.training.total_decisions)
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
+    for row in comparison.itertuples():
+        if row.variant != "default":
+            print(f"ablation {row.variant}: IQM {row.iqm:.3f} (default minus it {row.default_minus_variant:+.3f} "
+                  f"[{row.difference_low:+.3f}, {row.difference_high:+.3f}], P(default better) "
+                  f"{row.p_default_better:.2f})")
+    report(str(run))  # the run's report gains its ablation section
+    return {"ablations": str(out / "ablations.parquet"), "summary": str(out / "summary.json")}
+

@@ -1,0 +1,216 @@
+"""Ablations (docs/ablations.md): the variant registry, the folder plan, the comparison, the command."""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from codesign_core.ablation import (
+    ABLATIONS,
+    DEFAULT,
+    VARIANTS,
+    ablation_comparison,
+    ablation_seeds,
+    ablation_summary,
+    label_variants,
+    paired_seed_difference,
+    parse_variants,
+    training_plan,
+    unchanged_variants,
+    variant_settings,
+)
+from codesign_core.config import TrainingConfig, resolve_config
+
+
+def test_every_variant_overrides_valid_training_settings_and_changes_the_default():
+    training = resolve_config("quick").training.model_dump(mode="json")
+    assert VARIANTS[DEFAULT].overrides == {} and set(ABLATIONS) == set(VARIANTS) - {DEFAULT}
+    for name, variant in VARIANTS.items():
+        assert variant.description and "\n" not in variant.description
+        settings = TrainingConfig.model_validate(variant_settings(training, name))  # refuses unknown keys
+        for key, value in variant.overrides.items():
+            assert getattr(settings, key) == value
+    assert VARIANTS["paper-network"].overrides == {"decision_features": False}
+    assert VARIANTS["talent-logprob-every-decision"].overrides == {"talent_log_prob_every_decision": True}
+    assert VARIANTS["gae-0.95"].overrides == {"gae_lambda": 0.95}
+    assert unchanged_variants(training, list(ABLATIONS)) == []  # the defaults are what the ablations change
+    assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
+
+
+def test_the_ablate_command_owns_every_variant_folder():
+    from codesign_core.output_folder import OUTPUTS
+
+    for name in VARIANTS:
+        assert any(fnmatch.fnmatchcase(name, pattern) for pattern in OUTPUTS["ablate"]), name
+    assert "ablations" in OUTPUTS["run"]
+
+
+def test_variants_are_parsed_in_registry_order_and_unknown_ones_refused():
+    assert parse_variants(None) == list(ABLATIONS)
+    assert parse_variants("gae-0.95, paper-network") == ["paper-network", "gae-0.95"]
+    for bad in ("gae-0.9", "default", "", "paper-network,,gae-0.95"):
+        with pytest.raises(ValueError, match="choose from paper-network, talent-logprob-every-decision, gae-0.95"):
+            parse_variants(bad)
+
+
+def test_seeds_default_to_the_runs_and_at_least_two():
+    assert ablation_seeds(7, 1) == [7, 8]
+    assert ablation_seeds(7, 3) == [7, 8, 9]
+    assert ablation_seeds(2**32 - 1, 1, 3) == [2**32 - 1, 0, 1]
+    with pytest.raises(ValueError, match="at least 2"):
+        ablation_seeds(0, 5, 1)
+
+
+def test_training_plan_reuses_the_runs_codesign_and_labels_folders_by_variant(tmp_path):
+    plan = training_plan(tmp_path, ["gae-0.95"], [0, 1], run_training_seeds=[0])
+    where = {(p.variant, p.seed): (p.folder.relative_to(tmp_path).as_posix(), p.reused) for p in plan}
+    assert where == {(DEFAULT, 0): ("mrta/seed-0/codesign", True),
+                     (DEFAULT, 1): ("ablations/default/seed-1/codesign", False),
+                     ("gae-0.95", 0): ("ablations/gae-0.95/seed-0/gae-0.95", False),
+                     ("gae-0.95", 1): ("ablations/gae-0.95/seed-1/gae-0.95", False)}
+    assert [p.variant for p in plan][:2] == [DEFAULT, DEFAULT]  # the default first
+    # another budget than the run's: the default is retrained for every seed
+    assert not any(p.reused for p in training_plan(tmp_path, [], [0, 1], [0, 1], same_budget=False))
+    # the evaluation labels (folder names) become variant names
+    from codesign_core.evaluation import check_policy_labels
+
+    for item in plan:
+        item.folder.mkdir(parents=True)
+    labels = check_policy_labels([str(p.folder) for p in plan if p.seed == 1])
+    table = pd.DataFrame({"policy": labels})
+    assert list(label_variants(table)["policy"]) == [DEFAULT, "gae-0.95"]
+
+
+def _table(rates: dict[str, dict[int, list[float]]]) -> pd.DataFrame:
+    """variant -> training seed -> completion per instance (two scales' worth of episodes)."""
+    rows = []
+    for variant, per_seed in rates.items():
+        for seed, values in per_seed.items():
+            for k, rate in enumerate(values):
+                rows.append({"policy": variant, "training_seed": seed, "n_tasks": 20 if k < 2 else 50,
+                             "n_uavs": 2 if k < 2 else 5, "episode_seed": 100 + k, "completion_rate": rate})
+    return pd.DataFrame(rows)
+
+
+def test_comparison_on_a_hand_checkable_table():
+    table = _table({
+        DEFAULT: {0: [0.8, 0.6, 0.7, 0.9], 1: [0.6, 0.8, 0.9, 0.7]},
+        "gae-0.95": {0: [0.7, 0.5, 0.6, 0.8], 1: [0.5, 0.7, 0.8, 0.6]},   # 0.1 below on every pair
+        "paper-network": {0: [0.8, 0.6, 0.7, 0.9], 1: [0.6, 0.8, 0.9, 0.7]},  # the default's exact scores
+    })
+    comparison = ablation_comparison(table, n_resamples=500).set_index("variant")
+    assert list(comparison.index) == [DEFAULT, "paper-network", "gae-0.95"]  # registry order
+    assert comparison.loc[DEFAULT, "mean"] == pytest.approx(0.75)
+    assert comparison.loc[DEFAULT, "iqm"] == pytest.approx(0.75)  # the middle 4 of 8: 0.7, 0.7, 0.8, 0.8
+    assert comparison.loc["gae-0.95", "mean"] == pytest.approx(0.65)
+    assert (comparison["seeds"] == 2).all() and (comparison["cells"] == 4).all()
+    gae = comparison.loc["gae-0.95"]
+    assert gae["pairs"] == 8
+    # every pair differs by exactly 0.1: the difference and both ends of its interval are 0.1
+    assert gae["default_minus_variant"] == pytest.approx(0.1)
+    assert gae["difference_low"] == pytest.approx(0.1) and gae["difference_high"] == pytest.approx(0.1)
+    # per cell, the default's two seeds against the variant's: e.g. cell 0 {0.8, 0.6} vs {0.7, 0.5} -> 3 of 4
+    assert gae["p_default_better"] == pytest.approx(0.75)
+    assert gae["p_default_better_low"] <= 0.75 <= gae["p_default_better_high"]
+    same = comparison.loc["paper-network"]
+    assert same["default_minus_variant"] == pytest.approx(0.0) and same["p_default_better"] == pytest.approx(0.5)
+    assert same["difference_low"] == pytest.approx(0.0) and same["difference_high"] == pytest.approx(0.0)
+    assert comparison.loc[DEFAULT, ["default_minus_variant", "p_default_better"]].isna().all()
+    for low, mid, high in (("iqm_low", "iqm", "iqm_high"), ("mean_low", "mean", "mean_high")):
+        assert (comparison[low] <= comparison[mid] + 1e-12).all() and (comparison[mid] <= comparison[high] + 1e-12).all()
+    summary = ablation_summary(comparison.reset_index(), {DEFAULT: {0: 1.0, 1: 2.0}}, 1024)
+    json.dumps(summary, allow_nan=False)  # NaN written as null
+    assert summary["variants"][0]["default_minus_variant"] is None and summary["total_decisions"] == 1024
+
+
+def test_paired_difference_interval_covers_seed_and_instance_spread():
+    table = _table({DEFAULT: {0: [1.0, 0.0, 1.0, 0.0], 1: [0.0, 1.0, 0.0, 1.0]},
+                    "gae-0.95": {0: [0.5] * 4, 1: [0.5] * 4}})
+    result = paired_seed_difference(table, DEFAULT, "gae-0.95", n_resamples=2000)
+    assert result["pairs"] == 8 and result["mean_difference"] == pytest.approx(0.0)
+    assert result["ci_low"] < -0.1 and result["ci_high"] > 0.1  # +-0.5 on every pair: a wide interval
+    assert paired_seed_difference(table, DEFAULT, "gae-0.95") == paired_seed_difference(table, DEFAULT, "gae-0.95")
+
+
+def test_comparison_refuses_tables_it_cannot_pair():
+    table = _table({DEFAULT: {0: [0.8, 0.6, 0.7, 0.9], 1: [0.6, 0.8, 0.9, 0.7]},
+                    "gae-0.95": {0: [0.7, 0.5, 0.6, 0.8], 1: [0.5, 0.7, 0.8, 0.6]}})
+    with pytest.raises(ValueError, match="lacks the column"):
+        ablation_comparison(table.drop(columns="training_seed"))
+    with pytest.raises(ValueError, match="no rows of the 'default'"):
+        ablation_comparison(table[table["policy"] != DEFAULT])
+    other_instances = table.assign(episode_seed=np.where(table["policy"] == DEFAULT, table["episode_seed"],
+                                                         table["episode_seed"] + 1))
+    with pytest.raises(ValueError):
+        ablation_comparison(other_instances)
+
+
+def test_report_gains_an_ablation_section_and_refuses_a_bad_table(tmp_path):
+    from codesign_core.io import write_table
+    from codesign_core.report import ReportInputError, _ablation_markdown, load_ablations
+
+    table = _table({DEFAULT: {0: [0.8, 0.6, 0.7, 0.9], 1: [0.6, 0.8, 0.9, 0.7]},
+                    "gae-0.95": {0: [0.7, 0.5, 0.6, 0.8], 1: [0.5, 0.7, 0.8, 0.6]}})
+    lines = "\n".join(_ablation_markdown(ablation_comparison(table, n_resamples=200)))
+    assert "## Ablations" in lines and "| gae-0.95 | GAE lambda 0.95 instead of 1.0 | 2 |" in lines
+    assert "+0.100 [+0.100, +0.100]" in lines and "0.75 [" in lines
+    # a run folder's ablation table that lacks a column, or a variant on other instances, is refused
+    (tmp_path / "ablations").mkdir()
+    write_table(table, tmp_path / "ablations" / "ablations.parquet", "ablations")
+    raw, comparison = load_ablations(tmp_path)
+    assert len(raw) == len(table) and list(comparison["variant"]) == [DEFAULT, "gae-0.95"]
+    write_table(table.drop(columns="training_seed"), tmp_path / "ablations" / "ablations.parquet", "ablations")
+    with pytest.raises(ReportInputError, match="training_seed"):
+        load_ablations(tmp_path)
+    shifted = table.assign(episode_seed=table["episode_seed"] + (table["policy"] == DEFAULT))
+    write_table(shifted, tmp_path / "ablations" / "ablations.parquet", "ablations")
+    with pytest.raises(ReportInputError, match="cannot be compared"):
+        load_ablations(tmp_path)
+
+
+@pytest.mark.slow
+def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
+    from codesign_core.io import read_table
+    from flows.cli import main
+
+    run = tmp_path / "run"
+    assert main(["run", "--preset", "smoke", "--out", str(run)]) == 0
+    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95"]) == 0
+    table = read_table(run / "ablations" / "ablations.parquet", "ablations")
+    assert set(table["policy"]) == {DEFAULT, "gae-0.95"} and set(table["training_seed"]) == {0, 1}
+    # every variant and seed on the same instances
+    assert table.groupby(["policy", "training_seed"])["episode_seed"].apply(tuple).nunique() == 1
+    assert (run / "ablations" / "default" / "seed-1" / "codesign").is_dir()  # the seed the run lacks
+    assert not (run / "ablations" / "default" / "seed-0").exists()  # the run's own co-design, reused
+    summary = json.loads((run / "ablations" / "summary.json").read_text())
+    assert [v["variant"] for v in summary["variants"]] == [DEFAULT, "gae-0.95"]
+    assert "## Ablations" in (run / "report.md").read_text()
+    # a rerun with other variants is refused without --force
+    assert main(["ablate", "--run", str(run), "--variants", "paper-network"]) == 2
+
+
+def _fake_run(folder, **training):
+    """A run folder with config.yaml and an MRTA boundary file, but no trained co-design."""
+    cfg = resolve_config("smoke", None, {"training": training})
+    (folder / "mrta").mkdir(parents=True)
+    (folder / "config.yaml").write_text(cfg.to_yaml())
+    (folder / "mrta" / "boundary.json").write_text("{}")
+    return folder
+
+
+def test_ablate_refuses_a_run_without_codesign_or_a_variant_that_changes_nothing(tmp_path, capsys):
+    from flows.cli import main
+
+    run = _fake_run(tmp_path / "run")
+    assert main(["ablate", "--run", str(run)]) == 2
+    assert "no co-design training in" in capsys.readouterr().err
+    assert main(["ablate", "--run", str(run), "--total-decisions", "0"]) == 2
+    assert "training.total_decisions" in capsys.readouterr().err
+    tuned = _fake_run(tmp_path / "tuned", gae_lambda=0.95)
+    assert main(["ablate", "--run", str(tuned), "--variants", "gae-0.95,paper-network"]) == 2
+    assert "gae-0.95 change nothing" in capsys.readouterr().err
+    assert not (run / "ablations").exists() and not (tuned / "ablations").exists()
