@@ -1,10 +1,11 @@
 """Calibration of the baselines (issue 3, docs/calibration.md): completion rates of the heuristics and
 the OR-Tools planner at three scales, for low / mid / high-range talents decoded from the MRTA boundary.
 
-Writes ``--out``/calibration.parquet and prints one JSON line per (talents, scale, policy).
+Writes ``--out``/calibration.parquet and prints one JSON line per (talents, scale, policy). The paired
+comparison of OR-Tools with nearest-feasible (search times included) is ``benchmarks/ortools_ceiling.py``.
 
     python benchmarks/calibration.py --boundary runs/quick/mrta/boundary.json --out runs/calibration \
-        [--episodes 250 --ortools-episodes 20 --ortools-time-limit 2]
+        [--episodes 250 --ortools-episodes 20 --ortools-solution-limit 300]
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ def main() -> None:
         decoded = boundary.decode(np.array([y]))
         talents = np.array([decoded["range_km"][0], decoded["speed_kmh"][0], decoded["capacity"][0]], float)
         for scale in SCALES:
-            seeds = episode_seeds(0, scale.n_tasks, scale.n_uavs, args.episodes)
+            seeds = episode_seeds(0, scale.n_tasks, args.episodes)
             for policy in ("feas-rnd", "edf", "nearest"):
                 jobs.append((label, talents, policy, scale, seeds, planner))
             for chunk in np.array_split(seeds[: args.ortools_episodes], max(1, args.ortools_episodes // 5)):

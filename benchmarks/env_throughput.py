@@ -64,7 +64,7 @@ def single(env, decisions: int = 20_000) -> float:
 def heuristics_eval(episodes: int = 250) -> float:
     start = time.perf_counter()
     for scale in (Scale(50, 5), Scale(100, 10), Scale(150, 15)):
-        seeds = episode_seeds(0, scale.n_tasks, scale.n_uavs, episodes)
+        seeds = episode_seeds(0, scale.n_tasks, episodes)
         for policy in ("feas-rnd", "edf", "nearest"):
             evaluate_chunk(policy, scale, np.array(TALENTS, float), seeds)
     return time.perf_counter() - start

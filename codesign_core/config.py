@@ -137,7 +137,7 @@ class EvaluationConfig(_Strict):
     scales: list[str] = ["50x5", "100x10", "150x15"]
     episodes: int = Field(250, ge=1, le=100_000)
     chunk_size: int = Field(25, ge=1, le=10_000, description="episodes per parallel, cached work unit")
-    ortools_solution_limit: int = Field(100, ge=1, le=1_000_000,
+    ortools_solution_limit: int = Field(300, ge=1, le=1_000_000,
                                         description="OR-Tools search budget per instance, in solutions (deterministic)")
     ortools_time_limit_s: float = Field(30.0, gt=0.0, le=3600.0,
                                         description="safety cap on one OR-Tools search; a capped plan is machine-dependent")

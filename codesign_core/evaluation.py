@@ -9,7 +9,8 @@ episode seed and the instance's digest (:func:`codesign_core.env.instance.instan
 task count gives the same instances at every team size, so single- and multi-robot rows pair), successes, completion rate, the instance's reachability bound (tasks a UAV could serve
 flying straight from the depot; no policy can exceed it), decisions and, for the OR-Tools planner, planned tasks, plan deviations and whether its search was stopped by the time cap
 rather than its solution limit (only then is a plan machine-dependent). :func:`evaluate_chunk` also
-returns ``wall_s``, the chunk's wall time shared equally by its episodes (lock-step episodes have no
+returns ``wall_s``, the chunk's wall time shared equally by its episodes, and ``planner_search_s``, OR-Tools'
+search time per instance (NaN for other policies) (lock-step episodes have no
 separate times); it is written apart (:data:`TIMING_COLUMNS`), so that the results table of a
 configuration and seed is the same bit for bit on every run and executor.
 """
@@ -37,7 +38,7 @@ EVALUATION_COLUMNS: tuple[str, ...] = (
     "planner_time_capped",
 )
 #: the measured columns, kept apart from the results so that the results are reproducible bit for bit
-TIMING_COLUMNS: tuple[str, ...] = ("policy", "n_tasks", "n_uavs", "episode_seed", "wall_s")
+TIMING_COLUMNS: tuple[str, ...] = ("policy", "n_tasks", "n_uavs", "episode_seed", "wall_s", "planner_search_s")
 
 
 @dataclass(frozen=True, order=True)
@@ -136,6 +137,7 @@ def evaluate_chunk(
     core.reset(seeds, talents)
     planned = np.zeros(len(seeds), dtype=np.int64)
     capped = np.zeros(len(seeds), dtype=bool)
+    search_s = np.full(len(seeds), np.nan)  # OR-Tools' search wall time per instance (a measurement)
     if trained is not None:
         act = trained
         torch_threads_one()
@@ -143,6 +145,7 @@ def evaluate_chunk(
         plans = [plan_instance(core.instances[i], spec, talents, planner) for i in range(len(seeds))]
         planned = np.array([plan.planned_tasks for plan in plans], dtype=np.int64)
         capped = np.array([plan.time_capped for plan in plans])
+        search_s = np.array([plan.search_s for plan in plans], dtype=float)
         act = PlanPolicy([plan.routes for plan in plans])
     else:
         act = make_heuristic(policy, seed)
@@ -167,7 +170,8 @@ def evaluate_chunk(
         "planned_tasks": planned if policy == ORTOOLS else np.full(len(seeds), -1, dtype=np.int64),
         "plan_deviations": act.deviations.copy() if policy == ORTOOLS else np.zeros(len(seeds), dtype=np.int64),
         "planner_time_capped": capped,
-    })[[*EVALUATION_COLUMNS, "wall_s"]]
+        "planner_search_s": search_s,
+    })[[*EVALUATION_COLUMNS, "wall_s", "planner_search_s"]]
 
 
 def _is_integer(value) -> bool:

@@ -52,7 +52,7 @@ def test_every_policy_plays_the_same_instances_and_respects_the_bound():
     seeds = episode_seeds(3, 20, 4)
     tables = {p: evaluate_chunk(p, Scale(20, 2), TALENTS, seeds, seed=1) for p in ["feas-rnd", "edf", "nearest"]}
     for table in tables.values():
-        assert list(table.columns) == [*EVALUATION_COLUMNS, "wall_s"]
+        assert list(table.columns) == [*EVALUATION_COLUMNS, "wall_s", "planner_search_s"]
         assert table["episode_seed"].tolist() == seeds.tolist()
         assert (table["n_success"] <= table["reachability_bound"]).all()
     assert np.array_equal(episode_seeds(3, 20, 4), seeds) and not np.array_equal(episode_seeds(4, 20, 4), seeds)
@@ -82,10 +82,10 @@ def test_ortools_plans_are_deterministic_under_a_solution_limit():
     runs = [evaluate_chunk("ortools", Scale(30, 3), TALENTS, seeds, planner=PlannerConfig(solution_limit=30))
             for _ in range(2)]
     assert not runs[0]["planner_time_capped"].any()
-    assert runs[0].drop(columns="wall_s").equals(runs[1].drop(columns="wall_s"))
-    capped = evaluate_chunk("ortools", Scale(30, 3), TALENTS, seeds[:1],
-                            planner=PlannerConfig(solution_limit=10**6, time_limit_s=0.2))
-    assert capped["planner_time_capped"].all()  # stopped by the cap: flagged as machine-dependent
+    timing = ["wall_s", "planner_search_s"]  # measurements, apart from the results
+    assert runs[0].drop(columns=timing).equals(runs[1].drop(columns=timing))
+    assert (runs[0]["planner_search_s"] > 0).all()  # the search time of each instance is recorded
+    # a search stopped by the time cap is flagged: tests/test_ortools_planner.py
 
 
 def test_the_same_task_count_plays_the_same_instances_at_every_team_size():

@@ -11,8 +11,9 @@ boundary:
 evaluation:
   scales: ["50x5", "100x10", "150x15"]  # paper section 4.C
   episodes: 250
-  ortools_solution_limit: 100
+  ortools_solution_limit: 300
   ortools_time_limit_s: 30.0
+  ortools_episodes: 50  # the ceiling on the first 50 instances of each scale: 1-30 s of search each
 training:  # paper section 4.B / the authors' settings: ~350k episodes, ~20M decisions
   n_tasks: 50
   n_uavs: 5

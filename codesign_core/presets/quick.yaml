@@ -1,7 +1,9 @@
-# quick: shows the paper's effect (co-design vs fixed-talent baselines) in well under an hour on 2 CPU
-# cores. The Pareto stage is cheap, so it already uses the paper's NSGA-II budget (6 runs x population
-# 120 x 40 generations); training is 400k decisions per policy (the paper: about 20M), evaluation 100
-# episodes per scale (the paper: 250) with 1 s of OR-Tools search per instance.
+# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, within 90 minutes
+# on 2 CPU cores. The Pareto stage is cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x
+# 40 generations). Every learned policy (2 co-designs, 3 baselines) is trained with 3 seeds: 15 trainings of
+# 204,800 decisions (100 PPO updates; the paper: about 20M), two at a time; claims are made over seeds.
+# Evaluation: 100 unseen instances per scale (the paper: 250), the same for every policy and seed; OR-Tools,
+# the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
 seed: 0
 pareto:
   runs: 6
@@ -10,14 +12,16 @@ pareto:
 evaluation:
   scales: ["50x5", "100x10", "150x15"]
   episodes: 100
-  ortools_solution_limit: 50
-  ortools_time_limit_s: 20.0
+  ortools_solution_limit: 300
+  ortools_time_limit_s: 30.0
+  ortools_episodes: 20
 training:
   n_tasks: 50
   n_uavs: 5
-  total_decisions: 400000
+  total_decisions: 204800
   n_envs: 16
   n_steps: 128
   batch_size: 512
   n_epochs: 10
   learning_rate: 0.0003
+  seeds: 3

@@ -1,13 +1,15 @@
-# smoke: every stage, tiny budgets; seconds. Used by the test suite.
+# smoke: every stage at tiny budgets, in the paper's DAG shape (6 NSGA-II runs per case, the three paper
+# scales), so a smoke run checks the graph a paper run executes; a minute or two. Used by the test suite.
+# Accepts training.seeds: 2 through --config (claims over seeds, at smoke budget).
 seed: 0
 pareto:
-  runs: 2
+  runs: 6
   pop_size: 24
   generations: 5
 boundary:
   beyond_front_samples: 2000
 evaluation:
-  scales: ["20x2", "50x5"]
+  scales: ["50x5", "100x10", "150x15"]
   episodes: 6
   chunk_size: 3
   ortools_solution_limit: 10
