@@ -38,8 +38,8 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
 
     out = tmp_path / "run"
     assert main(["run", "--preset", "smoke", "--out", str(out)]) == 0
-    mrta = _check_case_folder(out / "mrta", expected_runs=2)
-    srta = _check_case_folder(out / "srta", expected_runs=2)
+    mrta = _check_case_folder(out / "mrta", expected_runs=6)
+    srta = _check_case_folder(out / "srta", expected_runs=6)
     assert srta["capacity"].max() > mrta["capacity"].max()  # SRTA bounds are 3.5x wider
     assert (out / "config.yaml").is_file()
     evaluation = read(out / "evaluation.parquet", "evaluation")
