@@ -223,6 +223,33 @@ def codesign_advantage(evaluation: pd.DataFrame, case: str, seed: int = 0) -> pd
     return pd.concat(frames, ignore_index=True).sort_values(["n_tasks", "n_uavs"], kind="stable").reset_index(drop=True)
 
 
+def ceiling_table(evaluation: pd.DataFrame, case: str) -> pd.DataFrame:
+    """Per scale, on the instances OR-Tools played (with every training seed's talents): mean completion of
+    nearest-feasible, of each learned policy, of OR-Tools and the reachability bound, and the share of the
+    nearest-to-OR-Tools gap each learned policy closes ((policy - nearest) / (OR-Tools - nearest); below 0:
+    worse than nearest, 1: level with OR-Tools). Empty without OR-Tools or nearest rows."""
+    rows = evaluation[evaluation["case"] == case]
+    if not {"ortools", "nearest"} <= set(rows["policy"]):
+        return pd.DataFrame()
+    keys = [k for k in ("training_seed", "n_tasks", "n_uavs", "episode_seed") if k in rows]
+    played = rows.loc[rows["policy"] == "ortools", keys].drop_duplicates()
+    rows = rows.merge(played, on=keys)
+    learned = [p for p in dict.fromkeys(rows["policy"]) if p == CODESIGN or p.startswith("baseline-")]
+    out = []
+    for (n_tasks, n_uavs), group in rows.groupby(["n_tasks", "n_uavs"], sort=True):
+        means = group.groupby("policy")["completion_rate"].mean()
+        nearest, ortools = means["nearest"], means["ortools"]
+        gap = ortools - nearest
+        for policy in learned:
+            if policy in means:
+                solver = group[group["policy"] == "ortools"]
+                out.append({"n_tasks": n_tasks, "n_uavs": n_uavs, "policy": policy, "instances": len(solver),
+                            "nearest": nearest, "completion": means[policy], "ortools": ortools,
+                            "bound": float((solver["reachability_bound"] / solver["n_tasks"]).mean()),
+                            "gap_closed": (means[policy] - nearest) / gap if gap > 0 else np.nan})
+    return pd.DataFrame(out)
+
+
 def over_training_seeds(evaluation: pd.DataFrame, case: str, seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The rliable-style aggregates of one case (:mod:`codesign_core.statistics`): per policy, the
     interquartile mean and the mean of completion over training seeds (runs) and evaluation cells (scale
@@ -453,6 +480,19 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
                 lines += [f"![{key}](figures/{figures[key].name})", ""]
         lines += ["### Task completion on unseen instances", "",
                   _completion_markdown(completion_table(run.evaluation, case, seed)), ""]
+        ceiling = ceiling_table(run.evaluation, case)
+        if len(ceiling):
+            shown = pd.DataFrame({
+                "scale": [f"{t}/{u}" for t, u in zip(ceiling["n_tasks"], ceiling["n_uavs"])],
+                "policy": ceiling["policy"], "instances": ceiling["instances"],
+                "nearest": ceiling["nearest"].map("{:.3f}".format), "policy completion": ceiling["completion"].map(
+                    "{:.3f}".format), "OR-Tools": ceiling["ortools"].map("{:.3f}".format),
+                "bound": ceiling["bound"].map("{:.3f}".format),
+                "share of the nearest-to-OR-Tools gap closed": ceiling["gap_closed"].map(
+                    lambda share: f"{share:+.0%}" if np.isfinite(share) else "n/a (OR-Tools not above nearest)")})
+            lines += [("From the greedy rule to the solver ceiling, on the instances OR-Tools played (every "
+                       "training seed's talents): nearest-feasible, the learned policy, OR-Tools, the "
+                       "reachability bound."), "", _markdown_table(shown), ""]
         advantage = codesign_advantage(run.evaluation, case, seed)
         if len(advantage):
             lines += ["Co-design against every other policy, paired on the same instances:", "",

@@ -37,3 +37,16 @@ def test_single_vs_multi_robot_pairs_the_same_instances():
     assert paired["n_tasks"].tolist() == [50] and paired["pairs"].tolist() == [3]
     assert np.isclose(paired["mean_difference"].iloc[0], np.mean([0.4, 0.2, 0.6]))
     assert single_vs_multi_robot(table.drop(columns="instance_digest")).empty
+
+
+def test_ceiling_table_gives_the_share_of_the_gap_each_learned_policy_closes():
+    from codesign_core.report import ceiling_table
+
+    def rows(policy, rates):
+        return _rows("mrta", policy, 5, 0, rates).assign(reachability_bound=50)
+
+    table = pd.concat([rows("nearest", [0.8, 0.8, 0.8]), rows("codesign", [0.85, 0.85, 0.8]),
+                       rows("ortools", [0.9, 0.9]), rows("edf", [0.5, 0.5, 0.5])], ignore_index=True)
+    ceiling = ceiling_table(table, "mrta")  # on the two instances OR-Tools played: gap 0.1, co-design +0.05
+    assert ceiling["policy"].tolist() == ["codesign"] and ceiling["instances"].tolist() == [2]
+    assert np.isclose(ceiling["gap_closed"].iloc[0], 0.5) and np.isclose(ceiling["bound"].iloc[0], 1.0)
