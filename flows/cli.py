@@ -36,6 +36,7 @@ from codesign_core.output_folder import (
 from flows.interrupts import (
     exit_after_interrupt,
     install_signal_handlers,
+    note_foreign_sigterm,
     received_signal,
     restore_signal_handlers,
 )
@@ -549,10 +550,13 @@ def main(argv: list[str] | None = None) -> int:
     (SIGTERM), with every child process stopped and finished work kept."""
     os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
     os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
+    # Ray's C++ failure handler would turn SIGTERM into an abort (SIGABRT) before Python sees it
+    os.environ.setdefault("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", "1")
     previous = install_signal_handlers()
     try:
         code = _dispatch(argv)
-    except BaseException:
+    except BaseException as exc:
+        note_foreign_sigterm(exc)
         if received_signal() is None:
             restore_signal_handlers(previous)
             raise

@@ -54,6 +54,13 @@ def received_signal() -> int | None:
     return _received[0] if _received else None
 
 
+def note_foreign_sigterm(exc: BaseException) -> None:
+    """Record SIGTERM when a library's own handler turned it into ``SystemExit(15)``: ``ray.init``
+    replaces the process's SIGTERM handler with ``sys.exit(signal.SIGTERM)``."""
+    if isinstance(exc, SystemExit) and exc.code == signal.SIGTERM and not _received:
+        _received.append(signal.SIGTERM)
+
+
 def stop_descendants(grace_s: float = 10.0) -> int:
     """Stop every process this one started, children of children included: SIGTERM, then SIGKILL after
     ``grace_s`` seconds. Returns how many were stopped. Signals are ignored meanwhile, so a second
