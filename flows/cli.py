@@ -330,22 +330,13 @@ def nested(
     Writes RUN/nested/: candidate training folders, evaluation/, nested.parquet, summary.json.
     Rerunning resumes (trainings from their checkpoints, evaluation chunks from the cache).
     """
-    from codesign_core.run_folder import TASK_RESULTS, saved_config, seed_folder
+    from codesign_core.run_folder import TASK_RESULTS, seed_folder
     from codesign_core.training import latest_checkpoint
 
-    previous = saved_config(run_dir) if run_dir.is_dir() else None
-    if previous is None:
-        raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
+    previous, cfg = _finished_run_config(run_dir, total_decisions)
     codesign_dir = seed_folder(run_dir / "mrta", previous.seed) / "codesign"
     if not (run_dir / "mrta" / "pareto.parquet").is_file() or latest_checkpoint(codesign_dir) is None:
         raise UsageError(f"--run {run_dir} has no MRTA front and co-design training yet; finish `codesign run` first")
-    data = previous.model_dump(mode="json")
-    if total_decisions is not None:
-        data["training"]["total_decisions"] = total_decisions
-    try:
-        cfg = RunConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc)) from None
     from flows.executors import task_results_in, with_executor
     from flows.nested import nested_codesign
 
@@ -380,22 +371,13 @@ def ablate(
     summary.json; the run's report gains an "Ablations" section. Rerunning resumes.
     """
     from codesign_core.ablation import ablation_seeds, parse_variants, training_plan, unchanged_variants
-    from codesign_core.run_folder import TASK_RESULTS, saved_config
+    from codesign_core.run_folder import TASK_RESULTS
     from codesign_core.training import latest_checkpoint
 
     names = parse_variants(variants)  # before anything is read or written
-    previous = saved_config(run_dir) if run_dir.is_dir() else None
-    if previous is None:
-        raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
+    previous, cfg = _finished_run_config(run_dir, total_decisions)
     if not (run_dir / "mrta" / "boundary.json").is_file():
         raise UsageError(f"--run {run_dir} has no MRTA boundary yet; finish `codesign run` first")
-    data = previous.model_dump(mode="json")
-    if total_decisions is not None:
-        data["training"]["total_decisions"] = total_decisions
-    try:
-        cfg = RunConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc)) from None
     run_training = previous.training.model_dump(mode="json")
     same = unchanged_variants(run_training, names)
     if same:
@@ -490,6 +472,23 @@ def _execution_overrides(executor: Executor | None, workers: int | None, ray_add
     if ray_address is not None:
         executor = Executor.ray
     return {"executor": executor.value if executor else None, "workers": workers, "ray_address": ray_address}
+
+
+def _finished_run_config(run_dir: Path, total_decisions: int | None) -> tuple[RunConfig, RunConfig]:
+    """(the configuration of the run in ``run_dir``, the same with ``total_decisions`` if given), for the
+    commands that train more policies beside a finished run (``nested``, ``ablate``)."""
+    from codesign_core.run_folder import saved_config
+
+    previous = saved_config(run_dir) if run_dir.is_dir() else None
+    if previous is None:
+        raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
+    data = previous.model_dump(mode="json")
+    if total_decisions is not None:
+        data["training"]["total_decisions"] = total_decisions
+    try:
+        return previous, RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc)) from None
 
 
 def _file_digest(path: Path) -> str:
