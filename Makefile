@@ -7,11 +7,15 @@ OUT    ?= runs/$(PRESET)
 
 .PHONY: setup run test test-slow bench lint clean
 
+# A quiet set-up: one line of progress; pip's full output goes to $(VENV)/setup.log (its tail shows on failure).
 $(BIN)/codesign: pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e ".[dev]"
-	touch $(BIN)/codesign
+	@echo "setting up $(VENV): codesign and its pinned dependencies (log: $(VENV)/setup.log) ..."
+	@$(PYTHON) -m venv $(VENV)
+	@start=$$(date +%s); \
+	{ $(BIN)/pip install --upgrade pip && $(BIN)/pip install -e ".[dev]"; } > $(VENV)/setup.log 2>&1 \
+		|| { tail -n 40 $(VENV)/setup.log; echo "set-up failed: see $(VENV)/setup.log"; exit 1; }; \
+	echo "set up in $$(( $$(date +%s) - start )) s"
+	@touch $(BIN)/codesign
 
 setup: $(BIN)/codesign
 
