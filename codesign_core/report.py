@@ -264,8 +264,16 @@ def over_training_seeds(evaluation: pd.DataFrame, case: str, seed: int = 0) -> t
     keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": ("n_tasks", "n_uavs", "episode_seed"),
             "score_col": "completion_rate", "seed": seed}
     aggregates = aggregate_table(rows, **keys)
-    improvements = improvement_table(rows, CODESIGN, **keys) if CODESIGN in set(rows["policy"]) else pd.DataFrame()
-    return aggregates, improvements
+    if CODESIGN not in set(rows["policy"]):
+        return aggregates, pd.DataFrame()
+    cells = list(keys["task_cols"])
+    frames = []
+    for policy in [p for p in dict.fromkeys(rows["policy"]) if p != CODESIGN]:
+        # on the cells both played (OR-Tools may play only the first instances of each scale)
+        played = rows.loc[rows["policy"] == policy, cells].drop_duplicates()
+        pair = rows[rows["policy"].isin([CODESIGN, policy])].merge(played, on=cells)
+        frames.append(improvement_table(pair, CODESIGN, **keys))
+    return aggregates, pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
 def single_vs_multi_robot(evaluation: pd.DataFrame, policy: str = CODESIGN, resamples: int = 2000,
@@ -537,7 +545,7 @@ def _seed_markdown(aggregates: pd.DataFrame, improvements: pd.DataFrame) -> list
         lines[-1] += (" **With one training seed these intervals reflect the evaluation instances only: "
                       "they support no claim about training.**")
     shown = pd.DataFrame({
-        "policy": aggregates["policy"], "seeds": aggregates["n_runs"],
+        "policy": aggregates["policy"], "seeds": aggregates["n_runs"], "cells": aggregates["n_tasks"],
         "IQM [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
                           zip(aggregates["iqm"], aggregates["iqm_low"], aggregates["iqm_high"])],
         "mean [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in

@@ -50,3 +50,12 @@ def test_ceiling_table_gives_the_share_of_the_gap_each_learned_policy_closes():
     ceiling = ceiling_table(table, "mrta")  # on the two instances OR-Tools played: gap 0.1, co-design +0.05
     assert ceiling["policy"].tolist() == ["codesign"] and ceiling["instances"].tolist() == [2]
     assert np.isclose(ceiling["gap_closed"].iloc[0], 0.5) and np.isclose(ceiling["bound"].iloc[0], 1.0)
+
+
+def test_improvement_over_a_policy_that_played_fewer_instances_pairs_on_those():
+    table = pd.concat([_rows("mrta", "codesign", 5, 0, [0.9, 0.8, 0.7]), _rows("mrta", "codesign", 5, 1, [0.9, 0.9, 0.8]),
+                       _rows("mrta", "ortools", 5, 0, [1.0]), _rows("mrta", "ortools", 5, 1, [0.8])], ignore_index=True)
+    aggregates, improvements = over_training_seeds(table, "mrta")
+    assert aggregates.set_index("policy").loc["ortools", "n_tasks"] == 1
+    row = improvements.set_index("policy").loc["ortools"]  # cell 0 only: codesign 0.9, 0.9 vs ortools 1.0, 0.8
+    assert row["n_tasks"] == 1 and np.isclose(row["probability_of_improvement"], 0.5)
