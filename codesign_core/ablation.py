@@ -37,6 +37,9 @@ CODESIGN_LABEL = "codesign"
 EVALUATION_COLUMNS: tuple[str, ...] = ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed",
                                        "completion_rate")
 CELL_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs", "episode_seed")
+#: the strata of the over-seeds aggregates: evaluation scales (a run's score on a scale is its mean
+#: completion over that scale's instances, as rliable scores a run on a task by its mean return)
+TASK_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs")
 #: columns of :func:`ablation_comparison`'s table
 COMPARISON_COLUMNS: tuple[str, ...] = (
     "variant", "description", "overrides", "seeds", "cells", "iqm", "iqm_low", "iqm_high", "mean", "mean_low",
@@ -192,15 +195,15 @@ def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confi
 
     ``evaluation``: columns :data:`EVALUATION_COLUMNS`, ``policy`` holding variant names (the default as
     ``default``), every variant scored for the same training seeds on the same instances. Per variant: the
-    seeds and evaluation cells, IQM and mean with stratified-bootstrap intervals over training seeds
-    (cells as strata), and, for the ablations, the paired mean difference default minus variant
+    seeds and evaluation scales (a seed's score on a scale: its mean completion there), IQM and mean with
+    stratified-bootstrap intervals over training seeds (scales as strata), and, for the ablations, the paired mean difference default minus variant
     (:func:`paired_seed_difference`) and P(default > variant) with its interval. The default's own row
     has NaN there. Columns :data:`COMPARISON_COLUMNS`.
     """
     from codesign_core.statistics import aggregate_table, improvement_table
 
     _check_evaluation(evaluation)
-    keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": CELL_COLUMNS,
+    keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": TASK_COLUMNS,
             "score_col": "completion_rate", "n_resamples": n_resamples, "confidence": confidence, "seed": seed}
     aggregates = aggregate_table(evaluation, **keys).set_index("policy")
     improvements = improvement_table(evaluation, DEFAULT, **keys).set_index("policy")

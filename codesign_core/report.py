@@ -252,24 +252,25 @@ def ceiling_table(evaluation: pd.DataFrame, case: str) -> pd.DataFrame:
 
 def over_training_seeds(evaluation: pd.DataFrame, case: str, seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The rliable-style aggregates of one case (:mod:`codesign_core.statistics`): per policy, the
-    interquartile mean and the mean of completion over training seeds (runs) and evaluation cells (scale
-    x instance, the strata), with stratified-bootstrap 95 % intervals; and the probability that the
-    co-design improves on each other policy, with its interval. A table without ``training_seed`` (a
+    interquartile mean and the mean of completion over training seeds (runs) and evaluation scales (the
+    strata; a seed's score on a scale is its mean completion over the scale's instances, as rliable scores
+    a run on a task by its mean return), with stratified-bootstrap 95 % intervals; and the probability
+    that the co-design improves on each other policy (on the instances both played), with its interval. A table without ``training_seed`` (a
     run made before training seeds) counts as one seed."""
     from codesign_core.statistics import aggregate_table, improvement_table
 
     rows = evaluation[evaluation["case"] == case]
     if "training_seed" not in rows:
         rows = rows.assign(training_seed=0)
-    keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": ("n_tasks", "n_uavs", "episode_seed"),
+    keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": ("n_tasks", "n_uavs"),
             "score_col": "completion_rate", "seed": seed}
     aggregates = aggregate_table(rows, **keys)
     if CODESIGN not in set(rows["policy"]):
         return aggregates, pd.DataFrame()
-    cells = list(keys["task_cols"])
+    cells = ["n_tasks", "n_uavs", "episode_seed"]
     frames = []
     for policy in [p for p in dict.fromkeys(rows["policy"]) if p != CODESIGN]:
-        # on the cells both played (OR-Tools may play only the first instances of each scale)
+        # on the instances both played (OR-Tools may play only the first instances of each scale)
         played = rows.loc[rows["policy"] == policy, cells].drop_duplicates()
         pair = rows[rows["policy"].isin([CODESIGN, policy])].merge(played, on=cells)
         frames.append(improvement_table(pair, CODESIGN, **keys))
@@ -538,14 +539,16 @@ def _seed_markdown(aggregates: pd.DataFrame, improvements: pd.DataFrame) -> list
     runs = int(aggregates["n_runs"].max()) if len(aggregates) else 0
     lines = ["### Over training seeds", "",
              (f"{runs} training seed(s) per learned policy (heuristics and OR-Tools fly each seed's learned "
-              "talents). Interquartile mean (IQM) and mean of completion over seeds and evaluation cells "
-              "(scale x instance), with stratified-bootstrap 95 % intervals, and the probability that the "
-              "co-design completes more than each other policy (Agarwal et al. 2021, the rliable methods).")]
+              "talents). A seed's score on a scale is its mean completion over the scale's instances; "
+              "interquartile mean (IQM) and mean of these scores over seeds and scales, with "
+              "stratified-bootstrap 95 % intervals over seeds (scales as strata), and the probability that "
+              "the co-design's seed scores beat each other policy's (Agarwal et al. 2021, the rliable "
+              "methods).")]
     if runs < 2:
         lines[-1] += (" **With one training seed these intervals reflect the evaluation instances only: "
                       "they support no claim about training.**")
     shown = pd.DataFrame({
-        "policy": aggregates["policy"], "seeds": aggregates["n_runs"], "cells": aggregates["n_tasks"],
+        "policy": aggregates["policy"], "seeds": aggregates["n_runs"], "scales": aggregates["n_tasks"],
         "IQM [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
                           zip(aggregates["iqm"], aggregates["iqm_low"], aggregates["iqm_high"])],
         "mean [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in

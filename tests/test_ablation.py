@@ -107,15 +107,15 @@ def test_comparison_on_a_hand_checkable_table():
     assert comparison.loc[DEFAULT, "mean"] == pytest.approx(0.75)
     assert comparison.loc[DEFAULT, "iqm"] == pytest.approx(0.75)  # the middle 4 of 8: 0.7, 0.7, 0.8, 0.8
     assert comparison.loc["gae-0.95", "mean"] == pytest.approx(0.65)
-    assert (comparison["seeds"] == 2).all() and (comparison["cells"] == 4).all()
+    assert (comparison["seeds"] == 2).all() and (comparison["cells"] == 2).all()  # strata: the two scales
     gae = comparison.loc["gae-0.95"]
     assert gae["pairs"] == 8
     # every pair differs by exactly 0.1: the difference and both ends of its interval are 0.1
     assert gae["default_minus_variant"] == pytest.approx(0.1)
     assert gae["difference_low"] == pytest.approx(0.1) and gae["difference_high"] == pytest.approx(0.1)
-    # per cell, the default's two seeds against the variant's: e.g. cell 0 {0.8, 0.6} vs {0.7, 0.5} -> 3 of 4
-    assert gae["p_default_better"] == pytest.approx(0.75)
-    assert gae["p_default_better_low"] <= 0.75 <= gae["p_default_better_high"]
+    # per scale, the default's two seed scores against the variant's: 20/2 {0.7, 0.7} vs {0.6, 0.6} -> 4 of 4
+    assert gae["p_default_better"] == pytest.approx(1.0)
+    assert gae["p_default_better_low"] == pytest.approx(1.0) and gae["p_default_better_high"] == pytest.approx(1.0)
     same = comparison.loc["paper-network"]
     assert same["default_minus_variant"] == pytest.approx(0.0) and same["p_default_better"] == pytest.approx(0.5)
     assert same["difference_low"] == pytest.approx(0.0) and same["difference_high"] == pytest.approx(0.0)
@@ -157,7 +157,7 @@ def test_report_gains_an_ablation_section_and_refuses_a_bad_table(tmp_path):
                     "gae-0.95": {0: [0.7, 0.5, 0.6, 0.8], 1: [0.5, 0.7, 0.8, 0.6]}})
     lines = "\n".join(_ablation_markdown(ablation_comparison(table, n_resamples=200)))
     assert "## Ablations" in lines and "| gae-0.95 | GAE lambda 0.95 instead of 1.0 | 2 |" in lines
-    assert "+0.100 [+0.100, +0.100]" in lines and "0.75 [" in lines
+    assert "+0.100 [+0.100, +0.100]" in lines and "1.00 [1.00, 1.00]" in lines
     # a run folder's ablation table that lacks a column, or a variant on other instances, is refused
     (tmp_path / "ablations").mkdir()
     write_table(table, tmp_path / "ablations" / "ablations.parquet", "ablations")

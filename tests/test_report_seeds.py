@@ -21,13 +21,12 @@ def test_over_training_seeds_aggregates_runs_and_gives_the_probability_of_improv
     ], ignore_index=True)
     aggregates, improvements = over_training_seeds(table, "mrta")
     codesign = aggregates.set_index("policy").loc["codesign"]
-    assert codesign["n_runs"] == 2 and codesign["n_tasks"] == 3
-    assert np.isclose(codesign["mean"], np.mean([0.9, 0.8, 0.7, 0.9, 0.9, 0.8]))
+    # one scale: a seed's score is its mean over the instances (0.8 and 0.8667; nearest 0.7333 and 0.7667)
+    assert codesign["n_runs"] == 2 and codesign["n_tasks"] == 1
+    assert np.isclose(codesign["mean"], np.mean([0.8, (0.9 + 0.9 + 0.8) / 3]))
     assert codesign["iqm_low"] <= codesign["iqm"] <= codesign["iqm_high"]
-    # per cell (instance), P(codesign > nearest) over the 2 x 2 seed pairs, ties counting 1/2, then averaged
-    p = [np.mean([(x > y) + 0.5 * (x == y) for x in cx for y in cy]) for cx, cy in
-         (([0.9, 0.9], [0.8, 0.9]), ([0.8, 0.9], [0.8, 0.7]), ([0.7, 0.8], [0.6, 0.7]))]
-    assert np.isclose(improvements.set_index("policy").loc["nearest", "probability_of_improvement"], np.mean(p))
+    # every co-design seed score beats every nearest seed score
+    assert np.isclose(improvements.set_index("policy").loc["nearest", "probability_of_improvement"], 1.0)
 
 
 def test_single_vs_multi_robot_pairs_the_same_instances():
@@ -57,5 +56,5 @@ def test_improvement_over_a_policy_that_played_fewer_instances_pairs_on_those():
                        _rows("mrta", "ortools", 5, 0, [1.0]), _rows("mrta", "ortools", 5, 1, [0.8])], ignore_index=True)
     aggregates, improvements = over_training_seeds(table, "mrta")
     assert aggregates.set_index("policy").loc["ortools", "n_tasks"] == 1
-    row = improvements.set_index("policy").loc["ortools"]  # cell 0 only: codesign 0.9, 0.9 vs ortools 1.0, 0.8
+    row = improvements.set_index("policy").loc["ortools"]  # instance 0 only: codesign 0.9, 0.9 vs ortools 1.0, 0.8
     assert row["n_tasks"] == 1 and np.isclose(row["probability_of_improvement"], 0.5)
