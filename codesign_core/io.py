@@ -163,19 +163,13 @@ def _text(data: bytes, path: Path, what: str, error: type[ValueError]) -> str:
 
 def read_json_file(path: Path, what: str = "JSON file", error: type[ValueError] = CorruptFileError) -> Any:
     """Parse a user-supplied JSON file (regular file, <= 16 MiB, nested <= 64 levels); ``error`` otherwise."""
-    path = Path(path)
-    text = _text(read_user_file(path, what, error=error), path, what, error)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise error(f"cannot read {what} {path}: {exc}") from None
-    except RecursionError:
-        raise error(f"{what} {path} is nested too deeply") from None
-    try:
-        check_nesting(data, f"{what} {path}")
-    except ValueError as exc:
-        raise error(str(exc)) from None
-    return data
+    def parse(text: str) -> Any:
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise error(f"cannot read {what} {path}: {exc}") from None
+
+    return _parse_user_file(Path(path), what, error, parse)
 
 
 def read_yaml_file(path: Path, what: str = "YAML file", error: type[ValueError] = CorruptFileError) -> Any:
@@ -183,14 +177,22 @@ def read_yaml_file(path: Path, what: str = "YAML file", error: type[ValueError] 
     self-referencing anchors refused); ``error`` otherwise. Invalid YAML reads ``... is not valid YAML``."""
     import yaml
 
-    path = Path(path)
+    def parse(text: str) -> Any:
+        try:
+            return yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            where = getattr(exc, "problem_mark", None)
+            line = f" (line {where.line + 1})" if where is not None else ""
+            raise error(f"{what} {path} is not valid YAML{line}") from None
+
+    return _parse_user_file(Path(path), what, error, parse)
+
+
+def _parse_user_file(path: Path, what: str, error: type[ValueError], parse: Callable[[str], Any]) -> Any:
+    """Read a bounded user file as text, ``parse`` it, and refuse documents nested too deeply or too large."""
     text = _text(read_user_file(path, what, error=error), path, what, error)
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        where = getattr(exc, "problem_mark", None)
-        line = f" (line {where.line + 1})" if where is not None else ""
-        raise error(f"{what} {path} is not valid YAML{line}") from None
+        data = parse(text)
     except RecursionError:
         raise error(f"{what} {path} is nested too deeply") from None
     try:
