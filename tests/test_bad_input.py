@@ -414,6 +414,15 @@ CLI_CASES = list(_cli_cases(Path(__import__("tempfile").mkdtemp(prefix="codesign
 
 
 
+def _assert_refused(code: int, capsys, fragment: str, root: Path, before: dict) -> None:
+    """Exit code 2, one line ``error: ...`` naming the problem, no traceback, nothing under ``root`` changed."""
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
+    assert fragment in err, f"the message does not name the problem ({fragment!r}): {err}"
+    assert _snapshot(root) == before, "something was created or changed"
+
+
 @pytest.mark.parametrize("case", CLI_CASES)
 def test_cli_bad_input(case, tmp_path, capsys):
     EXPLOIT_MARKER.unlink(missing_ok=True)
@@ -421,11 +430,7 @@ def test_cli_bad_input(case, tmp_path, capsys):
     before = _snapshot(tmp_path)
     with _time_limit(60):  # a command that opened a FIFO (or read /dev/zero) would block here forever
         code = main(argv)
-    assert code == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
-    assert fragment in err, f"the message does not name the problem ({fragment!r}): {err}"
-    assert _snapshot(tmp_path) == before, "something was created or changed"
+    _assert_refused(code, capsys, fragment, tmp_path, before)
     assert not EXPLOIT_MARKER.exists(), "code from a file was executed"
 
 
@@ -845,9 +850,5 @@ def test_cli_refuses_unusable_places_and_silent_services(case, tmp_path, capsys,
     start = time.monotonic()
     with listener, _time_limit(60):
         code = main(argv)
-    assert code == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
-    assert fragment in err, f"the message does not name the problem ({fragment!r}): {err}"
-    assert _snapshot(tmp_path) == before, "something was created or changed"
+    _assert_refused(code, capsys, fragment, tmp_path, before)
     assert time.monotonic() - start < 30, "a service that does not answer must be refused quickly"
