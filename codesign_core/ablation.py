@@ -68,6 +68,12 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "talent log-prob and entropy counted at every decision (the authors' code), not at the design "
             "step only (the paper)"),
     Variant("gae-0.95", {"gae_lambda": 0.95}, "GAE lambda 0.95 instead of 1.0"),
+    Variant("reward-per-success", {"reward_timing": "per_success"},
+            "the reward 10/N_T paid at each success instead of 10 x completion at the episode's end (the same "
+            "return at gamma 1)"),
+    Variant("imitation-warm-start", {"imitation_decisions": 65536, "imitation_epochs": 8},
+            "behaviour cloning of nearest-feasible (65,536 expert decisions, 8 epochs, talents uniform over "
+            "the boundary) before PPO, at the same PPO budget"),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)

@@ -183,6 +183,13 @@ class TrainingConfig(_Strict):
     hops: int = Field(3, ge=0, le=6)
     encoder_layers: int = Field(2, ge=1, le=8)
     decision_features: bool = Field(True, description="distance/slack/range-margin features in the pointer")
+    reward_timing: Literal["episode_end", "per_success"] = Field("episode_end", description=(
+        "when the reward 10 x completion is paid: all at the episode's end (the paper) or 10/N_T at each "
+        "success (the same return at gamma 1, earlier credit)"))
+    imitation_decisions: int = Field(0, ge=0, le=10**8, description=(
+        "behaviour cloning of nearest-feasible before PPO (codesign_core/imitation.py): this many expert "
+        "decisions, talents drawn uniformly over the boundary; 0 = none (the paper)"))
+    imitation_epochs: int = Field(8, ge=1, le=100, description="passes over the expert decisions")
     checkpoint_every: int = Field(1, ge=1, le=10**6, description="updates between checkpoints")
     keep_checkpoints: int = Field(3, ge=1, le=1000, description="most recent checkpoints kept on disk")
     seeds: int = Field(1, ge=1, le=32, description="independent training seeds of every learned policy "

@@ -26,6 +26,7 @@ VecEnv, run PPO's update (SB3's own ``train()``, fed episode-grouped minibatches
 from __future__ import annotations
 
 import io
+import json
 import re
 import time
 import warnings
@@ -41,7 +42,7 @@ from codesign_core.config import TrainingConfig
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.io import atomic_write_bytes, read_table, write_table
+from codesign_core.io import atomic_write_bytes, atomic_write_text, read_table, write_table
 
 CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
 HISTORY_TABLE = "training_history"
@@ -210,6 +211,30 @@ def in_process_env(spec: EnvSpec, n_envs: int, boundary, pinned_talents, seed: i
     return TalentVecEnv(spec, n_envs, boundary=boundary, pinned_talents=pinned_talents, seed=seed)
 
 
+def training_env_spec(settings: TrainingConfig) -> EnvSpec:
+    """The environment a training plays: its scale and reward timing, the default rules."""
+    return EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs), reward_timing=settings.reward_timing)
+
+
+#: parallel episodes of the behaviour-cloning demonstrations (cheap: the expert is a vectorized rule)
+IMITATION_ENVS = 64
+
+
+def imitation_warm_start(model, settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents,
+                         seed: int, out_dir: Path) -> dict:
+    """Clone nearest-feasible into ``model.policy`` before PPO (:mod:`codesign_core.imitation`) on
+    instances of their own seed stream; the record goes to ``out_dir/imitation.json``."""
+    from codesign_core.imitation import warm_start
+
+    stream = int(np.random.SeedSequence([seed, 0x1A17]).generate_state(1)[0])
+    env = TalentVecEnv(training_env_spec(settings), IMITATION_ENVS, boundary=boundary, pinned_talents=pinned_talents,
+                       seed=stream)
+    record = warm_start(model.policy, env, settings.imitation_decisions, settings.imitation_epochs,
+                        settings.batch_size, settings.learning_rate, seed=stream)
+    atomic_write_text(out_dir / "imitation.json", json.dumps(record, indent=2) + "\n")
+    return record
+
+
 def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents, env_seed: int,
                seed: int = 0, env_factory=in_process_env):
     """The PPO model (policy, algorithm, VecEnv) for co-design or fixed talents.
@@ -222,8 +247,7 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
     from codesign_core.policy.buffer import InstanceRolloutBuffer
     from codesign_core.policy.sb3_policy import TalentInfusedPolicy
 
-    spec = EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs))
-    env = env_factory(spec, settings.n_envs, boundary, pinned_talents, env_seed)
+    env = env_factory(training_env_spec(settings), settings.n_envs, boundary, pinned_talents, env_seed)
     policy_kwargs = dict(policy_config=settings.policy_config(), codesign=boundary is not None,
                          talent_log_prob_every_decision=settings.talent_log_prob_every_decision)
     return PPO(
@@ -269,6 +293,8 @@ def train(
         model.policy.load_state_dict(state["policy"])
         model.policy.optimizer.load_state_dict(state["optimizer"])
         model.num_timesteps = int(state["num_timesteps"])
+    elif settings.imitation_decisions > 0:  # a fresh training: the warm start, then PPO
+        imitation_warm_start(model, settings, boundary, pinned_talents, seed, out_dir)
     model.set_logger(configure(str(out_dir / "tensorboard"), ["tensorboard"]))
     stats = EpisodeStats()
     total = int(settings.total_decisions)

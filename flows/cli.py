@@ -354,7 +354,8 @@ def nested(
 def ablate(
     run_dir: Annotated[Path, typer.Option("--run", help="A finished run folder (from `codesign run`).")],
     variants: Annotated[str | None, typer.Option(
-        help="Comma-separated ablations (default: all): paper-network, talent-logprob-every-decision, gae-0.95.")] = None,
+        help=("Comma-separated ablations (default: all): paper-network, talent-logprob-every-decision, gae-0.95, "
+              "reward-per-success, imitation-warm-start."))] = None,
     seeds: Annotated[int | None, typer.Option(min=2, max=32, help=(
         "Training seeds per variant (default: the run's, at least 2); seeds the run lacks are trained for the "
         "default variant too."))] = None,

@@ -37,6 +37,8 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     assert VARIANTS["paper-network"].overrides == {"decision_features": False}
     assert VARIANTS["talent-logprob-every-decision"].overrides == {"talent_log_prob_every_decision": True}
     assert VARIANTS["gae-0.95"].overrides == {"gae_lambda": 0.95}
+    assert VARIANTS["reward-per-success"].overrides == {"reward_timing": "per_success"}
+    assert VARIANTS["imitation-warm-start"].overrides["imitation_decisions"] > 0
     assert unchanged_variants(training, list(ABLATIONS)) == []  # the defaults are what the ablations change
     assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
 
@@ -53,7 +55,8 @@ def test_variants_are_parsed_in_registry_order_and_unknown_ones_refused():
     assert parse_variants(None) == list(ABLATIONS)
     assert parse_variants("gae-0.95, paper-network") == ["paper-network", "gae-0.95"]
     for bad in ("gae-0.9", "default", "", "paper-network,,gae-0.95"):
-        with pytest.raises(ValueError, match="choose from paper-network, talent-logprob-every-decision, gae-0.95"):
+        with pytest.raises(ValueError, match="choose from paper-network, talent-logprob-every-decision, gae-0.95, reward-per-success, "
+                                             "imitation-warm-start"):
             parse_variants(bad)
 
 

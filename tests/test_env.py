@@ -273,3 +273,26 @@ def test_vec_env_state_restores_the_episodes_in_flight(codesign):
         smaller.set_state(state)
     after = smaller._observe()
     assert all(np.array_equal(before[k], after[k]) for k in before)
+
+
+def test_reward_per_success_pays_the_same_return_earlier():
+    """reward_timing='per_success': 10/N_T at each success, summing to the episode-end reward, on the same
+    episodes (the rules do not change); the default pays everything at the end."""
+    nearest = make_heuristic("nearest")
+    cores = {timing: BatchedMRTAFlood(EnvSpec(InstanceSpec(30, 3), reward_timing=timing), 6)
+             for timing in ("episode_end", "per_success")}
+    returns, paid_before_end = {}, {}
+    for timing, core in cores.items():
+        core.reset(np.arange(6), np.array([9.4, 33.0, 3.0]))
+        total, early = np.zeros(6), np.zeros(6)
+        while not core.done.all():
+            running = ~core.done
+            reward, terminated, _ = core.step(nearest(core))
+            total += reward
+            early += np.where(running & ~terminated, reward, 0.0)
+        returns[timing], paid_before_end[timing] = total, early
+    np.testing.assert_allclose(returns["per_success"], returns["episode_end"])
+    np.testing.assert_allclose(returns["episode_end"], 10.0 * cores["episode_end"].n_success / 30)
+    assert (paid_before_end["episode_end"] == 0).all() and (paid_before_end["per_success"] > 0).all()
+    with pytest.raises(ValueError, match="reward_timing"):
+        EnvSpec(InstanceSpec(30, 3), reward_timing="sometimes")

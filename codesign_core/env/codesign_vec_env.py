@@ -19,7 +19,7 @@ import numpy as np
 from gymnasium import spaces
 
 from codesign_core.boundary import TalentBoundary
-from codesign_core.env.core import EnvSpec
+from codesign_core.env.core import REWARD_SCALE, EnvSpec
 from codesign_core.env.vec_env import MRTAFloodVecEnv
 
 EPISODE_ID_MODULUS = 2**24
@@ -118,14 +118,17 @@ class TalentVecEnv(MRTAFloodVecEnv):
         finished = np.flatnonzero(terminated)
         if finished.size:
             final = self._observe()
+            n_success, n_tasks = self.core.n_success, self.core.spec.n_tasks
             for i in finished:
                 infos[i] = {
                     "terminal_observation": {key: value[i] for key, value in final.items()},
-                    "n_success": int(self.core.n_success[i]),
-                    "completion_rate": float(self.core.n_success[i] / self.core.spec.n_tasks),
+                    "n_success": int(n_success[i]),
+                    "completion_rate": float(n_success[i] / n_tasks),
                     "talents": self.core.talents[i].copy(),
                     "invalid_action": bool(invalid[i]),
-                    "episode": {"r": float(rewards[i]), "l": int(self.core.decisions[i]) + int(self.codesign)},
+                    # the episode's return under either reward timing
+                    "episode": {"r": REWARD_SCALE * float(n_success[i] / n_tasks),
+                                "l": int(self.core.decisions[i]) + int(self.codesign)},
                 }
             self._restart(finished)
         return self._observe(), rewards, terminated, infos

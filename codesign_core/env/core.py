@@ -20,7 +20,9 @@ Rules (units km, h, km/h):
   allowed can never get a task again: it retires.
 * Unclaimed tasks whose deadline passed are missed. At each decision instant arrivals up to that
   instant are booked first. The episode ends at the first instant when every task is completed or
-  missed, or when every UAV has retired. Reward ``10 x successes / N_T`` at the end, 0 elsewhere.
+  missed, or when every UAV has retired. Reward ``10 x successes / N_T`` at the end, 0 elsewhere (the
+  paper's timing, ``reward_timing='episode_end'``); ``reward_timing='per_success'`` pays ``10 / N_T`` at
+  the decision whose move books each success instead, the same return at gamma = 1 but earlier credit.
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ UNRESOLVED, SUCCESS, LATE, MISSED = kernels.UNRESOLVED, kernels.SUCCESS, kernels
 #: tolerance of the feasibility tests (km and h); floating-point sums of leg lengths must not flip them
 EPS = kernels.EPS
 REWARD_SCALE = 10.0
+#: when the reward is paid: all at the episode's end (the paper) or 10 / N_T at each success
+REWARD_TIMINGS = ("episode_end", "per_success")
 
 
 @dataclass(frozen=True)
@@ -48,10 +52,13 @@ class EnvSpec:
     horizon_h: float = 2.0
     charge_time_h: float = 50.0 / 60.0  # empty to full (paper: 50 min)
     allow_late_arrivals: bool = False
+    reward_timing: str = "episode_end"
 
     def __post_init__(self) -> None:
         if not self.horizon_h > 0 or not self.charge_time_h >= 0:
             raise ValueError("horizon_h must be > 0 and charge_time_h >= 0")
+        if self.reward_timing not in REWARD_TIMINGS:
+            raise ValueError(f"reward_timing must be one of {', '.join(REWARD_TIMINGS)}")
 
     @property
     def n_tasks(self) -> int:
@@ -228,7 +235,7 @@ class BatchedMRTAFlood:
         Episodes already done, and episodes outside ``acting`` (bool (B,), default all), ignore their
         action and return reward 0, terminated False. An action the mask forbids raises ``ValueError``
         (``invalid_action='raise'``) or ends that episode with the reward of the successes so far
-        (``'terminate'``).
+        (``'terminate'``; with ``reward_timing='per_success'`` they were paid already).
         """
         actions = np.asarray(actions).reshape(-1)
         if actions.shape[0] != self.batch_size:
@@ -247,8 +254,9 @@ class BatchedMRTAFlood:
             )
         reward = np.zeros(self.batch_size)
         terminated = np.zeros(self.batch_size, dtype=bool)
+        per_success = self.spec.reward_timing == "per_success"
         if invalid.any():
-            reward[invalid] = self._final_reward(invalid)
+            reward[invalid] = 0.0 if per_success else self._final_reward(invalid)
             terminated[invalid] = True
             self.done[invalid] = True
             self.mask[invalid] = False
@@ -261,11 +269,14 @@ class BatchedMRTAFlood:
         act = running & valid & ~empty
         if act.any():
             envs = np.flatnonzero(act)
+            before = self.n_success[envs] if per_success else None
             self._apply(envs, safe[envs])
             finished = self._advance(envs)
-            if finished.size:
+            if per_success:
+                reward[envs] = REWARD_SCALE * (self.n_success[envs] - before) / self.spec.n_tasks
+            elif finished.size:
                 reward[finished] = self._final_reward(finished)
-                terminated[finished] = True
+            terminated[finished] = True
         return reward, terminated, invalid
 
     # ------------------------------------------------------------------ transitions (compiled kernels)

@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
+from codesign_core.env.core import REWARD_SCALE, BatchedMRTAFlood, EnvSpec
 from codesign_core.env.observation import Observer, observation_space
 
 
@@ -93,7 +93,8 @@ class MRTAFloodVecEnv(VecEnv):
                     "n_success": int(n_success[i]),
                     "completion_rate": float(n_success[i] / self.core.spec.n_tasks),
                     "invalid_action": bool(invalid[i]),
-                    "episode": {"r": float(rewards[i]), "l": int(self.core.decisions[i])},
+                    "episode": {"r": REWARD_SCALE * float(n_success[i] / self.core.spec.n_tasks),
+                                "l": int(self.core.decisions[i])},
                 }
             self._restart(done)
         return self.observer.observe(), rewards.astype(np.float32), terminated.copy(), infos
