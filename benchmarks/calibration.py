@@ -18,14 +18,14 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from codesign_core.boundary import TalentBoundary  # noqa: E402
-from codesign_core.env.instance import episode_seeds  # noqa: E402
-from codesign_core.evaluation import Scale, evaluate_chunk, summarize  # noqa: E402
-from codesign_core.io import write_table  # noqa: E402
-from codesign_core.ortools_planner import PlannerConfig  # noqa: E402
+from codesign_core.boundary import TalentBoundary
+from codesign_core.env.instance import episode_seeds
+from codesign_core.evaluation import Scale, evaluate_chunk, summarize
+from codesign_core.io import write_table
+from codesign_core.ortools_planner import PlannerConfig
 
 POINTS = {"low-range": (0.1, 0.5), "mid": (0.5, 0.5), "high-range": (0.9, 0.5)}
 SCALES = (Scale(50, 5), Scale(100, 10), Scale(150, 15))

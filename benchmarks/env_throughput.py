@@ -21,14 +21,14 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
+import gymnasium as gym
+import numpy as np
 
-import codesign_core  # noqa: E402,F401
-from codesign_core.env.core import BatchedMRTAFlood, EnvSpec  # noqa: E402
-from codesign_core.env.instance import InstanceSpec, episode_seeds  # noqa: E402
-from codesign_core.evaluation import Scale, evaluate_chunk  # noqa: E402
-from codesign_core.heuristics import FeasibleRandom  # noqa: E402
+import codesign_core  # noqa: F401
+from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
+from codesign_core.env.instance import InstanceSpec, episode_seeds
+from codesign_core.evaluation import Scale, evaluate_chunk
+from codesign_core.heuristics import FeasibleRandom
 
 TALENTS = (9.4, 33.0, 3)
 
@@ -40,7 +40,7 @@ def batched(decisions: int = 300_000, batch: int = 256) -> float:
     done, start = 0, time.perf_counter()
     while done < decisions:
         running = int((~core.done).sum())
-        _, terminated, _ = core.step(policy(core))
+        _, _terminated, _ = core.step(policy(core))
         done += running
         finished = np.flatnonzero(core.done)
         if finished.size:  # keep the batch full, as a training rollout does
@@ -79,7 +79,7 @@ def main() -> None:
         sizes = {"decisions": 2000}
     else:
         sizes = {}
-    make = lambda: gym.make("MRTAFlood-v0", n_tasks=50, n_uavs=5, talents=TALENTS)  # noqa: E731
+    make = lambda: gym.make("MRTAFlood-v0", n_tasks=50, n_uavs=5, talents=TALENTS)
     result = {
         "benchmark": "env_throughput",
         "batched_decisions_per_s": round(statistics.median(batched(**sizes) for _ in range(args.repeats))),

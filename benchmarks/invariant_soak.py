@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from codesign_core.env.soak import run_invariant_soak  # noqa: E402
+from codesign_core.env.soak import run_invariant_soak
 
 
 def main() -> None:

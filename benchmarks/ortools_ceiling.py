@@ -20,12 +20,12 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from codesign_core.env.core import BatchedMRTAFlood, EnvSpec  # noqa: E402
-from codesign_core.env.instance import InstanceSpec, episode_seeds  # noqa: E402
-from codesign_core.evaluation import Scale, evaluate_chunk, parse_scales  # noqa: E402
-from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instance  # noqa: E402
+from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
+from codesign_core.env.instance import InstanceSpec, episode_seeds
+from codesign_core.evaluation import Scale, evaluate_chunk, parse_scales
+from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
 
 #: the issue's talents, the quick run's co-design and baselines, and docs/calibration.md's three points
 TALENTS = {

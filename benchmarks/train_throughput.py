@@ -16,17 +16,17 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-from stable_baselines3 import PPO  # noqa: E402
-from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 
-from codesign_core.boundary import TalentBoundary  # noqa: E402
-from codesign_core.env.codesign_vec_env import TalentVecEnv  # noqa: E402
-from codesign_core.env.core import EnvSpec  # noqa: E402
-from codesign_core.env.instance import InstanceSpec  # noqa: E402
-from codesign_core.policy.buffer import InstanceRolloutBuffer  # noqa: E402
-from codesign_core.policy.sb3_policy import TalentInfusedPolicy  # noqa: E402
+from codesign_core.boundary import TalentBoundary
+from codesign_core.env.codesign_vec_env import TalentVecEnv
+from codesign_core.env.core import EnvSpec
+from codesign_core.env.instance import InstanceSpec
+from codesign_core.policy.buffer import InstanceRolloutBuffer
+from codesign_core.policy.sb3_policy import TalentInfusedPolicy
 
 BOUNDARY = TalentBoundary(
     range_min_km=6.7, range_max_km=12.2, speed_quantiles=(0.05, 0.95), speed_degree=1,

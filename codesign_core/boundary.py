@@ -129,9 +129,6 @@ class TalentBoundary:
         decoded = np.clip(np.floor(self.capacity_surface(r, v)), self.capacity_min, self.capacity_max)
         return (r >= self.range_min_km) & (r <= self.range_max_km) & (v >= lower) & (v <= upper) & (c <= decoded)
 
-    def decode_frame(self, y: np.ndarray) -> pd.DataFrame:
-        return pd.DataFrame(self.decode(y))
-
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:
         return {

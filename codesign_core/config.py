@@ -23,7 +23,6 @@ from codesign_core.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyB
 
 PRESETS: tuple[str, ...] = ("smoke", "quick", "paper")
 CASES: tuple[str, ...] = ("mrta", "srta")
-EXECUTORS: tuple[str, ...] = ("threads", "processes", "ray")
 
 
 class ConfigError(ValueError):

@@ -79,6 +79,7 @@ def write_table(frame: pd.DataFrame, path: Path, table: str) -> None:
 
 def read_table(path: Path, table: str) -> pd.DataFrame:
     """Read a table written by :func:`write_table`; raise :class:`CorruptFileError` if it is not one."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     path = Path(path)
@@ -86,7 +87,7 @@ def read_table(path: Path, table: str) -> pd.DataFrame:
         raise CorruptFileError(f"table not found: {path}")
     try:
         arrow = pq.read_table(path)
-    except Exception as exc:  # pyarrow raises several types for truncated / foreign files
+    except (pa.ArrowException, OSError, ValueError) as exc:  # truncated, foreign or unreadable files
         raise CorruptFileError(f"cannot read Parquet file {path}: {exc}") from None
     metadata = arrow.schema.metadata or {}
     if metadata.get(TABLE_KEY) != table.encode():

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import html
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -51,8 +51,6 @@ PAPER_COSTS: dict[str, str] = {
     "evaluate": "not reported",
     "finalize-morphology": "2.3 min (MDPSO)",
 }
-
-TALENT_COLUMNS = ("range_km", "speed_kmh", "capacity")
 
 
 class ReportInputError(CorruptFileError):
@@ -451,24 +449,24 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
     cfg = run.config
     training, evaluation = cfg.get("training", {}), cfg.get("evaluation", {})
     pareto = cfg.get("pareto", {})
-    generated = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    generated = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     lines = [
         f"# Co-design reproduction report: preset `{cfg.get('preset', '?')}`, seed {cfg.get('seed', '?')}",
         "",
-        f"Run folder `{run.folder}`, report generated {generated}. Budgets: NSGA-II {pareto.get('runs')} runs x "
+        (f"Run folder `{run.folder}`, report generated {generated}. Budgets: NSGA-II {pareto.get('runs')} runs x "
         f"population {pareto.get('pop_size')} x {pareto.get('generations')} generations; "
         f"{int(training.get('total_decisions', 0)):,} training decisions per policy "
         f"({training.get('n_tasks')} tasks, {training.get('n_uavs')} UAVs for MRTA, 1 UAV for SRTA); "
         f"{evaluation.get('episodes')} unseen evaluation episodes per scale, the same instances for every policy; "
         f"OR-Tools {_ortools_budget(evaluation)} per instance. The paper: 6 x 120 x 40, about 20M "
-        "decisions, 250 episodes.",
+        "decisions, 250 episodes."),
         "",
         _network_statement(training),
         "",
-        "Completion rate = tasks served before their deadline / tasks. *bound* = the mean reachability bound "
+        ("Completion rate = tasks served before their deadline / tasks. *bound* = the mean reachability bound "
         "(tasks a UAV could serve flying straight from the depot, on time and with range to return). "
         "Intervals are 95 % bootstrap intervals of the mean over episodes; differences are paired on the same "
-        "instances.",
+        "instances."),
         "",
     ]
     for case in run.cases:
@@ -510,8 +508,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
             lines += [f"![{case} completion](figures/{figures[f'completion_{case}'].name})", ""]
         lines += _seed_markdown(*over_training_seeds(run.evaluation, case, seed))
         lines += ["### Designs (paper Table 2)", "",
-                  "Target talents, the morphology PSO finds for them (package count fixed to the target "
-                  "capacity) and the talents that morphology achieves; *error* is the normalized distance.", "",
+                  ("Target talents, the morphology PSO finds for them (package count fixed to the target "
+                  "capacity) and the talents that morphology achieves; *error* is the normalized distance."), "",
                   _design_markdown(design_table(run.morphology, case)), ""]
     single_multi = single_vs_multi_robot(run.evaluation, seed=seed)
     if len(single_multi):
@@ -529,8 +527,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
     if run.ablation_comparison is not None:
         lines += _ablation_markdown(run.ablation_comparison)
     lines += ["## Compute cost (paper section 4.G)", "",
-              "Wall time of each stage on this machine, as the flow measured it; stages that train both "
-              "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti.",
+              ("Wall time of each stage on this machine, as the flow measured it; stages that train both "
+              "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti."),
               "", _cost_markdown(cost_table(run.costs, run.histories)), ""]
     return "\n".join(lines)
 
@@ -574,12 +572,12 @@ def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
     })
     low, high = summary["codesign_minus_best_candidate_ci"]
     return ["## Nested co-design (docs/design.md §8)", "",
-            f"{summary['candidates']} fixed-talent trainings on Pareto designs spread over the MRTA front, "
+            (f"{summary['candidates']} fixed-talent trainings on Pareto designs spread over the MRTA front, "
             f"evaluated with the co-design on the same instances at the training scale. Cost ratio "
             f"{summary['cost_ratio']:.1f} (their training time / the co-design's; the paper estimates "
             f"{summary['paper_estimated_cost_ratio']:.0f}). Best candidate: `{summary['best_candidate']}`"
             f"{' (the one nearest the co-designed talents)' if summary['best_is_nearest_candidate'] else ''}; "
-            f"co-design minus it: {summary['codesign_minus_best_candidate']:+.3f} [{low:+.3f}, {high:+.3f}].", "",
+            f"co-design minus it: {summary['codesign_minus_best_candidate']:+.3f} [{low:+.3f}, {high:+.3f}]."), "",
             _markdown_table(shown), ""]
 
 

@@ -248,8 +248,8 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
     from codesign_core.policy.sb3_policy import TalentInfusedPolicy
 
     env = env_factory(training_env_spec(settings), settings.n_envs, boundary, pinned_talents, env_seed)
-    policy_kwargs = dict(policy_config=settings.policy_config(), codesign=boundary is not None,
-                         talent_log_prob_every_decision=settings.talent_log_prob_every_decision)
+    policy_kwargs = {"policy_config": settings.policy_config(), "codesign": boundary is not None,
+                     "talent_log_prob_every_decision": settings.talent_log_prob_every_decision}
     return PPO(
         TalentInfusedPolicy, env, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
         batch_size=settings.batch_size, n_epochs=settings.n_epochs, gamma=settings.gamma,

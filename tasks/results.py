@@ -85,4 +85,4 @@ def set_aside_foreign_records(folder: Path) -> list[Path]:
 
 
 #: task options of every cached stage: key = inputs + task source, results persisted as JSON/Parquet
-CACHED = dict(cache_policy=INPUTS + TASK_SOURCE, persist_result=True, result_serializer=TableSerializer())
+CACHED = {"cache_policy": INPUTS + TASK_SOURCE, "persist_result": True, "result_serializer": TableSerializer()}

@@ -22,7 +22,7 @@ def test_every_command_has_help(command, capsys):
 def test_console_script_reports_bad_input_without_traceback(tmp_path):
     exe = Path(sys.executable).with_name("codesign")
     result = subprocess.run([str(exe), "pareto", "--out", str(tmp_path / "o"), "--runs", "0"],
-                            capture_output=True, text=True, timeout=120)
+                            capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0 and "Traceback" not in result.stderr
     assert "pareto.runs" in result.stderr

@@ -80,7 +80,7 @@ def test_ui_listens_on_loopback_only(prefect_server):
     except socket.gaierror:  # a host name that does not resolve: check the interfaces' addresses instead
         addresses = set()
     if shutil.which("hostname"):
-        addresses |= set(subprocess.run(["hostname", "-I"], capture_output=True, text=True).stdout.split())
+        addresses |= set(subprocess.run(["hostname", "-I"], capture_output=True, text=True, check=False).stdout.split())
     addresses -= {"127.0.0.1", "::1"}
     for address in addresses:  # another interface of this machine must not answer
         with socket.socket(socket.AF_INET6 if ":" in address else socket.AF_INET) as sock:

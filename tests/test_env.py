@@ -46,7 +46,7 @@ def test_make_exposes_instance_mask_and_final_info():
     assert inst.task_xy_km.shape == (50, 2) and inst.depot_xy_km.shape == (2,) and inst.deadline_h.shape == (50,)
     terminated, rng = False, np.random.default_rng(0)
     while not terminated:
-        obs, reward, terminated, truncated, info = env.step(rng.choice(np.flatnonzero(obs["mask"])))
+        obs, reward, terminated, _truncated, info = env.step(rng.choice(np.flatnonzero(obs["mask"])))
     assert {"n_success", "n_tasks", "completion_rate"} <= set(info)
     assert reward == pytest.approx(10 * info["n_success"] / 50) and info["completion_rate"] == info["n_success"] / 50
 
@@ -200,7 +200,7 @@ def test_batched_core_and_gym_env_agree_decision_for_decision(n_tasks, n_uavs):
             if terminated:
                 break
             assert np.array_equal(obs["mask"].astype(bool), mask[i])
-            obs, reward, terminated, _, info = env.step(act[i])
+            obs, _reward, terminated, _, info = env.step(act[i])
         assert terminated and info["n_success"] == core.n_success[i]
 
 
@@ -216,7 +216,7 @@ def test_random_rollout_through_every_variant(n_tasks, n_uavs, late, adjacency):
         assert ("adjacency" in obs) == adjacency
         for _ in range(10 * n_tasks):
             assert env.observation_space.contains(obs)
-            obs, reward, terminated, truncated, info = env.step(rng.choice(np.flatnonzero(obs["mask"])))
+            obs, _reward, terminated, truncated, info = env.step(rng.choice(np.flatnonzero(obs["mask"])))
             if terminated:
                 break
         assert terminated and 0.0 <= info["completion_rate"] <= 1.0 and not truncated

@@ -28,7 +28,7 @@ def make_model(codesign=True, every=False, n_envs=4, seed=0, grouped=True):
     spec = EnvSpec(InstanceSpec(12, 2))
     env = (TalentVecEnv(spec, n_envs, boundary=BOUNDARY, seed=seed) if codesign
            else TalentVecEnv(spec, n_envs, pinned_talents=(9.4, 33.0, 3), seed=seed))
-    kwargs = dict(policy_config=SMALL, codesign=codesign, talent_log_prob_every_decision=every)
+    kwargs = {"policy_config": SMALL, "codesign": codesign, "talent_log_prob_every_decision": every}
     return PPO(TalentInfusedPolicy, env, n_steps=32, batch_size=64, n_epochs=1, gamma=1.0, seed=seed,
                policy_kwargs=kwargs, verbose=0, rollout_buffer_class=InstanceRolloutBuffer if grouped else None)
 
@@ -125,7 +125,7 @@ def _talent_grad(model, design: bool) -> float:
         obs, *_ = env.step(np.column_stack([np.zeros(env.num_envs), np.full((env.num_envs, 2), 0.5)]))
     tensors = {k: torch.as_tensor(v) for k, v in obs.items()}
     model.policy.zero_grad()
-    actions, _, log_prob = model.policy(tensors)
+    _actions, _, log_prob = model.policy(tensors)
     log_prob.sum().backward()
     grads = [p.grad for p in model.policy.net.talents.parameters()]
     return sum(float(g.abs().sum()) for g in grads if g is not None)

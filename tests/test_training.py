@@ -56,7 +56,7 @@ def test_fixed_talent_training_keeps_its_talents(prefect_api, tmp_path):
     assert main(["train", "--preset", "smoke", "--out", str(out), "--talents", "fixed:9.4,33,3"]) == 0
     history = read_table(out / "training_history.parquet", "training_history")
     assert (history["talent_range_km"] == 9.4).all() and (history["talent_std_y1"] == 0).all()
-    state = load_checkpoint(sorted((out / "checkpoints").glob("*.pt"))[-1])
+    state = load_checkpoint(max((out / "checkpoints").glob("*.pt")))
     assert state["codesign"] is False and state["pinned_talents"] == [9.4, 33.0, 3.0]
     assert main(["train", "--preset", "smoke", "--out", str(out)]) == 2  # a fixed-talent folder is not co-design
     assert main(["train", "--preset", "smoke", "--out", str(out), "--talents", "fixed:9.4,33,4"]) == 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -69,7 +70,7 @@ class MRTAFloodEnv(gym.Env):
     instance seed is drawn from the env's generator. ``reset(options={"talents": ...})`` changes talents.
     """
 
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict] = {"render_modes": []}
 
     def __init__(
         self,
@@ -132,7 +133,7 @@ class MRTAFloodEnv(gym.Env):
         return self._obs(), float(reward[0]), bool(terminated[0]), False, info
 
     def action_masks(self) -> np.ndarray:
-        """Allowed actions (sb3-contrib's MaskablePPO reads this)."""
+        """Allowed actions (the ``action_masks`` convention of masked-action learners such as MaskablePPO)."""
         return self.core.mask[0].copy()
 
     def _obs(self) -> dict[str, np.ndarray]:

@@ -112,7 +112,7 @@ class MRTAFloodVecEnv(VecEnv):
         setattr(self, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        if method_name == "action_masks":  # sb3-contrib's MaskablePPO asks every sub-env for its mask
+        if method_name == "action_masks":  # masked-action learners (MaskablePPO) ask every sub-env for its mask
             masks = self.action_masks()
             return [masks[i] for i in self._get_indices(indices)]
         return [getattr(self, method_name)(*method_args, **method_kwargs)] * len(self._get_indices(indices))
