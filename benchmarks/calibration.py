@@ -23,9 +23,10 @@ import pandas as pd
 
 from codesign_core.boundary import TalentBoundary
 from codesign_core.env.instance import episode_seeds
-from codesign_core.evaluation import Scale, evaluate_chunk, summarize
+from codesign_core.evaluation import evaluate_chunk, summarize
 from codesign_core.io import write_table
 from codesign_core.ortools_planner import PlannerConfig
+from codesign_core.vocabulary import Scale, talent_array
 
 POINTS = {"low-range": (0.1, 0.5), "mid": (0.5, 0.5), "high-range": (0.9, 0.5)}
 SCALES = (Scale(50, 5), Scale(100, 10), Scale(150, 15))
@@ -52,8 +53,7 @@ def main() -> None:
     planner = PlannerConfig(solution_limit=args.ortools_solution_limit, time_limit_s=args.ortools_time_limit)
     jobs = []
     for label, y in POINTS.items():
-        decoded = boundary.decode(np.array([y]))
-        talents = np.array([decoded["range_km"][0], decoded["speed_kmh"][0], decoded["capacity"][0]], float)
+        talents = talent_array(boundary.decode(np.array([y])))[0]
         for scale in SCALES:
             seeds = episode_seeds(0, scale.n_tasks, args.episodes)
             for policy in ("feas-rnd", "edf", "nearest"):

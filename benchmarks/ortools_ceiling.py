@@ -24,8 +24,9 @@ import numpy as np
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, episode_seeds
-from codesign_core.evaluation import Scale, evaluate_chunk, parse_scales
+from codesign_core.evaluation import evaluate_chunk
 from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
+from codesign_core.vocabulary import Scale, parse_scales
 
 #: the issue's talents, the quick run's co-design and baselines, and docs/calibration.md's three points
 TALENTS = {

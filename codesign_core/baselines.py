@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from codesign_core.uav_model import TALENT_COLUMNS
+from codesign_core.vocabulary import TALENT_COLUMNS
 
 
 def _nearest(candidates: pd.DataFrame, talents: np.ndarray, front: pd.DataFrame) -> pd.Series:

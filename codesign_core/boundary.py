@@ -33,6 +33,7 @@ import pandas as pd
 from codesign_core.io import SCHEMA_VERSION, CorruptFileError, atomic_write_text, read_json_file
 from codesign_core.limits import MAX_CAPACITY, MAX_RANGE_KM, MAX_SPEED_KMH, is_whole_number
 from codesign_core.pareto import beyond_front_mask
+from codesign_core.vocabulary import TALENT_COLUMNS, talent_array
 
 #: relative depths at which the beyond-front share is also reported (see :func:`measure_beyond_front`)
 BEYOND_DEPTHS: tuple[float, ...] = (0.01, 0.05)
@@ -375,9 +376,8 @@ def measure_beyond_front(
     if samples < 1:
         raise ValueError(f"samples must be >= 1, got {samples}")
     y = np.random.default_rng(seed).uniform(size=(samples, 2))
-    decoded = boundary.decode(y)
-    points = np.stack([decoded["range_km"], decoded["speed_kmh"], decoded["capacity"]], axis=1)
-    front = pareto[["range_km", "speed_kmh", "capacity"]].to_numpy(float)
+    points = talent_array(boundary.decode(y))
+    front = pareto[list(TALENT_COLUMNS)].to_numpy(float)
     shares = [float(beyond_front_mask(points, front).mean())]
     for depth in BEYOND_DEPTHS:
         scaled = front * np.array([1.0 + depth, 1.0 + depth, 1.0])

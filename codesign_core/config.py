@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from codesign_core.limits import MAX_CAPACITY
 from codesign_core.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyBounds, UAVConstants, srta_bounds
+from codesign_core.vocabulary import parse_scales
 
 PRESETS: tuple[str, ...] = ("smoke", "quick", "paper")
 CASES: tuple[str, ...] = ("mrta", "srta")
@@ -149,8 +150,6 @@ class EvaluationConfig(_Strict):
     @field_validator("scales")
     @classmethod
     def _scales(cls, value: list[str]) -> list[str]:
-        from codesign_core.evaluation import parse_scales
-
         return [scale.label for scale in parse_scales(",".join(value))]
 
 

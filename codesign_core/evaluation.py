@@ -17,9 +17,7 @@ configuration and seed is the same bit for bit on every run and executor.
 
 from __future__ import annotations
 
-import re
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -27,8 +25,9 @@ import pandas as pd
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, instance_digest
 from codesign_core.heuristics import HEURISTICS, make_heuristic
-from codesign_core.limits import MAX_TASKS, MAX_UAVS, check_scale, check_talents
+from codesign_core.limits import check_talents
 from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
+from codesign_core.vocabulary import Scale
 
 ORTOOLS = "ortools"
 POLICIES: tuple[str, ...] = (*HEURISTICS, ORTOOLS)
@@ -39,61 +38,6 @@ EVALUATION_COLUMNS: tuple[str, ...] = (
 )
 #: the measured columns, kept apart from the results so that the results are reproducible bit for bit
 TIMING_COLUMNS: tuple[str, ...] = ("policy", "n_tasks", "n_uavs", "episode_seed", "wall_s", "planner_search_s")
-
-
-@dataclass(frozen=True, order=True)
-class Scale:
-    """A team/task scale: ``n_tasks`` tasks in [1, 10,000], ``n_uavs`` UAVs in [1, 1,000]
-    (:data:`~codesign_core.limits.MAX_TASKS`, :data:`~codesign_core.limits.MAX_UAVS`); ``ValueError`` otherwise."""
-
-    n_tasks: int
-    n_uavs: int
-
-    def __post_init__(self) -> None:
-        check_scale(self.n_tasks, self.n_uavs)
-
-    @property
-    def label(self) -> str:
-        return f"{self.n_tasks}x{self.n_uavs}"
-
-
-def parse_scales(text: str) -> list[Scale]:
-    """``"50x5,100x10"`` -> scales; raises ``ValueError`` naming the malformed entry.
-
-    Each scale is ``TASKSxUAVS`` with 1 to 10,000 tasks and 1 to 1,000 UAVs (:data:`MAX_TASKS`,
-    :data:`MAX_UAVS`): a bigger episode would not fit in memory or time.
-    """
-    scales = []
-    for part in str(text).split(","):
-        match = re.fullmatch(r"\s*([0-9]+)\s*x\s*([0-9]+)\s*", part)
-        if not match or int(match[1]) < 1 or int(match[2]) < 1:
-            raise ValueError(f"malformed scale '{part.strip()}': expected TASKSxUAVS with both >= 1, e.g. 50x5")
-        if int(match[1]) > MAX_TASKS or int(match[2]) > MAX_UAVS:
-            raise ValueError(f"scale '{part.strip()}' is too large: at most {MAX_TASKS:,} tasks and "
-                             f"{MAX_UAVS:,} UAVs per scale")
-        scales.append(Scale(int(match[1]), int(match[2])))
-    if len(set(scales)) != len(scales):
-        raise ValueError(f"duplicate scale in '{text}'")
-    return scales
-
-
-def parse_talents(text: str) -> np.ndarray:
-    """``"fixed:RANGE,SPEED,CAPACITY"`` (km, km/h, packages) -> (3,) array; ``ValueError`` if malformed.
-
-    Limits (:func:`codesign_core.limits.check_talents`): range in (0, 1000] km, speed in (0, 500] km/h,
-    capacity a whole number in [1, 1000].
-    """
-    match = re.fullmatch(r"fixed:([^,]+),([^,]+),([^,]+)", str(text).strip())
-    if not match:
-        raise ValueError(f"malformed talents '{text}': expected fixed:RANGE_KM,SPEED_KMH,CAPACITY, e.g. fixed:9.4,33,3")
-    try:
-        values = np.array([float(match[1]), float(match[2]), float(match[3])])
-    except ValueError:
-        raise ValueError(f"malformed talents '{text}': RANGE_KM, SPEED_KMH and CAPACITY must be numbers") from None
-    try:
-        return check_talents(values)
-    except ValueError as exc:
-        raise ValueError(f"talents '{text}': {exc}") from None
 
 
 def policy_seed(master_seed: int, scale: Scale, chunk: int) -> int:

@@ -21,11 +21,11 @@ from pymoo.optimize import minimize
 from codesign_core.uav_model import (
     MORPHOLOGY_COLUMNS,
     PACKAGES_INDEX,
-    TALENT_COLUMNS,
     MorphologyBounds,
     UAVConstants,
     evaluate,
 )
+from codesign_core.vocabulary import TALENT_COLUMNS
 
 CONTINUOUS = [i for i in range(len(MORPHOLOGY_COLUMNS)) if i != PACKAGES_INDEX]
 

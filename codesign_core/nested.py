@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from codesign_core.evaluation import paired_difference, summarize
-from codesign_core.uav_model import TALENT_COLUMNS
+from codesign_core.vocabulary import TALENT_COLUMNS
 
 #: the paper's estimate (section 4.G): nested co-design with an NSGA-II outer loop, and the decomposed run
 PAPER_NESTED_HOURS = 272.0

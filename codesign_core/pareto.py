@@ -18,11 +18,11 @@ from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from codesign_core.uav_model import (
     MORPHOLOGY_COLUMNS,
     PACKAGES_INDEX,
-    TALENT_COLUMNS,
     MorphologyBounds,
     UAVConstants,
     evaluate,
 )
+from codesign_core.vocabulary import TALENT_COLUMNS
 
 PARETO_COLUMNS: tuple[str, ...] = (*MORPHOLOGY_COLUMNS, *TALENT_COLUMNS, "run", "seed")
 

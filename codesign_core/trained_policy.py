@@ -20,6 +20,7 @@ from codesign_core.env.observation import Observer
 from codesign_core.io import CorruptFileError
 from codesign_core.policy.network import ActorCritic
 from codesign_core.training import latest_checkpoint, load_checkpoint
+from codesign_core.vocabulary import talent_array
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
@@ -66,8 +67,7 @@ class TrainedPolicy:
         if self.codesign:
             self.boundary = TalentBoundary.from_dict(state.get("boundary") or {})
             y = self.net.talents.mean().detach().numpy()[None, :]
-            decoded = self.boundary.decode(y)
-            self.talents = np.array([decoded["range_km"][0], decoded["speed_kmh"][0], decoded["capacity"][0]], float)
+            self.talents = talent_array(self.boundary.decode(y))[0]
         else:
             self.boundary = None
             self.talents = np.asarray(state["pinned_talents"], dtype=float)

@@ -43,6 +43,7 @@ from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.io import atomic_write_bytes, atomic_write_text, read_table, write_table
+from codesign_core.vocabulary import talent_array
 
 CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
 HISTORY_TABLE = "training_history"
@@ -351,7 +352,6 @@ def _talent_columns(model, boundary: TalentBoundary | None, pinned_talents) -> d
                 "talent_y1": np.nan, "talent_y2": np.nan, "talent_std_y1": 0.0, "talent_std_y2": 0.0}
     y = model.policy.learned_talents_y().numpy()
     std = model.policy.net.talents.log_std.detach().exp().numpy()
-    decoded = boundary.decode(y[None, :])
-    return {"talent_range_km": float(decoded["range_km"][0]), "talent_speed_kmh": float(decoded["speed_kmh"][0]),
-            "talent_capacity": float(decoded["capacity"][0]), "talent_y1": float(y[0]), "talent_y2": float(y[1]),
-            "talent_std_y1": float(std[0]), "talent_std_y2": float(std[1])}
+    r, v, c = (float(x) for x in talent_array(boundary.decode(y[None, :]))[0])
+    return {"talent_range_km": r, "talent_speed_kmh": v, "talent_capacity": c, "talent_y1": float(y[0]),
+            "talent_y2": float(y[1]), "talent_std_y1": float(std[0]), "talent_std_y2": float(std[1])}

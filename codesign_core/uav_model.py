@@ -19,7 +19,7 @@ propeller_diameter_m   m      propeller diameter
 packages               -      payload capacity, whole packages of ``package_mass_kg`` (0.4 kg)
 =====================  =====  ======================================================================
 
-Talents (columns in :data:`TALENT_COLUMNS`), all "greater is better" (paper principle 2):
+Talents (columns in :data:`codesign_core.vocabulary.TALENT_COLUMNS`), all "greater is better" (paper principle 2):
 
 * ``range_km``   -- guaranteed still-battery range flying into the design headwind at the nominal speed;
 * ``speed_kmh``  -- nominal ground speed: the ground speed at the best-range airspeed into the design
@@ -49,7 +49,6 @@ MORPHOLOGY_COLUMNS: tuple[str, ...] = (
     "propeller_diameter_m",
     "packages",
 )
-TALENT_COLUMNS: tuple[str, ...] = ("range_km", "speed_kmh", "capacity")
 CONSTRAINT_NAMES: tuple[str, ...] = (
     "thrust_to_weight",
     "rail_clearance",

@@ -18,10 +18,10 @@ from prefect import flow
 from prefect.futures import as_completed
 
 from codesign_core.config import CASES, RunConfig, resolve_config
-from codesign_core.evaluation import parse_scales
 from codesign_core.io import atomic_write_text, read_table
 from codesign_core.output_folder import claim_folder
 from codesign_core.run_folder import TASK_RESULTS, seed_folder
+from codesign_core.vocabulary import parse_scales
 from flows.evaluate import evaluate_policies
 from flows.executors import task_results_in, with_executor
 from flows.pareto import talent_pareto

@@ -9,10 +9,11 @@ import pandas as pd
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from codesign_core.evaluation import EVALUATION_COLUMNS, TIMING_COLUMNS, Scale, evaluate_chunk, summarize
+from codesign_core.evaluation import EVALUATION_COLUMNS, TIMING_COLUMNS, evaluate_chunk, summarize
 from codesign_core.figures import plot_completion_boxes
 from codesign_core.io import write_table
 from codesign_core.ortools_planner import PlannerConfig
+from codesign_core.vocabulary import Scale
 from tasks.results import CACHED
 
 

@@ -481,13 +481,13 @@ def _api_config_unknown_preset(tmp: Path):
 
 
 def _api_scales(tmp: Path):
-    from codesign_core.evaluation import parse_scales
+    from codesign_core.vocabulary import parse_scales
 
     parse_scales("50x5,100")
 
 
 def _api_talents(tmp: Path):
-    from codesign_core.evaluation import parse_talents
+    from codesign_core.vocabulary import parse_talents
 
     parse_talents("fixed:9,33,0")
 
@@ -548,7 +548,8 @@ def _api_env_too_many_tasks(tmp: Path):
 
 def _api_evaluate_chunk(seeds, seed=0):
     def call(tmp: Path):
-        from codesign_core.evaluation import Scale, evaluate_chunk
+        from codesign_core.evaluation import evaluate_chunk
+        from codesign_core.vocabulary import Scale
 
         evaluate_chunk("nearest", Scale(10, 2), np.array([9.4, 33.0, 3.0]), seeds, seed=seed)
 
@@ -556,19 +557,20 @@ def _api_evaluate_chunk(seeds, seed=0):
 
 
 def _api_evaluate_chunk_huge_capacity(tmp: Path):
-    from codesign_core.evaluation import Scale, evaluate_chunk
+    from codesign_core.evaluation import evaluate_chunk
+    from codesign_core.vocabulary import Scale
 
     evaluate_chunk("nearest", Scale(10, 2), np.array([9.4, 33.0, float(2**63)]), [0])
 
 
 def _api_talents_huge_capacity(tmp: Path):
-    from codesign_core.evaluation import parse_talents
+    from codesign_core.vocabulary import parse_talents
 
     parse_talents(f"fixed:9.4,33,{2**63}")
 
 
 def _api_scales_huge(tmp: Path):
-    from codesign_core.evaluation import parse_scales
+    from codesign_core.vocabulary import parse_scales
 
     parse_scales("50x5,100000000x5")
 
@@ -769,9 +771,10 @@ def test_api_bad_input(case, tmp_path):
 
 def test_values_at_the_limits_and_integer_types_are_still_accepted(tmp_path):
     """The refusals above are not over-eager: limits are inclusive, numpy integers are integers."""
-    from codesign_core.evaluation import Scale, evaluate_chunk, parse_scales, parse_talents
+    from codesign_core.evaluation import evaluate_chunk
     from codesign_core.limits import MAX_CAPACITY, MAX_RANGE_KM, MAX_SPEED_KMH, MAX_TASKS, MAX_UAVS
     from codesign_core.training import load_checkpoint
+    from codesign_core.vocabulary import Scale, parse_scales, parse_talents
 
     assert parse_talents(f"fixed:{MAX_RANGE_KM:g},{MAX_SPEED_KMH:g},{MAX_CAPACITY}").tolist() == [1000.0, 500.0, 1000.0]
     assert parse_scales(f"{MAX_TASKS}x{MAX_UAVS}") == [Scale(10_000, 1_000)]

@@ -7,8 +7,9 @@ import pytest
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, episode_seeds
-from codesign_core.evaluation import EVALUATION_COLUMNS, Scale, evaluate_chunk, parse_scales, parse_talents, summarize
+from codesign_core.evaluation import EVALUATION_COLUMNS, evaluate_chunk, summarize
 from codesign_core.heuristics import make_heuristic
+from codesign_core.vocabulary import Scale, parse_scales, parse_talents
 
 TALENTS = np.array([9.4, 33.0, 3.0])
 

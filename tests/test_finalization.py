@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from codesign_core.finalization import finalize_morphology
-from codesign_core.uav_model import MRTA_BOUNDS, TALENT_COLUMNS, evaluate
+from codesign_core.uav_model import MRTA_BOUNDS, evaluate
+from codesign_core.vocabulary import TALENT_COLUMNS
 
 
 def test_pareto_targets_are_recovered_within_one_percent(paper_budget_fronts):

@@ -7,7 +7,7 @@ import pytest
 
 from codesign_core.env.core import SUCCESS, BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.evaluation import Scale, evaluate_chunk
+from codesign_core.evaluation import evaluate_chunk
 from codesign_core.ortools_planner import (
     PlannerConfig,
     PlanPolicy,
@@ -15,6 +15,7 @@ from codesign_core.ortools_planner import (
     plan_instance,
     replay_successes,
 )
+from codesign_core.vocabulary import Scale
 
 TALENTS = np.array([10.0, 23.0, 4.0])  # the talents
 SEEDS = np.array([101, 102, 103, 104, 105, 106], dtype=np.int64)  # fixed instances

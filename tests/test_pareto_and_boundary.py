@@ -17,7 +17,8 @@ from codesign_core.pareto import (
     merge_fronts,
     run_nsga2,
 )
-from codesign_core.uav_model import MRTA_BOUNDS, TALENT_COLUMNS, evaluate
+from codesign_core.uav_model import MRTA_BOUNDS, evaluate
+from codesign_core.vocabulary import TALENT_COLUMNS
 
 
 def test_run_seeds_are_deterministic_and_distinct():

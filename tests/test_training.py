@@ -87,8 +87,9 @@ def test_checkpoints_load_safely(tmp_path):
 
 def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tmp_path):
     from codesign_core.env.instance import episode_seeds
-    from codesign_core.evaluation import Scale, evaluate_chunk
+    from codesign_core.evaluation import evaluate_chunk
     from codesign_core.trained_policy import TrainedPolicy
+    from codesign_core.vocabulary import Scale
 
     run = tmp_path / "codesign"
     assert main(["train", "--preset", "smoke", "--out", str(run)]) == 0

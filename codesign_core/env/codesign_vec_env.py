@@ -21,6 +21,7 @@ from gymnasium import spaces
 from codesign_core.boundary import TalentBoundary
 from codesign_core.env.core import REWARD_SCALE, EnvSpec
 from codesign_core.env.vec_env import MRTAFloodVecEnv
+from codesign_core.vocabulary import talent_array
 
 EPISODE_ID_MODULUS = 2**24
 
@@ -48,8 +49,7 @@ class TalentVecEnv(MRTAFloodVecEnv):
         return self.boundary is not None
 
     def _decode(self, y: np.ndarray) -> np.ndarray:
-        talents = self.boundary.decode(y)
-        return np.stack([talents["range_km"], talents["speed_kmh"], talents["capacity"].astype(float)], axis=1)
+        return talent_array(self.boundary.decode(y))
 
     def _restart(self, envs: np.ndarray) -> None:
         super()._restart(envs)
