@@ -1,28 +1,53 @@
-"""Reading a training checkpoint safely and checking its layout before anything uses it.
+"""Training checkpoints: where they are, writing them, reading them safely, pruning, resume rules.
 
-A checkpoint is what :mod:`codesign_core.training` writes: a ``torch.save`` zip of a dict with
+A training folder keeps its checkpoints in ``FOLDER/checkpoints/update_NNNNNN.pt`` (:func:`latest_checkpoint`
+finds the newest). A checkpoint is what :func:`save_checkpoint` writes: a ``torch.save`` zip of a dict with
 ``kind = "codesign_checkpoint"``, ``updates`` and ``num_timesteps`` (whole numbers >= 0), ``policy`` and
 ``optimizer`` (state dicts; every floating-point weight finite), ``settings`` (a valid
 :class:`~codesign_core.config.TrainingConfig`), ``codesign`` (bool) and either ``boundary`` (a valid talent
 boundary, co-design) or ``pinned_talents`` (three talents within :func:`codesign_core.limits.check_talents`'
-limits, fixed-talent). Other keys are ignored. Anything else raises :class:`CorruptFileError` naming the
-file and the field, so a resume or an evaluation never starts on a file that would fail half-way.
+limits, fixed-talent), and ``rollout`` (:func:`rollout_state`: what makes a resume exact). Other keys are
+ignored. Anything else raises :class:`CorruptFileError` naming the file and the field, so a resume or an
+evaluation never starts on a file that would fail half-way. :func:`check_resumable` says whether a folder's
+checkpoint may be continued with other settings.
 """
 
 from __future__ import annotations
 
+import io
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
-from codesign_core.io import CorruptFileError, read_table, safe_torch_load
+import numpy as np
+
+from codesign_core.io import CorruptFileError, atomic_write_bytes, read_table, safe_torch_load
 from codesign_core.limits import check_talents
 
 CHECKPOINT_KIND = "codesign_checkpoint"
+CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
+#: training settings a resumed run must share with its checkpoint (the network and the problem it learns)
+RESUME_FIXED_SETTINGS: tuple[str, ...] = ("n_tasks", "n_uavs", "width", "moments", "hops", "encoder_layers",
+                                          "decision_features")
 #: columns a training history must have for a resume (it is cut back to the checkpoint's update)
 HISTORY_COLUMNS: tuple[str, ...] = ("update", "decisions", "wall_s")
 
 
-def read_checkpoint(path: Path) -> dict:
+def checkpoint_path(folder: Path, updates: int) -> Path:
+    """Where the checkpoint after ``updates`` PPO updates of training folder ``folder`` lives."""
+    return Path(folder) / "checkpoints" / f"update_{updates:06d}.pt"
+
+
+def latest_checkpoint(folder: Path) -> Path | None:
+    """The checkpoint with the highest update number in ``folder/checkpoints``, or None."""
+    folder = Path(folder) / "checkpoints"
+    if not folder.is_dir():
+        return None
+    found = sorted((int(m[1]), p) for p in folder.iterdir() if (m := CHECKPOINT_PATTERN.search(p.name)))
+    return found[-1][1] if found else None
+
+
+def load_checkpoint(path: Path) -> dict:
     """Load and check a checkpoint (see the module docstring); ``CorruptFileError`` if it is not one.
 
     The file is read with :func:`codesign_core.io.safe_torch_load` (regular file, at most 1 GiB packed and
@@ -113,3 +138,147 @@ def _check_history(path: Path) -> None:
     missing = [column for column in HISTORY_COLUMNS if column not in history]
     if missing:
         raise CorruptFileError(f"{path} lacks the column(s) {', '.join(missing)}")
+
+
+def save_checkpoint(path: Path, model, updates: int, settings, talents_meta: dict) -> None:
+    """Write ``model`` (an SB3 PPO) after ``updates`` updates atomically to ``path``: weights, optimizer, counters,
+    ``settings`` (a ``TrainingConfig``), the rollout state and ``talents_meta`` (``codesign``, ``boundary`` or
+    ``pinned_talents``)."""
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save({
+        "kind": "codesign_checkpoint",
+        "updates": updates,
+        "num_timesteps": int(model.num_timesteps),
+        "policy": model.policy.state_dict(),
+        "optimizer": model.policy.optimizer.state_dict(),
+        "settings": settings.model_dump(mode="json"),
+        "rollout": rollout_state(model),
+        **talents_meta,
+    }, buffer)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def prune_checkpoints(folder: Path, keep: int) -> None:
+    """Keep only the ``keep`` most recent checkpoints of ``folder/checkpoints``."""
+    folder = Path(folder) / "checkpoints"
+    found = sorted((int(m[1]), p) for p in folder.iterdir() if (m := CHECKPOINT_PATTERN.search(p.name)))
+    for _, path in found[:-keep]:
+        path.unlink(missing_ok=True)
+
+
+def _to_saved(value):
+    import torch
+
+    """numpy arrays -> tensors and numpy scalars -> Python scalars, recursively (``weights_only`` loads them)."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value).copy())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {key: _to_saved(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_to_saved(item) for item in value]
+    return value
+
+
+def _from_saved(value):
+    import torch
+
+    """The inverse of :func:`_to_saved` (tensors -> numpy arrays; lists stay lists)."""
+    if isinstance(value, torch.Tensor):
+        return value.numpy()
+    if isinstance(value, dict):
+        return {key: _from_saved(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_from_saved(item) for item in value]
+    return value
+
+
+def rollout_state(model) -> dict:
+    """What the next rollout depends on besides the weights: the env, SB3's last observations, the RNGs
+    (SB3 samples actions with torch's global RNG, the episode-grouped buffer shuffles with numpy's), counters."""
+    import random
+
+    import torch
+
+    get_state = getattr(model.env, "get_state", None)
+    numpy_rng = np.random.get_state(legacy=False)
+    python_rng = random.getstate()
+    return {
+        "env": _to_saved(get_state()) if callable(get_state) else None,
+        "last_obs": _to_saved(model._last_obs),
+        "last_episode_starts": _to_saved(np.asarray(model._last_episode_starts, dtype=bool)),
+        "torch_rng": torch.get_rng_state(),
+        "numpy_rng": {**numpy_rng, "state": {"key": [int(x) for x in numpy_rng["state"]["key"]],
+                                             "pos": int(numpy_rng["state"]["pos"])}},
+        "python_rng": [python_rng[0], list(python_rng[1]), python_rng[2]],
+        "n_updates": int(model._n_updates),
+        "ep_info_buffer": [_to_saved(dict(info)) for info in (model.ep_info_buffer or [])],
+    }
+
+
+def restore_rollout_state(model, saved) -> bool:
+    """Restore :func:`rollout_state` (after SB3's ``_setup_learn``, e.g. at ``on_training_start``); False (nothing restored, the episodes restart)
+    where it is missing, malformed or does not fit this env."""
+    import random
+
+    import torch
+
+    set_state = getattr(model.env, "set_state", None)
+    if not isinstance(saved, dict) or saved.get("env") is None or not callable(set_state):
+        return False
+    try:  # decode and check everything before anything changes
+        torch_rng = saved["torch_rng"]
+        if (not isinstance(torch_rng, torch.Tensor) or torch_rng.dtype != torch.uint8
+                or torch_rng.shape != torch.get_rng_state().shape):
+            raise TypeError("torch_rng")
+        numpy_rng = dict(saved["numpy_rng"])
+        numpy_rng["state"] = {"key": np.array(numpy_rng["state"]["key"], dtype=np.uint32),
+                              "pos": int(numpy_rng["state"]["pos"])}
+        np.random.RandomState().set_state(numpy_rng)  # raises if it is not an MT19937 state
+        version, internal, gauss = saved["python_rng"]
+        python_rng = (version, tuple(internal), gauss)
+        random.Random().setstate(python_rng)
+        n_updates = int(saved["n_updates"])
+        episodes = [dict(info) for info in saved["ep_info_buffer"]]
+        last_obs = _from_saved(saved["last_obs"])
+        starts = _from_saved(saved["last_episode_starts"])
+        n_envs, spaces = model.env.num_envs, model.observation_space.spaces
+        if (not isinstance(last_obs, dict) or last_obs.keys() != spaces.keys()
+                or any(np.shape(last_obs[key]) != (n_envs, *space.shape) for key, space in spaces.items())
+                or np.shape(starts) != (n_envs,)):
+            raise ValueError("last observations")
+        set_state(_from_saved(saved["env"]))  # checks before it changes anything
+    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError, OverflowError):
+        return False
+    torch.set_rng_state(torch_rng)
+    np.random.set_state(numpy_rng)
+    random.setstate(python_rng)
+    model._n_updates = n_updates
+    model.ep_info_buffer.clear()
+    model.ep_info_buffer.extend(episodes)
+    model._last_obs = last_obs
+    model._last_episode_starts = starts
+    return True
+
+
+def check_resumable(folder: Path, codesign: bool, pinned_talents, settings) -> None:
+    """Refuse (``ValueError``, one line) to continue ``folder``'s latest checkpoint as a training of another
+    kind (co-design or fixed talents), other pinned talents, or another network or problem
+    (:data:`RESUME_FIXED_SETTINGS` of ``settings``, a ``TrainingConfig``). Nothing to continue: no error.
+    A corrupt or foreign checkpoint raises :class:`CorruptFileError`."""
+    if (checkpoint := latest_checkpoint(folder)) is None:
+        return
+    state = load_checkpoint(checkpoint)
+    if state.get("codesign") != codesign:
+        raise ValueError(f"{folder} holds a {'co-design' if state.get('codesign') else 'fixed-talent'} run; "
+                         "use another --out")
+    if not codesign and [round(x, 9) for x in state.get("pinned_talents", [])] != [round(float(x), 9)
+                                                                               for x in pinned_talents]:
+        raise ValueError(f"{folder} was trained with talents {state.get('pinned_talents')}; use another --out")
+    saved = state.get("settings", {})
+    changed = [key for key in RESUME_FIXED_SETTINGS if saved.get(key) != getattr(settings, key)]
+    if changed:
+        raise ValueError(f"{folder} was trained with other {', '.join(changed)}; use another --out to change them")

@@ -14,12 +14,12 @@ import numpy as np
 import torch
 
 from codesign_core.boundary import TalentBoundary
+from codesign_core.checkpoint import latest_checkpoint, load_checkpoint
 from codesign_core.config import TrainingConfig
 from codesign_core.env.core import BatchedMRTAFlood
 from codesign_core.env.observation import Observer
 from codesign_core.io import CorruptFileError
 from codesign_core.policy.network import ActorCritic
-from codesign_core.training import latest_checkpoint, load_checkpoint
 from codesign_core.vocabulary import talent_array
 
 
@@ -45,7 +45,7 @@ class TrainedPolicy:
     """Deterministic trained policy; ``talents`` (3,) = the team it was trained (or learned) to be;
     ``label`` = its name in evaluation tables (the training folder's name).
 
-    A corrupt or foreign checkpoint raises ``CorruptFileError`` (see :func:`codesign_core.checkpoint.read_checkpoint`),
+    A corrupt or foreign checkpoint raises ``CorruptFileError`` (see :func:`codesign_core.checkpoint.load_checkpoint`),
     a training folder named like a built-in policy (``edf``, ...) ``ValueError``.
     """
 

@@ -1,8 +1,9 @@
 """Talent-infused PPO training loop (paper sections 2.C and 4.B; docs/design.md §7).
 
-One readable loop over Stable-Baselines3's PPO pieces: collect a rollout on the batched MRTA-Flood
-VecEnv, run PPO's update (SB3's own ``train()``, fed episode-grouped minibatches by
-:class:`~codesign_core.policy.buffer.InstanceRolloutBuffer`), record one history row, checkpoint.
+Stable-Baselines3's own ``PPO.learn`` on the batched MRTA-Flood VecEnv (rollouts, then SB3's ``train()``
+fed episode-grouped minibatches by :class:`~codesign_core.policy.buffer.InstanceRolloutBuffer`), extended
+only through its callback interface: :class:`TrainingRecorder` writes one history row per update and the
+checkpoints (:mod:`codesign_core.checkpoint`), and restores a checkpoint's rollout state on resume.
 
 * Co-design (``boundary`` given): every episode opens with a design step whose talents the talent
   network samples and the boundary decodes. Fixed talents (``pinned_talents``): the same policy and
@@ -25,9 +26,7 @@ VecEnv, run PPO's update (SB3's own ``train()``, fed episode-grouped minibatches
 
 from __future__ import annotations
 
-import io
 import json
-import re
 import time
 import warnings
 from collections.abc import Callable
@@ -36,175 +35,25 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch
+from stable_baselines3.common.callbacks import BaseCallback
 
 from codesign_core.boundary import TalentBoundary
+from codesign_core.checkpoint import (
+    checkpoint_path,
+    latest_checkpoint,
+    load_checkpoint,
+    prune_checkpoints,
+    restore_rollout_state,
+    save_checkpoint,
+)
 from codesign_core.config import TrainingConfig
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.io import atomic_write_bytes, atomic_write_text, read_table, write_table
+from codesign_core.io import atomic_write_text, read_table, write_table
 from codesign_core.vocabulary import talent_array
 
-CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
 HISTORY_TABLE = "training_history"
-
-
-class EpisodeStats:
-    """Collects finished episodes' completion rates and talents from a VecEnv's infos (SB3 callback)."""
-
-    def __init__(self):
-        from stable_baselines3.common.callbacks import BaseCallback
-
-        stats = self
-
-        class _Callback(BaseCallback):
-            def _on_step(self) -> bool:
-                for done, info in zip(self.locals["dones"], self.locals["infos"]):
-                    if done and "completion_rate" in info:
-                        stats.completion.append(info["completion_rate"])
-                        stats.reward.append(info["episode"]["r"])
-                return True
-
-        self.callback = _Callback()
-        self.completion: list[float] = []
-        self.reward: list[float] = []
-
-    def pop(self) -> tuple[int, float, float]:
-        n = len(self.completion)
-        out = (n, float(np.mean(self.reward)) if n else float("nan"), float(np.mean(self.completion)) if n else float("nan"))
-        self.completion, self.reward = [], []
-        return out
-
-
-def latest_checkpoint(folder: Path) -> Path | None:
-    """The checkpoint with the highest update number in ``folder/checkpoints``, or None."""
-    folder = Path(folder) / "checkpoints"
-    if not folder.is_dir():
-        return None
-    found = sorted((int(m[1]), p) for p in folder.iterdir() if (m := CHECKPOINT_PATTERN.search(p.name)))
-    return found[-1][1] if found else None
-
-
-def load_checkpoint(path: Path) -> dict:
-    """Load a checkpoint safely and check its layout; anything else raises ``CorruptFileError``.
-
-    See :func:`codesign_core.checkpoint.read_checkpoint`: a regular file of at most 1 GiB (packed and
-    unpacked: no zip bomb), ``torch.load(weights_only=True)``, every field a resume or an evaluation reads
-    present and valid (finite weights, talents within the limits), and the training folder's history
-    readable.
-    """
-    from codesign_core.checkpoint import read_checkpoint
-
-    return read_checkpoint(Path(path))
-
-
-def _save_checkpoint(path: Path, model, updates: int, settings: TrainingConfig, talents_meta: dict) -> None:
-    buffer = io.BytesIO()
-    torch.save({
-        "kind": "codesign_checkpoint",
-        "updates": updates,
-        "num_timesteps": int(model.num_timesteps),
-        "policy": model.policy.state_dict(),
-        "optimizer": model.policy.optimizer.state_dict(),
-        "settings": settings.model_dump(mode="json"),
-        "rollout": _rollout_state(model),
-        **talents_meta,
-    }, buffer)
-    atomic_write_bytes(path, buffer.getvalue())
-
-
-def _to_saved(value):
-    """numpy arrays -> tensors and numpy scalars -> Python scalars, recursively (``weights_only`` loads them)."""
-    if isinstance(value, np.ndarray):
-        return torch.from_numpy(np.ascontiguousarray(value).copy())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, dict):
-        return {key: _to_saved(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_to_saved(item) for item in value]
-    return value
-
-
-def _from_saved(value):
-    """The inverse of :func:`_to_saved` (tensors -> numpy arrays; lists stay lists)."""
-    if isinstance(value, torch.Tensor):
-        return value.numpy()
-    if isinstance(value, dict):
-        return {key: _from_saved(item) for key, item in value.items()}
-    if isinstance(value, list):
-        return [_from_saved(item) for item in value]
-    return value
-
-
-def _rollout_state(model) -> dict:
-    """What the next rollout depends on besides the weights: the env, SB3's last observations, the RNGs
-    (SB3 samples actions with torch's global RNG, the episode-grouped buffer shuffles with numpy's), counters."""
-    import random
-
-    get_state = getattr(model.env, "get_state", None)
-    numpy_rng = np.random.get_state(legacy=False)
-    python_rng = random.getstate()
-    return {
-        "env": _to_saved(get_state()) if callable(get_state) else None,
-        "last_obs": _to_saved(model._last_obs),
-        "last_episode_starts": _to_saved(np.asarray(model._last_episode_starts, dtype=bool)),
-        "torch_rng": torch.get_rng_state(),
-        "numpy_rng": {**numpy_rng, "state": {"key": [int(x) for x in numpy_rng["state"]["key"]],
-                                             "pos": int(numpy_rng["state"]["pos"])}},
-        "python_rng": [python_rng[0], list(python_rng[1]), python_rng[2]],
-        "n_updates": int(model._n_updates),
-        "ep_info_buffer": [_to_saved(dict(info)) for info in (model.ep_info_buffer or [])],
-    }
-
-
-def _restore_rollout_state(model, saved) -> bool:
-    """Restore :func:`_rollout_state` after ``_setup_learn``; False (nothing restored, the episodes restart)
-    where it is missing, malformed or does not fit this env."""
-    import random
-
-    set_state = getattr(model.env, "set_state", None)
-    if not isinstance(saved, dict) or saved.get("env") is None or not callable(set_state):
-        return False
-    try:  # decode and check everything before anything changes
-        torch_rng = saved["torch_rng"]
-        if (not isinstance(torch_rng, torch.Tensor) or torch_rng.dtype != torch.uint8
-                or torch_rng.shape != torch.get_rng_state().shape):
-            raise TypeError("torch_rng")
-        numpy_rng = dict(saved["numpy_rng"])
-        numpy_rng["state"] = {"key": np.array(numpy_rng["state"]["key"], dtype=np.uint32),
-                              "pos": int(numpy_rng["state"]["pos"])}
-        np.random.RandomState().set_state(numpy_rng)  # raises if it is not an MT19937 state
-        version, internal, gauss = saved["python_rng"]
-        python_rng = (version, tuple(internal), gauss)
-        random.Random().setstate(python_rng)
-        n_updates = int(saved["n_updates"])
-        episodes = [dict(info) for info in saved["ep_info_buffer"]]
-        last_obs = _from_saved(saved["last_obs"])
-        starts = _from_saved(saved["last_episode_starts"])
-        n_envs, spaces = model.env.num_envs, model.observation_space.spaces
-        if (not isinstance(last_obs, dict) or last_obs.keys() != spaces.keys()
-                or any(np.shape(last_obs[key]) != (n_envs, *space.shape) for key, space in spaces.items())
-                or np.shape(starts) != (n_envs,)):
-            raise ValueError("last observations")
-        set_state(_from_saved(saved["env"]))  # checks before it changes anything
-    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError, OverflowError):
-        return False
-    torch.set_rng_state(torch_rng)
-    np.random.set_state(numpy_rng)
-    random.setstate(python_rng)
-    model._n_updates = n_updates
-    model.ep_info_buffer.clear()
-    model.ep_info_buffer.extend(episodes)
-    model._last_obs = last_obs
-    model._last_episode_starts = starts
-    return True
-
-
-def _prune_checkpoints(folder: Path, keep: int) -> None:
-    found = sorted((int(m[1]), p) for p in folder.iterdir() if (m := CHECKPOINT_PATTERN.search(p.name)))
-    for _, path in found[:-keep]:
-        path.unlink(missing_ok=True)
 
 
 def in_process_env(spec: EnvSpec, n_envs: int, boundary, pinned_talents, seed: int) -> TalentVecEnv:
@@ -260,6 +109,95 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
     )
 
 
+class TrainingRecorder(BaseCallback):
+    """SB3 callback that turns PPO updates into this project's records: one history row per update
+    (episodes finished during its rollout, their mean reward and completion, the talents, PPO's losses, wall
+    seconds), TensorBoard scalars, and a checkpoint every ``checkpoint_every`` updates and at the end.
+
+    SB3 calls ``_on_rollout_start`` after each ``train()`` except the last, and ``_on_training_end`` after
+    that one, so an update is recorded there, with the losses ``train()`` logged and the rollout state the
+    next update starts from. ``resume_state`` (a loaded checkpoint) is restored at ``_on_training_start``,
+    after SB3 has reset the env.
+    """
+
+    def __init__(self, out_dir: Path, settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents,
+                 history: pd.DataFrame, updates: int, resume_state: dict | None = None, resume_name: str = "",
+                 on_update: Callable[[dict], None] | None = None):
+        super().__init__()
+        self.out_dir, self.settings = Path(out_dir), settings
+        self.boundary, self.pinned_talents = boundary, pinned_talents
+        self.rows = history.to_dict("records")
+        self.updates = updates
+        self.resume_state, self.resume_name = resume_state, resume_name
+        self.on_update = on_update
+        self.talents_meta = {"codesign": boundary is not None,
+                             "pinned_talents": [float(x) for x in pinned_talents] if pinned_talents is not None else [],
+                             "boundary": boundary.to_dict() if boundary is not None else {}}
+        self.start = time.perf_counter() - (float(history["wall_s"].iloc[-1]) if len(history) else 0.0)
+        self.completion: list[float] = []
+        self.reward: list[float] = []
+        self.rollout_pending = False
+
+    @property
+    def history_path(self) -> Path:
+        return self.out_dir / "training_history.parquet"
+
+    def _on_training_start(self) -> None:
+        if self.resume_state is not None and not restore_rollout_state(self.model, self.resume_state.get("rollout")):
+            warnings.warn(f"{self.resume_name} holds no rollout state that fits this run: resuming with the episodes "
+                          "in flight restarted on new instances (not exactly as the uninterrupted run)", stacklevel=2)
+
+    def _on_step(self) -> bool:
+        for done, info in zip(self.locals["dones"], self.locals["infos"]):
+            if done and "completion_rate" in info:
+                self.completion.append(info["completion_rate"])
+                self.reward.append(info["episode"]["r"])
+        return True
+
+    def _on_rollout_start(self) -> None:
+        if self.rollout_pending:
+            self._record_update()
+
+    def _on_rollout_end(self) -> None:
+        self.rollout_pending = True
+
+    def _on_training_end(self) -> None:
+        if self.rollout_pending:
+            self._record_update()
+        write_table(pd.DataFrame(self.rows), self.history_path, HISTORY_TABLE)
+
+    def _record_update(self) -> None:
+        model, settings = self.model, self.settings
+        self.rollout_pending = False
+        self.updates += 1
+        n = len(self.completion)
+        logged = model.logger.name_to_value
+        row = {
+            "update": self.updates, "decisions": int(model.num_timesteps), "episodes": n,
+            "mean_reward": float(np.mean(self.reward)) if n else float("nan"),
+            "completion_rate": float(np.mean(self.completion)) if n else float("nan"),
+            **_talent_columns(model, self.boundary, self.pinned_talents),
+            "policy_loss": float(logged.get("train/policy_gradient_loss", np.nan)),
+            "value_loss": float(logged.get("train/value_loss", np.nan)),
+            "entropy_loss": float(logged.get("train/entropy_loss", np.nan)),
+            "approx_kl": float(logged.get("train/approx_kl", np.nan)),
+            "wall_s": time.perf_counter() - self.start,
+        }
+        self.completion, self.reward = [], []
+        self.rows.append(row)
+        for key in ("mean_reward", "completion_rate", "talent_range_km", "talent_speed_kmh", "talent_capacity"):
+            model.logger.record(f"codesign/{key}", row[key])
+        model.logger.dump(model.num_timesteps)
+        if self.updates % settings.checkpoint_every == 0 or model.num_timesteps >= settings.total_decisions:
+            # history first, then the checkpoint: a crash in between re-runs this update, never skips it
+            write_table(pd.DataFrame(self.rows), self.history_path, HISTORY_TABLE)
+            save_checkpoint(checkpoint_path(self.out_dir, self.updates), model, self.updates, settings,
+                            self.talents_meta)
+            prune_checkpoints(self.out_dir, settings.keep_checkpoints)
+        if self.on_update is not None:
+            self.on_update(row)
+
+
 def train(
     settings: TrainingConfig,
     out_dir: Path,
@@ -276,18 +214,15 @@ def train(
         raise ValueError("give exactly one of boundary (co-design) or pinned_talents (fixed talents)")
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
-    history_path = out_dir / "training_history.parquet"
     checkpoint = latest_checkpoint(out_dir)
-    history = pd.DataFrame()
-    updates = 0
-    state = None
+    history, updates, state = pd.DataFrame(), 0, None
     if checkpoint is not None:
         state = load_checkpoint(checkpoint)
         updates = int(state["updates"])
-        if history_path.exists():
-            history = read_table(history_path, HISTORY_TABLE)
+        if (out_dir / "training_history.parquet").exists():
+            history = read_table(out_dir / "training_history.parquet", HISTORY_TABLE)
             history = history[history["update"] <= updates].reset_index(drop=True)
-    # a checkpoint's rollout state, where it has one, then replaces the env's state (after _setup_learn)
+    # a checkpoint's rollout state, where it has one, then replaces the env's state (TrainingRecorder)
     env_seed = int(np.random.SeedSequence([seed, updates]).generate_state(1)[0])
     model = make_model(settings, boundary, pinned_talents, env_seed, seed, env_factory)
     if state is not None:
@@ -297,51 +232,12 @@ def train(
     elif settings.imitation_decisions > 0:  # a fresh training: the warm start, then PPO
         imitation_warm_start(model, settings, boundary, pinned_talents, seed, out_dir)
     model.set_logger(configure(str(out_dir / "tensorboard"), ["tensorboard"]))
-    stats = EpisodeStats()
-    total = int(settings.total_decisions)
-    _, callback = model._setup_learn(total, callback=stats.callback, reset_num_timesteps=False)
-    if state is not None and not _restore_rollout_state(model, state.get("rollout")):
-        warnings.warn(f"{checkpoint.name} holds no rollout state that fits this run: resuming with the episodes "
-                      "in flight restarted on new instances (not exactly as the uninterrupted run)", stacklevel=2)
-    callback.on_training_start(locals(), globals())
-    talents_meta = {"codesign": boundary is not None,
-                    "pinned_talents": [float(x) for x in pinned_talents] if pinned_talents is not None else [],
-                    "boundary": boundary.to_dict() if boundary is not None else {}}
-    start = time.perf_counter() - (float(history["wall_s"].iloc[-1]) if len(history) else 0.0)
-    rows = history.to_dict("records")
-    while model.num_timesteps < total:
-        model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=settings.n_steps)
-        model._update_current_progress_remaining(model.num_timesteps, total)
-        model.train()
-        updates += 1
-        episodes, mean_reward, completion = stats.pop()
-        logged = model.logger.name_to_value
-        row = {
-            "update": updates, "decisions": int(model.num_timesteps), "episodes": episodes,
-            "mean_reward": mean_reward, "completion_rate": completion,
-            **_talent_columns(model, boundary, pinned_talents),
-            "policy_loss": float(logged.get("train/policy_gradient_loss", np.nan)),
-            "value_loss": float(logged.get("train/value_loss", np.nan)),
-            "entropy_loss": float(logged.get("train/entropy_loss", np.nan)),
-            "approx_kl": float(logged.get("train/approx_kl", np.nan)),
-            "wall_s": time.perf_counter() - start,
-        }
-        rows.append(row)
-        for key in ("mean_reward", "completion_rate", "talent_range_km", "talent_speed_kmh", "talent_capacity"):
-            model.logger.record(f"codesign/{key}", row[key])
-        model.logger.dump(model.num_timesteps)
-        if updates % settings.checkpoint_every == 0 or model.num_timesteps >= total:
-            # history first, then the checkpoint: a crash in between re-runs this update, never skips it
-            write_table(pd.DataFrame(rows), history_path, HISTORY_TABLE)
-            _save_checkpoint(out_dir / "checkpoints" / f"update_{updates:06d}.pt", model, updates, settings,
-                             talents_meta)
-            _prune_checkpoints(out_dir / "checkpoints", settings.keep_checkpoints)
-        if on_update is not None:
-            on_update(row)
-    callback.on_training_end()
-    history = pd.DataFrame(rows)
-    write_table(history, history_path, HISTORY_TABLE)
-    return history
+    recorder = TrainingRecorder(out_dir, settings, boundary, pinned_talents, history, updates, state,
+                                checkpoint.name if checkpoint is not None else "", on_update)
+    # without reset, SB3 counts total_timesteps from num_timesteps on: ask for what is left of the budget
+    remaining = max(0, int(settings.total_decisions) - int(model.num_timesteps))
+    model.learn(remaining, callback=recorder, log_interval=None, reset_num_timesteps=False)
+    return pd.DataFrame(recorder.rows)
 
 
 def _talent_columns(model, boundary: TalentBoundary | None, pinned_talents) -> dict:

@@ -460,7 +460,7 @@ def _api_boundary_truncated(tmp: Path):
 
 
 def _api_checkpoint_malicious(tmp: Path):
-    from codesign_core.training import load_checkpoint
+    from codesign_core.checkpoint import load_checkpoint
 
     load_checkpoint(_malicious_torch_file(tmp / "m.pt"))
 
@@ -617,7 +617,7 @@ def _api_json_fifo(tmp: Path):
 
 def _api_checkpoint(**changes):
     def call(tmp: Path):
-        from codesign_core.training import load_checkpoint
+        from codesign_core.checkpoint import load_checkpoint
 
         load_checkpoint(_checkpoint(tmp / "c.pt", **changes))
 
@@ -625,13 +625,13 @@ def _api_checkpoint(**changes):
 
 
 def _api_checkpoint_zip_bomb(tmp: Path):
-    from codesign_core.training import load_checkpoint
+    from codesign_core.checkpoint import load_checkpoint
 
     load_checkpoint(_zip_bomb(tmp / "c.pt"))
 
 
 def _api_checkpoint_truncated_history(tmp: Path):
-    from codesign_core.training import latest_checkpoint, load_checkpoint
+    from codesign_core.checkpoint import latest_checkpoint, load_checkpoint
 
     folder = _training_folder(tmp / "run", history=b"PAR1\x15\x04")
     load_checkpoint(latest_checkpoint(folder))  # what a resume does first
@@ -771,9 +771,9 @@ def test_api_bad_input(case, tmp_path):
 
 def test_values_at_the_limits_and_integer_types_are_still_accepted(tmp_path):
     """The refusals above are not over-eager: limits are inclusive, numpy integers are integers."""
+    from codesign_core.checkpoint import load_checkpoint
     from codesign_core.evaluation import evaluate_chunk
     from codesign_core.limits import MAX_CAPACITY, MAX_RANGE_KM, MAX_SPEED_KMH, MAX_TASKS, MAX_UAVS
-    from codesign_core.training import load_checkpoint
     from codesign_core.vocabulary import Scale, parse_scales, parse_talents
 
     assert parse_talents(f"fixed:{MAX_RANGE_KM:g},{MAX_SPEED_KMH:g},{MAX_CAPACITY}").tolist() == [1000.0, 500.0, 1000.0]

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from codesign_core.checkpoint import load_checkpoint
 from codesign_core.io import CorruptFileError, read_table
-from codesign_core.training import load_checkpoint
 from flows.cli import main
 
 HISTORY_COLUMNS = {"update", "decisions", "episodes", "mean_reward", "completion_rate", "talent_range_km",
