@@ -27,7 +27,7 @@ from codesign_core.env.instance import InstanceSpec, instance_digest
 from codesign_core.heuristics import HEURISTICS, make_heuristic
 from codesign_core.limits import check_talents
 from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
-from codesign_core.vocabulary import Scale, parse_scales, parse_talents  # noqa: F401  (the CLI still imports them from here)
+from codesign_core.vocabulary import Scale
 
 ORTOOLS = "ortools"
 POLICIES: tuple[str, ...] = (*HEURISTICS, ORTOOLS)

@@ -14,11 +14,11 @@ from codesign_core.evaluation import (
     POLICIES,
     check_policy_labels,
     chunk_seeds,
-    parse_scales,
     policy_label,
     policy_seed,
 )
 from codesign_core.trained_policy import checkpoint_fingerprint
+from codesign_core.vocabulary import parse_scales
 from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 
 

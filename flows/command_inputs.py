@@ -1,0 +1,180 @@
+"""Checks and resolves each ``codesign`` command's own input before anything is written.
+
+Every function here only reads: bad input raises :class:`~flows.cli_options.UsageError` (or the
+``ValueError`` of a parser, e.g. ``parse_talents``), which the CLI prints as one line with exit code 2,
+before the command creates anything. Heavy modules are imported inside the functions that need them.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import typer
+
+from codesign_core.config import RunConfig
+from codesign_core.output_folder import check_out_path, read_marker
+from flows.cli_options import Rollout, UsageError
+from flows.command_runner import finished_run_config
+
+if TYPE_CHECKING:
+    from codesign_core.report import RunResults
+
+
+def evaluation_policies(policy: list[str], talents: str | None) -> tuple[list[str], list[float]]:
+    """(the policies of ``evaluate --policy``, each once and in order; the talents of the team they play).
+
+    A policy is a named one (``codesign_core.evaluation.POLICIES``) or the path of a checkpoint or
+    training folder, loaded now so that a corrupt or foreign file is refused before any work. The team
+    is ``--talents``, else the first checkpoint's talents; without either the heuristics and OR-Tools
+    have no team, which is bad input.
+    """
+    from codesign_core.evaluation import POLICIES, check_policy_labels
+    from codesign_core.vocabulary import parse_talents
+
+    checkpoint_talents = None
+    for name in policy:
+        if name not in POLICIES:
+            if not Path(name).exists():
+                raise UsageError(f"unknown policy '{name}' (choose from {', '.join(POLICIES)}, or a checkpoint path)")
+            from codesign_core.trained_policy import TrainedPolicy
+
+            trained = TrainedPolicy(name)  # refuses corrupt or foreign files before any work
+            checkpoint_talents = trained.talents if checkpoint_talents is None else checkpoint_talents
+    check_policy_labels(policy)  # two policies with one label would merge their rows
+    if talents is None and checkpoint_talents is None:
+        raise UsageError("--talents fixed:RANGE_KM,SPEED_KMH,CAPACITY is required for heuristic and OR-Tools policies")
+    team = parse_talents(talents) if talents is not None else checkpoint_talents
+    return list(dict.fromkeys(policy)), [float(x) for x in team]
+
+
+def evaluation_identity(policies: list[str], team: list[float]) -> dict[str, Any]:
+    """What identifies an evaluation's results beside its configuration: the policies (checkpoints by
+    absolute path, so that the same folder named from elsewhere is the same policy) and the team."""
+    from codesign_core.evaluation import POLICIES
+
+    return {"policies": [name if name in POLICIES else os.path.abspath(name) for name in policies], "talents": team}
+
+
+def scale_labels(scales: str | None) -> list[str] | None:
+    """``evaluate --scales`` (comma-separated ``TASKSxUAVS``) -> checked scale labels; None: the config's."""
+    from codesign_core.vocabulary import parse_scales
+
+    return [s.label for s in parse_scales(scales)] if scales is not None else None
+
+
+def training_talents(talents: str | None, boundary: Path | None) -> tuple[list[float] | None, Path | None]:
+    """(the talents ``train --talents`` pins, None: co-design; the boundary to co-design against, None:
+    the preset's).
+
+    A ``--boundary`` is loaded now, so that a missing or corrupt file fails with a clear message before any
+    work. With pinned talents it is only checked against: talents outside it print a warning, and no
+    boundary is returned (a fixed-talent training decodes nothing).
+    """
+    from codesign_core.vocabulary import parse_talents
+
+    pinned = parse_talents(talents).tolist() if talents is not None else None
+    if boundary is not None:
+        import numpy as np
+
+        from codesign_core.boundary import TalentBoundary
+
+        fitted = TalentBoundary.load(boundary)  # fail now, with a clear message, if it is missing or corrupt
+        if pinned is not None:
+            # a warning, not a refusal: Pareto points outside the 5-95 % speed band are achievable designs
+            if not fitted.within(np.asarray(pinned))[0]:
+                typer.echo(f"warning: talents {talents} lie outside the boundary model of {boundary}", err=True)
+            boundary = None
+    return pinned, boundary
+
+
+def rollout_spec(rollout: Rollout, workers: int, ray_address: str | None, n_envs: int) -> dict[str, Any] | None:
+    """Where a training's episodes live: None in-process, else its Ray actors (``workers`` of them, which
+    must divide the ``n_envs`` training envs) and the cluster they join."""
+    if rollout == Rollout.ray:
+        if workers < 1 or n_envs % workers:
+            raise UsageError(f"--rollout-workers must divide the {n_envs} training envs")
+        return {"workers": workers, "ray_address": ray_address}
+    if ray_address is not None:
+        raise UsageError("--ray-address needs --rollout ray")
+    return None
+
+
+def nested_config(run_dir: Path, total_decisions: int | None) -> RunConfig:
+    """The configuration of ``nested`` beside the finished run in ``run_dir`` (its own, with another
+    training budget if given); refuses a run without its MRTA front and co-design training."""
+    from codesign_core.checkpoint import latest_checkpoint
+    from codesign_core.run_folder import seed_folder
+
+    previous, cfg = finished_run_config(run_dir, total_decisions)
+    codesign_dir = seed_folder(run_dir / "mrta", previous.seed) / "codesign"
+    if not (run_dir / "mrta" / "pareto.parquet").is_file() or latest_checkpoint(codesign_dir) is None:
+        raise UsageError(f"--run {run_dir} has no MRTA front and co-design training yet; finish `codesign run` first")
+    return cfg
+
+
+@dataclass(frozen=True)
+class AblationInputs:
+    """What ``ablate`` trains beside a finished run."""
+
+    names: list[str]  #: the variants, in registry order
+    cfg: RunConfig  #: the run's configuration, with the ablation's training budget
+    seeds: list[int]  #: the training seeds of every variant
+    run_seeds: list[int]  #: the run's own training seeds (their default trainings are reused)
+    same_budget: bool  #: whether the run's training settings are unchanged (else the default is retrained)
+
+
+def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
+                    total_decisions: int | None) -> AblationInputs:
+    """The checked input of ``ablate``: refuses unknown variants, variants that change nothing in the
+    run's training settings, and a run without its MRTA boundary or without the co-design trainings the
+    plan reuses."""
+    from codesign_core.ablation import ablation_seeds, parse_variants, training_plan, unchanged_variants
+    from codesign_core.checkpoint import latest_checkpoint
+
+    names = parse_variants(variants)  # before anything is read or written
+    previous, cfg = finished_run_config(run_dir, total_decisions)
+    if not (run_dir / "mrta" / "boundary.json").is_file():
+        raise UsageError(f"--run {run_dir} has no MRTA boundary yet; finish `codesign run` first")
+    run_training = previous.training.model_dump(mode="json")
+    same = unchanged_variants(run_training, names)
+    if same:
+        raise UsageError(f"variant(s) {', '.join(same)} change nothing in this run's training settings; leave "
+                         "them out of --variants")
+    seed_list = ablation_seeds(previous.seed, previous.training.seeds, seeds)
+    same_budget = cfg.training == previous.training
+    plan = training_plan(run_dir, names, seed_list, previous.training_seeds(), same_budget)
+    missing = [str(item.folder) for item in plan if item.reused and latest_checkpoint(item.folder) is None]
+    if missing:
+        raise UsageError(f"--run {run_dir} has no co-design training in {missing[0]} yet; finish `codesign run` first")
+    return AblationInputs(names, cfg, seed_list, previous.training_seeds(), same_budget)
+
+
+def finished_run(run_dir: Path) -> RunResults:
+    """The run in ``run_dir`` loaded for its report (``codesign_core.report.load_run``, every table
+    checked), before anything is written; refuses a path that is not a writable run folder."""
+    from codesign_core.report import load_run
+
+    if not run_dir.is_dir():
+        raise UsageError(f"run folder not found: {run_dir}" if not run_dir.exists() else f"{run_dir} is not a folder")
+    if (marker := read_marker(run_dir)) is not None and marker["command"] != "run":
+        raise UsageError(f"{run_dir} holds the outputs of `codesign {marker['command']}`, not a run")
+    check_out_path(run_dir, "RUN_DIR")  # writable
+    return load_run(run_dir)  # and every table checked, before anything is written
+
+
+def check_serve_inputs(runs_root: Path, paper_cron: str) -> None:
+    """Refuse a bad ``serve --paper-cron``, an unusable ``--runs-root``, and a missing Prefect server."""
+    from prefect.client.schemas.schedules import CronSchedule
+    from prefect.settings import PREFECT_API_URL
+    from pydantic import ValidationError
+
+    try:
+        CronSchedule(cron=paper_cron)
+    except ValidationError:
+        raise UsageError(f"--paper-cron '{paper_cron}' is not a valid cron expression") from None
+    check_out_path(runs_root, "--runs-root")
+    if not PREFECT_API_URL.value():
+        raise UsageError("no Prefect server: start one with `codesign ui` and export PREFECT_API_URL")

@@ -1,0 +1,271 @@
+"""Runs a ``codesign`` command's work: builds its flow and runs it in the command's output folder.
+
+The folder is claimed, checked and given its config.yaml here (``codesign_core.output_folder``); the
+settings the commands share (where parallel work runs, a finished run's configuration) become
+configuration overrides; and the whole command runs under the signal handlers that keep finished work
+on an interrupt. The modules behind the flows (torch, prefect, ray, ...) are imported only inside the
+functions that need them, so importing this module keeps ``codesign --help`` fast.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import typer
+from pydantic import ValidationError
+
+from codesign_core.config import ConfigError, RunConfig, format_validation_error
+from codesign_core.io import CorruptFileError, atomic_write_text
+from codesign_core.output_folder import claim_folder, folder_lock, remove_if_without_results
+from flows.cli_options import Executor, UsageError
+from flows.interrupts import (
+    exit_after_interrupt,
+    install_signal_handlers,
+    note_foreign_sigterm,
+    received_signal,
+    restore_signal_handlers,
+)
+
+if TYPE_CHECKING:
+    from codesign_core.report import RunResults
+    from flows.command_inputs import AblationInputs
+
+def run_interruptibly(dispatch: Callable[[], int]) -> int:
+    """Return ``dispatch()`` (a command line's exit code), run under codesign's SIGINT and SIGTERM handlers.
+
+    Sets the Prefect and Ray environment defaults first. An interrupt unwinds the command like Ctrl-C
+    (finished work is kept), then every child process is stopped and the process exits with 128 + the
+    signal number: 130 (SIGINT) or 143 (SIGTERM). Without one, the previous handlers are restored and an
+    exception from ``dispatch`` propagates.
+    """
+    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+    os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
+    # Ray's C++ failure handler would turn SIGTERM into an abort (SIGABRT) before Python sees it
+    os.environ.setdefault("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", "1")
+    previous = install_signal_handlers()
+    try:
+        code = dispatch()
+    except BaseException as exc:
+        note_foreign_sigterm(exc)
+        if received_signal() is None:
+            restore_signal_handlers(previous)
+            raise
+        code = 1
+    if (signum := received_signal()) is not None:
+        exit_after_interrupt(128 + signum, "interrupted: finished results are kept; rerun the same command to resume")
+    restore_signal_handlers(previous)
+    return code
+
+
+def execution_overrides(executor: Executor | None, workers: int | None, ray_address: str | None) -> dict[str, Any]:
+    """The ``execution`` overrides of --executor, --workers and --ray-address (None: keep the config's).
+
+    A Ray address implies the Ray executor; with another executor it is bad input.
+    """
+    if ray_address is not None and executor not in (None, Executor.ray):
+        raise UsageError("--ray-address needs --executor ray")
+    if ray_address is not None:
+        executor = Executor.ray
+    return {"executor": executor.value if executor else None, "workers": workers, "ray_address": ray_address}
+
+
+def finished_run_config(run_dir: Path, total_decisions: int | None) -> tuple[RunConfig, RunConfig]:
+    """(the configuration of the run in ``run_dir``, the same with ``total_decisions`` if given), for the
+    commands that train more policies beside a finished run (``nested``, ``ablate``)."""
+    from codesign_core.run_folder import saved_config
+
+    previous = saved_config(run_dir) if run_dir.is_dir() else None
+    if previous is None:
+        raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
+    data = previous.model_dump(mode="json")
+    if total_decisions is not None:
+        data["training"]["total_decisions"] = total_decisions
+    try:
+        return previous, RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc)) from None
+
+
+def file_digest(path: Path) -> str:
+    """The SHA-256 of a file's bytes, in hex (identifies an input file, e.g. ``train --boundary``)."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def check_resumable_training(out: Path, cfg: RunConfig, pinned: list[float] | None) -> None:
+    """Refuse (:class:`UsageError`) to resume a training folder whose checkpoint is of another kind, talents
+    or network (:func:`codesign_core.checkpoint.check_resumable`); a corrupt checkpoint stops here too."""
+    from codesign_core.checkpoint import check_resumable
+
+    try:
+        check_resumable(out, pinned is None, pinned, cfg.training)
+    except ValueError as exc:
+        if isinstance(exc, CorruptFileError):
+            raise
+        raise UsageError(str(exc)) from None
+
+
+def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any], *, arguments: dict | None = None,
+                  force: bool = False, inside: Path | None = None, executor: str | None = None,
+                  ray_address: str | None = None, check: Callable[[], None] | None = None) -> None:
+    """Claim ``out`` for ``command`` (``codesign_core.output_folder``), write config.yaml, ``run()`` the flow.
+
+    ``arguments`` are the command's inputs that identify its results beside ``cfg`` (a rerun with others
+    is refused unless ``force``); ``inside`` is the one codesign folder ``out`` may lie in (a run folder);
+    ``executor`` is where the flow's tasks run (default: ``cfg.execution.executor``), so that its workers
+    share one Prefect API; ``check`` is a read-only check of an existing ``out``, run before the claim and
+    again under its lock.
+
+    The services the flow needs are checked first, so nothing is written when they do not answer. A
+    failure before any result leaves no folder behind that this command created; an interrupt (and any
+    failure after results exist) keeps everything, so rerunning the command resumes.
+    """
+    from flows.executors import shared_prefect_api
+    from flows.services import check_services
+
+    check_services(cfg, ray_address)
+    if check is not None and out.is_dir():
+        check()  # read-only, before the claim writes its marker and lock
+    with claim_folder(out, command, cfg, arguments, force, inside) as created:
+        try:
+            if check is not None:
+                check()
+            atomic_write_text(out / "config.yaml", cfg.to_yaml())
+            with shared_prefect_api(executor or cfg.execution.executor):
+                run()
+        except BaseException:
+            if created and received_signal() is None:
+                remove_if_without_results(out)
+            raise
+    typer.echo(f"results in {out}")
+
+
+# the flows of the commands, each a callable for run_in_folder ------------------------------------------
+def pareto_flow(cfg: RunConfig, case: str, out: Path) -> Callable[[], Any]:
+    """The talent Pareto front and boundary model of ``case`` into ``out`` (NSGA-II on ``cfg.execution``)."""
+    from flows.executors import with_executor
+    from flows.pareto import talent_pareto
+
+    flow = with_executor(talent_pareto, cfg.execution)
+    return lambda: flow(cfg.model_dump(mode="json"), case, str(out))
+
+
+def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
+    """The paper's reproduction into the run folder ``out``, its task results kept in the folder."""
+    from codesign_core.run_folder import TASK_RESULTS
+    from flows.executors import task_results_in
+    from flows.reproduce import reproduce
+
+    def reproduction() -> None:
+        with task_results_in(out / TASK_RESULTS):
+            reproduce(cfg.model_dump(mode="json"), str(out))
+
+    return reproduction
+
+
+def reproduction_executor(cfg: RunConfig) -> str:
+    """The executor a reproduction shares its Prefect API for: the first of its stages' executors that is
+    not in-process threads (NSGA-II, evaluation, training), else threads."""
+    runners = {cfg.execution.executor, cfg.evaluation.executor, cfg.training.executor} - {"threads"}
+    return next(iter(sorted(runners)), "threads")
+
+
+def evaluation_flow(cfg: RunConfig, policies: list[str], team: list[float], out: Path) -> Callable[[], Any]:
+    """The evaluation of ``policies`` flying ``team`` into ``out``, its chunks on ``cfg.evaluation.executor``."""
+    from flows.evaluate import evaluate_policies
+    from flows.executors import make_task_runner
+
+    ex = cfg.execution
+    flow = evaluate_policies.with_options(
+        task_runner=make_task_runner(cfg.evaluation.executor, ex.workers, ex.ray_address)
+    )
+    return lambda: flow(cfg.model_dump(mode="json"), policies, team, str(out))
+
+
+def training_flow(cfg: RunConfig, out: Path, boundary: Path | None, pinned: list[float] | None,
+                  rollouts: dict[str, Any] | None) -> Callable[[], Any]:
+    """One training into ``out``: co-design against ``boundary`` (None: the preset's), or with the
+    ``pinned`` talents; episodes in-process, or in the Ray actors of ``rollouts``."""
+    from flows.train import train_flow
+
+    return lambda: train_flow(cfg.model_dump(mode="json"), str(out), str(boundary) if boundary else None, pinned,
+                              rollouts)
+
+
+def nested_flow(cfg: RunConfig, run_dir: Path, candidates: int) -> Callable[[], Any]:
+    """The nested co-design of ``candidates`` Pareto designs beside the run in ``run_dir``."""
+    from codesign_core.run_folder import TASK_RESULTS
+    from flows.executors import task_results_in, with_executor
+    from flows.nested import nested_codesign
+
+    flow = with_executor(nested_codesign, cfg.execution, cfg.training.executor)
+
+    def nested_search() -> None:
+        with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
+            flow(cfg.model_dump(mode="json"), str(run_dir), candidates)
+
+    return nested_search
+
+
+def ablation_flow(plan: AblationInputs, run_dir: Path) -> Callable[[], Any]:
+    """The ablations of ``plan`` beside the run in ``run_dir``."""
+    from codesign_core.run_folder import TASK_RESULTS
+    from flows.ablate import ablate
+    from flows.executors import task_results_in, with_executor
+
+    cfg = plan.cfg
+    flow = with_executor(ablate, cfg.execution, cfg.training.executor)
+
+    def ablations() -> None:
+        with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
+            flow(cfg.model_dump(mode="json"), str(run_dir), plan.names, plan.seeds, plan.run_seeds, plan.same_budget)
+
+    return ablations
+
+
+def run_prefect_server(host: str, port: int) -> int:
+    """Run a Prefect server (UI + API) on ``host:port`` until it stops; returns its exit code.
+
+    Warns when ``host`` exposes it to the network, refuses a port already in use, and prints how to point
+    runs at it.
+    """
+    import subprocess
+
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        typer.echo(f"warning: binding {host} makes the Prefect UI and API reachable from the network, "
+                   "without authentication", err=True)
+    from flows.services import check_port_free
+
+    check_port_free(host, port)
+    url = f"http://{host}:{port}"
+    typer.echo(f"Prefect UI: {url}\nIn another shell:  export PREFECT_API_URL={url}/api")
+    command = [sys.executable, "-m", "prefect", "server", "start", "--host", host, "--port", str(port)]
+    env = {**os.environ, "PREFECT_SERVER_ANALYTICS_ENABLED": "false", "PREFECT_UI_API_URL": f"{url}/api"}
+    code = subprocess.call(command, env=env)  # an interrupt stops the server with the rest of the tree (main)
+    if code != 0:
+        typer.echo(f"error: the Prefect server stopped with exit code {code}", err=True)
+    return code
+
+
+def write_run_report(run: RunResults, run_dir: Path) -> None:
+    """Write the report of ``run`` (loaded from ``run_dir``) into that folder, under its writer lock."""
+    from codesign_core.report import write_report
+
+    with folder_lock(run_dir):
+        paths = write_report(run)
+    typer.echo(f"report in {paths['report_md']} and {paths['report_html']}")
+
+
+def serve_deployments(runs_root: Path, paper_cron: str) -> None:
+    """Serve the reproduction's deployments (run folders under ``runs_root``, the paper one on ``paper_cron``)
+    from this process, one flow run at a time, until interrupted."""
+    from prefect import serve
+
+    from flows.deployments import reproduction_deployments
+
+    serve(*reproduction_deployments(runs_root, paper_cron), limit=1)
