@@ -21,11 +21,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 import pandas as pd
 
-from codesign_core.boundary import TalentBoundary
 from codesign_core.env.instance import episode_seeds
-from codesign_core.evaluation import evaluate_chunk, summarize
+from codesign_core.evaluation.harness import evaluate_chunk, summarize
+from codesign_core.evaluation.ortools_planner import PlannerConfig
 from codesign_core.io import write_table
-from codesign_core.ortools_planner import PlannerConfig
+from codesign_core.talents.boundary import TalentBoundary
 from codesign_core.vocabulary import Scale, talent_array
 
 POINTS = {"low-range": (0.1, 0.5), "mid": (0.5, 0.5), "high-range": (0.9, 0.5)}

@@ -27,8 +27,8 @@ import numpy as np
 import codesign_core  # noqa: F401
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, episode_seeds
-from codesign_core.evaluation import evaluate_chunk
-from codesign_core.heuristics import FeasibleRandom
+from codesign_core.evaluation.harness import evaluate_chunk
+from codesign_core.evaluation.heuristics import FeasibleRandom
 from codesign_core.vocabulary import Scale
 
 TALENTS = (9.4, 33.0, 3)

@@ -14,8 +14,8 @@ import time
 import numpy as np
 
 from codesign_core.config import resolve_config
-from codesign_core.finalization import finalize_morphology
-from codesign_core.pareto import derive_run_seeds, merge_fronts, run_nsga2
+from codesign_core.talents.finalization import finalize_morphology
+from codesign_core.talents.pareto import derive_run_seeds, merge_fronts, run_nsga2
 from codesign_core.vocabulary import TALENT_COLUMNS
 
 

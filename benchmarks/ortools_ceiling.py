@@ -2,8 +2,8 @@
 unseen instances, per scale and talent vector, with the paired difference and the search time.
 
 Both policies are scored by the environment: nearest-feasible is played by the evaluation harness
-(:func:`~codesign_core.evaluation.evaluate_chunk`); the OR-Tools plans are replayed through
-:class:`~codesign_core.ortools_planner.PlanPolicy` exactly as the harness does. Prints one JSON line per
+(:func:`~codesign_core.evaluation.harness.evaluate_chunk`); the OR-Tools plans are replayed through
+:class:`~codesign_core.evaluation.ortools_planner.PlanPolicy` exactly as the harness does. Prints one JSON line per
 (talents, scale) and, with ``--out``, writes them to a JSON file.
 
     python benchmarks/ortools_ceiling.py [--episodes 25 --scales 50x5,100x10,150x15 --talents 10,23,4 ...
@@ -24,8 +24,8 @@ import numpy as np
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, episode_seeds
-from codesign_core.evaluation import evaluate_chunk
-from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
+from codesign_core.evaluation.harness import evaluate_chunk
+from codesign_core.evaluation.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
 from codesign_core.vocabulary import Scale, parse_scales
 
 #: the issue's talents, the quick run's co-design and baselines, and docs/calibration.md's three points

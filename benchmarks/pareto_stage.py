@@ -22,9 +22,9 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from codesign_core.boundary import fit_boundary
 from codesign_core.config import resolve_config
-from codesign_core.pareto import derive_run_seeds, merge_fronts, run_nsga2
+from codesign_core.talents.boundary import fit_boundary
+from codesign_core.talents.pareto import derive_run_seeds, merge_fronts, run_nsga2
 
 
 def _one_run(args):

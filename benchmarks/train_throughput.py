@@ -21,12 +21,12 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
-from codesign_core.boundary import TalentBoundary
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.policy.buffer import InstanceRolloutBuffer
 from codesign_core.policy.sb3_policy import TalentInfusedPolicy
+from codesign_core.talents.boundary import TalentBoundary
 
 BOUNDARY = TalentBoundary(
     range_min_km=6.7, range_max_km=12.2, speed_quantiles=(0.05, 0.95), speed_degree=1,

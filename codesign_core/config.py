@@ -19,7 +19,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from codesign_core.limits import MAX_CAPACITY
-from codesign_core.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyBounds, UAVConstants, srta_bounds
+from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyBounds, UAVConstants, srta_bounds
 from codesign_core.vocabulary import parse_scales
 
 PRESETS: tuple[str, ...] = ("smoke", "quick", "paper")
@@ -77,7 +77,7 @@ CAPACITY_QUANTILE_HELP = "fit f_S to this quantile of capacity instead of least 
 
 
 class MrtaCaseConfig(_Strict):
-    """Multi-robot case. ``bounds`` omitted = :data:`codesign_core.uav_model.MRTA_BOUNDS`."""
+    """Multi-robot case. ``bounds`` omitted = :data:`codesign_core.talents.uav_model.MRTA_BOUNDS`."""
 
     bounds: BoundsConfig | None = None
     capacity_degree: int = Field(2, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
@@ -185,7 +185,7 @@ class TrainingConfig(_Strict):
         "when the reward 10 x completion is paid: all at the episode's end (the paper) or 10/N_T at each "
         "success (the same return at gamma 1, earlier credit)"))
     imitation_decisions: int = Field(0, ge=0, le=10**8, description=(
-        "behaviour cloning of nearest-feasible before PPO (codesign_core/imitation.py): this many expert "
+        "behaviour cloning of nearest-feasible before PPO (codesign_core/learning/imitation.py): this many expert "
         "decisions, talents drawn uniformly over the boundary; 0 = none (the paper)"))
     imitation_epochs: int = Field(8, ge=1, le=100, description="passes over the expert decisions")
     checkpoint_every: int = Field(1, ge=1, le=10**6, description="updates between checkpoints")

@@ -56,7 +56,7 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
     "evaluate": ("evaluation.parquet", "evaluation_timing.parquet", "evaluation_summary.parquet",
                  "completion_*.png", "config.yaml"),
     "nested": ("candidate-*", "evaluation", "nested.parquet", "summary.json", "config.yaml"),
-    # the variant folders are the names of codesign_core.ablation.VARIANTS (tests/test_ablation.py checks)
+    # the variant folders are the names of codesign_core.learning.ablation.VARIANTS (tests/test_ablation.py checks)
     "ablate": ("default", "paper-network", "talent-logprob-every-decision", "gae-*", "reward-per-success",
                "imitation-warm-start", "evaluation", "ablations.parquet", "summary.json", "config.yaml"),
 }

@@ -81,7 +81,7 @@ def parse_talents(text: str) -> np.ndarray:
 
 def talent_array(talents: Mapping[str, np.ndarray]) -> np.ndarray:
     """The array form (n, 3) of talents held by name, each an (n,) array or a number (as
-    :meth:`codesign_core.boundary.TalentBoundary.decode` returns them, or a table's :data:`TALENT_COLUMNS`)."""
+    :meth:`codesign_core.talents.boundary.TalentBoundary.decode` returns them, or a table's :data:`TALENT_COLUMNS`)."""
     columns = [np.atleast_1d(np.asarray(talents[name], dtype=float)) for name in TALENT_COLUMNS]
     return np.stack(columns, axis=1)
 

@@ -10,15 +10,15 @@ from pathlib import Path
 import pandas as pd
 from prefect import flow
 
-from codesign_core.ablation import (
+from codesign_core.config import RunConfig
+from codesign_core.io import atomic_write_text, read_table, write_table
+from codesign_core.learning.ablation import (
     ablation_comparison,
     ablation_summary,
     label_variants,
     training_plan,
     variant_settings,
 )
-from codesign_core.config import RunConfig
-from codesign_core.io import atomic_write_text, read_table, write_table
 from flows.evaluate import evaluate_policies
 from flows.executors import with_executor
 from tasks.report import report

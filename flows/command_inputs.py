@@ -20,18 +20,18 @@ from flows.cli_options import Rollout, UsageError
 from flows.command_runner import finished_run_config
 
 if TYPE_CHECKING:
-    from codesign_core.report import RunResults
+    from codesign_core.reporting.report import RunResults
 
 
 def evaluation_policies(policy: list[str], talents: str | None) -> tuple[list[str], list[float]]:
     """(the policies of ``evaluate --policy``, each once and in order; the talents of the team they play).
 
-    A policy is a named one (``codesign_core.evaluation.POLICIES``) or the path of a checkpoint or
+    A policy is a named one (``codesign_core.evaluation.harness.POLICIES``) or the path of a checkpoint or
     training folder, loaded now so that a corrupt or foreign file is refused before any work. The team
     is ``--talents``, else the first checkpoint's talents; without either the heuristics and OR-Tools
     have no team, which is bad input.
     """
-    from codesign_core.evaluation import POLICIES, check_policy_labels
+    from codesign_core.evaluation.harness import POLICIES, check_policy_labels
     from codesign_core.vocabulary import parse_talents
 
     checkpoint_talents = None
@@ -39,7 +39,7 @@ def evaluation_policies(policy: list[str], talents: str | None) -> tuple[list[st
         if name not in POLICIES:
             if not Path(name).exists():
                 raise UsageError(f"unknown policy '{name}' (choose from {', '.join(POLICIES)}, or a checkpoint path)")
-            from codesign_core.trained_policy import TrainedPolicy
+            from codesign_core.learning.trained_policy import TrainedPolicy
 
             trained = TrainedPolicy(name)  # refuses corrupt or foreign files before any work
             checkpoint_talents = trained.talents if checkpoint_talents is None else checkpoint_talents
@@ -53,7 +53,7 @@ def evaluation_policies(policy: list[str], talents: str | None) -> tuple[list[st
 def evaluation_identity(policies: list[str], team: list[float]) -> dict[str, Any]:
     """What identifies an evaluation's results beside its configuration: the policies (checkpoints by
     absolute path, so that the same folder named from elsewhere is the same policy) and the team."""
-    from codesign_core.evaluation import POLICIES
+    from codesign_core.evaluation.harness import POLICIES
 
     return {"policies": [name if name in POLICIES else os.path.abspath(name) for name in policies], "talents": team}
 
@@ -79,7 +79,7 @@ def training_talents(talents: str | None, boundary: Path | None) -> tuple[list[f
     if boundary is not None:
         import numpy as np
 
-        from codesign_core.boundary import TalentBoundary
+        from codesign_core.talents.boundary import TalentBoundary
 
         fitted = TalentBoundary.load(boundary)  # fail now, with a clear message, if it is missing or corrupt
         if pinned is not None:
@@ -105,7 +105,7 @@ def rollout_spec(rollout: Rollout, workers: int, ray_address: str | None, n_envs
 def nested_config(run_dir: Path, total_decisions: int | None) -> RunConfig:
     """The configuration of ``nested`` beside the finished run in ``run_dir`` (its own, with another
     training budget if given); refuses a run without its MRTA front and co-design training."""
-    from codesign_core.checkpoint import latest_checkpoint
+    from codesign_core.learning.checkpoint import latest_checkpoint
     from codesign_core.run_folder import seed_folder
 
     previous, cfg = finished_run_config(run_dir, total_decisions)
@@ -131,8 +131,8 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
     """The checked input of ``ablate``: refuses unknown variants, variants that change nothing in the
     run's training settings, and a run without its MRTA boundary or without the co-design trainings the
     plan reuses."""
-    from codesign_core.ablation import ablation_seeds, parse_variants, training_plan, unchanged_variants
-    from codesign_core.checkpoint import latest_checkpoint
+    from codesign_core.learning.ablation import ablation_seeds, parse_variants, training_plan, unchanged_variants
+    from codesign_core.learning.checkpoint import latest_checkpoint
 
     names = parse_variants(variants)  # before anything is read or written
     previous, cfg = finished_run_config(run_dir, total_decisions)
@@ -153,9 +153,9 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
 
 
 def finished_run(run_dir: Path) -> RunResults:
-    """The run in ``run_dir`` loaded for its report (``codesign_core.report.load_run``, every table
+    """The run in ``run_dir`` loaded for its report (``codesign_core.reporting.report.load_run``, every table
     checked), before anything is written; refuses a path that is not a writable run folder."""
-    from codesign_core.report import load_run
+    from codesign_core.reporting.report import load_run
 
     if not run_dir.is_dir():
         raise UsageError(f"run folder not found: {run_dir}" if not run_dir.exists() else f"{run_dir} is not a folder")

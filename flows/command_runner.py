@@ -31,7 +31,7 @@ from flows.interrupts import (
 )
 
 if TYPE_CHECKING:
-    from codesign_core.report import RunResults
+    from codesign_core.reporting.report import RunResults
     from flows.command_inputs import AblationInputs
 
 def run_interruptibly(dispatch: Callable[[], int]) -> int:
@@ -99,8 +99,8 @@ def file_digest(path: Path) -> str:
 
 def check_resumable_training(out: Path, cfg: RunConfig, pinned: list[float] | None) -> None:
     """Refuse (:class:`UsageError`) to resume a training folder whose checkpoint is of another kind, talents
-    or network (:func:`codesign_core.checkpoint.check_resumable`); a corrupt checkpoint stops here too."""
-    from codesign_core.checkpoint import check_resumable
+    or network (:func:`codesign_core.learning.checkpoint.check_resumable`); a corrupt checkpoint stops here too."""
+    from codesign_core.learning.checkpoint import check_resumable
 
     try:
         check_resumable(out, pinned is None, pinned, cfg.training)
@@ -254,7 +254,7 @@ def run_prefect_server(host: str, port: int) -> int:
 
 def write_run_report(run: RunResults, run_dir: Path) -> None:
     """Write the report of ``run`` (loaded from ``run_dir``) into that folder, under its writer lock."""
-    from codesign_core.report import write_report
+    from codesign_core.reporting.report import write_report
 
     with folder_lock(run_dir):
         paths = write_report(run)

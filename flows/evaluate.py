@@ -9,7 +9,7 @@ from rich.progress import Progress
 
 from codesign_core.config import RunConfig
 from codesign_core.env.instance import episode_seeds
-from codesign_core.evaluation import (
+from codesign_core.evaluation.harness import (
     ORTOOLS,
     POLICIES,
     check_policy_labels,
@@ -17,7 +17,7 @@ from codesign_core.evaluation import (
     policy_label,
     policy_seed,
 )
-from codesign_core.trained_policy import checkpoint_fingerprint
+from codesign_core.learning.trained_policy import checkpoint_fingerprint
 from codesign_core.vocabulary import parse_scales
 from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 

@@ -10,7 +10,7 @@ from prefect import flow
 
 from codesign_core.config import RunConfig
 from codesign_core.io import atomic_write_text, read_table, write_table
-from codesign_core.nested import nested_comparison, spread_designs
+from codesign_core.learning.nested import nested_comparison, spread_designs
 from codesign_core.run_folder import seed_folder
 from codesign_core.vocabulary import TALENT_COLUMNS
 from flows.evaluate import evaluate_policies

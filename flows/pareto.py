@@ -5,7 +5,7 @@ from __future__ import annotations
 from prefect import flow
 
 from codesign_core.config import RunConfig
-from codesign_core.pareto import derive_run_seeds
+from codesign_core.talents.pareto import derive_run_seeds
 from tasks.pareto import fit_talent_boundary, merge_pareto, nsga2_run, write_pareto_outputs
 
 

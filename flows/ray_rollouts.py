@@ -7,7 +7,7 @@ measures both); the default is in-process. Like the in-process env it hands its 
 checkpoints (:meth:`RayTalentVecEnv.get_state`), so a resumed training replays the same episodes.
 
 It lives with the orchestration code (``codesign_core`` never imports Ray); training takes it through
-``codesign_core.training.train(env_factory=...)``.
+``codesign_core.learning.training.train(env_factory=...)``.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from codesign_core.boundary import TalentBoundary
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
+from codesign_core.talents.boundary import TalentBoundary
 
 
 class _Worker:
@@ -126,7 +126,7 @@ class RayTalentVecEnv(VecEnv):
 
 
 def ray_env_factory(workers: int, ray_address: str | None = None):
-    """An ``env_factory`` for :func:`codesign_core.training.train` that puts the episodes on Ray actors."""
+    """An ``env_factory`` for :func:`codesign_core.learning.training.train` that puts the episodes on Ray actors."""
 
     def factory(spec, n_envs, boundary, pinned_talents, seed):
         return RayTalentVecEnv(spec, n_envs, workers, boundary=boundary, pinned_talents=pinned_talents, seed=seed,

@@ -9,10 +9,10 @@ import pandas as pd
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from codesign_core.evaluation import EVALUATION_COLUMNS, TIMING_COLUMNS, evaluate_chunk, summarize
-from codesign_core.figures import plot_completion_boxes
+from codesign_core.evaluation.harness import EVALUATION_COLUMNS, TIMING_COLUMNS, evaluate_chunk, summarize
+from codesign_core.evaluation.ortools_planner import PlannerConfig
 from codesign_core.io import write_table
-from codesign_core.ortools_planner import PlannerConfig
+from codesign_core.reporting.figures import plot_completion_boxes
 from codesign_core.vocabulary import Scale
 from tasks.results import CACHED
 

@@ -14,11 +14,11 @@ import pandas as pd
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from codesign_core.boundary import TalentBoundary, fit_boundary
-from codesign_core.figures import plot_talent_front
 from codesign_core.io import write_table
-from codesign_core.pareto import merge_fronts, run_nsga2
-from codesign_core.uav_model import MorphologyBounds, UAVConstants
+from codesign_core.reporting.figures import plot_talent_front
+from codesign_core.talents.boundary import TalentBoundary, fit_boundary
+from codesign_core.talents.pareto import merge_fronts, run_nsga2
+from codesign_core.talents.uav_model import MorphologyBounds, UAVConstants
 from tasks.results import CACHED
 
 

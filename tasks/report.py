@@ -8,7 +8,7 @@ from prefect import task
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
 from prefect.cache_policies import NO_CACHE
 
-from codesign_core.report import completion_table, cost_table, load_run, write_report
+from codesign_core.reporting.report import completion_table, cost_table, load_run, write_report
 
 #: Prefect artifact keys (lowercase letters, digits and dashes only)
 REPORT_ARTIFACT = "codesign-report"

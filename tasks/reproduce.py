@@ -9,11 +9,11 @@ import pandas as pd
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from codesign_core.baselines import select_baselines
-from codesign_core.finalization import finalize_morphology
 from codesign_core.io import read_table, write_table
-from codesign_core.trained_policy import TrainedPolicy
-from codesign_core.uav_model import MorphologyBounds, UAVConstants
+from codesign_core.learning.trained_policy import TrainedPolicy
+from codesign_core.talents.baselines import select_baselines
+from codesign_core.talents.finalization import finalize_morphology
+from codesign_core.talents.uav_model import MorphologyBounds, UAVConstants
 from tasks.results import CACHED
 
 

@@ -8,10 +8,10 @@ from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from codesign_core.boundary import TalentBoundary
 from codesign_core.config import TrainingConfig
-from codesign_core.figures import plot_training_history
-from codesign_core.training import in_process_env, train
+from codesign_core.learning.training import in_process_env, train
+from codesign_core.reporting.figures import plot_training_history
+from codesign_core.talents.boundary import TalentBoundary
 
 
 @task(name="train-policy", cache_policy=NO_CACHE)

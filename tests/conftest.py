@@ -26,7 +26,7 @@ def prefect_api():
 def paper_budget_fronts():
     """MRTA and SRTA fronts at the paper's NSGA-II budget (6 x 120 x 40), computed once (~10 s)."""
     from codesign_core.config import resolve_config
-    from codesign_core.pareto import derive_run_seeds, merge_fronts, run_nsga2
+    from codesign_core.talents.pareto import derive_run_seeds, merge_fronts, run_nsga2
 
     cfg = resolve_config("paper")
     fronts = {}

@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from codesign_core.ablation import (
+from codesign_core.config import TrainingConfig, resolve_config
+from codesign_core.learning.ablation import (
     ABLATIONS,
     DEFAULT,
     VARIANTS,
@@ -23,7 +24,6 @@ from codesign_core.ablation import (
     unchanged_variants,
     variant_settings,
 )
-from codesign_core.config import TrainingConfig, resolve_config
 
 
 def test_every_variant_overrides_valid_training_settings_and_changes_the_default():
@@ -79,7 +79,7 @@ def test_training_plan_reuses_the_runs_codesign_and_labels_folders_by_variant(tm
     # another budget than the run's: the default is retrained for every seed
     assert not any(p.reused for p in training_plan(tmp_path, [], [0, 1], [0, 1], same_budget=False))
     # the evaluation labels (folder names) become variant names
-    from codesign_core.evaluation import check_policy_labels
+    from codesign_core.evaluation.harness import check_policy_labels
 
     for item in plan:
         item.folder.mkdir(parents=True)
@@ -154,7 +154,7 @@ def test_comparison_refuses_tables_it_cannot_pair():
 
 def test_report_gains_an_ablation_section_and_refuses_a_bad_table(tmp_path):
     from codesign_core.io import write_table
-    from codesign_core.report import ReportInputError, _ablation_markdown, load_ablations
+    from codesign_core.reporting.report import ReportInputError, _ablation_markdown, load_ablations
 
     table = _table({DEFAULT: {0: [0.8, 0.6, 0.7, 0.9], 1: [0.6, 0.8, 0.9, 0.7]},
                     "gae-0.95": {0: [0.7, 0.5, 0.6, 0.8], 1: [0.5, 0.7, 0.8, 0.6]}})

@@ -87,7 +87,7 @@ def _boundary_json(path: Path, **changes) -> Path:
     """A valid boundary file (the hand-made one of test_pareto_and_boundary) with ``section.key`` changes."""
     import json
 
-    from codesign_core.boundary import TalentBoundary
+    from codesign_core.talents.boundary import TalentBoundary
 
     data = TalentBoundary(range_min_km=4.0, range_max_km=14.0, speed_quantiles=(0.05, 0.95), speed_degree=1,
                           speed_lower_coef=(30.0, -0.5), speed_upper_coef=(44.0, -1.0),
@@ -454,19 +454,19 @@ def _api_read_table_random(tmp: Path):
 
 
 def _api_boundary_truncated(tmp: Path):
-    from codesign_core.boundary import TalentBoundary
+    from codesign_core.talents.boundary import TalentBoundary
 
     TalentBoundary.load(_write(tmp / "b.json", '{"range_km": '))
 
 
 def _api_checkpoint_malicious(tmp: Path):
-    from codesign_core.checkpoint import load_checkpoint
+    from codesign_core.learning.checkpoint import load_checkpoint
 
     load_checkpoint(_malicious_torch_file(tmp / "m.pt"))
 
 
 def _api_checkpoint_plain_pickle(tmp: Path):
-    from codesign_core.trained_policy import TrainedPolicy
+    from codesign_core.learning.trained_policy import TrainedPolicy
 
     (tmp / "p.pt").write_bytes(pickle.dumps(_Exploit()))
     TrainedPolicy(tmp / "p.pt")
@@ -501,14 +501,14 @@ def _api_env_talents(tmp: Path):
 
 
 def _api_finalize_bad_target(tmp: Path):
-    from codesign_core.finalization import finalize_morphology
-    from codesign_core.uav_model import MRTA_BOUNDS
+    from codesign_core.talents.finalization import finalize_morphology
+    from codesign_core.talents.uav_model import MRTA_BOUNDS
 
     finalize_morphology(np.array([9.0, np.nan, 3.0]), MRTA_BOUNDS)
 
 
 def _api_report_missing(tmp: Path):
-    from codesign_core.report import build_report
+    from codesign_core.reporting.report import build_report
 
     build_report(tmp / "nothing")
 
@@ -548,7 +548,7 @@ def _api_env_too_many_tasks(tmp: Path):
 
 def _api_evaluate_chunk(seeds, seed=0):
     def call(tmp: Path):
-        from codesign_core.evaluation import evaluate_chunk
+        from codesign_core.evaluation.harness import evaluate_chunk
         from codesign_core.vocabulary import Scale
 
         evaluate_chunk("nearest", Scale(10, 2), np.array([9.4, 33.0, 3.0]), seeds, seed=seed)
@@ -557,7 +557,7 @@ def _api_evaluate_chunk(seeds, seed=0):
 
 
 def _api_evaluate_chunk_huge_capacity(tmp: Path):
-    from codesign_core.evaluation import evaluate_chunk
+    from codesign_core.evaluation.harness import evaluate_chunk
     from codesign_core.vocabulary import Scale
 
     evaluate_chunk("nearest", Scale(10, 2), np.array([9.4, 33.0, float(2**63)]), [0])
@@ -581,7 +581,7 @@ def _api_config(overrides):
 
 def _api_boundary(**changes):
     def call(tmp: Path):
-        from codesign_core.boundary import TalentBoundary
+        from codesign_core.talents.boundary import TalentBoundary
 
         TalentBoundary.load(_boundary_json(tmp / "b.json", **changes))
 
@@ -617,7 +617,7 @@ def _api_json_fifo(tmp: Path):
 
 def _api_checkpoint(**changes):
     def call(tmp: Path):
-        from codesign_core.checkpoint import load_checkpoint
+        from codesign_core.learning.checkpoint import load_checkpoint
 
         load_checkpoint(_checkpoint(tmp / "c.pt", **changes))
 
@@ -625,39 +625,39 @@ def _api_checkpoint(**changes):
 
 
 def _api_checkpoint_zip_bomb(tmp: Path):
-    from codesign_core.checkpoint import load_checkpoint
+    from codesign_core.learning.checkpoint import load_checkpoint
 
     load_checkpoint(_zip_bomb(tmp / "c.pt"))
 
 
 def _api_checkpoint_truncated_history(tmp: Path):
-    from codesign_core.checkpoint import latest_checkpoint, load_checkpoint
+    from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
 
     folder = _training_folder(tmp / "run", history=b"PAR1\x15\x04")
     load_checkpoint(latest_checkpoint(folder))  # what a resume does first
 
 
 def _api_labels_twins(tmp: Path):
-    from codesign_core.evaluation import check_policy_labels
+    from codesign_core.evaluation.harness import check_policy_labels
 
     check_policy_labels(["edf", str(_training_folder(tmp / "a" / "codesign")), str(_training_folder(tmp / "b" / "codesign"))])
 
 
 def _api_trained_policy_named_edf(tmp: Path):
-    from codesign_core.trained_policy import TrainedPolicy
+    from codesign_core.learning.trained_policy import TrainedPolicy
 
     TrainedPolicy(_training_folder(tmp / "edf"))
 
 
 def _api_report_empty_evaluation(tmp: Path):
-    from codesign_core.report import build_report
+    from codesign_core.reporting.report import build_report
 
     columns = {k: pd.Series([], dtype=type(v)) for k, v in EVALUATION_ROW.items()}
     build_report(_run_tables(tmp, "run", pd.DataFrame(columns)))
 
 
 def _api_report_history_without_column(tmp: Path):
-    from codesign_core.report import RunResults, write_report
+    from codesign_core.reporting.report import RunResults, write_report
 
     row = pd.DataFrame([EVALUATION_ROW])
     front = pd.DataFrame({"range_km": [9.0], "speed_kmh": [33.0], "capacity": [3]})
@@ -674,7 +674,7 @@ def _api_report_history_without_column(tmp: Path):
 def _errors():
     from codesign_core.config import ConfigError
     from codesign_core.io import CorruptFileError
-    from codesign_core.report import ReportInputError
+    from codesign_core.reporting.report import ReportInputError
     from codesign_core.run_folder import RunFolderError
 
     return ConfigError, CorruptFileError, ReportInputError, RunFolderError
@@ -771,8 +771,8 @@ def test_api_bad_input(case, tmp_path):
 
 def test_values_at_the_limits_and_integer_types_are_still_accepted(tmp_path):
     """The refusals above are not over-eager: limits are inclusive, numpy integers are integers."""
-    from codesign_core.checkpoint import load_checkpoint
-    from codesign_core.evaluation import evaluate_chunk
+    from codesign_core.evaluation.harness import evaluate_chunk
+    from codesign_core.learning.checkpoint import load_checkpoint
     from codesign_core.limits import MAX_CAPACITY, MAX_RANGE_KM, MAX_SPEED_KMH, MAX_TASKS, MAX_UAVS
     from codesign_core.vocabulary import Scale, parse_scales, parse_talents
 

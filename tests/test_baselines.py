@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from codesign_core.baselines import select_baselines
+from codesign_core.talents.baselines import select_baselines
 
 
 def test_mrta_baselines_have_the_papers_trade_offs(paper_budget_fronts):

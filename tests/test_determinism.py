@@ -10,10 +10,10 @@ from __future__ import annotations
 import pandas as pd
 import torch
 
-from codesign_core.checkpoint import latest_checkpoint, load_checkpoint
 from codesign_core.config import resolve_config
 from codesign_core.io import read_table
-from codesign_core.training import train
+from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
+from codesign_core.learning.training import train
 from flows.cli import main
 from flows.executors import task_results_in
 

@@ -13,7 +13,7 @@ from codesign_core.env.core import LATE, MISSED, SUCCESS, BatchedMRTAFlood, EnvS
 from codesign_core.env.gym_env import MRTAFloodEnv
 from codesign_core.env.instance import InstanceSpec, generate_instances
 from codesign_core.env.vec_env import MRTAFloodVecEnv
-from codesign_core.heuristics import make_heuristic
+from codesign_core.evaluation.heuristics import make_heuristic
 
 MID = {"range_km": 9.4, "speed_kmh": 33.0, "capacity": 3}
 SCALES = [(50, 5), (100, 10), (150, 15), (20, 1)]

@@ -7,8 +7,8 @@ import pytest
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, episode_seeds
-from codesign_core.evaluation import EVALUATION_COLUMNS, evaluate_chunk, summarize
-from codesign_core.heuristics import make_heuristic
+from codesign_core.evaluation.harness import EVALUATION_COLUMNS, evaluate_chunk, summarize
+from codesign_core.evaluation.heuristics import make_heuristic
 from codesign_core.vocabulary import Scale, parse_scales, parse_talents
 
 TALENTS = np.array([9.4, 33.0, 3.0])
@@ -61,7 +61,7 @@ def test_every_policy_plays_the_same_instances_and_respects_the_bound():
 
 def test_ortools_plan_is_feasible_when_replayed():
     seeds = episode_seeds(0, 20, 3)
-    from codesign_core.ortools_planner import PlannerConfig
+    from codesign_core.evaluation.ortools_planner import PlannerConfig
 
     table = evaluate_chunk("ortools", Scale(20, 2), TALENTS, seeds, planner=PlannerConfig(solution_limit=20))
     # the planner's approximations are conservative: every planned task succeeds in the environment
@@ -77,7 +77,7 @@ def test_summary_has_bootstrap_intervals():
 
 
 def test_ortools_plans_are_deterministic_under_a_solution_limit():
-    from codesign_core.ortools_planner import PlannerConfig
+    from codesign_core.evaluation.ortools_planner import PlannerConfig
 
     seeds = episode_seeds(5, 30, 2)
     runs = [evaluate_chunk("ortools", Scale(30, 3), TALENTS, seeds, planner=PlannerConfig(solution_limit=30))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from codesign_core.finalization import finalize_morphology
-from codesign_core.uav_model import MRTA_BOUNDS, evaluate
+from codesign_core.talents.finalization import finalize_morphology
+from codesign_core.talents.uav_model import MRTA_BOUNDS, evaluate
 from codesign_core.vocabulary import TALENT_COLUMNS
 
 

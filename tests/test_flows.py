@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import yaml
 
-from codesign_core.boundary import TalentBoundary
 from codesign_core.io import read_table
-from codesign_core.pareto import PARETO_COLUMNS
+from codesign_core.talents.boundary import TalentBoundary
+from codesign_core.talents.pareto import PARETO_COLUMNS
 from flows.cli import main
 
 

@@ -1,4 +1,4 @@
-"""Behaviour-cloning warm start (codesign_core/imitation.py): demonstrations, cloning, the training option."""
+"""Behaviour-cloning warm start (codesign_core/learning/imitation.py): demonstrations, cloning, the training option."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import torch
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.imitation import clone_behaviour, collect_demonstrations, episode_minibatches
+from codesign_core.learning.imitation import clone_behaviour, collect_demonstrations, episode_minibatches
 from tests.test_talent_ppo import BOUNDARY, make_model
 
 SPEC = EnvSpec(InstanceSpec(12, 2))
@@ -65,7 +65,7 @@ def test_cloning_teaches_the_policy_the_experts_choices():
 
 def test_training_with_a_warm_start_records_it_and_does_not_redo_it_on_resume(tmp_path):
     from codesign_core.config import resolve_config
-    from codesign_core.training import train
+    from codesign_core.learning.training import train
 
     settings = resolve_config("smoke").training.model_copy(
         update={"total_decisions": 2 * 512, "imitation_decisions": 1024, "imitation_epochs": 2})

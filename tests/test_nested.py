@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from codesign_core.nested import nested_comparison, spread_designs
+from codesign_core.learning.nested import nested_comparison, spread_designs
 
 
 def _front() -> pd.DataFrame:

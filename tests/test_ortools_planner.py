@@ -7,8 +7,8 @@ import pytest
 
 from codesign_core.env.core import SUCCESS, BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.evaluation import evaluate_chunk
-from codesign_core.ortools_planner import (
+from codesign_core.evaluation.harness import evaluate_chunk
+from codesign_core.evaluation.ortools_planner import (
     PlannerConfig,
     PlanPolicy,
     nearest_feasible_routes,

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from codesign_core.boundary import TalentBoundary, fit_boundary
 from codesign_core.io import CorruptFileError
-from codesign_core.pareto import (
+from codesign_core.talents.boundary import TalentBoundary, fit_boundary
+from codesign_core.talents.pareto import (
     PARETO_COLUMNS,
     beyond_front_mask,
     derive_run_seeds,
     merge_fronts,
     run_nsga2,
 )
-from codesign_core.uav_model import MRTA_BOUNDS, evaluate
+from codesign_core.talents.uav_model import MRTA_BOUNDS, evaluate
 from codesign_core.vocabulary import TALENT_COLUMNS
 
 
@@ -129,7 +129,7 @@ def test_srta_boundary_with_its_lower_quartile_quartic_surface(paper_budget_fron
 
 
 def test_capacity_terms_of_degree_2_are_the_papers():
-    from codesign_core.boundary import capacity_features, capacity_terms
+    from codesign_core.talents.boundary import capacity_features, capacity_terms
 
     assert capacity_terms(2) == ["1", "R", "v", "R^2", "R*v", "v^2"]
     np.testing.assert_allclose(capacity_features([2.0], [3.0], 2), [[1, 2, 3, 4, 6, 9]])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from codesign_core.report import over_training_seeds, single_vs_multi_robot
+from codesign_core.reporting.report import over_training_seeds, single_vs_multi_robot
 
 
 def _rows(case: str, policy: str, n_uavs: int, seed: int, rates) -> pd.DataFrame:
@@ -39,7 +39,7 @@ def test_single_vs_multi_robot_pairs_the_same_instances():
 
 
 def test_ceiling_table_gives_the_share_of_the_gap_each_learned_policy_closes():
-    from codesign_core.report import ceiling_table
+    from codesign_core.reporting.report import ceiling_table
 
     def rows(policy, rates):
         return _rows("mrta", policy, 5, 0, rates).assign(reachability_bound=50)

@@ -1,4 +1,4 @@
-"""codesign_core.statistics: rliable-style estimators (IQM, stratified bootstrap, probability of improvement)
+"""codesign_core.evaluation.statistics: rliable-style estimators (IQM, stratified bootstrap, probability of improvement)
 checked against values worked out by hand."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from codesign_core.statistics import (
+from codesign_core.evaluation.statistics import (
     AGGREGATE_COLUMNS,
     IMPROVEMENT_COLUMNS,
     aggregate_table,

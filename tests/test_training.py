@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codesign_core.checkpoint import load_checkpoint
 from codesign_core.io import CorruptFileError, read_table
+from codesign_core.learning.checkpoint import load_checkpoint
 from flows.cli import main
 
 HISTORY_COLUMNS = {"update", "decisions", "episodes", "mean_reward", "completion_rate", "talent_range_km",
@@ -87,8 +87,8 @@ def test_checkpoints_load_safely(tmp_path):
 
 def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tmp_path):
     from codesign_core.env.instance import episode_seeds
-    from codesign_core.evaluation import evaluate_chunk
-    from codesign_core.trained_policy import TrainedPolicy
+    from codesign_core.evaluation.harness import evaluate_chunk
+    from codesign_core.learning.trained_policy import TrainedPolicy
     from codesign_core.vocabulary import Scale
 
     run = tmp_path / "codesign"
@@ -174,7 +174,7 @@ def test_resume_is_exact_at_every_interruption_point(tmp_path, codesign):
     import pandas as pd
 
     from codesign_core.config import resolve_config
-    from codesign_core.training import train
+    from codesign_core.learning.training import train
     from tests.test_talent_ppo import BOUNDARY
 
     settings = resolve_config("smoke").training.model_copy(
@@ -213,7 +213,7 @@ def test_checkpoint_without_a_fitting_rollout_state_still_resumes(tmp_path, chan
     import torch
 
     from codesign_core.config import resolve_config
-    from codesign_core.training import train
+    from codesign_core.learning.training import train
 
     settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 2 * 512})
     out = tmp_path / "old"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from codesign_core.uav_model import (
+from codesign_core.talents.uav_model import (
     CONSTRAINT_NAMES,
     MRTA_BOUNDS,
     MorphologyBounds,

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from codesign_core.boundary import TalentBoundary
 from codesign_core.env.core import REWARD_SCALE, EnvSpec
 from codesign_core.env.vec_env import MRTAFloodVecEnv
+from codesign_core.talents.boundary import TalentBoundary
 from codesign_core.vocabulary import talent_array
 
 EPISODE_ID_MODULUS = 2**24

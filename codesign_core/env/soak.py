@@ -10,7 +10,7 @@ import numpy as np
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec, InvariantViolation
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.heuristics import make_heuristic
+from codesign_core.evaluation.heuristics import make_heuristic
 
 SOAK_SCALES: tuple[tuple[int, int], ...] = ((20, 1), (50, 5), (100, 10), (150, 15))
 SOAK_POLICIES: tuple[str, ...] = ("feas-rnd", "edf", "nearest")

@@ -20,17 +20,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from codesign_core.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.config import CASES
-from codesign_core.evaluation import paired_difference, summarize
-from codesign_core.figures import (
+from codesign_core.evaluation.harness import paired_difference, summarize
+from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
+from codesign_core.reporting.figures import (
     plot_completion_by_scale,
     plot_talent_front,
     plot_training_comparison,
     plot_training_history,
 )
-from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
-from codesign_core.uav_model import MORPHOLOGY_COLUMNS
+from codesign_core.talents.boundary import BEYOND_DEPTHS, TalentBoundary
+from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS
 
 CASE_TITLES = {"mrta": "Multi-robot task allocation (MRTA)", "srta": "Single-robot task allocation (SRTA)"}
 CODESIGN = "codesign"
@@ -107,7 +107,7 @@ class RunResults:
     nested: pd.DataFrame | None = None  # from `codesign nested`, if it ran
     nested_summary: dict | None = None
     ablations: pd.DataFrame | None = None  # from `codesign ablate`, if it ran: its evaluation rows
-    ablation_comparison: pd.DataFrame | None = None  # and their comparison (codesign_core.ablation)
+    ablation_comparison: pd.DataFrame | None = None  # and their comparison (codesign_core.learning.ablation)
 
 
 def _training_histories(case_folder: Path) -> list[tuple[int, Path]]:
@@ -182,9 +182,9 @@ def load_run(folder: Path) -> RunResults:
 
 def load_ablations(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
     """``RUN/ablations/ablations.parquet`` (from `codesign ablate`) and its comparison
-    (:func:`codesign_core.ablation.ablation_comparison`); :class:`ReportInputError` for a table that lacks
+    (:func:`codesign_core.learning.ablation.ablation_comparison`); :class:`ReportInputError` for a table that lacks
     a column or cannot be compared (a variant on other seeds or instances than the default's)."""
-    from codesign_core.ablation import ablation_comparison
+    from codesign_core.learning.ablation import ablation_comparison
 
     path = Path(folder) / "ablations" / "ablations.parquet"
     table = _read(path, "ablations")
@@ -249,13 +249,13 @@ def ceiling_table(evaluation: pd.DataFrame, case: str) -> pd.DataFrame:
 
 
 def over_training_seeds(evaluation: pd.DataFrame, case: str, seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The rliable-style aggregates of one case (:mod:`codesign_core.statistics`): per policy, the
+    """The rliable-style aggregates of one case (:mod:`codesign_core.evaluation.statistics`): per policy, the
     interquartile mean and the mean of completion over training seeds (runs) and evaluation scales (the
     strata; a seed's score on a scale is its mean completion over the scale's instances, as rliable scores
     a run on a task by its mean return), with stratified-bootstrap 95 % intervals; and the probability
     that the co-design improves on each other policy (on the instances both played), with its interval. A table without ``training_seed`` (a
     run made before training seeds) counts as one seed."""
-    from codesign_core.statistics import aggregate_table, improvement_table
+    from codesign_core.evaluation.statistics import aggregate_table, improvement_table
 
     rows = evaluation[evaluation["case"] == case]
     if "training_seed" not in rows:

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from codesign_core.env.codesign_vec_env import TalentVecEnv
-from codesign_core.heuristics import NearestFeasible
+from codesign_core.evaluation.heuristics import NearestFeasible
 
 
 @dataclass

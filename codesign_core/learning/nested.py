@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from codesign_core.evaluation import paired_difference, summarize
+from codesign_core.evaluation.harness import paired_difference, summarize
 from codesign_core.vocabulary import TALENT_COLUMNS
 
 #: the paper's estimate (section 4.G): nested co-design with an NSGA-II outer loop, and the decomposed run

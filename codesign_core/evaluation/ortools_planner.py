@@ -121,7 +121,7 @@ def nearest_feasible_routes(instance: Instance, spec: EnvSpec, talents) -> tuple
 
     Replayed with :class:`PlanPolicy`, the routes give the same episode decision for decision.
     """
-    from codesign_core.heuristics import NearestFeasible
+    from codesign_core.evaluation.heuristics import NearestFeasible
 
     core = _single_core(instance, spec, talents)
     routes: list[list[int]] = [[] for _ in range(spec.n_uavs)]

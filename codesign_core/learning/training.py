@@ -3,7 +3,7 @@
 Stable-Baselines3's own ``PPO.learn`` on the batched MRTA-Flood VecEnv (rollouts, then SB3's ``train()``
 fed episode-grouped minibatches by :class:`~codesign_core.policy.buffer.InstanceRolloutBuffer`), extended
 only through its callback interface: :class:`TrainingRecorder` writes one history row per update and the
-checkpoints (:mod:`codesign_core.checkpoint`), and restores a checkpoint's rollout state on resume.
+checkpoints (:mod:`codesign_core.learning.checkpoint`), and restores a checkpoint's rollout state on resume.
 
 * Co-design (``boundary`` given): every episode opens with a design step whose talents the talent
   network samples and the boundary decodes. Fixed talents (``pinned_talents``): the same policy and
@@ -37,8 +37,12 @@ import pandas as pd
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
-from codesign_core.boundary import TalentBoundary
-from codesign_core.checkpoint import (
+from codesign_core.config import TrainingConfig
+from codesign_core.env.codesign_vec_env import TalentVecEnv
+from codesign_core.env.core import EnvSpec
+from codesign_core.env.instance import InstanceSpec
+from codesign_core.io import atomic_write_text, read_table, write_table
+from codesign_core.learning.checkpoint import (
     checkpoint_path,
     latest_checkpoint,
     load_checkpoint,
@@ -46,11 +50,7 @@ from codesign_core.checkpoint import (
     restore_rollout_state,
     save_checkpoint,
 )
-from codesign_core.config import TrainingConfig
-from codesign_core.env.codesign_vec_env import TalentVecEnv
-from codesign_core.env.core import EnvSpec
-from codesign_core.env.instance import InstanceSpec
-from codesign_core.io import atomic_write_text, read_table, write_table
+from codesign_core.talents.boundary import TalentBoundary
 from codesign_core.vocabulary import talent_array
 
 HISTORY_TABLE = "training_history"
@@ -72,9 +72,9 @@ IMITATION_ENVS = 64
 
 def imitation_warm_start(model, settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents,
                          seed: int, out_dir: Path) -> dict:
-    """Clone nearest-feasible into ``model.policy`` before PPO (:mod:`codesign_core.imitation`) on
+    """Clone nearest-feasible into ``model.policy`` before PPO (:mod:`codesign_core.learning.imitation`) on
     instances of their own seed stream; the record goes to ``out_dir/imitation.json``."""
-    from codesign_core.imitation import warm_start
+    from codesign_core.learning.imitation import warm_start
 
     stream = int(np.random.SeedSequence([seed, 0x1A17]).generate_state(1)[0])
     env = TalentVecEnv(training_env_spec(settings), IMITATION_ENVS, boundary=boundary, pinned_talents=pinned_talents,

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from codesign_core.boundary import TalentBoundary
 from codesign_core.io import atomic_write_bytes
+from codesign_core.talents.boundary import TalentBoundary
 
 
 def _pyplot():

@@ -18,7 +18,7 @@ from pymoo.algorithms.soo.nonconvex.pso import PSO
 from pymoo.core.problem import Problem
 from pymoo.optimize import minimize
 
-from codesign_core.uav_model import (
+from codesign_core.talents.uav_model import (
     MORPHOLOGY_COLUMNS,
     PACKAGES_INDEX,
     MorphologyBounds,

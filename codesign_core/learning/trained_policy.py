@@ -1,6 +1,6 @@
 """A trained policy as an evaluation policy on the batched core (deterministic: Gaussian mean, arg-max).
 
-Loads a checkpoint written by :mod:`codesign_core.training` (``weights_only=True``), or the latest one of
+Loads a checkpoint written by :mod:`codesign_core.learning.training` (``weights_only=True``), or the latest one of
 a training folder. Its talents are the learned ones (the talent network's mean, decoded by the boundary
 the policy was trained against, which the checkpoint carries) or the pinned ones of a fixed-talent run.
 """
@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from codesign_core.boundary import TalentBoundary
-from codesign_core.checkpoint import latest_checkpoint, load_checkpoint
 from codesign_core.config import TrainingConfig
 from codesign_core.env.core import BatchedMRTAFlood
 from codesign_core.env.observation import Observer
 from codesign_core.io import CorruptFileError
+from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
 from codesign_core.policy.network import ActorCritic
+from codesign_core.talents.boundary import TalentBoundary
 from codesign_core.vocabulary import talent_array
 
 
@@ -45,12 +45,12 @@ class TrainedPolicy:
     """Deterministic trained policy; ``talents`` (3,) = the team it was trained (or learned) to be;
     ``label`` = its name in evaluation tables (the training folder's name).
 
-    A corrupt or foreign checkpoint raises ``CorruptFileError`` (see :func:`codesign_core.checkpoint.load_checkpoint`),
+    A corrupt or foreign checkpoint raises ``CorruptFileError`` (see :func:`codesign_core.learning.checkpoint.load_checkpoint`),
     a training folder named like a built-in policy (``edf``, ...) ``ValueError``.
     """
 
     def __init__(self, path: str | Path):
-        from codesign_core.evaluation import policy_label
+        from codesign_core.evaluation.harness import policy_label
 
         self.label = policy_label(str(path))
         self.path = resolve_checkpoint(path)

@@ -95,8 +95,8 @@ def _state_dict(data: Mapping, key: str) -> None:
 def _check_layout(data: dict) -> None:
     from pydantic import ValidationError
 
-    from codesign_core.boundary import TalentBoundary
     from codesign_core.config import TrainingConfig, format_validation_error
+    from codesign_core.talents.boundary import TalentBoundary
 
     missing = [key for key in ("updates", "num_timesteps", "policy", "optimizer", "settings", "codesign") if key not in data]
     if missing:

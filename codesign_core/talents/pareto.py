@@ -15,7 +15,7 @@ from pymoo.core.problem import Problem
 from pymoo.optimize import minimize
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 
-from codesign_core.uav_model import (
+from codesign_core.talents.uav_model import (
     MORPHOLOGY_COLUMNS,
     PACKAGES_INDEX,
     MorphologyBounds,

@@ -7,9 +7,9 @@ is trained for the same training seeds and evaluated on the same instances, and 
 compares each with the default:
 
 * IQM and mean completion over training seeds x evaluation cells, with stratified-bootstrap intervals over
-  training seeds (:func:`codesign_core.statistics.aggregate_table`);
+  training seeds (:func:`codesign_core.evaluation.statistics.aggregate_table`);
 * the probability that the default completes more than the variant, with its interval
-  (:func:`codesign_core.statistics.improvement_table`);
+  (:func:`codesign_core.evaluation.statistics.improvement_table`);
 * the paired mean difference default minus variant over the same (training seed, instance) pairs, with a
   two-stage bootstrap interval (:func:`paired_seed_difference`: instances with replacement, then training
   seeds with replacement within each instance), so that it reflects both the instances and the seeds.
@@ -206,7 +206,7 @@ def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confi
     (:func:`paired_seed_difference`) and P(default > variant) with its interval. The default's own row
     has NaN there. Columns :data:`COMPARISON_COLUMNS`.
     """
-    from codesign_core.statistics import aggregate_table, improvement_table
+    from codesign_core.evaluation.statistics import aggregate_table, improvement_table
 
     _check_evaluation(evaluation)
     keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": TASK_COLUMNS,

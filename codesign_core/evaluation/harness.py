@@ -24,9 +24,9 @@ import pandas as pd
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, instance_digest
-from codesign_core.heuristics import HEURISTICS, make_heuristic
+from codesign_core.evaluation.heuristics import HEURISTICS, make_heuristic
+from codesign_core.evaluation.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
 from codesign_core.limits import check_talents
-from codesign_core.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
 from codesign_core.vocabulary import Scale
 
 ORTOOLS = "ortools"
@@ -68,7 +68,7 @@ def evaluate_chunk(
     label = policy_label(policy)
     trained = None
     if policy not in POLICIES:
-        from codesign_core.trained_policy import TrainedPolicy
+        from codesign_core.learning.trained_policy import TrainedPolicy
 
         trained = TrainedPolicy(policy)  # a checkpoint file or training folder (CorruptFileError if not)
         talents = trained.talents

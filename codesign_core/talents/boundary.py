@@ -32,7 +32,7 @@ import pandas as pd
 
 from codesign_core.io import SCHEMA_VERSION, CorruptFileError, atomic_write_text, read_json_file
 from codesign_core.limits import MAX_CAPACITY, MAX_RANGE_KM, MAX_SPEED_KMH, is_whole_number
-from codesign_core.pareto import beyond_front_mask
+from codesign_core.talents.pareto import beyond_front_mask
 from codesign_core.vocabulary import TALENT_COLUMNS, talent_array
 
 #: relative depths at which the beyond-front share is also reported (see :func:`measure_beyond_front`)
