@@ -19,6 +19,7 @@ from codesign_core.learning.ablation import (
     training_plan,
     variant_settings,
 )
+from codesign_core.reporting.report import ReportInputError, load_run
 from flows.evaluate import evaluate_policies
 from flows.executors import with_executor
 from tasks.report import report
@@ -69,6 +70,12 @@ def ablate(config: dict, run_dir: str, variants: list[str], seeds: list[int], ru
             print(f"ablation {row.variant}: IQM {row.iqm:.3f} (default minus it {row.default_minus_variant:+.3f} "
                   f"[{row.difference_low:+.3f}, {row.difference_high:+.3f}], P(default better) "
                   f"{row.p_default_better:.2f})")
-    report(str(run))  # the run's report gains its ablation section
+    try:
+        load_run(run)  # only a finished run has a report to rebuild
+    except ReportInputError as exc:
+        print(f"the run's report is not rebuilt: the run is not finished ({exc}); it will include these "
+              "ablations when `codesign run` finishes")
+    else:
+        report(str(run))  # the run's report gains its ablation section
     return {"ablations": str(out / "ablations.parquet"), "summary": str(out / "summary.json")}
 
