@@ -40,7 +40,7 @@ class CorruptFileError(ValueError):
     """A result file is missing, truncated or not what it claims to be."""
 
 
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -57,11 +57,11 @@ def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    _atomic_write(path, lambda tmp: tmp.write_text(text))
+    atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    _atomic_write(path, lambda tmp: tmp.write_bytes(data))
+    atomic_write(path, lambda tmp: tmp.write_bytes(data))
 
 
 def write_table(frame: pd.DataFrame, path: Path, table: str) -> None:
@@ -74,7 +74,7 @@ def write_table(frame: pd.DataFrame, path: Path, table: str) -> None:
     metadata[SCHEMA_KEY] = str(SCHEMA_VERSION).encode()
     metadata[TABLE_KEY] = table.encode()
     arrow = arrow.replace_schema_metadata(metadata)
-    _atomic_write(Path(path), lambda tmp: pq.write_table(arrow, tmp))
+    atomic_write(Path(path), lambda tmp: pq.write_table(arrow, tmp))
 
 
 def read_table(path: Path, table: str) -> pd.DataFrame:

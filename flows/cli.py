@@ -18,6 +18,7 @@ import typer
 from codesign_core.config import ConfigError, resolve_config
 from codesign_core.io import CorruptFileError
 from flows import cli_options as opt
+from flows import cli_watch
 from flows import command_inputs as inputs
 from flows import command_runner as runner
 from flows.cli_options import UsageError  # re-exported: `from flows.cli import UsageError`
@@ -226,40 +227,7 @@ def ablate(
                          executor=plan.cfg.training.executor)
 
 
-@app.command()
-def ui(
-    host: Annotated[str, typer.Option(
-        help="Interface to bind; anything but 127.0.0.1 exposes the UI to the network.")] = "127.0.0.1",
-    port: Annotated[int, typer.Option(min=1, max=65535, help="Port of the UI and API.")] = 4200,
-) -> None:
-    """Start a Prefect server (UI + API) and print how to point runs at it.
-
-    In another shell, `export PREFECT_API_URL=http://HOST:PORT/api`; every `codesign` command then
-    reports to this server and its task graph shows in the UI. Stop with Ctrl-C.
-    """
-    raise typer.Exit(runner.run_prefect_server(host, port))
-
-
-@app.command()
-def serve(
-    runs_root: Annotated[Path, typer.Option(
-        help="Each deployment writes its run folder under this folder.")] = Path("runs"),
-    paper_cron: Annotated[str, typer.Option(help="Cron schedule (UTC) of the paper reproduction.")] = "0 2 * * 0",
-) -> None:
-    """Serve the reproduction's deployments from this process: smoke-on-demand, quick-on-demand and
-    paper-weekly (cron, default Sundays 02:00 UTC). One flow run at a time.
-
-    Needs a Prefect server: `codesign ui` in another shell and `export PREFECT_API_URL=...`. Trigger a
-    run with `prefect deployment run 'reproduce-preset/quick-on-demand'` or from the UI.
-    """
-    inputs.check_serve_inputs(runs_root, paper_cron)
-    runner.serve_deployments(runs_root, paper_cron)
-
-
-@app.command("config")
-def show_config(preset: opt.PresetOpt = opt.Preset.quick, config: opt.ConfigOpt = None) -> None:
-    """Print the resolved configuration (preset <- --config file) as YAML."""
-    typer.echo(resolve_config(preset.value, config).to_yaml(), nl=False)
+cli_watch.register(app)  # ui, serve, render, config: after the reproduction's commands in --help
 
 
 def main(argv: list[str] | None = None) -> int:

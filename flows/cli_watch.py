@@ -1,0 +1,81 @@
+"""The ``codesign`` commands for watching and serving (``ui``, ``serve``, ``render``, ``config``), registered on
+the command line's app by :func:`register` after the reproduction's commands of :mod:`flows.cli`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from codesign_core.config import resolve_config
+from flows import cli_options as opt
+from flows import command_inputs as inputs
+from flows import command_runner as runner
+from flows.cli_options import UsageError
+
+
+def register(app: typer.Typer) -> None:
+    """Add this module's commands to ``app``, in the order ``--help`` lists them."""
+
+    def ui(
+        host: Annotated[str, typer.Option(
+            help="Interface to bind; anything but 127.0.0.1 exposes the UI to the network.")] = "127.0.0.1",
+        port: Annotated[int, typer.Option(min=1, max=65535, help="Port of the UI and API.")] = 4200,
+    ) -> None:
+        """Start a Prefect server (UI + API) and print how to point runs at it.
+
+        In another shell, `export PREFECT_API_URL=http://HOST:PORT/api`; every `codesign` command then
+        reports to this server and its task graph shows in the UI. Stop with Ctrl-C.
+        """
+        raise typer.Exit(runner.run_prefect_server(host, port))
+
+    def serve(
+        runs_root: Annotated[Path, typer.Option(
+            help="Each deployment writes its run folder under this folder.")] = Path("runs"),
+        paper_cron: Annotated[str, typer.Option(help="Cron schedule (UTC) of the paper reproduction.")] = "0 2 * * 0",
+    ) -> None:
+        """Serve the reproduction's deployments from this process: smoke-on-demand, quick-on-demand and
+        paper-weekly (cron, default Sundays 02:00 UTC). One flow run at a time.
+
+        Needs a Prefect server: `codesign ui` in another shell and `export PREFECT_API_URL=...`. Trigger a
+        run with `prefect deployment run 'reproduce-preset/quick-on-demand'` or from the UI.
+        """
+        inputs.check_serve_inputs(runs_root, paper_cron)
+        runner.serve_deployments(runs_root, paper_cron)
+
+    def show_config(preset: opt.PresetOpt = opt.Preset.quick, config: opt.ConfigOpt = None) -> None:
+        """Print the resolved configuration (preset <- --config file) as YAML."""
+        typer.echo(resolve_config(preset.value, config).to_yaml(), nl=False)
+
+    def render(
+        policy: Annotated[str, typer.Option(help=(
+            "Policy to watch: nearest, edf, feas-rnd, ortools, or a trained folder or checkpoint (it flies its "
+            "own talents)."))],
+        out: Annotated[Path, typer.Option(help="Animation file: .gif (Pillow) or .mp4 (needs imageio-ffmpeg).")],
+        talents: Annotated[str | None, typer.Option(help=(
+            "Team talents for a built-in policy, fixed:RANGE_KM,SPEED_KMH,CAPACITY (e.g. fixed:9.4,33,3)."))] = None,
+        scale: Annotated[str, typer.Option(help="TASKSxUAVS of the episode.")] = "50x5",
+        seed: Annotated[int, typer.Option(min=0, max=2**32 - 1, help=(
+            "Master seed: the episode is the first evaluation instance of a run with this seed."))] = 0,
+        versus: Annotated[str | None, typer.Option(help=(
+            "A second policy flown on the same instance, drawn side by side (e.g. nearest)."))] = None,
+        fps: Annotated[float, typer.Option(min=0.1, max=60.0, help="Frames per second of the animation.")] = 15.0,
+        frames: Annotated[int, typer.Option(min=20, max=2000, help="Frames, evenly spaced in episode time.")] = 150,
+        force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
+    ) -> None:
+        """Animate one episode (docs/render.md): tasks by state with their deadlines, UAVs flying their legs
+        with remaining range and load, recharging at the depot, the clock and the running completion rate."""
+        from codesign_core.reporting.render import render_episode, render_side_by_side
+
+        if out.exists() and not force:
+            raise UsageError(f"{out} exists; use another --out, or --force to replace it")
+        if versus is None:
+            written = render_episode(policy, talents, scale, seed, out, fps=fps, n_frames=frames)
+        else:
+            written = render_side_by_side(policy, versus, talents, scale, seed, out, fps=fps, n_frames=frames)
+        typer.echo(f"animation in {written}")
+
+    for command in (ui, serve, render):
+        app.command()(command)
+    app.command("config")(show_config)
