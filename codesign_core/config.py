@@ -311,14 +311,16 @@ def resolve_config(
         raise ConfigError(format_validation_error(exc)) from None
 
 
-def format_validation_error(exc: ValidationError) -> str:
-    """First pydantic error as ``key.path: message`` (plus a count of the others)."""
+def format_validation_error(exc: ValidationError, what: str = "invalid configuration",
+                            top: str | None = "config") -> str:
+    """First pydantic error as ``WHAT: key.path: message`` (plus a count of the others), one line. An error
+    of the whole model (no key path) is placed at ``top`` (None: no key path shown)."""
     errors = exc.errors()
     first = errors[0]
-    where = ".".join(str(p) for p in first["loc"]) or "config"
+    where = ".".join(str(p) for p in first["loc"]) or top
     message = first["msg"].removeprefix("Value error, ")
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-    return f"invalid configuration: {where}: {message}{more}"
+    return f"{what}: {where + ': ' if where else ''}{message}{more}"
 
 
 def _drop_none(data: dict[str, Any]) -> dict[str, Any]:

@@ -26,34 +26,35 @@ if TYPE_CHECKING:
 def evaluation_policies(policy: list[str], talents: str | None) -> tuple[list[str], list[float]]:
     """(the policies of ``evaluate --policy``, each once and in order; the talents of the team they play).
 
-    A policy is a named one (``codesign_core.evaluation.harness.POLICIES``) or the path of a checkpoint or
-    training folder, loaded now so that a corrupt or foreign file is refused before any work. The team
-    is ``--talents``, else the first checkpoint's talents; without either the heuristics and OR-Tools
-    have no team, which is bad input.
+    Each policy is resolved now (``codesign_core.evaluation.policies.resolve_policy``): a word of the
+    registry, or the path of a checkpoint or training folder, loaded so that a corrupt or foreign file is
+    refused before any work. The team is ``--talents``, else the first trained policy's talents; without
+    either the heuristics and OR-Tools have no team, which is bad input.
     """
-    from codesign_core.evaluation.harness import POLICIES, check_policy_labels
+    from codesign_core.evaluation.policies import check_policy_labels, resolve_policy
+    from codesign_core.learning.trained_policy import TrainedPolicy
     from codesign_core.vocabulary import parse_talents
 
-    checkpoint_talents = None
+    specs = []
     for name in policy:
-        if name not in POLICIES:
-            if not Path(name).exists():
-                raise UsageError(f"unknown policy '{name}' (choose from {', '.join(POLICIES)}, or a checkpoint path)")
-            from codesign_core.learning.trained_policy import TrainedPolicy
-
-            trained = TrainedPolicy(name)  # refuses corrupt or foreign files before any work
-            checkpoint_talents = trained.talents if checkpoint_talents is None else checkpoint_talents
+        try:
+            specs.append(resolve_policy(name))
+        except ValueError as exc:
+            if type(exc) is ValueError:  # an unknown word: bad input; a corrupt checkpoint keeps its own error
+                raise UsageError(str(exc)) from None
+            raise
     check_policy_labels(policy)  # two policies with one label would merge their rows
-    if talents is None and checkpoint_talents is None:
+    learned = [spec for spec in specs if spec.learned]
+    if talents is None and not learned:
         raise UsageError("--talents fixed:RANGE_KM,SPEED_KMH,CAPACITY is required for heuristic and OR-Tools policies")
-    team = parse_talents(talents) if talents is not None else checkpoint_talents
+    team = parse_talents(talents) if talents is not None else TrainedPolicy(learned[0].name).talents
     return list(dict.fromkeys(policy)), [float(x) for x in team]
 
 
 def evaluation_identity(policies: list[str], team: list[float]) -> dict[str, Any]:
     """What identifies an evaluation's results beside its configuration: the policies (checkpoints by
     absolute path, so that the same folder named from elsewhere is the same policy) and the team."""
-    from codesign_core.evaluation.harness import POLICIES
+    from codesign_core.evaluation.policies import POLICIES
 
     return {"policies": [name if name in POLICIES else os.path.abspath(name) for name in policies], "talents": team}
 

@@ -9,15 +9,8 @@ from rich.progress import Progress
 
 from codesign_core.config import RunConfig
 from codesign_core.env.instance import episode_seeds
-from codesign_core.evaluation.harness import (
-    ORTOOLS,
-    POLICIES,
-    check_policy_labels,
-    chunk_seeds,
-    policy_label,
-    policy_seed,
-)
-from codesign_core.learning.trained_policy import checkpoint_fingerprint
+from codesign_core.evaluation.harness import EVALUATION_COLUMNS, chunk_seeds, policy_seed
+from codesign_core.evaluation.policies import check_policy_labels, resolve_policy
 from codesign_core.vocabulary import parse_scales
 from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 
@@ -30,27 +23,27 @@ def evaluate_policies(config: dict, policies: list[str], talents: list[float], o
     check_policy_labels(policies)
     cfg = RunConfig.model_validate(config)
     ev = cfg.evaluation
-    fingerprints = {p: ("" if p in POLICIES else checkpoint_fingerprint(p)) for p in policies}
+    specs = {p: resolve_policy(p) for p in policies}  # the kinds, labels and checkpoint digests, once
     futures = []
     for scale in parse_scales(",".join(ev.scales)):
         seeds = episode_seeds(cfg.seed, scale.n_tasks, ev.episodes)
         for k, chunk in enumerate(chunk_seeds(seeds, ev.chunk_size)):
             for policy in policies:
                 played = chunk  # OR-Tools may play only the first ortools_episodes instances of a scale
-                if policy == ORTOOLS and ev.ortools_episodes is not None:
+                if specs[policy].kind == "planner" and ev.ortools_episodes is not None:
                     played = chunk[: max(0, ev.ortools_episodes - k * ev.chunk_size)]
                 if played.size == 0:
                     continue
                 futures.append(evaluate_episodes.with_options(task_run_name=f"{policy}-{scale.label}-chunk{k}").submit(
                     policy, scale.n_tasks, scale.n_uavs, list(talents), played.tolist(),
                     policy_seed(cfg.seed, scale, k), ev.allow_late_arrivals, ev.ortools_solution_limit, ev.ortools_time_limit_s,
-                    fingerprints[policy]))
+                    specs[policy].fingerprint, EVALUATION_COLUMNS))
     with Progress(transient=True) as progress:
         bar = progress.add_task(f"evaluating {len(policies)} policies", total=len(futures))
         for _ in as_completed(futures):
             progress.advance(bar)
     table = pd.concat([future.result() for future in futures], ignore_index=True)
-    order = {policy_label(policy): i for i, policy in enumerate(policies)}
+    order = {specs[policy].label: i for i, policy in enumerate(policies)}
     table = table.sort_values(["n_tasks", "n_uavs", "policy"], kind="stable",
                               key=lambda col: col.map(order) if col.name == "policy" else col).reset_index(drop=True)
     paths = write_evaluation_outputs(table, out_dir)

@@ -20,15 +20,18 @@ from tasks.results import CACHED
 @task(name="evaluate-chunk", retries=2, **CACHED)
 def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[float], seeds: list[int],
                       seed: int, allow_late_arrivals: bool, ortools_solution_limit: int, ortools_time_limit_s: float,
-                      policy_fingerprint: str = "") -> pd.DataFrame:
+                      policy_fingerprint: str = "", columns: tuple[str, ...] = EVALUATION_COLUMNS) -> pd.DataFrame:
     """Play one chunk of episodes with one policy (cached: a rerun skips finished chunks).
 
-    ``policy_fingerprint`` (a checkpoint's SHA-256) is part of the cache key, so a retrained checkpoint
-    at the same path is evaluated anew.
+    ``policy_fingerprint`` (a checkpoint's SHA-256) and ``columns`` (the evaluation table's layout, which
+    callers pass explicitly) are part of the cache key, so a retrained checkpoint at the same path, or a
+    table layout of another version of codesign, is evaluated anew.
     """
     import os
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if tuple(columns) != EVALUATION_COLUMNS:
+        raise ValueError(f"this codesign writes the evaluation columns {EVALUATION_COLUMNS}, not {tuple(columns)}")
     return evaluate_chunk(policy, Scale(n_tasks, n_uavs), np.asarray(talents), np.asarray(seeds, dtype=np.int64),
                           seed=seed, allow_late_arrivals=allow_late_arrivals,
                           planner=PlannerConfig(solution_limit=ortools_solution_limit,

@@ -79,7 +79,7 @@ def test_training_plan_reuses_the_runs_codesign_and_labels_folders_by_variant(tm
     # another budget than the run's: the default is retrained for every seed
     assert not any(p.reused for p in training_plan(tmp_path, [], [0, 1], [0, 1], same_budget=False))
     # the evaluation labels (folder names) become variant names
-    from codesign_core.evaluation.harness import check_policy_labels
+    from codesign_core.evaluation.policies import check_policy_labels
 
     for item in plan:
         item.folder.mkdir(parents=True)

@@ -638,7 +638,7 @@ def _api_checkpoint_truncated_history(tmp: Path):
 
 
 def _api_labels_twins(tmp: Path):
-    from codesign_core.evaluation.harness import check_policy_labels
+    from codesign_core.evaluation.policies import check_policy_labels
 
     check_policy_labels(["edf", str(_training_folder(tmp / "a" / "codesign")), str(_training_folder(tmp / "b" / "codesign"))])
 

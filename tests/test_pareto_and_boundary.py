@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -157,3 +159,45 @@ def test_within_tells_decodable_talents():
     assert HAND_MADE.within(point)[0]
     assert not HAND_MADE.within(point * np.array([[1.0, 1.0, 3.0]]))[0]  # more packages than the surface allows
     assert not HAND_MADE.within(np.array([[20.0, 30.0, 2.0]]))[0]  # beyond the range bounds
+
+
+def test_boundary_file_keeps_its_layout_and_reads_unmeasured_shares(tmp_path):
+    data = HAND_MADE.to_dict()
+    assert list(data) == ["schema_version", "kind", "case", "n_pareto_points", "range_km", "speed_band",
+                          "capacity_surface", "beyond_front"]
+    assert list(data["speed_band"]) == ["quantiles", "degree", "features", "lower_coef", "upper_coef"]
+    assert list(data["capacity_surface"]) == ["degree", "fit", "quantile", "terms", "coef", "r2", "min", "max",
+                                              "decode"]
+    assert list(data["beyond_front"]) == ["definition", "samples", "fraction", "deeper_than"]
+    assert json.loads(json.dumps(data)) == data  # plain JSON types only
+    unmeasured = dataclasses.replace(HAND_MADE, beyond_front_fraction=float("nan"), beyond_front_deep=())
+    unmeasured.save(tmp_path / "b.json")  # NaN shares: written as NaN, read back as not measured
+    loaded = TalentBoundary.load(tmp_path / "b.json")
+    assert math.isnan(loaded.beyond_front_fraction) and loaded.beyond_front_deep == ()
+    broken = dataclasses.replace(HAND_MADE, capacity_min=0)
+    assert broken.to_dict()["capacity_surface"]["min"] == 0  # writing never refuses; reading does
+    with pytest.raises(CorruptFileError, match="capacity_surface.min/max"):
+        TalentBoundary.from_dict(broken.to_dict())
+
+
+@pytest.mark.parametrize(("section", "key", "value", "message"), [
+    (None, "kind", "talent_front", "not a talent boundary file"),
+    (None, "extra", 1, "extra: Extra inputs are not permitted"),
+    ("range_km", "min", float("nan"), "range_km.min: Input should be a finite number"),
+    ("range_km", "min", 20.0, "range_km: min 20.0 exceeds max 14.0"),
+    ("speed_band", "quantiles", [0.05], "speed_band.quantiles: List should have at least 2 items"),
+    ("speed_band", "degree", 1.5, "speed_band.degree: must be a whole number, got 1.5"),
+    ("capacity_surface", "coef", [1.0, 2.0], "capacity_surface.coef: 2 coefficients do not match degree 2"),
+    ("capacity_surface", "quantile", 0.0, "capacity_surface.quantile: Input should be greater than 0"),
+    ("capacity_surface", "min", True, "capacity_surface.min: must be a whole number, got True"),
+    ("beyond_front", "deeper_than", {"0.01": 0.0}, "beyond_front.deeper_than: missing depth 0.05"),
+])
+def test_boundary_file_errors_are_one_line_and_name_the_file_and_field(tmp_path, section, key, value, message):
+    data = HAND_MADE.to_dict()
+    (data if section is None else data[section])[key] = value
+    path = tmp_path / "boundary.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(CorruptFileError) as caught:
+        TalentBoundary.load(path)
+    assert str(caught.value).startswith(f"{path}: invalid talent boundary: ")
+    assert message in str(caught.value) and "\n" not in str(caught.value)

@@ -190,7 +190,7 @@ def test_bad_arguments_are_refused(tmp_path):
         render_episode("nearest", None, "12x2", 0, out)
     with pytest.raises(ValueError, match="one scale"):
         render_episode("nearest", TALENTS, "12x2,20x2", 0, out)
-    with pytest.raises(ValueError, match="unknown heuristic|not found"):
+    with pytest.raises(ValueError, match="unknown policy 'greedy'"):
         render_episode("greedy", TALENTS, "12x2", 0, out)
     assert not out.exists()
 

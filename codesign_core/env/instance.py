@@ -83,6 +83,12 @@ class Instances:
     def __getitem__(self, i: int) -> Instance:
         return Instance(int(self.seeds[i]), self.depot_xy_km[i], self.task_xy_km[i], self.deadline_h[i])
 
+    def __len__(self) -> int:
+        return int(self.seeds.shape[0])
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
+
 
 @dataclass(frozen=True)
 class Instance:

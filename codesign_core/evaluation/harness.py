@@ -4,7 +4,8 @@ Every policy is scored on the same instances: the episode seeds of a scale are d
 seed and the scale only (:func:`codesign_core.env.instance.episode_seeds`). Episodes run in chunks; a
 chunk is one batched core advanced to the end, so a chunk is the unit of parallel work and of caching.
 
-Rows of the evaluation table (:data:`EVALUATION_COLUMNS`): the policy and its talents, the scale, the
+Rows of the evaluation table (:data:`EVALUATION_COLUMNS`): the policy, its kind (heuristic, planner, codesign
+or fixed-talent: :mod:`codesign_core.evaluation.policies`) and its talents, the scale, the
 episode seed and the instance's digest (:func:`codesign_core.env.instance.instance_digest`: the same
 task count gives the same instances at every team size, so single- and multi-robot rows pair), successes, completion rate, the instance's reachability bound (tasks a UAV could serve
 flying straight from the depot; no policy can exceed it), decisions and, for the OR-Tools planner, planned tasks, plan deviations and whether its search was stopped by the time cap
@@ -23,17 +24,14 @@ import numpy as np
 import pandas as pd
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
-from codesign_core.env.instance import InstanceSpec, instance_digest
-from codesign_core.evaluation.heuristics import HEURISTICS, make_heuristic
-from codesign_core.evaluation.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
-from codesign_core.limits import check_talents
+from codesign_core.env.instance import InstanceSpec, generate_instances, instance_digest
+from codesign_core.evaluation.ortools_planner import PlannerConfig
+from codesign_core.evaluation.policies import build_actor, resolve_policy
 from codesign_core.vocabulary import Scale
 
-ORTOOLS = "ortools"
-POLICIES: tuple[str, ...] = (*HEURISTICS, ORTOOLS)
 EVALUATION_COLUMNS: tuple[str, ...] = (
-    "policy", "range_km", "speed_kmh", "capacity", "n_tasks", "n_uavs", "episode_seed", "instance_digest", "n_success",
-    "completion_rate", "reachability_bound", "decisions", "planned_tasks", "plan_deviations",
+    "policy", "policy_kind", "range_km", "speed_kmh", "capacity", "n_tasks", "n_uavs", "episode_seed",
+    "instance_digest", "n_success", "completion_rate", "reachability_bound", "decisions", "planned_tasks", "plan_deviations",
     "planner_time_capped",
 )
 #: the measured columns, kept apart from the results so that the results are reproducible bit for bit
@@ -65,40 +63,29 @@ def evaluate_chunk(
     seeds = _integer_seeds(seeds)
     if not _is_integer(seed) or int(seed) < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    label = policy_label(policy)
-    trained = None
-    if policy not in POLICIES:
-        from codesign_core.learning.trained_policy import TrainedPolicy
-
-        trained = TrainedPolicy(policy)  # a checkpoint file or training folder (CorruptFileError if not)
-        talents = trained.talents
-    talents = check_talents(np.asarray(talents, float))
-    if talents.shape != (3,):
-        raise ValueError(f"talents must be (range_km, speed_kmh, capacity), got shape {talents.shape}")
-    spec = EnvSpec(InstanceSpec(scale.n_tasks, scale.n_uavs), allow_late_arrivals=allow_late_arrivals)
+    spec = resolve_policy(policy)
+    env_spec = EnvSpec(InstanceSpec(scale.n_tasks, scale.n_uavs), allow_late_arrivals=allow_late_arrivals)
     start = time.perf_counter()
-    core = BatchedMRTAFlood(spec, len(seeds))
-    core.reset(seeds, talents)
-    planned = np.zeros(len(seeds), dtype=np.int64)
-    capped = np.zeros(len(seeds), dtype=bool)
-    search_s = np.full(len(seeds), np.nan)  # OR-Tools' search wall time per instance (a measurement)
-    if trained is not None:
-        act = trained
+    if spec.learned:
         torch_threads_one()
-    elif policy == ORTOOLS:
-        plans = [plan_instance(core.instances[i], spec, talents, planner) for i in range(len(seeds))]
-        planned = np.array([plan.planned_tasks for plan in plans], dtype=np.int64)
-        capped = np.array([plan.time_capped for plan in plans])
-        search_s = np.array([plan.search_s for plan in plans], dtype=float)
-        act = PlanPolicy([plan.routes for plan in plans])
-    else:
-        act = make_heuristic(policy, seed)
+    # the planner plans every instance before the episodes start (the same instances the core generates)
+    instances = generate_instances(seeds, env_spec.instance) if spec.kind == "planner" else []
+    actor = build_actor(spec, env_spec, talents, instances, seed=seed, planner=planner)
+    talents, act, plans = actor.talents, actor.act, actor.plans or []
+    core = BatchedMRTAFlood(env_spec, len(seeds))
+    core.reset(seeds, talents)
+    planned = np.array([plan.planned_tasks for plan in plans], dtype=np.int64) if plans else \
+        np.full(len(seeds), -1, dtype=np.int64)
+    capped = np.array([plan.time_capped for plan in plans]) if plans else np.zeros(len(seeds), dtype=bool)
+    # OR-Tools' search wall time per instance (a measurement); NaN for the other policies
+    search_s = np.array([plan.search_s for plan in plans], dtype=float) if plans else np.full(len(seeds), np.nan)
     while not core.done.all():
         core.step(act(core))
     wall = time.perf_counter() - start
     n_success = core.n_success
     return pd.DataFrame({
-        "policy": label,
+        "policy": spec.label,
+        "policy_kind": spec.kind,
         "range_km": talents[0],
         "speed_kmh": talents[1],
         "capacity": np.int64(talents[2]),
@@ -111,8 +98,8 @@ def evaluate_chunk(
         "reachability_bound": core.reachability_bound().astype(np.int64),
         "decisions": core.decisions.copy(),
         "wall_s": wall / len(seeds),
-        "planned_tasks": planned if policy == ORTOOLS else np.full(len(seeds), -1, dtype=np.int64),
-        "plan_deviations": act.deviations.copy() if policy == ORTOOLS else np.zeros(len(seeds), dtype=np.int64),
+        "planned_tasks": planned,
+        "plan_deviations": act.deviations.copy() if plans else np.zeros(len(seeds), dtype=np.int64),
         "planner_time_capped": capped,
         "planner_search_s": search_s,
     })[[*EVALUATION_COLUMNS, "wall_s", "planner_search_s"]]
@@ -141,39 +128,6 @@ def _integer_seeds(seeds) -> np.ndarray:
     if (values < 0).any() or (values.dtype == np.uint64 and (values >= 2**63).any()):
         raise ValueError("seeds must be integers in [0, 2**63)")
     return values.astype(np.int64)
-
-
-def policy_label(policy: str) -> str:
-    """Table label of a policy: its name, or for a checkpoint its training folder's name.
-
-    A training folder named like a built-in policy (``feas-rnd``, ``edf``, ``nearest``, ``ortools``) raises
-    ``ValueError``: its rows would be taken for the heuristic's.
-    """
-    if policy in POLICIES:
-        return policy
-    from pathlib import Path
-
-    path = Path(policy)
-    folder = path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
-    label = folder.name or str(path)
-    if label in POLICIES:
-        raise ValueError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
-                         f"built-in policy '{label}'; rename the training folder")
-    return label
-
-
-def check_policy_labels(policies) -> list[str]:
-    """The table labels of ``policies`` (names and checkpoint paths), refusing two policies that would
-    share a label: e.g. two training folders both named ``codesign`` (their rows would be merged).
-    The same string twice counts once. Raises ``ValueError`` naming both policies."""
-    seen: dict[str, str] = {}
-    for policy in dict.fromkeys(str(p) for p in policies):
-        label = policy_label(policy)
-        if label in seen:
-            raise ValueError(f"policies {seen[label]} and {policy} would share the label '{label}' in the "
-                             "evaluation table; give their training folders different names")
-        seen[label] = policy
-    return list(seen)
 
 
 def torch_threads_one() -> None:

@@ -50,7 +50,7 @@ class TrainedPolicy:
     """
 
     def __init__(self, path: str | Path):
-        from codesign_core.evaluation.harness import policy_label
+        from codesign_core.evaluation.policies import policy_label
 
         self.label = policy_label(str(path))
         self.path = resolve_checkpoint(path)

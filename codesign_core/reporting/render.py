@@ -348,32 +348,20 @@ def episode_instance_seed(seed: int, scale: Scale) -> int:
 
 def make_actor(policy: str, spec: EnvSpec, talents, instance_seed: int, *, seed: int = 0,
                planner: PlannerConfig = PlannerConfig()) -> tuple[Actor, np.ndarray, str]:
-    """``(act, talents, label)`` for ``policy`` as :func:`codesign_core.evaluation.harness.evaluate_chunk` builds it:
-    a heuristic name (``nearest``, ``edf``, ``feas-rnd``, seeded by ``seed``), ``ortools`` (planned for
-    instance ``instance_seed`` with ``planner``), or a trained checkpoint or training folder, which flies its
-    own talents (``talents`` is then ignored and may be None). ``label`` is the evaluation table's."""
-    from codesign_core.evaluation.harness import POLICIES, policy_label
-    from codesign_core.evaluation.heuristics import make_heuristic
+    """``(act, talents, label)`` for ``policy`` as the evaluation harness builds it
+    (:func:`codesign_core.evaluation.policies.build_actor`): a heuristic name (``nearest``, ``edf``,
+    ``feas-rnd``, seeded by ``seed``), ``ortools`` (planned for instance ``instance_seed`` with
+    ``planner``), or a trained checkpoint or training folder, which flies its own talents (``talents`` is
+    then ignored and may be None). ``label`` is the evaluation table's."""
+    from codesign_core.evaluation.policies import build_actor, resolve_policy
 
-    policy = str(policy)
-    label = policy_label(policy)
-    if policy not in POLICIES:
-        from codesign_core.learning.trained_policy import TrainedPolicy
-
-        trained = TrainedPolicy(policy)  # CorruptFileError (a ValueError) if not a checkpoint or training folder
-        return trained, check_talents(np.asarray(trained.talents, dtype=float)), label
-    if talents is None:
-        raise ValueError(f"policy '{policy}' needs talents (range_km, speed_kmh, capacity), e.g. fixed:9.4,33,3")
-    talents = parse_talents(talents) if isinstance(talents, str) else check_talents(np.asarray(talents, dtype=float))
-    if talents.shape != (3,):
-        raise ValueError(f"talents must be (range_km, speed_kmh, capacity), got shape {talents.shape}")
-    if policy == "ortools":
-        from codesign_core.evaluation.ortools_planner import PlanPolicy, plan_instance
-
-        instance = generate_instances(np.array([instance_seed], dtype=np.int64), spec.instance)[0]
-        plan = plan_instance(instance, spec, talents, planner)
-        return PlanPolicy([plan.routes]), talents, label
-    return make_heuristic(policy, seed), talents, label
+    resolved = resolve_policy(str(policy))
+    if isinstance(talents, str):
+        talents = parse_talents(talents)
+    instances = generate_instances(np.array([instance_seed], dtype=np.int64), spec.instance) \
+        if resolved.kind == "planner" else []
+    actor = build_actor(resolved, spec, talents, instances, seed=seed, planner=planner)
+    return actor.act, actor.talents, resolved.label
 
 
 def _scale(scale: Scale | str) -> Scale:
@@ -615,7 +603,7 @@ def render_side_by_side(left: str, right: str, talents, scale: Scale | str, seed
     scale = _scale(scale)
     out = _check_output(out, fps, n_frames)
     if talents is None:  # a built-in side flies the trained side's talents (as evaluate gives the heuristics)
-        from codesign_core.evaluation.harness import POLICIES
+        from codesign_core.evaluation.policies import POLICIES
         from codesign_core.learning.trained_policy import TrainedPolicy
 
         trained = [str(p) for p in (left, right) if str(p) not in POLICIES]

@@ -22,6 +22,7 @@ import pandas as pd
 
 from codesign_core.config import CASES
 from codesign_core.evaluation.harness import paired_difference, summarize
+from codesign_core.evaluation.policies import LEARNED_KINDS
 from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
@@ -195,6 +196,17 @@ def load_ablations(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 # ------------------------------------------------------------------------------------------------ tables
+def policy_kinds(evaluation: pd.DataFrame) -> dict[str, str]:
+    """Each policy label's kind (:data:`codesign_core.evaluation.policies.POLICY_KINDS`), read from the
+    table's ``policy_kind`` column. Tables written before that column existed get the kinds their labels
+    implied then: ``codesign``, ``baseline-*`` (fixed-talent), ``ortools`` (planner), else heuristic."""
+    if "policy_kind" in evaluation:
+        return dict(zip(evaluation["policy"], evaluation["policy_kind"]))
+    legacy = {CODESIGN: "codesign", "ortools": "planner"}
+    return {p: legacy.get(p, "fixed-talent" if p.startswith("baseline-") else "heuristic")
+            for p in dict.fromkeys(evaluation["policy"])}
+
+
 def completion_table(evaluation: pd.DataFrame, case: str, seed: int = 0) -> pd.DataFrame:
     """Per scale and policy: episodes, mean completion with its 95 % bootstrap interval, median, the
     reachability bound, and the paper's stated median where it states one."""
@@ -203,9 +215,8 @@ def completion_table(evaluation: pd.DataFrame, case: str, seed: int = 0) -> pd.D
     order = {policy: i for i, policy in enumerate(dict.fromkeys(rows["policy"]))}
     summary = summary.sort_values(["n_tasks", "n_uavs", "policy"], key=lambda col: col.map(order)
                                   if col.name == "policy" else col).reset_index(drop=True)
-    kinds = summary["policy"].map(lambda p: "codesign" if p == CODESIGN else
-                                  "baseline" if p.startswith("baseline-") else p)
-    summary["paper_median"] = [PAPER_COMPLETION.get((case, int(n), kind), "")
+    kinds = summary["policy"].map(policy_kinds(rows))
+    summary["paper_median"] = [PAPER_COMPLETION.get((case, int(n), "baseline" if kind == "fixed-talent" else kind), "")
                                for n, kind in zip(summary["n_tasks"], kinds)]
     return summary
 
@@ -232,7 +243,8 @@ def ceiling_table(evaluation: pd.DataFrame, case: str) -> pd.DataFrame:
     keys = [k for k in ("training_seed", "n_tasks", "n_uavs", "episode_seed") if k in rows]
     played = rows.loc[rows["policy"] == "ortools", keys].drop_duplicates()
     rows = rows.merge(played, on=keys)
-    learned = [p for p in dict.fromkeys(rows["policy"]) if p == CODESIGN or p.startswith("baseline-")]
+    kinds = policy_kinds(rows)
+    learned = [p for p in dict.fromkeys(rows["policy"]) if kinds[p] in LEARNED_KINDS]
     out = []
     for (n_tasks, n_uavs), group in rows.groupby(["n_tasks", "n_uavs"], sort=True):
         means = group.groupby("policy")["completion_rate"].mean()

@@ -1,6 +1,7 @@
 """Talent boundary model (paper eq. 3, 5, 7-8; docs/design.md §4) and the talent decoder.
 
-Fitted on the Pareto front with scikit-learn, stored as plain JSON coefficients (never pickle):
+Fitted on the Pareto front with scikit-learn, stored as plain JSON coefficients (never pickle; the layout
+and checks of ``boundary.json`` are the pydantic model :class:`BoundaryFile`):
 
 * range bounds: ``[min, max]`` of the Pareto points' range (not wider);
 * speed band given range: quantile regressions ``Q(q_lo | R)`` and ``Q(q_hi | R)``, polynomial in R
@@ -26,10 +27,20 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
 import pandas as pd
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
+from codesign_core.config import format_validation_error
 from codesign_core.io import SCHEMA_VERSION, CorruptFileError, atomic_write_text, read_json_file
 from codesign_core.limits import MAX_CAPACITY, MAX_RANGE_KM, MAX_SPEED_KMH, is_whole_number
 from codesign_core.talents.pareto import beyond_front_mask
@@ -132,39 +143,8 @@ class TalentBoundary:
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:
-        return {
-            "schema_version": SCHEMA_VERSION,
-            "kind": "talent_boundary",
-            "case": self.case,
-            "n_pareto_points": self.n_pareto_points,
-            "range_km": {"min": self.range_min_km, "max": self.range_max_km},
-            "speed_band": {
-                "quantiles": list(self.speed_quantiles),
-                "degree": self.speed_degree,
-                "features": [f"R^{k}" for k in range(self.speed_degree + 1)],
-                "lower_coef": list(self.speed_lower_coef),
-                "upper_coef": list(self.speed_upper_coef),
-            },
-            "capacity_surface": {
-                "degree": self.capacity_degree,
-                "fit": "least squares" if self.capacity_quantile is None else f"quantile {self.capacity_quantile}",
-                "quantile": self.capacity_quantile,
-                "terms": capacity_terms(self.capacity_degree),
-                "coef": list(self.capacity_coef),
-                "r2": self.capacity_r2,
-                "min": self.capacity_min,
-                "max": self.capacity_max,
-                "decode": "floor, clipped to [min, max]",
-            },
-            "beyond_front": {
-                "definition": "share of decoded talents (uniform y in [0,1]^2) that dominate a Pareto point; "
-                "deeper_than d: that still do with range and speed divided by 1 + d",
-                "samples": self.beyond_front_samples,
-                "fraction": self.beyond_front_fraction,
-                "deeper_than": {str(d): f for d, f in zip(
-                    BEYOND_DEPTHS, self.beyond_front_deep or (float("nan"),) * len(BEYOND_DEPTHS))},
-            },
-        }
+        """The layout of ``boundary.json`` (:class:`BoundaryFile`), written as it is, unchecked."""
+        return BoundaryFile.from_boundary(self).model_dump()
 
     def save(self, path: str | Path) -> None:
         """Write the boundary as JSON, atomically."""
@@ -172,124 +152,217 @@ class TalentBoundary:
 
     @classmethod
     def from_dict(cls, data: Mapping) -> TalentBoundary:
+        """The boundary of a :meth:`to_dict` layout; one that fails :class:`BoundaryFile`'s checks raises
+        ``CorruptFileError`` with a one-line message naming the field (``invalid talent boundary: field: ...``)."""
         try:
-            if data.get("kind") != "talent_boundary":
-                raise ValueError("not a talent boundary file")
-            if data.get("schema_version") != SCHEMA_VERSION:
-                raise ValueError(f"schema version {data.get('schema_version')} (expected {SCHEMA_VERSION})")
-            band, cap, rng = data["speed_band"], data["capacity_surface"], data["range_km"]
-            if len(band["quantiles"]) != 2:
-                raise ValueError("speed_band.quantiles must hold two levels")
-            boundary = cls(
-                range_min_km=float(rng["min"]),
-                range_max_km=float(rng["max"]),
-                speed_quantiles=(float(band["quantiles"][0]), float(band["quantiles"][1])),
-                speed_degree=_whole(band["degree"], "speed_band.degree"),
-                speed_lower_coef=tuple(float(c) for c in band["lower_coef"]),
-                speed_upper_coef=tuple(float(c) for c in band["upper_coef"]),
-                capacity_coef=tuple(float(c) for c in cap["coef"]),
-                capacity_r2=float(cap["r2"]),
-                capacity_min=_whole(cap["min"], "capacity_surface.min"),
-                capacity_max=_whole(cap["max"], "capacity_surface.max"),
-                capacity_degree=_whole(cap["degree"], "capacity_surface.degree"),
-                capacity_quantile=None if cap["quantile"] is None else float(cap["quantile"]),
-                beyond_front_fraction=float(data["beyond_front"]["fraction"]),
-                beyond_front_deep=_deep_shares(data["beyond_front"]["deeper_than"]),
-                beyond_front_samples=int(data["beyond_front"]["samples"]),
-                n_pareto_points=int(data["n_pareto_points"]),
-                case=str(data["case"]),
-            )
-        except KeyError as exc:
-            raise CorruptFileError(f"invalid talent boundary: missing field {exc}") from None
-        except (TypeError, IndexError, ValueError, AttributeError, OverflowError) as exc:
-            raise CorruptFileError(f"invalid talent boundary: {exc}") from None
-        boundary._validate()
-        return boundary
+            return BoundaryFile.model_validate(data).to_boundary()
+        except ValidationError as exc:  # the checks across sections have no field path
+            raise CorruptFileError(format_validation_error(exc, "invalid talent boundary", top=None)) from None
 
     @classmethod
     def load(cls, path: str | Path) -> TalentBoundary:
         """Read a boundary written by :meth:`save`; a missing or malformed file raises ``CorruptFileError``.
 
         The file must be a regular file of at most 16 MiB of JSON nested at most 64 levels
-        (:func:`codesign_core.io.read_json_file`), and its model must pass :meth:`from_dict`'s checks.
+        (:func:`codesign_core.io.read_json_file`), and its model must pass :class:`BoundaryFile`'s checks.
         """
         path = Path(path)
         data = read_json_file(path, "boundary file")
-        if not isinstance(data, dict):
-            raise CorruptFileError(f"invalid talent boundary in {path}: not a JSON object")
         try:
             return cls.from_dict(data)
         except CorruptFileError as exc:
             raise CorruptFileError(f"{path}: {exc}") from None
 
-    def _validate(self) -> None:
-        """The checks of a loaded boundary; each failure names the JSON field (``CorruptFileError``).
 
-        Range bounds finite with 0 < min <= max <= 1000 km; speed band of degree 1-3 whose lower and upper
-        speeds stay finite and within (0, 500] km/h over the whole range (sampled at 101 ranges); quantile
-        levels 0 < low < high < 1; capacity surface of degree 1-6, finite over the band, capacity bounds
-        whole numbers 1 <= min <= max <= 1000 (the talent limits of :mod:`codesign_core.limits`).
-        """
-        def bad(field: str, problem: str) -> CorruptFileError:
-            return CorruptFileError(f"invalid talent boundary: {field}: {problem}")
+# ---------------------------------------------------------------------- the file: boundary.json
+def _whole(value):
+    """A whole number read from a boundary file (an integral float is accepted, 2.5, inf or true is not)."""
+    if not is_whole_number(value):
+        raise ValueError(f"must be a whole number, got {value!r}")
+    return int(value)
 
-        for field, value in (("range_km.min", self.range_min_km), ("range_km.max", self.range_max_km)):
-            if not math.isfinite(value) or not 0 < value <= MAX_RANGE_KM:
-                raise bad(field, f"{value!r} is not a range in (0, {MAX_RANGE_KM:g}] km")
-        if not self.range_min_km <= self.range_max_km:
-            raise bad("range_km", f"min {self.range_min_km!r} exceeds max {self.range_max_km!r}")
-        lo, hi = self.speed_quantiles
-        if not 0.0 < lo < hi < 1.0:
-            raise bad("speed_band.quantiles", f"levels must satisfy 0 < low < high < 1, got {[lo, hi]}")
-        if not 1 <= self.speed_degree <= 3:
-            raise bad("speed_band.degree", f"must be 1, 2 or 3, got {self.speed_degree}")
-        for field, coef in (("speed_band.lower_coef", self.speed_lower_coef),
-                            ("speed_band.upper_coef", self.speed_upper_coef)):
-            if len(coef) != self.speed_degree + 1:
-                raise bad(field, f"{len(coef)} coefficients do not match degree {self.speed_degree}")
-            if not all(math.isfinite(c) for c in coef):
-                raise bad(field, "non-finite coefficient")
-        if not 1 <= self.capacity_degree <= 6:
-            raise bad("capacity_surface.degree", f"must lie in 1..6, got {self.capacity_degree}")
-        if len(self.capacity_coef) != len(capacity_exponents(self.capacity_degree)):
-            raise bad("capacity_surface.coef", f"{len(self.capacity_coef)} coefficients do not match degree "
-                      f"{self.capacity_degree}")
-        if not all(math.isfinite(c) for c in self.capacity_coef):
-            raise bad("capacity_surface.coef", "non-finite coefficient")
-        if self.capacity_quantile is not None and not 0.0 < self.capacity_quantile < 1.0:
-            raise bad("capacity_surface.quantile", f"must lie in (0, 1), got {self.capacity_quantile!r}")
-        if not 1 <= self.capacity_min <= self.capacity_max <= MAX_CAPACITY:
-            raise bad("capacity_surface.min/max", f"must satisfy 1 <= min <= max <= {MAX_CAPACITY}, got "
-                      f"{self.capacity_min}, {self.capacity_max}")
-        ranges = np.linspace(self.range_min_km, self.range_max_km, 101)
+
+Whole = Annotated[int, BeforeValidator(_whole)]
+RangeKm = Annotated[float, Field(gt=0.0, le=MAX_RANGE_KM, description=f"km, in (0, {MAX_RANGE_KM:g}]")]
+Level = Annotated[float, Field(gt=0.0, lt=1.0, description="a quantile level in (0, 1)")]
+Statistic = Annotated[float, Field(allow_inf_nan=True, description="a measured score or share; NaN: not measured")]
+BEYOND_FRONT_DEFINITION = ("share of decoded talents (uniform y in [0,1]^2) that dominate a Pareto point; "
+                           "deeper_than d: that still do with range and speed divided by 1 + d")
+
+
+class _Section(BaseModel):
+    """Base of the file's models: unknown keys refused, every float finite unless it is a :data:`Statistic`."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class RangeSection(_Section):
+    """``range_km``: the range bounds of the decoder, km."""
+
+    min: RangeKm
+    max: RangeKm
+
+
+class SpeedBandSection(_Section):
+    """``speed_band``: speed quantile regressions in km/h, polynomials in the range R (km), constant first."""
+
+    quantiles: Annotated[list[Level], Field(min_length=2, max_length=2, description="[low, high] levels")]
+    degree: Annotated[Whole, Field(ge=1, le=3)]
+    features: list[str]  # descriptive ("R^0", "R^1", ...): written, not read
+    lower_coef: list[float]
+    upper_coef: list[float]
+
+
+class CapacitySection(_Section):
+    """``capacity_surface``: f_S(R, v) in packages, R in km and v in km/h; capacity bounds in packages."""
+
+    degree: Annotated[Whole, Field(ge=1, le=6)]
+    fit: str  # descriptive ("least squares" or "quantile q"): written, not read
+    quantile: Level | None  # None: least squares (the paper)
+    terms: list[str]  # descriptive (capacity_terms(degree)): written, not read
+    coef: list[float]
+    r2: Statistic
+    min: Whole
+    max: Whole
+    decode: str  # descriptive: written, not read
+
+
+class BeyondFrontSection(_Section):
+    """``beyond_front``: the shares measured by :func:`measure_beyond_front` (NaN: not measured)."""
+
+    definition: str  # descriptive: written, not read
+    samples: Annotated[Whole, Field(ge=0)]
+    fraction: Statistic
+    deeper_than: dict[str, Statistic]  # keyed by str(depth), one per BEYOND_DEPTHS
+
+
+class BoundaryFile(_Section):
+    """The layout of ``boundary.json`` and its checks; :meth:`to_boundary` and :meth:`from_boundary` convert.
+
+    Field by field (pydantic): range bounds finite in (0, 1000] km; quantile levels in (0, 1); speed band
+    of degree 1-3, capacity surface of degree 1-6, finite coefficients; capacity bounds whole numbers of
+    packages. Across fields (:meth:`_usable`): range min <= max; quantile levels low < high; one
+    coefficient per term; 1 <= capacity min <= max <= 1000 packages (the talent limits of
+    :mod:`codesign_core.limits`); lower and upper speeds finite and within (0, 500] km/h over the whole
+    range (sampled at 101 ranges); the capacity surface finite over the band.
+    """
+
+    schema_version: Literal[SCHEMA_VERSION]
+    kind: Literal["talent_boundary"]
+    case: str
+    n_pareto_points: Annotated[Whole, Field(ge=0)]
+    range_km: RangeSection
+    speed_band: SpeedBandSection
+    capacity_surface: CapacitySection
+    beyond_front: BeyondFrontSection
+
+    @model_validator(mode="before")
+    @classmethod
+    def _is_a_boundary(cls, data):
+        if not isinstance(data, Mapping) or data.get("kind") != "talent_boundary":
+            raise ValueError("not a talent boundary file")
+        return dict(data)
+
+    @model_validator(mode="after")
+    def _usable(self) -> BoundaryFile:
+        """The checks across fields; each message starts with the field it names."""
+        rng, band, cap = self.range_km, self.speed_band, self.capacity_surface
+        if not rng.min <= rng.max:
+            raise ValueError(f"range_km: min {rng.min!r} exceeds max {rng.max!r}")
+        if not band.quantiles[0] < band.quantiles[1]:
+            raise ValueError(f"speed_band.quantiles: levels must satisfy 0 < low < high < 1, got {band.quantiles}")
+        for field, coef, degree, terms in (
+            ("speed_band.lower_coef", band.lower_coef, band.degree, band.degree + 1),
+            ("speed_band.upper_coef", band.upper_coef, band.degree, band.degree + 1),
+            ("capacity_surface.coef", cap.coef, cap.degree, len(capacity_exponents(cap.degree))),
+        ):
+            if len(coef) != terms:
+                raise ValueError(f"{field}: {len(coef)} coefficients do not match degree {degree}")
+        if not 1 <= cap.min <= cap.max <= MAX_CAPACITY:
+            raise ValueError(f"capacity_surface.min/max: must satisfy 1 <= min <= max <= {MAX_CAPACITY}, got "
+                             f"{cap.min}, {cap.max}")
+        missing = [str(d) for d in BEYOND_DEPTHS if str(d) not in self.beyond_front.deeper_than]
+        if missing:
+            raise ValueError(f"beyond_front.deeper_than: missing depth {', '.join(missing)}")
+        boundary = self.to_boundary()
+        ranges = np.linspace(rng.min, rng.max, 101)
         with np.errstate(all="ignore"):
-            x = speed_band_features(ranges, self.speed_degree)
-            for field, coef in (("speed_band.lower_coef", self.speed_lower_coef),
-                                ("speed_band.upper_coef", self.speed_upper_coef)):
+            x = speed_band_features(ranges, band.degree)
+            for field, coef in (("speed_band.lower_coef", band.lower_coef), ("speed_band.upper_coef", band.upper_coef)):
                 speeds = x @ np.asarray(coef)
                 wrong = ~(np.isfinite(speeds) & (speeds > 0) & (speeds <= MAX_SPEED_KMH))
                 if wrong.any():
                     i = int(np.flatnonzero(wrong)[0])
-                    raise bad(field, f"speed {speeds[i]:.4g} km/h at range {ranges[i]:.4g} km is outside "
-                              f"(0, {MAX_SPEED_KMH:g}] km/h")
-            lower, upper = self.speed_band(ranges)
+                    raise ValueError(f"{field}: speed {speeds[i]:.4g} km/h at range {ranges[i]:.4g} km is outside "
+                                     f"(0, {MAX_SPEED_KMH:g}] km/h")
+            lower, upper = boundary.speed_band(ranges)
             grid = np.linspace(0.0, 1.0, 21)
             r = np.repeat(ranges, grid.size)
             v = np.repeat(lower, grid.size) + np.tile(grid, ranges.size) * np.repeat(upper - lower, grid.size)
-            if not np.isfinite(self.capacity_surface(r, v)).all():
-                raise bad("capacity_surface.coef", "the surface overflows within the speed band")
+            if not np.isfinite(boundary.capacity_surface(r, v)).all():
+                raise ValueError("capacity_surface.coef: the surface overflows within the speed band")
+        return self
 
+    def to_boundary(self) -> TalentBoundary:
+        """The boundary this file describes (NaN beyond-front depths: ``beyond_front_deep=()``)."""
+        band, cap, beyond = self.speed_band, self.capacity_surface, self.beyond_front
+        deep = tuple(beyond.deeper_than[str(d)] for d in BEYOND_DEPTHS)
+        return TalentBoundary(
+            range_min_km=self.range_km.min,
+            range_max_km=self.range_km.max,
+            speed_quantiles=(band.quantiles[0], band.quantiles[1]),
+            speed_degree=band.degree,
+            speed_lower_coef=tuple(band.lower_coef),
+            speed_upper_coef=tuple(band.upper_coef),
+            capacity_coef=tuple(cap.coef),
+            capacity_r2=cap.r2,
+            capacity_min=cap.min,
+            capacity_max=cap.max,
+            capacity_degree=cap.degree,
+            capacity_quantile=cap.quantile,
+            beyond_front_fraction=beyond.fraction,
+            beyond_front_deep=() if all(math.isnan(x) for x in deep) else deep,
+            beyond_front_samples=beyond.samples,
+            n_pareto_points=self.n_pareto_points,
+            case=self.case,
+        )
 
-def _whole(value, field: str) -> int:
-    """A whole number read from a boundary file (an integral float is accepted, 2.5 or true is not)."""
-    if not is_whole_number(value):
-        raise ValueError(f"{field} must be a whole number, got {value!r}")
-    return int(value)
-
-
-def _deep_shares(deeper_than: Mapping) -> tuple[float, ...]:
-    shares = tuple(float(deeper_than[str(d)]) for d in BEYOND_DEPTHS)
-    return () if all(math.isnan(x) for x in shares) else shares
+    @classmethod
+    def from_boundary(cls, b: TalentBoundary) -> BoundaryFile:
+        """The file of a boundary, values as they are and unchecked (``model_construct``): writing never
+        refuses a boundary, reading checks it."""
+        deep = b.beyond_front_deep or (float("nan"),) * len(BEYOND_DEPTHS)
+        return cls.model_construct(
+            schema_version=SCHEMA_VERSION,
+            kind="talent_boundary",
+            case=b.case,
+            n_pareto_points=b.n_pareto_points,
+            range_km=RangeSection.model_construct(min=b.range_min_km, max=b.range_max_km),
+            speed_band=SpeedBandSection.model_construct(
+                quantiles=list(b.speed_quantiles),
+                degree=b.speed_degree,
+                features=[f"R^{k}" for k in range(b.speed_degree + 1)],
+                lower_coef=list(b.speed_lower_coef),
+                upper_coef=list(b.speed_upper_coef),
+            ),
+            capacity_surface=CapacitySection.model_construct(
+                degree=b.capacity_degree,
+                fit="least squares" if b.capacity_quantile is None else f"quantile {b.capacity_quantile}",
+                quantile=b.capacity_quantile,
+                terms=capacity_terms(b.capacity_degree),
+                coef=list(b.capacity_coef),
+                r2=b.capacity_r2,
+                min=b.capacity_min,
+                max=b.capacity_max,
+                decode="floor, clipped to [min, max]",
+            ),
+            beyond_front=BeyondFrontSection.model_construct(
+                definition=BEYOND_FRONT_DEFINITION,
+                samples=b.beyond_front_samples,
+                fraction=b.beyond_front_fraction,
+                deeper_than={str(d): f for d, f in zip(BEYOND_DEPTHS, deep)},
+            ),
+        )
 
 
 def fit_boundary(

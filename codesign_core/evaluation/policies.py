@@ -1,0 +1,137 @@
+"""The policies an evaluation plays, resolved once from what the user names, and made from one registry.
+
+A user names a policy by a word (a heuristic rule or the OR-Tools planner) or by the path of a
+checkpoint or training folder. :func:`resolve_policy` turns that text into a :class:`PolicySpec` (its
+kind, name, table label and, for a trained policy, the checkpoint's digest and whether it co-designed its
+talents), refusing unknown names and unusable files before any work. :func:`build_actor` makes the
+playing object from a spec (as RL4CO makes environments and policies from their registry names), the
+same for the evaluation harness and for the episode animations.
+
+Kinds (:data:`POLICY_KINDS`), written to the evaluation table's ``policy_kind`` column so that readers
+(the report) never guess a policy's kind from its label:
+
+* ``heuristic``: a rule of :data:`codesign_core.evaluation.heuristics.HEURISTICS` (flies the team's talents);
+* ``planner``: OR-Tools (:mod:`codesign_core.evaluation.ortools_planner`), the solver ceiling;
+* ``codesign``: a trained policy that learned its talents (flies them);
+* ``fixed-talent``: a trained policy with pinned talents, a baseline of the paper (flies them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from codesign_core.evaluation.heuristics import HEURISTICS, make_heuristic
+from codesign_core.evaluation.ortools_planner import PlannerConfig
+
+ORTOOLS = "ortools"
+#: the policies named by a word, and their kinds
+REGISTRY: dict[str, str] = {**dict.fromkeys(HEURISTICS, "heuristic"), ORTOOLS: "planner"}
+POLICIES: tuple[str, ...] = tuple(REGISTRY)
+POLICY_KINDS: tuple[str, ...] = ("heuristic", "planner", "codesign", "fixed-talent")
+LEARNED_KINDS: tuple[str, ...] = ("codesign", "fixed-talent")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A resolved policy. ``name``: the word, or the path as given; ``label``: its evaluation-table label
+    (the word, or the training folder's name); ``fingerprint``: SHA-256 of a trained policy's checkpoint
+    (part of cache keys), empty for the others."""
+
+    kind: str
+    name: str
+    label: str
+    fingerprint: str = ""
+
+    @property
+    def learned(self) -> bool:
+        return self.kind in LEARNED_KINDS
+
+
+def policy_label(policy: str) -> str:
+    """Table label of a policy: its name, or for a checkpoint its training folder's name.
+
+    A training folder named like a built-in policy (``feas-rnd``, ``edf``, ``nearest``, ``ortools``) raises
+    ``ValueError``: its rows would be taken for the heuristic's.
+    """
+    if policy in REGISTRY:
+        return policy
+    path = Path(policy)
+    folder = path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
+    label = folder.name or str(path)
+    if label in REGISTRY:
+        raise ValueError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
+                         f"built-in policy '{label}'; rename the training folder")
+    return label
+
+
+def resolve_policy(policy: str | PolicySpec) -> PolicySpec:
+    """The :class:`PolicySpec` of a policy word or checkpoint path (a spec is returned as it is).
+
+    An unknown word that is no existing path raises ``ValueError`` listing the words; a corrupt or foreign
+    checkpoint raises :class:`~codesign_core.io.CorruptFileError` (loaded now, before any work)."""
+    if isinstance(policy, PolicySpec):
+        return policy
+    text = str(policy)
+    if text in REGISTRY:
+        return PolicySpec(REGISTRY[text], text, text)
+    if not Path(text).exists():
+        raise ValueError(f"unknown policy '{text}' (choose from {', '.join(POLICIES)}, or a checkpoint path)")
+    from codesign_core.learning.trained_policy import TrainedPolicy, checkpoint_fingerprint
+
+    trained = TrainedPolicy(text)
+    return PolicySpec("codesign" if trained.codesign else "fixed-talent", text, trained.label,
+                      checkpoint_fingerprint(text))
+
+
+def check_policy_labels(policies: Sequence[str]) -> list[str]:
+    """The table labels of ``policies`` (names and checkpoint paths), refusing two policies that would
+    share a label: e.g. two training folders both named ``codesign`` (their rows would be merged).
+    The same string twice counts once. Raises ``ValueError`` naming both policies."""
+    seen: dict[str, str] = {}
+    for policy in dict.fromkeys(str(p) for p in policies):
+        label = policy_label(policy)
+        if label in seen:
+            raise ValueError(f"policies {seen[label]} and {policy} would share the label '{label}' in the "
+                             "evaluation table; give their training folders different names")
+        seen[label] = policy
+    return list(seen)
+
+
+@dataclass
+class Actor:
+    """What plays: ``act(core) -> actions`` (B,), the team's ``talents`` (3,) it flies, and, for the
+    planner, one plan per instance (``plans``; None for the other kinds)."""
+
+    act: Callable
+    talents: np.ndarray
+    plans: list | None = None
+
+
+def build_actor(spec: PolicySpec, env_spec, talents, instances: Sequence, *, seed: int = 0,
+                planner: PlannerConfig = PlannerConfig()) -> Actor:
+    """Make the player of ``spec`` for episodes on ``instances`` (the core's, one per episode) of
+    ``env_spec`` (an :class:`~codesign_core.env.core.EnvSpec`). A trained policy flies its own talents
+    (``talents`` is ignored); the others fly ``talents`` (3,) = (range km, speed km/h, capacity), checked
+    by :func:`codesign_core.limits.check_talents`. ``seed`` seeds a stochastic rule (Feas-RND)."""
+    from codesign_core.limits import check_talents
+
+    if spec.learned:
+        from codesign_core.learning.trained_policy import TrainedPolicy
+
+        trained = TrainedPolicy(spec.name)
+        return Actor(trained, check_talents(np.asarray(trained.talents, dtype=float)))
+    if talents is None:
+        raise ValueError(f"policy '{spec.name}' needs talents (range_km, speed_kmh, capacity), e.g. fixed:9.4,33,3")
+    talents = check_talents(np.asarray(talents, dtype=float))
+    if talents.shape != (3,):
+        raise ValueError(f"talents must be (range_km, speed_kmh, capacity), got shape {talents.shape}")
+    if spec.kind == "planner":
+        from codesign_core.evaluation.ortools_planner import PlanPolicy, plan_instance
+
+        plans = [plan_instance(instance, env_spec, talents, planner) for instance in instances]
+        return Actor(PlanPolicy([plan.routes for plan in plans]), talents, plans)
+    return Actor(make_heuristic(spec.name, seed), talents)
