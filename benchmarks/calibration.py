@@ -67,8 +67,9 @@ def main() -> None:
         part = table[table["talent_point"] == label]
         talents = part[["range_km", "speed_kmh", "capacity"]].iloc[0].tolist()
         for _, row in summarize(part).iterrows():
-            print(json.dumps({"talent_point": label, "range_km": round(talents[0], 2), "speed_kmh": round(talents[1], 1),
-                              "capacity": int(talents[2]), "scale": f"{row.n_tasks}x{row.n_uavs}", "policy": row.policy,
+            print(json.dumps({"talent_point": label, "range_km": round(talents[0], 2),
+                              "speed_kmh": round(talents[1], 1), "capacity": int(talents[2]),
+                              "scale": f"{row.n_tasks}x{row.n_uavs}", "policy": row.policy,
                               "episodes": int(row.episodes), "mean": round(row["mean"], 3),
                               "ci": [round(row.ci_low, 3), round(row.ci_high, 3)], "median": round(row["median"], 3),
                               "reachability_bound": round(row.reachability_bound, 3)}))

@@ -25,7 +25,8 @@ def main() -> None:
     args = parser.parse_args()
     cfg = resolve_config("paper")
     bounds = cfg.case_bounds("mrta")
-    front = merge_fronts([run_nsga2(bounds, seed=s, run=i) for i, s in enumerate(derive_run_seeds(cfg.case_seed("mrta"), 6))])
+    front = merge_fronts([run_nsga2(bounds, seed=s, run=i)
+                          for i, s in enumerate(derive_run_seeds(cfg.case_seed("mrta"), 6))])
     times, errors = [], []
     for i in np.linspace(0, len(front) - 1, args.designs).astype(int):
         target = front.iloc[i][list(TALENT_COLUMNS)].to_numpy(float)
@@ -34,7 +35,8 @@ def main() -> None:
         times.append(time.perf_counter() - start)
         errors.append(float(final.relative_error.max()))
     print(json.dumps({"benchmark": "finalization", "designs": args.designs,
-                      "median_s_per_design": round(statistics.median(times), 3), "max_s_per_design": round(max(times), 3),
+                      "median_s_per_design": round(statistics.median(times), 3),
+                      "max_s_per_design": round(max(times), 3),
                       "max_relative_error": max(errors), "median_relative_error": statistics.median(errors)}))
 
 

@@ -71,7 +71,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=25)
     parser.add_argument("--master-seed", type=int, default=0)
     parser.add_argument("--scales", default="50x5,100x10,150x15")
-    parser.add_argument("--talents", nargs="*", default=None, help="RANGE,SPEED,CAPACITY ...; default: the built-in set")
+    parser.add_argument("--talents", nargs="*", default=None,
+                        help="RANGE,SPEED,CAPACITY ...; default: the built-in set")
     parser.add_argument("--solution-limit", type=int, default=PlannerConfig.solution_limit)
     parser.add_argument("--time-limit", type=float, default=PlannerConfig.time_limit_s)
     parser.add_argument("--chunk", type=int, default=5, help="episodes per parallel job")
@@ -106,7 +107,8 @@ def main() -> None:
         search = np.array([plan.search_s for plan in plans])
         t = talents[label]
         row = {"talents": label, "range_km": t[0], "speed_kmh": t[1], "capacity": int(t[2]), "scale": scale.label,
-               "episodes": len(diff), "nearest": round(float(nearest.mean()), 4), "ortools": round(float(ortools.mean()), 4),
+               "episodes": len(diff), "nearest": round(float(nearest.mean()), 4),
+               "ortools": round(float(ortools.mean()), 4),
                "diff": round(float(diff.mean()), 4), "diff_ci": [round(x, 4) for x in paired_interval(diff)],
                "wins": int((diff > 0).sum()), "ties": int((diff == 0).sum()), "losses": int((diff < 0).sum()),
                "bound": round(float(bound.mean()), 4),

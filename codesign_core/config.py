@@ -139,8 +139,8 @@ class EvaluationConfig(_Strict):
     chunk_size: int = Field(25, ge=1, le=10_000, description="episodes per parallel, cached work unit")
     ortools_solution_limit: int = Field(300, ge=1, le=1_000_000,
                                         description="OR-Tools search budget per instance, in solutions (deterministic)")
-    ortools_time_limit_s: float = Field(30.0, gt=0.0, le=3600.0,
-                                        description="safety cap on one OR-Tools search; a capped plan is machine-dependent")
+    ortools_time_limit_s: float = Field(30.0, gt=0.0, le=3600.0, description=(
+        "safety cap on one OR-Tools search; a capped plan is machine-dependent"))
     ortools_episodes: int | None = Field(None, ge=1, le=100_000, description=(
         "OR-Tools plays the first N instances of each scale (the slowest policy by far; None: all of them); "
         "comparisons with it pair on those instances"))

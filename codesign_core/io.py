@@ -230,7 +230,8 @@ def safe_torch_load(path: Path, what: str = "checkpoint") -> Any:
             with zipfile.ZipFile(handle) as archive:
                 unpacked = sum(entry.file_size for entry in archive.infolist())
         except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError):
-            raise CorruptFileError(f"cannot load {what} {path}: not a codesign checkpoint (not a torch zip archive)") from None
+            raise CorruptFileError(f"cannot load {what} {path}: not a codesign checkpoint "
+                                   "(not a torch zip archive)") from None
         limit = min(MAX_CHECKPOINT_BYTES, MAX_CHECKPOINT_INFLATION * info.st_size + 2**20)
         if unpacked > limit:
             raise CorruptFileError(f"{what} {path} unpacks to {unpacked:,} bytes, more than the limit of {limit:,} "

@@ -60,16 +60,19 @@ def check_talents(talents) -> np.ndarray:
         raise ValueError(f"talents must be numbers (range_km, speed_kmh, capacity), got {talents!r}") from None
     rows = np.atleast_2d(values)
     if rows.ndim != 2 or rows.shape[1] != 3:
-        raise ValueError(f"talents must have shape (3,) or (B, 3) = (range_km, speed_kmh, capacity), got {values.shape}")
+        raise ValueError("talents must have shape (3,) or (B, 3) = (range_km, speed_kmh, capacity), "
+                         f"got {values.shape}")
     checks = (("range_km", MAX_RANGE_KM, "km"), ("speed_kmh", MAX_SPEED_KMH, "km/h"))
     for column, (name, limit, unit) in enumerate(checks):
         bad = ~(np.isfinite(rows[:, column]) & (rows[:, column] > 0) & (rows[:, column] <= limit))
         if bad.any():
-            raise ValueError(f"{name} must be a finite number in (0, {limit:g}] {unit}, got {float(rows[bad, column][0])!r}")
+            raise ValueError(f"{name} must be a finite number in (0, {limit:g}] {unit}, "
+                             f"got {float(rows[bad, column][0])!r}")
     capacity = rows[:, 2]
     bad = ~(np.isfinite(capacity) & (capacity >= 1) & (capacity <= MAX_CAPACITY) & (capacity == np.round(capacity)))
     if bad.any():
-        raise ValueError(f"capacity must be a whole number of packages in [1, {MAX_CAPACITY}], got {float(capacity[bad][0])!r}")
+        raise ValueError(f"capacity must be a whole number of packages in [1, {MAX_CAPACITY}], "
+                         f"got {float(capacity[bad][0])!r}")
     return values
 
 

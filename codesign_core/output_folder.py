@@ -86,7 +86,8 @@ def read_marker(folder: Path) -> dict[str, Any] | None:
         return None
     try:  # a regular file of bounded size only (a FIFO planted as the marker must not block)
         data = read_json_file(path, "marker", error=RunFolderError)
-        if not isinstance(data, dict) or data.get("command") not in OUTPUTS or not isinstance(data.get("arguments"), dict):
+        if (not isinstance(data, dict) or data.get("command") not in OUTPUTS
+                or not isinstance(data.get("arguments"), dict)):
             raise ValueError
     except ValueError:
         raise RunFolderError(f"{path} is unreadable or not a codesign marker; use another --out") from None

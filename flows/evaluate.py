@@ -36,7 +36,8 @@ def evaluate_policies(config: dict, policies: list[str], talents: list[float], o
                     continue
                 futures.append(evaluate_episodes.with_options(task_run_name=f"{policy}-{scale.label}-chunk{k}").submit(
                     policy, scale.n_tasks, scale.n_uavs, list(talents), played.tolist(),
-                    policy_seed(cfg.seed, scale, k), ev.allow_late_arrivals, ev.ortools_solution_limit, ev.ortools_time_limit_s,
+                    policy_seed(cfg.seed, scale, k), ev.allow_late_arrivals,
+                    ev.ortools_solution_limit, ev.ortools_time_limit_s,
                     specs[policy].fingerprint, EVALUATION_COLUMNS))
     with Progress(transient=True) as progress:
         bar = progress.add_task(f"evaluating {len(policies)} policies", total=len(futures))

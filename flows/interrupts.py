@@ -3,9 +3,9 @@
 :func:`install_signal_handlers` turns SIGINT into ``KeyboardInterrupt`` and SIGTERM into
 :class:`Terminated` (a ``KeyboardInterrupt``, so Prefect and Ray unwind the same way for both) and
 records which arrived (Prefect's own SIGTERM bridge inside a flow run re-sends the signal to the handler
-it replaced, so it is recorded too). After an interrupt, :func:`stop_descendants` stops what the command started: Prefect's
-temporary server (uvicorn), the local Ray cluster (GCS, raylet, workers), process-pool workers,
-``prefect server start`` under ``codesign ui``.
+it replaced, so it is recorded too). After an interrupt, :func:`stop_descendants` stops what the command
+started: Prefect's temporary server (uvicorn), the local Ray cluster (GCS, raylet, workers), process-pool
+workers, ``prefect server start`` under ``codesign ui``.
 
 Finished work needs no saving: every result file is written atomically when it is finished, and a
 training checkpoints as it goes, so rerunning the command resumes.

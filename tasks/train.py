@@ -29,11 +29,13 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
 
         def report(row: dict) -> None:
             status = (f"reward {row['mean_reward']:.2f} completion {row['completion_rate']:.3f} talents "
-                      f"R {row['talent_range_km']:.1f} km v {row['talent_speed_kmh']:.1f} km/h C {row['talent_capacity']:.0f}")
+                      f"R {row['talent_range_km']:.1f} km v {row['talent_speed_kmh']:.1f} km/h "
+                      f"C {row['talent_capacity']:.0f}")
             progress.update(bar, completed=row["decisions"], description=status)
             done = row["decisions"] / cfg.total_decisions
             if not progress.console.is_terminal and done >= next_log[0]:
-                logger.info(f"{Path(out_dir).parent.name}/{Path(out_dir).name}: {row['decisions']:,}/{cfg.total_decisions:,} decisions "
+                logger.info(f"{Path(out_dir).parent.name}/{Path(out_dir).name}: "
+                            f"{row['decisions']:,}/{cfg.total_decisions:,} decisions "
                             f"({100 * min(done, 1):.0f} %), {status}")
                 next_log[0] = done + 0.1
 

@@ -55,8 +55,8 @@ def test_variants_are_parsed_in_registry_order_and_unknown_ones_refused():
     assert parse_variants(None) == list(ABLATIONS)
     assert parse_variants("gae-0.95, paper-network") == ["paper-network", "gae-0.95"]
     for bad in ("gae-0.9", "default", "", "paper-network,,gae-0.95"):
-        with pytest.raises(ValueError, match="choose from paper-network, talent-logprob-every-decision, gae-0.95, reward-per-success, "
-                                             "imitation-warm-start"):
+        with pytest.raises(ValueError, match="choose from paper-network, talent-logprob-every-decision, gae-0.95, "
+                                             "reward-per-success, imitation-warm-start"):
             parse_variants(bad)
 
 
@@ -124,7 +124,8 @@ def test_comparison_on_a_hand_checkable_table():
     assert same["difference_low"] == pytest.approx(0.0) and same["difference_high"] == pytest.approx(0.0)
     assert comparison.loc[DEFAULT, ["default_minus_variant", "p_default_better"]].isna().all()
     for low, mid, high in (("iqm_low", "iqm", "iqm_high"), ("mean_low", "mean", "mean_high")):
-        assert (comparison[low] <= comparison[mid] + 1e-12).all() and (comparison[mid] <= comparison[high] + 1e-12).all()
+        assert ((comparison[low] <= comparison[mid] + 1e-12).all()
+                and (comparison[mid] <= comparison[high] + 1e-12).all())
     summary = ablation_summary(comparison.reset_index(), {DEFAULT: {0: 1.0, 1: 2.0}}, 1024)
     json.dumps(summary, allow_nan=False)  # NaN written as null
     assert summary["variants"][0]["default_minus_variant"] is None and summary["total_decisions"] == 1024

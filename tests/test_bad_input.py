@@ -176,16 +176,16 @@ def _run_tables(tmp: Path, name: str, evaluation: pd.DataFrame) -> Path:
     return folder
 
 
-EVALUATION_ROW = {"case": "mrta", "policy": "edf", "n_tasks": 50, "n_uavs": 5, "episode_seed": 1, "completion_rate": 0.5,
-                  "reachability_bound": 40}
+EVALUATION_ROW = {"case": "mrta", "policy": "edf", "n_tasks": 50, "n_uavs": 5, "episode_seed": 1,
+                  "completion_rate": 0.5, "reachability_bound": 40}
 
 
 def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     """name -> (argv, a fragment the one-line message must contain)."""
     out = str(tmp / "out")
     a_file = _write(tmp / "a_file", "x")
-    inverted = _write(tmp / "inverted.yaml", "mrta:\n  bounds:\n    arm_length_m: [0.32, 0.20]\n    arm_width_m: [0.26, 0.5]\n"
-                      "    motor_power_w: [100, 300]\n    battery_energy_wh: [50, 180]\n"
+    inverted = _write(tmp / "inverted.yaml", "mrta:\n  bounds:\n    arm_length_m: [0.32, 0.20]\n"
+                      "    arm_width_m: [0.26, 0.5]\n    motor_power_w: [100, 300]\n    battery_energy_wh: [50, 180]\n"
                       "    propeller_diameter_m: [0.15, 0.3]\n    packages: [2, 7]\n")
     broken = _write(tmp / "broken.yaml", "pareto: [runs: 3\n")
     unknown_key = _write(tmp / "unknown.yaml", "pareto:\n  popsize: 10\n")
@@ -222,8 +222,9 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     nan_vf = _write(tmp / "nan_vf.yaml", "training:\n  vf_coef: .nan\n")
     inf_grad = _write(tmp / "inf_grad.yaml", "training:\n  max_grad_norm: .inf\n")
     inf_bound = _write(tmp / "inf_bound.yaml", "mrta:\n  bounds:\n    arm_length_m: [0.2, 0.32]\n"
-                       "    arm_width_m: [0.26, 0.5]\n    motor_power_w: [100, .inf]\n    battery_energy_wh: [50, 180]\n"
-                       "    propeller_diameter_m: [0.15, 0.3]\n    packages: [2, 7]\n")
+                       "    arm_width_m: [0.26, 0.5]\n    motor_power_w: [100, .inf]\n"
+                       "    battery_energy_wh: [50, 180]\n    propeller_diameter_m: [0.15, 0.3]\n"
+                       "    packages: [2, 7]\n")
     huge_scale = _write(tmp / "huge_scale.yaml", "evaluation:\n  scales: [20000x5]\n")
     # files: deep nesting, devices, FIFOs, files over the size limit
     deep_yaml = _write(tmp / "deep.yaml", "pareto: " + "[" * 1000 + "]" * 1000 + "\n")
@@ -243,8 +244,9 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     no_updates = _checkpoint(tmp / "no_updates.pt", updates=_DROP)
     no_policy = _checkpoint(tmp / "no_policy.pt", policy=_DROP)
     nan_talents = _checkpoint(tmp / "nan_talents.pt", pinned_talents=[9.4, float("nan"), 3.0])
-    nan_weights = _checkpoint(tmp / "nan_weights.pt", policy={k: torch.full_like(v, float("nan")) if v.is_floating_point()
-                                                              else v for k, v in _tiny_network()[0].items()})
+    nan_weights = _checkpoint(tmp / "nan_weights.pt",
+                              policy={k: torch.full_like(v, float("nan")) if v.is_floating_point() else v
+                                      for k, v in _tiny_network()[0].items()})
     bomb = _zip_bomb(tmp / "bomb.pt")
     truncated_history = _training_folder(tmp / "truncated_history", history=b"PAR1\x15\x04\x15")
     # reports: tables that read but cannot make a report
@@ -337,7 +339,8 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "train: infinite max_grad_norm": ([*tr, "--out", out, "--config", str(inf_grad)], "training.max_grad_norm"),
         "pareto: infinite morphology bound": (["pareto", "--out", out, "--config", str(inf_bound)],
                                               "mrta.bounds.motor_power_w"),
-        "evaluate: 10**8 tasks in a scale": ([*ev, "--policy", "edf", *team, "--scales", "100000000x5"], "10,000 tasks"),
+        "evaluate: 10**8 tasks in a scale": ([*ev, "--policy", "edf", *team, "--scales", "100000000x5"],
+                                             "10,000 tasks"),
         "evaluate: 5000 UAVs in a scale": ([*ev, "--policy", "edf", *team, "--scales", "50x5000"], "1,000 UAVs"),
         "run: too many tasks in the config's scales": (["run", "--out", out, "--config", str(huge_scale)],
                                                         "evaluation.scales"),
@@ -640,7 +643,8 @@ def _api_checkpoint_truncated_history(tmp: Path):
 def _api_labels_twins(tmp: Path):
     from codesign_core.evaluation.policies import check_policy_labels
 
-    check_policy_labels(["edf", str(_training_folder(tmp / "a" / "codesign")), str(_training_folder(tmp / "b" / "codesign"))])
+    check_policy_labels(["edf", str(_training_folder(tmp / "a" / "codesign")),
+                         str(_training_folder(tmp / "b" / "codesign"))])
 
 
 def _api_trained_policy_named_edf(tmp: Path):

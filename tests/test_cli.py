@@ -12,7 +12,8 @@ import pytest
 from flows.cli import main
 
 
-@pytest.mark.parametrize("command", [[], ["pareto"], ["run"], ["evaluate"], ["train"], ["report"], ["nested"], ["ablate"], ["ui"], ["serve"], ["config"]])
+@pytest.mark.parametrize("command", [[], ["pareto"], ["run"], ["evaluate"], ["train"], ["report"], ["nested"],
+                                     ["ablate"], ["ui"], ["serve"], ["config"]])
 def test_every_command_has_help(command, capsys):
     assert main([*command, "--help"]) == 0
     out = capsys.readouterr().out

@@ -47,7 +47,8 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     assert (evaluation.loc[evaluation["case"] == "srta", "n_uavs"] == 1).all()
     assert (evaluation["training_seed"] == 0).all() and (out / "mrta" / "seed-0" / "codesign").is_dir()
     # the single robot plays the team's instances: same task count, same digests
-    digests = evaluation[evaluation["policy"] == "codesign"].groupby(["case", "n_tasks"])["instance_digest"].apply(tuple)
+    digests = (evaluation[evaluation["policy"] == "codesign"]
+               .groupby(["case", "n_tasks"])["instance_digest"].apply(tuple))
     assert all(digests["mrta", n] == digests["srta", n] for n in evaluation["n_tasks"].unique())
     for case in ("mrta", "srta"):
         policies = set(evaluation.loc[evaluation["case"] == case, "policy"])
@@ -67,7 +68,8 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
         assert report.count(heading) >= 1, heading
     assert "≈ 0.90" in report  # the paper's number beside ours
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
-    assert {f"{kind}_{case}.png" for kind in ("pareto", "training", "completion") for case in ("mrta", "srta")} <= set(figures)
+    assert ({f"{kind}_{case}.png" for kind in ("pareto", "training", "completion") for case in ("mrta", "srta")}
+            <= set(figures))
     assert "<table>" in (out / "report.html").read_text()
     _check_report_published_as_artifacts()
     _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypatch)

@@ -121,7 +121,8 @@ def test_sigterm_during_a_reproduction_keeps_the_fronts_and_stops_ray(tmp_path):
     out = tmp_path / "run"
     args = ["run", "--preset", "smoke", "--out", str(out)]
     process, tag = _start(args, tmp_path, "run.log")
-    _wait_for(lambda: (out / "mrta" / "pareto.parquet").is_file() and list(out.glob("*/seed-*/codesign/checkpoints/*.pt")),
+    _wait_for(lambda: ((out / "mrta" / "pareto.parquet").is_file()
+                       and list(out.glob("*/seed-*/codesign/checkpoints/*.pt"))),
               600, process, "a front and a co-design checkpoint")
     process.send_signal(signal.SIGTERM)
     assert process.wait(timeout=120) == 143, (tmp_path / "run.log").read_text()[-2000:]

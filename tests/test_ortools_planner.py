@@ -76,7 +76,8 @@ def test_ortools_is_never_below_nearest_feasible(talents):
 def test_search_stops_at_the_reachability_bound_and_flags_the_time_cap():
     spec, core = _instances(30, 3, SEEDS)
     bound = core.reachability_bound()
-    plans = [plan_instance(core.instances[b], spec, TALENTS, PlannerConfig(solution_limit=100)) for b in range(len(SEEDS))]
+    plans = [plan_instance(core.instances[b], spec, TALENTS, PlannerConfig(solution_limit=100))
+             for b in range(len(SEEDS))]
     for b, plan in enumerate(plans):
         if plan.bound_reached:  # stopped early: nothing is left to gain, whatever the budget
             assert plan.planned_tasks == bound[b] and plan.solutions <= 100 and not plan.time_capped
@@ -89,7 +90,8 @@ def test_search_stops_at_the_reachability_bound_and_flags_the_time_cap():
 
 def test_planner_config_validation():
     for bad in [{"solution_limit": 0}, {"time_limit_s": 0}, {"budget_levels": 0}, {"min_budget_fraction": 0},
-                {"min_budget_fraction": 1.5}, {"reload_cost_m": -1}, {"seed_with_nearest": False, "copies_per_level": 0}]:
+                {"min_budget_fraction": 1.5}, {"reload_cost_m": -1},
+                {"seed_with_nearest": False, "copies_per_level": 0}]:
         with pytest.raises(ValueError):
             PlannerConfig(**bad)
     fractions = PlannerConfig().budget_fractions

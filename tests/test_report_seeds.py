@@ -30,7 +30,8 @@ def test_over_training_seeds_aggregates_runs_and_gives_the_probability_of_improv
 
 
 def test_single_vs_multi_robot_pairs_the_same_instances():
-    table = pd.concat([_rows("mrta", "codesign", 5, 0, [0.9, 0.8, 0.7]), _rows("srta", "codesign", 1, 0, [0.5, 0.6, 0.1]),
+    table = pd.concat([_rows("mrta", "codesign", 5, 0, [0.9, 0.8, 0.7]),
+                       _rows("srta", "codesign", 1, 0, [0.5, 0.6, 0.1]),
                        _rows("srta", "codesign", 1, 0, [0.0, 0.0, 0.0]).assign(n_tasks=100)], ignore_index=True)
     paired = single_vs_multi_robot(table)
     assert paired["n_tasks"].tolist() == [50] and paired["pairs"].tolist() == [3]
@@ -52,7 +53,8 @@ def test_ceiling_table_gives_the_share_of_the_gap_each_learned_policy_closes():
 
 
 def test_improvement_over_a_policy_that_played_fewer_instances_pairs_on_those():
-    table = pd.concat([_rows("mrta", "codesign", 5, 0, [0.9, 0.8, 0.7]), _rows("mrta", "codesign", 5, 1, [0.9, 0.9, 0.8]),
+    table = pd.concat([_rows("mrta", "codesign", 5, 0, [0.9, 0.8, 0.7]),
+                       _rows("mrta", "codesign", 5, 1, [0.9, 0.9, 0.8]),
                        _rows("mrta", "ortools", 5, 0, [1.0]), _rows("mrta", "ortools", 5, 1, [0.8])], ignore_index=True)
     aggregates, improvements = over_training_seeds(table, "mrta")
     assert aggregates.set_index("policy").loc["ortools", "n_tasks"] == 1

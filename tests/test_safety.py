@@ -28,7 +28,8 @@ def test_no_code_loads_a_pickle_or_an_unsafe_yaml_or_an_unrestricted_checkpoint(
             for node in ast.walk(tree):
                 if isinstance(node, (ast.Import, ast.ImportFrom)):
                     names = [alias.name for alias in node.names] + [getattr(node, "module", None) or ""]
-                    if any(name.split(".")[0] in ("pickle", "cloudpickle", "dill", "marshal", "shelve") for name in names):
+                    if any(name.split(".")[0] in ("pickle", "cloudpickle", "dill", "marshal", "shelve")
+                           for name in names):
                         findings.append(f"{path}:{node.lineno} imports a pickle-like module")
             for call, name in _calls(tree):
                 where = f"{path.relative_to(ROOT)}:{call.lineno} {name}"

@@ -7,9 +7,11 @@ chunk is one batched core advanced to the end, so a chunk is the unit of paralle
 Rows of the evaluation table (:data:`EVALUATION_COLUMNS`): the policy, its kind (heuristic, planner, codesign
 or fixed-talent: :mod:`codesign_core.evaluation.policies`) and its talents, the scale, the
 episode seed and the instance's digest (:func:`codesign_core.env.instance.instance_digest`: the same
-task count gives the same instances at every team size, so single- and multi-robot rows pair), successes, completion rate, the instance's reachability bound (tasks a UAV could serve
-flying straight from the depot; no policy can exceed it), decisions and, for the OR-Tools planner, planned tasks, plan deviations and whether its search was stopped by the time cap
-rather than its solution limit (only then is a plan machine-dependent). :func:`evaluate_chunk` also
+task count gives the same instances at every team size, so single- and multi-robot rows pair), successes,
+completion rate, the instance's reachability bound (tasks a UAV could serve flying straight from the depot;
+no policy can exceed it), decisions and, for the OR-Tools planner, planned tasks, plan deviations and
+whether its search was stopped by the time cap rather than its solution limit (only then is a plan
+machine-dependent). :func:`evaluate_chunk` also
 returns ``wall_s``, the chunk's wall time shared equally by its episodes, and ``planner_search_s``, OR-Tools'
 search time per instance (NaN for other policies) (lock-step episodes have no
 separate times); it is written apart (:data:`TIMING_COLUMNS`), so that the results table of a
@@ -31,8 +33,8 @@ from codesign_core.vocabulary import Scale
 
 EVALUATION_COLUMNS: tuple[str, ...] = (
     "policy", "policy_kind", "range_km", "speed_kmh", "capacity", "n_tasks", "n_uavs", "episode_seed",
-    "instance_digest", "n_success", "completion_rate", "reachability_bound", "decisions", "planned_tasks", "plan_deviations",
-    "planner_time_capped",
+    "instance_digest", "n_success", "completion_rate", "reachability_bound", "decisions", "planned_tasks",
+    "plan_deviations", "planner_time_capped",
 )
 #: the measured columns, kept apart from the results so that the results are reproducible bit for bit
 TIMING_COLUMNS: tuple[str, ...] = ("policy", "n_tasks", "n_uavs", "episode_seed", "wall_s", "planner_search_s")

@@ -202,9 +202,9 @@ def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confi
     ``evaluation``: columns :data:`EVALUATION_COLUMNS`, ``policy`` holding variant names (the default as
     ``default``), every variant scored for the same training seeds on the same instances. Per variant: the
     seeds and evaluation scales (a seed's score on a scale: its mean completion there), IQM and mean with
-    stratified-bootstrap intervals over training seeds (scales as strata), and, for the ablations, the paired mean difference default minus variant
-    (:func:`paired_seed_difference`) and P(default > variant) with its interval. The default's own row
-    has NaN there. Columns :data:`COMPARISON_COLUMNS`.
+    stratified-bootstrap intervals over training seeds (scales as strata), and, for the ablations, the paired
+    mean difference default minus variant (:func:`paired_seed_difference`) and P(default > variant) with its
+    interval. The default's own row has NaN there. Columns :data:`COMPARISON_COLUMNS`.
     """
     from codesign_core.evaluation.statistics import aggregate_table, improvement_table
 
@@ -243,5 +243,6 @@ def ablation_summary(comparison: pd.DataFrame, training_wall_s: dict[str, dict[i
     records = [{key: (None if isinstance(value, float) and not np.isfinite(value) else
                       value.item() if hasattr(value, "item") else value) for key, value in row.items()}
                for row in comparison.to_dict("records")]
-    walls = {name: {str(s): float(w) for s, w in per_seed.items()} for name, per_seed in (training_wall_s or {}).items()}
+    walls = {name: {str(s): float(w) for s, w in per_seed.items()}
+             for name, per_seed in (training_wall_s or {}).items()}
     return {"total_decisions": total_decisions, "variants": records, "training_wall_s": walls}

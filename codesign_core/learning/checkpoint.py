@@ -79,7 +79,8 @@ def _state_dict(data: Mapping, key: str) -> None:
 
     state = data.get(key)
     if not isinstance(state, Mapping) or (key == "policy" and not state):
-        raise ValueError(f"'{key}' must be a non-empty state dict" if key == "policy" else f"'{key}' must be a state dict")
+        raise ValueError(f"'{key}' must be a non-empty state dict" if key == "policy"
+                         else f"'{key}' must be a state dict")
     stack = [(key, state)]
     while stack:
         where, value = stack.pop()
@@ -98,7 +99,8 @@ def _check_layout(data: dict) -> None:
     from codesign_core.config import TrainingConfig, format_validation_error
     from codesign_core.talents.boundary import TalentBoundary
 
-    missing = [key for key in ("updates", "num_timesteps", "policy", "optimizer", "settings", "codesign") if key not in data]
+    missing = [key for key in ("updates", "num_timesteps", "policy", "optimizer", "settings", "codesign")
+               if key not in data]
     if missing:
         raise ValueError(f"missing {', '.join(repr(key) for key in missing)}")
     _whole(data, "updates")
@@ -110,7 +112,8 @@ def _check_layout(data: dict) -> None:
     try:
         TrainingConfig.model_validate(dict(data["settings"]))
     except ValidationError as exc:
-        raise ValueError("'settings': " + format_validation_error(exc).removeprefix("invalid configuration: ")) from None
+        raise ValueError("'settings': "
+                         + format_validation_error(exc).removeprefix("invalid configuration: ")) from None
     if not isinstance(data["codesign"], bool):
         raise TypeError(f"'codesign' must be true or false, got {data['codesign']!r}")
     if data["codesign"]:
@@ -220,8 +223,8 @@ def rollout_state(model) -> dict:
 
 
 def restore_rollout_state(model, saved) -> bool:
-    """Restore :func:`rollout_state` (after SB3's ``_setup_learn``, e.g. at ``on_training_start``); False (nothing restored, the episodes restart)
-    where it is missing, malformed or does not fit this env."""
+    """Restore :func:`rollout_state` (after SB3's ``_setup_learn``, e.g. at ``on_training_start``); False
+    (nothing restored, the episodes restart) where it is missing, malformed or does not fit this env."""
     import random
 
     import torch

@@ -84,7 +84,8 @@ def collect_demonstrations(env: TalentVecEnv, decisions: int, seed: int = 0) -> 
 
 def episode_minibatches(episode_ids: np.ndarray, batch_size: int, rng: np.random.Generator) -> list[np.ndarray]:
     """Row indices in minibatches of about ``batch_size`` rows holding whole episodes, in random order (the
-    policy encodes each instance once per minibatch, as in :class:`~codesign_core.policy.buffer.InstanceRolloutBuffer`)."""
+    policy encodes each instance once per minibatch, as in
+    :class:`~codesign_core.policy.buffer.InstanceRolloutBuffer`)."""
     order = np.argsort(episode_ids, kind="stable")
     episodes = np.split(order, np.flatnonzero(np.diff(episode_ids[order])) + 1)
     batches, batch, size = [], [], 0

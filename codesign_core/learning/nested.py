@@ -47,7 +47,8 @@ def spread_designs(front: pd.DataFrame, k: int) -> pd.DataFrame:
 
 
 def nested_comparison(evaluation: pd.DataFrame, codesign: str, candidates: dict[str, np.ndarray],
-                      training_wall_s: dict[str, float], front: pd.DataFrame, seed: int = 0) -> tuple[pd.DataFrame, dict]:
+                      training_wall_s: dict[str, float], front: pd.DataFrame,
+                      seed: int = 0) -> tuple[pd.DataFrame, dict]:
     """Rank the nested candidates by mean completion and compare the best with the co-design.
 
     Args:

@@ -45,8 +45,9 @@ class TrainedPolicy:
     """Deterministic trained policy; ``talents`` (3,) = the team it was trained (or learned) to be;
     ``label`` = its name in evaluation tables (the training folder's name).
 
-    A corrupt or foreign checkpoint raises ``CorruptFileError`` (see :func:`codesign_core.learning.checkpoint.load_checkpoint`),
-    a training folder named like a built-in policy (``edf``, ...) ``ValueError``.
+    A corrupt or foreign checkpoint raises ``CorruptFileError``
+    (see :func:`codesign_core.learning.checkpoint.load_checkpoint`), a training folder named like a built-in
+    policy (``edf``, ...) ``ValueError``.
     """
 
     def __init__(self, path: str | Path):

@@ -42,8 +42,9 @@ class AttentionDecoder(nn.Module):
             mask: (B, N+1) bool, True = allowed (at least one per row).
             instance: (B,) index of each decision's instance in ``projected``; default: row b uses
                 instance b.
-            node_bias: (B, N+1) optional per-decision score added inside the tanh (decision features). Decisions are grouped per instance (padded), so attention runs as batched
-                products against each instance's keys, with no per-decision copy of them.
+            node_bias: (B, N+1) optional per-decision score added inside the tanh (decision features).
+                Decisions are grouped per instance (padded), so attention runs as batched products
+                against each instance's keys, with no per-decision copy of them.
         """
         b, n_nodes = context.shape[0], projected.shape[1]
         if instance is None:  # one decision per instance: the attention runs with T = 1, no regrouping

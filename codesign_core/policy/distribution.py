@@ -43,7 +43,8 @@ class HybridTalentTaskDistribution(Distribution):
         task_lp = self.task.log_prob(actions[:, 0].round().long())
         talent_lp = self.talent.log_prob(actions[:, 1:3]).sum(dim=-1)
         # where the task part does not count its action is the no-op; keep -inf * 0 from producing NaN
-        return torch.where(task_weight > 0, task_lp, torch.zeros_like(task_lp)) * task_weight + talent_lp * talent_weight
+        return (torch.where(task_weight > 0, task_lp, torch.zeros_like(task_lp)) * task_weight
+                + talent_lp * talent_weight)
 
     def entropy(self) -> torch.Tensor:
         task_weight, talent_weight = self._weights()

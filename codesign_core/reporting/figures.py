@@ -124,7 +124,8 @@ def plot_training_comparison(histories: dict[str, pd.DataFrame], path: Path, tit
     _save(fig, path)
 
 
-def plot_training_history(history: pd.DataFrame, path: Path, title: str, boundary: TalentBoundary | None = None) -> None:
+def plot_training_history(history: pd.DataFrame, path: Path, title: str,
+                          boundary: TalentBoundary | None = None) -> None:
     """Paper Fig. 4: reward and the decoded talent mean per update; with a boundary, the talents' +-1 std
     band (the Gaussian std in the normalized y space, decoded through the boundary at +-1 std)."""
     plt = _pyplot()

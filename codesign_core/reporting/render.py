@@ -378,7 +378,8 @@ def _check_output(out: str | Path, fps: float, n_frames: int) -> Path:
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in FORMATS:
-        raise ValueError(f"cannot write '{out.name}': unknown animation format '{suffix or '(none)'}'; use .gif or .mp4")
+        raise ValueError(f"cannot write '{out.name}': unknown animation format '{suffix or '(none)'}'; "
+                         "use .gif or .mp4")
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401

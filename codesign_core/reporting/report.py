@@ -265,8 +265,8 @@ def over_training_seeds(evaluation: pd.DataFrame, case: str, seed: int = 0) -> t
     interquartile mean and the mean of completion over training seeds (runs) and evaluation scales (the
     strata; a seed's score on a scale is its mean completion over the scale's instances, as rliable scores
     a run on a task by its mean return), with stratified-bootstrap 95 % intervals; and the probability
-    that the co-design improves on each other policy (on the instances both played), with its interval. A table without ``training_seed`` (a
-    run made before training seeds) counts as one seed."""
+    that the co-design improves on each other policy (on the instances both played), with its interval. A
+    table without ``training_seed`` (a run made before training seeds) counts as one seed."""
     from codesign_core.evaluation.statistics import aggregate_table, improvement_table
 
     rows = evaluation[evaluation["case"] == case]
@@ -322,7 +322,8 @@ def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], p
     for stage, group in costs.groupby("stage", sort=False):
         per_case = ", ".join(f"{case} {wall:.0f} s" for case, wall in zip(group["case"], group["wall_s"]))
         # a stage that ran both cases side by side has one row, case "mrta+srta"
-        rows.append({"stage": stage, "wall_s": float(group["wall_s"].sum()), "detail": per_case, "paper": PAPER_COSTS.get(stage, "")})
+        rows.append({"stage": stage, "wall_s": float(group["wall_s"].sum()), "detail": per_case,
+                     "paper": PAPER_COSTS.get(stage, "")})
     for case, policies in histories.items():
         for (training_seed, policy), history in policies.items():
             if len(history):
@@ -356,7 +357,8 @@ def write_figures(run: RunResults) -> dict[str, Path]:
                                      f"{label}: co-design and fixed-talent baselines during training")
         paths[f"completion_{case}"] = figures / f"completion_{case}.png"
         plot_completion_by_scale(run.evaluation[run.evaluation["case"] == case], paths[f"completion_{case}"],
-                                 f"{label} task completion on unseen instances (paper Fig. {6 if case == 'mrta' else 7})")
+                                 f"{label} task completion on unseen instances "
+                                 f"(paper Fig. {6 if case == 'mrta' else 7})")
     return paths
 
 
@@ -423,7 +425,8 @@ def _front_summary(front: pd.DataFrame, boundary: TalentBoundary) -> str:
             f", R² {boundary.capacity_r2:.3f}")
     if np.isfinite(boundary.beyond_front_fraction):
         deep = dict(zip(BEYOND_DEPTHS, boundary.beyond_front_deep))
-        text += (f"; of {boundary.beyond_front_samples:,} decoded talents, {100 * boundary.beyond_front_fraction:.1f} % "
+        text += (f"; of {boundary.beyond_front_samples:,} decoded talents, "
+                 f"{100 * boundary.beyond_front_fraction:.1f} % "
                  f"dominate a Pareto point ({100 * deep.get(0.01, np.nan):.1f} % by more than 1 %)")
     return text + "."
 
@@ -439,7 +442,8 @@ def _learned_talents(history: pd.DataFrame) -> str:
 
 def _ortools_budget(evaluation: dict) -> str:
     if "ortools_solution_limit" in evaluation:
-        return (f"{evaluation['ortools_solution_limit']} solutions (capped at {evaluation.get('ortools_time_limit_s')} s)")
+        return (f"{evaluation['ortools_solution_limit']} solutions "
+                f"(capped at {evaluation.get('ortools_time_limit_s')} s)")
     return f"{evaluation.get('ortools_time_limit_s')} s"
 
 

@@ -47,7 +47,8 @@ class TalentProblem(Problem):
         """Optimizer variables (n, 6) -> physical designs (n, 6) with whole packages inside the bounds."""
         designs = np.array(x, dtype=float, copy=True)
         packages = np.rint(designs[:, PACKAGES_INDEX])
-        designs[:, PACKAGES_INDEX] = np.clip(packages, self.morphology_bounds.lower[PACKAGES_INDEX], self.morphology_bounds.upper[PACKAGES_INDEX])
+        designs[:, PACKAGES_INDEX] = np.clip(packages, self.morphology_bounds.lower[PACKAGES_INDEX],
+                                             self.morphology_bounds.upper[PACKAGES_INDEX])
         return designs
 
     def _evaluate(self, x, out, *args, **kwargs):
