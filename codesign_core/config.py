@@ -146,6 +146,9 @@ class EvaluationConfig(_Strict):
         "comparisons with it pair on those instances"))
     allow_late_arrivals: bool = False
     executor: Literal["threads", "processes", "ray"] = "ray"
+    animation_frames: int = Field(150, ge=0, le=2000, description=(
+        "frames of the report's episode animation per case (the co-design and nearest-feasible side by side "
+        "on one instance of the training scale, docs/render.md); 0: none"))
 
     @field_validator("scales")
     @classmethod

@@ -25,7 +25,7 @@ from codesign_core.vocabulary import parse_scales
 from flows.evaluate import evaluate_policies
 from flows.executors import task_results_in, with_executor
 from flows.pareto import talent_pareto
-from tasks.report import report
+from tasks.report import render_case_episode, report
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables
 from tasks.train import train_policy
 
@@ -137,6 +137,12 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
                 designs.append({"case": case, "training_seed": record["training_seed"], "policy": policy, **row})
         timed(case, "finalize-morphology", start)
 
+    if cfg.evaluation.animation_frames:  # one animation per case for the report (docs/render.md)
+        for case in CASES:
+            training = case_cfgs[case]["training"]
+            render_case_episode(str(seed_folder(out / case, seeds[0]) / "codesign"),
+                                f"{training['n_tasks']}x{training['n_uavs']}", cfg.seed,
+                                cfg.evaluation.animation_frames, str(out / "figures" / f"episode_{case}.gif"))
     write_run_tables(str(out), pd.concat(evaluations, ignore_index=True), pd.DataFrame(designs), pd.DataFrame(costs))
     paths = report(str(out))
     return {**{name: str(out / f"{name}.parquet") for name in ("evaluation", "morphology", "costs")}, **paths}

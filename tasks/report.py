@@ -14,6 +14,15 @@ from codesign_core.reporting.report import completion_table, cost_table, load_ru
 REPORT_ARTIFACT = "codesign-report"
 
 
+@task(name="render-episode", cache_policy=NO_CACHE)
+def render_case_episode(policy_dir: str, scale: str, seed: int, frames: int, out: str) -> str:
+    """The report's animation of one case: the trained policy of ``policy_dir`` and nearest-feasible
+    flying its talents, side by side on the first evaluation instance of ``seed`` at ``scale``."""
+    from codesign_core.reporting.render import render_side_by_side
+
+    return str(render_side_by_side(policy_dir, "nearest", None, scale, seed, out, n_frames=frames))
+
+
 @task(name="build-report", cache_policy=NO_CACHE)
 def report(run_dir: str) -> dict[str, str]:
     """Figures, report.md and report.html of the run; the report and its tables as artifacts."""

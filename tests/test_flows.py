@@ -46,6 +46,17 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     assert set(evaluation["case"]) == {"mrta", "srta"}
     assert (evaluation.loc[evaluation["case"] == "srta", "n_uavs"] == 1).all()
     assert (evaluation["training_seed"] == 0).all() and (out / "mrta" / "seed-0" / "codesign").is_dir()
+    kinds = evaluation.drop_duplicates("policy").set_index("policy")["policy_kind"]
+    assert kinds["codesign"] == "codesign" and kinds["ortools"] == "planner" and kinds["nearest"] == "heuristic"
+    assert (kinds[[p for p in kinds.index if p.startswith("baseline-")]] == "fixed-talent").all()
+    # one animation per case, embedded in the report: co-design and nearest-feasible side by side
+    from PIL import Image
+
+    report = (out / "report.md").read_text()
+    for case in ("mrta", "srta"):
+        with Image.open(out / "figures" / f"episode_{case}.gif") as gif:
+            assert gif.n_frames == 20 and gif.size == (960, 512)
+        assert f"](figures/episode_{case}.gif)" in report
     # the single robot plays the team's instances: same task count, same digests
     digests = (evaluation[evaluation["policy"] == "codesign"]
                .groupby(["case", "n_tasks"])["instance_digest"].apply(tuple))

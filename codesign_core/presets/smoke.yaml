@@ -14,6 +14,7 @@ evaluation:
   chunk_size: 3
   ortools_solution_limit: 10
   ortools_time_limit_s: 5.0
+  animation_frames: 20
 training:
   n_tasks: 20
   n_uavs: 2

@@ -523,6 +523,12 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         if f"completion_{case}" in figures:
             lines += [f"![{case} completion](figures/{figures[f'completion_{case}'].name})", ""]
         lines += _seed_markdown(*over_training_seeds(run.evaluation, case, seed))
+        if (run.folder / "figures" / f"episode_{case}.gif").is_file():
+            lines += ["### One episode", "",
+                      ("The co-design (first training seed) and nearest-feasible flying the same talents on the "
+                       "same unseen instance of the training scale (`codesign render`, docs/render.md): tasks by "
+                       "state, UAVs with their range and load, the clock and the running completion."), "",
+                      f"![{case} episode](figures/episode_{case}.gif)", ""]
         lines += ["### Designs (paper Table 2)", "",
                   ("Target talents, the morphology PSO finds for them (package count fixed to the target "
                   "capacity) and the talents that morphology achieves; *error* is the normalized distance."), "",
