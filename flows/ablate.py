@@ -28,14 +28,13 @@ from tasks.train import train_policy
 
 
 @flow(name="ablate", log_prints=True)
-def ablate(config: dict, run_dir: str, variants: list[str], seeds: list[int], run_seeds: list[int],
+def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], run_seeds: list[int],
            same_budget: bool = True) -> dict[str, str]:
     """Train every variant's MRTA co-design for every seed (side by side, on this flow's task runner; the
     run's own co-design is reused where it exists at the same settings), evaluate each seed's variants on
     the run's evaluation scales and instances, write ``run_dir/ablations/{ablations.parquet, summary.json}``
     and rebuild the run's report. ``run_seeds``: the training seeds the run itself trained;
-    ``same_budget``: whether ``config``'s training settings are the run's (else the default is retrained)."""
-    cfg = RunConfig.model_validate(config)
+    ``same_budget``: whether ``cfg``'s training settings are the run's (else the default is retrained)."""
     run, out = Path(run_dir), Path(run_dir) / "ablations"
     plan = training_plan(run, variants, seeds, run_seeds, same_budget)
     settings = cfg.training.model_dump(mode="json")
@@ -47,11 +46,10 @@ def ablate(config: dict, run_dir: str, variants: list[str], seeds: list[int], ru
         future.result()
 
     evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
-    eval_config = cfg.model_dump(mode="json")  # the run's evaluation scales and instances (cfg.seed)
     tables = []
     for seed in seeds:
         folders = [item.folder for item in plan if item.seed == seed]  # the default first
-        paths = evaluate(eval_config, [str(f) for f in folders], learned_talents(str(folders[0])),
+        paths = evaluate(cfg, [str(f) for f in folders], learned_talents(str(folders[0])),
                          str(out / "evaluation" / f"seed-{seed}"))
         table = label_variants(read_table(Path(paths["evaluation"]), "evaluation"))
         table.insert(0, "training_seed", seed)

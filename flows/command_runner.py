@@ -152,7 +152,7 @@ def pareto_flow(cfg: RunConfig, case: str, out: Path) -> Callable[[], Any]:
     from flows.pareto import talent_pareto
 
     flow = with_executor(talent_pareto, cfg.execution)
-    return lambda: flow(cfg.model_dump(mode="json"), case, str(out))
+    return lambda: flow(cfg, case, str(out))
 
 
 def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
@@ -163,7 +163,7 @@ def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
 
     def reproduction() -> None:
         with task_results_in(out / TASK_RESULTS):
-            reproduce(cfg.model_dump(mode="json"), str(out))
+            reproduce(cfg, str(out))
 
     return reproduction
 
@@ -184,7 +184,7 @@ def evaluation_flow(cfg: RunConfig, policies: list[str], team: list[float], out:
     flow = evaluate_policies.with_options(
         task_runner=make_task_runner(cfg.evaluation.executor, ex.workers, ex.ray_address)
     )
-    return lambda: flow(cfg.model_dump(mode="json"), policies, team, str(out))
+    return lambda: flow(cfg, policies, team, str(out))
 
 
 def training_flow(cfg: RunConfig, out: Path, boundary: Path | None, pinned: list[float] | None,
@@ -193,7 +193,7 @@ def training_flow(cfg: RunConfig, out: Path, boundary: Path | None, pinned: list
     ``pinned`` talents; episodes in-process, or in the Ray actors of ``rollouts``."""
     from flows.train import train_flow
 
-    return lambda: train_flow(cfg.model_dump(mode="json"), str(out), str(boundary) if boundary else None, pinned,
+    return lambda: train_flow(cfg, str(out), str(boundary) if boundary else None, pinned,
                               rollouts)
 
 
@@ -207,7 +207,7 @@ def nested_flow(cfg: RunConfig, run_dir: Path, candidates: int) -> Callable[[], 
 
     def nested_search() -> None:
         with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
-            flow(cfg.model_dump(mode="json"), str(run_dir), candidates)
+            flow(cfg, str(run_dir), candidates)
 
     return nested_search
 
@@ -223,7 +223,7 @@ def ablation_flow(plan: AblationInputs, run_dir: Path) -> Callable[[], Any]:
 
     def ablations() -> None:
         with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
-            flow(cfg.model_dump(mode="json"), str(run_dir), plan.names, plan.seeds, plan.run_seeds, plan.same_budget)
+            flow(cfg, str(run_dir), plan.names, plan.seeds, plan.run_seeds, plan.same_budget)
 
     return ablations
 

@@ -16,12 +16,11 @@ from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 
 
 @flow(name="evaluate", log_prints=True)
-def evaluate_policies(config: dict, policies: list[str], talents: list[float], out_dir: str) -> dict[str, str]:
+def evaluate_policies(cfg: RunConfig, policies: list[str], talents: list[float], out_dir: str) -> dict[str, str]:
     """Evaluate ``policies`` into ``out_dir``: heuristics and OR-Tools with ``talents`` (range km, speed
     km/h, capacity), checkpoints (paths) with their own learned or pinned talents. Two policies that would
     share a table label (two training folders of the same name) raise ``ValueError`` before any work."""
     check_policy_labels(policies)
-    cfg = RunConfig.model_validate(config)
     ev = cfg.evaluation
     specs = {p: resolve_policy(p) for p in policies}  # the kinds, labels and checkpoint digests, once
     futures = []

@@ -21,11 +21,10 @@ from tasks.train import train_policy
 
 
 @flow(name="nested-codesign", log_prints=True)
-def nested_codesign(config: dict, run_dir: str, candidates: int) -> dict[str, str]:
+def nested_codesign(cfg: RunConfig, run_dir: str, candidates: int) -> dict[str, str]:
     """Train ``candidates`` fixed-talent policies on Pareto designs spread over the MRTA front of
     ``run_dir`` (in parallel, on this flow's task runner), evaluate them and the run's co-design at the
     training scale, write ``run_dir/nested/{nested.parquet, summary.json}`` and rebuild the run's report."""
-    cfg = RunConfig.model_validate(config)
     run, out = Path(run_dir), Path(run_dir) / "nested"
     front = read_table(run / "mrta" / "pareto.parquet", "pareto")
     designs = spread_designs(front, candidates)
@@ -39,8 +38,7 @@ def nested_codesign(config: dict, run_dir: str, candidates: int) -> dict[str, st
 
     codesign_dir = seed_folder(run / "mrta", cfg.seed) / "codesign"  # the run's first training seed
     scale = f"{cfg.training.n_tasks}x{cfg.training.n_uavs}"
-    eval_config = cfg.model_dump(mode="json")
-    eval_config["evaluation"]["scales"] = [scale]
+    eval_config = cfg.model_copy(update={"evaluation": cfg.evaluation.model_copy(update={"scales": [scale]})})
     evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
     # every policy here is a checkpoint flying its own talents; the talents argument is for heuristics
     paths = evaluate(eval_config, [str(codesign_dir), *map(str, folders.values())], learned_talents(str(codesign_dir)),

@@ -10,7 +10,7 @@ from tasks.pareto import fit_talent_boundary, merge_pareto, nsga2_run, write_par
 
 
 @flow(name="talent-pareto", log_prints=True)
-def talent_pareto(config: dict, case: str, out_dir: str) -> dict[str, str]:
+def talent_pareto(cfg: RunConfig, case: str, out_dir: str) -> dict[str, str]:
     """Talent Pareto front and boundary model of one case, written to ``out_dir``.
 
     Args:
@@ -18,7 +18,6 @@ def talent_pareto(config: dict, case: str, out_dir: str) -> dict[str, str]:
         case: 'mrta' or 'srta'.
         out_dir: folder for pareto.parquet, boundary.json and pareto_front.png.
     """
-    cfg = RunConfig.model_validate(config)
     bounds = cfg.case_bounds(case)
     bounds_arg = {"lower": list(bounds.lower), "upper": list(bounds.upper)}
     constants = cfg.uav_constants().as_dict()

@@ -34,13 +34,13 @@ HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
 BOTH_CASES = "+".join(CASES)
 
 
-def case_config(cfg: RunConfig, case: str) -> dict:
+def case_config(cfg: RunConfig, case: str) -> RunConfig:
     """The run configuration for one case: SRTA trains and is evaluated with a single UAV."""
-    config = cfg.model_dump(mode="json")
-    if case == "srta":
-        config["training"]["n_uavs"] = 1
-        config["evaluation"]["scales"] = [f"{s.n_tasks}x1" for s in parse_scales(",".join(cfg.evaluation.scales))]
-    return config
+    if case != "srta":
+        return cfg
+    scales = [f"{s.n_tasks}x1" for s in parse_scales(",".join(cfg.evaluation.scales))]
+    return cfg.model_copy(update={"training": cfg.training.model_copy(update={"n_uavs": 1}),
+                                  "evaluation": cfg.evaluation.model_copy(update={"scales": scales})})
 
 
 @flow(name="train-policies", log_prints=True)
@@ -82,7 +82,7 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
 
 
 @flow(name="reproduce", log_prints=True)
-def reproduce(config: dict, out_dir: str) -> dict[str, str]:
+def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     """Every stage for both cases into ``out_dir``; returns the paths of the run's tables.
 
     Every learned policy (co-design and baselines) is trained once per training seed
@@ -91,7 +91,6 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
     policies are then evaluated with the heuristics and OR-Tools flying that seed's learned talents, on
     the same instances for every seed and policy (rows carry ``training_seed``).
     """
-    cfg = RunConfig.model_validate(config)
     out = Path(out_dir)
     costs, evaluations, designs = [], [], []
     case_cfgs = {case: case_config(cfg, case) for case in CASES}
@@ -104,12 +103,12 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
     pareto_flow = with_executor(talent_pareto, cfg.execution)
     for case in CASES:
         start = time.perf_counter()
-        pareto_flow(config, case, str(out / case))
+        pareto_flow(cfg, case, str(out / case))
         timed(case, "talent-pareto", start)
 
     start = time.perf_counter()
-    trained = training({case: {"settings": case_cfgs[case]["training"], "folder": str(out / case), "seeds": seeds}
-                        for case in CASES})
+    trained = training({case: {"settings": case_cfgs[case].training.model_dump(mode="json"), "folder": str(out / case),
+                               "seeds": seeds} for case in CASES})
     timed(BOTH_CASES, "train", start)
 
     evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
@@ -139,9 +138,9 @@ def reproduce(config: dict, out_dir: str) -> dict[str, str]:
 
     if cfg.evaluation.animation_frames:  # one animation per case for the report (docs/render.md)
         for case in CASES:
-            training = case_cfgs[case]["training"]
+            training = case_cfgs[case].training
             render_case_episode(str(seed_folder(out / case, seeds[0]) / "codesign"),
-                                f"{training['n_tasks']}x{training['n_uavs']}", cfg.seed,
+                                f"{training.n_tasks}x{training.n_uavs}", cfg.seed,
                                 cfg.evaluation.animation_frames, str(out / "figures" / f"episode_{case}.gif"))
     write_run_tables(str(out), pd.concat(evaluations, ignore_index=True), pd.DataFrame(designs), pd.DataFrame(costs))
     paths = report(str(out))
@@ -161,4 +160,4 @@ def reproduce_preset(preset: str = "quick", out_dir: str = "runs/quick", config_
     with claim_folder(out, "run", cfg, force=force):
         atomic_write_text(out / "config.yaml", cfg.to_yaml())
         with task_results_in(out / TASK_RESULTS):
-            return reproduce(cfg.model_dump(mode="json"), str(out))
+            return reproduce(cfg, str(out))

@@ -145,7 +145,7 @@ def test_ortools_may_play_only_the_first_instances_of_each_scale(prefect_api, tm
 
     cfg = resolve_config("smoke", overrides={"evaluation": {"scales": ["20x2"], "episodes": 5, "chunk_size": 2,
                                                             "ortools_episodes": 3, "executor": "threads"}})
-    paths = evaluate_policies(cfg.model_dump(mode="json"), ["nearest", "ortools"], [9.0, 30.0, 3.0], str(tmp_path))
+    paths = evaluate_policies(cfg, ["nearest", "ortools"], [9.0, 30.0, 3.0], str(tmp_path))
     table = read_table(paths["evaluation"], "evaluation")
     nearest, ortools = (table[table["policy"] == name]["episode_seed"].tolist() for name in ("nearest", "ortools"))
     assert len(nearest) == 5 and ortools == nearest[:3]
