@@ -41,7 +41,7 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
 
         factory = in_process_env
         if ray_rollouts:
-            from flows.ray_rollouts import ray_env_factory
+            from tasks.ray_rollouts import ray_env_factory
 
             factory = ray_env_factory(ray_rollouts["workers"], ray_rollouts.get("ray_address"))
         history = train(cfg, Path(out_dir), boundary=boundary, pinned_talents=pinned_talents, seed=seed,
