@@ -202,13 +202,6 @@ class TrainingConfig(_Strict):
     def decisions_per_update(self) -> int:
         return self.n_envs * self.n_steps
 
-    def policy_config(self):
-        from codesign_core.policy.network import PolicyConfig
-
-        return PolicyConfig(width=self.width, moments=self.moments, hops=self.hops,
-                            encoder_layers=self.encoder_layers, talent_initial_log_std=self.talent_initial_log_std,
-                            decision_features=self.decision_features)
-
 
 class RunConfig(_Strict):
     """Everything a run needs; ``seed`` is the master seed every stage derives its seeds from."""

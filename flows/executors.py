@@ -13,8 +13,7 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-#: environment every worker gets: one BLAS/OpenMP thread (oversubscription on 2 cores is catastrophic)
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+from tasks.ray_cluster import WORKER_ENV, ray_init_arguments  # noqa: F401  (WORKER_ENV: the workers' environment)
 
 
 def make_task_runner(executor: str, workers: int | None = None, ray_address: str | None = None):
@@ -34,22 +33,6 @@ def make_task_runner(executor: str, workers: int | None = None, ray_address: str
         address, init_kwargs = ray_init_arguments(workers, ray_address)
         return RayTaskRunner(address=address, init_kwargs=init_kwargs)
     raise ValueError(f"unknown executor '{executor}' (choose from threads, processes, ray)")
-
-
-def ray_init_arguments(workers: int, ray_address: str | None = None) -> tuple[str | None, dict]:
-    """The one place that decides how Ray starts: ``(address, ray.init keyword arguments)``.
-
-    An address (``--ray-address``, else the ``RAY_ADDRESS`` environment variable) joins that cluster as
-    it is. Without one, a local cluster is started, sized to ``workers`` CPUs, without the dashboard and
-    with a small object store (results are small tables). Every Ray worker gets one BLAS thread and this
-    process's ``PREFECT_*`` settings, so all of them report to the same Prefect API.
-    """
-    address = ray_address or os.environ.get("RAY_ADDRESS") or None
-    env = {**WORKER_ENV, **{k: v for k, v in os.environ.items() if k.startswith("PREFECT_")}}
-    kwargs: dict = {"runtime_env": {"env_vars": env}}
-    if address is None:
-        kwargs |= {"num_cpus": workers, "include_dashboard": False, "object_store_memory": 200 * 1024**2}
-    return address, kwargs
 
 
 def _drain_prefect_workers(timeout_s: float = 10.0) -> None:

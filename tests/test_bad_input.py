@@ -104,11 +104,11 @@ def _boundary_json(path: Path, **changes) -> Path:
 def _tiny_network() -> tuple[dict, dict]:
     """(policy state dict, settings) of a tiny network, built once."""
     from codesign_core.config import TrainingConfig
-    from codesign_core.policy.network import ActorCritic
+    from codesign_core.policy.network import ActorCritic, PolicyConfig
 
     settings = TrainingConfig(width=8, moments=1, hops=0, encoder_layers=1)
     torch.manual_seed(0)
-    net = ActorCritic(settings.policy_config())
+    net = ActorCritic(PolicyConfig.from_settings(settings))
     return {f"net.{k}": v for k, v in net.state_dict().items()}, settings.model_dump(mode="json")
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from flows.executors import WORKER_ENV, ray_init_arguments
+from tasks.ray_cluster import WORKER_ENV, ray_init_arguments
 
 
 def test_local_cluster_is_sized_and_quiet(monkeypatch):

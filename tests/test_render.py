@@ -246,12 +246,12 @@ def test_a_trained_policy_flies_its_own_talents(tmp_path):
     """A training folder renders; its pinned talents are flown, not the ones given."""
     torch = pytest.importorskip("torch")
     from codesign_core.config import TrainingConfig
-    from codesign_core.policy.network import ActorCritic
+    from codesign_core.policy.network import ActorCritic, PolicyConfig
     from codesign_core.reporting.render import make_actor
 
     settings = TrainingConfig(width=8, moments=1, hops=0, encoder_layers=1)
     torch.manual_seed(0)
-    net = ActorCritic(settings.policy_config())
+    net = ActorCritic(PolicyConfig.from_settings(settings))
     state = {"kind": "codesign_checkpoint", "updates": 1, "num_timesteps": 64,
              "policy": {f"net.{k}": v for k, v in net.state_dict().items()},
              "optimizer": {"state": {}, "param_groups": []}, "settings": settings.model_dump(mode="json"),

@@ -18,7 +18,7 @@ from codesign_core.env.core import BatchedMRTAFlood
 from codesign_core.env.observation import Observer
 from codesign_core.io import CorruptFileError
 from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
-from codesign_core.policy.network import ActorCritic
+from codesign_core.policy.network import ActorCritic, PolicyConfig
 from codesign_core.talents.boundary import TalentBoundary
 from codesign_core.vocabulary import talent_array
 
@@ -58,7 +58,7 @@ class TrainedPolicy:
         state = load_checkpoint(self.path)
         try:
             settings = TrainingConfig.model_validate(state["settings"])
-            self.net = ActorCritic(settings.policy_config())
+            self.net = ActorCritic(PolicyConfig.from_settings(settings))
             self.net.load_state_dict({k.removeprefix("net."): v for k, v in state["policy"].items()})
         except Exception as exc:  # noqa: BLE001 - any mismatch means the file is not one of ours
             raise CorruptFileError(f"{self.path}: checkpoint does not fit the policy ({type(exc).__name__})") from None

@@ -95,10 +95,11 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
     from stable_baselines3 import PPO
 
     from codesign_core.policy.buffer import InstanceRolloutBuffer
+    from codesign_core.policy.network import PolicyConfig
     from codesign_core.policy.sb3_policy import TalentInfusedPolicy
 
     env = env_factory(training_env_spec(settings), settings.n_envs, boundary, pinned_talents, env_seed)
-    policy_kwargs = {"policy_config": settings.policy_config(), "codesign": boundary is not None,
+    policy_kwargs = {"policy_config": PolicyConfig.from_settings(settings), "codesign": boundary is not None,
                      "talent_log_prob_every_decision": settings.talent_log_prob_every_decision}
     return PPO(
         TalentInfusedPolicy, env, learning_rate=settings.learning_rate, n_steps=settings.n_steps,

@@ -40,6 +40,14 @@ class PolicyConfig:
     area_km: float = 5.0
     horizon_h: float = 2.0
 
+    @classmethod
+    def from_settings(cls, settings) -> PolicyConfig:
+        """The network a :class:`~codesign_core.config.TrainingConfig` asks for (width, moments, hops, encoder
+        layers, the talent Gaussian's initial log-std, decision features); the rest keeps its defaults."""
+        return cls(width=settings.width, moments=settings.moments, hops=settings.hops,
+                   encoder_layers=settings.encoder_layers, talent_initial_log_std=settings.talent_initial_log_std,
+                   decision_features=settings.decision_features)
+
 
 @dataclass
 class Encoding:
