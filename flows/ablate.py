@@ -13,8 +13,10 @@ from prefect import flow
 from codesign_core.config import RunConfig
 from codesign_core.io import atomic_write_text, read_table, write_table
 from codesign_core.learning.ablation import (
+    NEAREST,
     ablation_comparison,
     ablation_summary,
+    label_nearest,
     label_variants,
     training_plan,
     variant_settings,
@@ -54,6 +56,12 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
         table = label_variants(read_table(Path(paths["evaluation"]), "evaluation"))
         table.insert(0, "training_seed", seed)
         tables.append(table)
+        for item in (item for item in plan if item.seed == seed):  # the greedy rule on each variant's team
+            paths = evaluate(cfg, [NEAREST], learned_talents(str(item.folder)),
+                             str(out / "evaluation" / f"seed-{seed}" / f"{NEAREST}-{item.variant}"))
+            table = label_nearest(read_table(Path(paths["evaluation"]), "evaluation"), item.variant)
+            table.insert(0, "training_seed", seed)
+            tables.append(table)
     evaluation = pd.concat(tables, ignore_index=True)
     write_table(evaluation, out / "ablations.parquet", "ablations")
     wall: dict[str, dict[int, float]] = {}
@@ -67,7 +75,7 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
         if row.variant != "default":
             print(f"ablation {row.variant}: IQM {row.iqm:.3f} (default minus it {row.default_minus_variant:+.3f} "
                   f"[{row.difference_low:+.3f}, {row.difference_high:+.3f}], P(default better) "
-                  f"{row.p_default_better:.2f})")
+                  f"{row.p_default_better:.2f}; minus nearest-feasible on its team {row.minus_nearest:+.3f})")
     try:
         load_run(run)  # only a finished run has a report to rebuild
     except ReportInputError as exc:

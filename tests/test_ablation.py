@@ -185,13 +185,20 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     assert main(["run", "--preset", "smoke", "--out", str(run)]) == 0
     assert main(["ablate", "--run", str(run), "--variants", "gae-0.95"]) == 0
     table = read_table(run / "ablations" / "ablations.parquet", "ablations")
-    assert set(table["policy"]) == {DEFAULT, "gae-0.95"} and set(table["training_seed"]) == {0, 1}
-    # every variant and seed on the same instances
-    assert table.groupby(["policy", "training_seed"])["episode_seed"].apply(tuple).nunique() == 1
+    assert set(table["policy"]) == {DEFAULT, "gae-0.95", "nearest"} and set(table["training_seed"]) == {0, 1}
+    # every variant and seed on the same instances, and nearest-feasible on each variant's team there too
+    assert table.groupby(["policy", "talents_of", "training_seed"])["episode_seed"].apply(tuple).nunique() == 1
+    greedy = table[table["policy"] == "nearest"]
+    assert set(greedy["talents_of"]) == {DEFAULT, "gae-0.95"}
+    for (variant, seed), rows in greedy.groupby(["talents_of", "training_seed"]):
+        flown = table[(table["policy"] == variant) & (table["training_seed"] == seed)]
+        assert rows[["range_km", "speed_kmh", "capacity"]].drop_duplicates().values.tolist() == \
+            flown[["range_km", "speed_kmh", "capacity"]].drop_duplicates().values.tolist()
     assert (run / "ablations" / "default" / "seed-1" / "codesign").is_dir()  # the seed the run lacks
     assert not (run / "ablations" / "default" / "seed-0").exists()  # the run's own co-design, reused
     summary = json.loads((run / "ablations" / "summary.json").read_text())
     assert [v["variant"] for v in summary["variants"]] == [DEFAULT, "gae-0.95"]
+    assert all(v["minus_nearest"] is not None for v in summary["variants"])
     assert "## Ablations" in (run / "report.md").read_text()
     # a rerun with other variants is refused without --force
     assert main(["ablate", "--run", str(run), "--variants", "paper-network"]) == 2
@@ -218,3 +225,26 @@ def test_ablate_refuses_a_run_without_codesign_or_a_variant_that_changes_nothing
     assert main(["ablate", "--run", str(tuned), "--variants", "gae-0.95,paper-network"]) == 2
     assert "gae-0.95 change nothing" in capsys.readouterr().err
     assert not (run / "ablations").exists() and not (tuned / "ablations").exists()
+
+
+def test_every_variant_is_compared_with_nearest_feasible_flying_its_own_talents():
+    table = _table({
+        DEFAULT: {0: [0.8, 0.6, 0.7, 0.9], 1: [0.6, 0.8, 0.9, 0.7]},
+        "gae-0.95": {0: [0.7, 0.5, 0.6, 0.8], 1: [0.5, 0.7, 0.8, 0.6]},
+    }).assign(talents_of=lambda t: t["policy"])
+    # nearest on the default's team: 0.05 below it on every pair; on gae-0.95's team: 0.1 above it
+    greedy = pd.concat([
+        table[table["policy"] == DEFAULT].assign(policy="nearest", talents_of=DEFAULT,
+                                                 completion_rate=lambda t: t["completion_rate"] - 0.05),
+        table[table["policy"] == "gae-0.95"].assign(policy="nearest", talents_of="gae-0.95",
+                                                    completion_rate=lambda t: t["completion_rate"] + 0.1)])
+    comparison = ablation_comparison(pd.concat([table, greedy], ignore_index=True), n_resamples=300)
+    comparison = comparison.set_index("variant")
+    assert list(comparison.index) == [DEFAULT, "gae-0.95"]  # nearest is no variant
+    assert comparison.loc[DEFAULT, "minus_nearest"] == pytest.approx(0.05)
+    assert comparison.loc[DEFAULT, "minus_nearest_low"] == pytest.approx(0.05)
+    assert comparison.loc["gae-0.95", "minus_nearest"] == pytest.approx(-0.1)
+    assert comparison.loc["gae-0.95", "nearest_mean"] == pytest.approx(0.75)
+    assert comparison.loc[DEFAULT, "mean"] == pytest.approx(0.75)  # the nearest rows leave the variants alone
+    # without nearest rows (an older table) the columns are empty
+    assert np.isnan(ablation_comparison(table, n_resamples=100).set_index("variant").loc[DEFAULT, "minus_nearest"])

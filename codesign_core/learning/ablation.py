@@ -40,11 +40,14 @@ CELL_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs", "episode_seed")
 #: the strata of the over-seeds aggregates: evaluation scales (a run's score on a scale is its mean
 #: completion over that scale's instances, as rliable scores a run on a task by its mean return)
 TASK_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs")
+#: the greedy rule each variant is also compared with, flying that variant's learned talents
+NEAREST = "nearest"
 #: columns of :func:`ablation_comparison`'s table
 COMPARISON_COLUMNS: tuple[str, ...] = (
     "variant", "description", "overrides", "seeds", "cells", "iqm", "iqm_low", "iqm_high", "mean", "mean_low",
     "mean_high", "pairs", "default_minus_variant", "difference_low", "difference_high",
     "p_default_better", "p_default_better_low", "p_default_better_high",
+    "nearest_mean", "minus_nearest", "minus_nearest_low", "minus_nearest_high",
 )
 
 
@@ -146,8 +149,14 @@ def training_plan(run_dir: Path, variants: list[str], seeds: list[int], run_trai
 
 def label_variants(evaluation: pd.DataFrame) -> pd.DataFrame:
     """An evaluation table of one ablation seed with its policy labels made variant names (the default's
-    training folder is labelled ``codesign``)."""
-    return evaluation.assign(policy=evaluation["policy"].replace({CODESIGN_LABEL: DEFAULT}))
+    training folder is labelled ``codesign``); ``talents_of`` says whose talents each row flies (its own)."""
+    policy = evaluation["policy"].replace({CODESIGN_LABEL: DEFAULT})
+    return evaluation.assign(policy=policy, talents_of=policy)
+
+
+def label_nearest(evaluation: pd.DataFrame, variant: str) -> pd.DataFrame:
+    """An evaluation table of nearest-feasible flying ``variant``'s learned talents (``talents_of``)."""
+    return evaluation.assign(talents_of=variant)
 
 
 # ------------------------------------------------------------------------------------------ comparison
@@ -204,11 +213,16 @@ def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confi
     seeds and evaluation scales (a seed's score on a scale: its mean completion there), IQM and mean with
     stratified-bootstrap intervals over training seeds (scales as strata), and, for the ablations, the paired
     mean difference default minus variant (:func:`paired_seed_difference`) and P(default > variant) with its
-    interval. The default's own row has NaN there. Columns :data:`COMPARISON_COLUMNS`.
+    interval. The default's own row has NaN there. Where the table also holds nearest-feasible rows
+    (``policy == "nearest"``, ``talents_of`` the variant whose talents they fly), every variant gets its
+    paired difference to the greedy rule on its own team (``minus_nearest``, :func:`_against_nearest`).
+    Columns :data:`COMPARISON_COLUMNS`.
     """
     from codesign_core.evaluation.statistics import aggregate_table, improvement_table
 
     _check_evaluation(evaluation)
+    greedy = evaluation[evaluation["policy"] == NEAREST]
+    evaluation = evaluation[evaluation["policy"] != NEAREST]
     keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": TASK_COLUMNS,
             "score_col": "completion_rate", "n_resamples": n_resamples, "confidence": confidence, "seed": seed}
     aggregates = aggregate_table(evaluation, **keys).set_index("policy")
@@ -224,7 +238,8 @@ def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confi
                "seeds": int(stats["n_runs"]), "cells": int(stats["n_tasks"]),
                **{k: float(stats[k]) for k in ("iqm", "iqm_low", "iqm_high", "mean", "mean_low", "mean_high")},
                "pairs": 0, "default_minus_variant": np.nan, "difference_low": np.nan, "difference_high": np.nan,
-               "p_default_better": np.nan, "p_default_better_low": np.nan, "p_default_better_high": np.nan}
+               "p_default_better": np.nan, "p_default_better_low": np.nan, "p_default_better_high": np.nan,
+               **_against_nearest(evaluation, greedy, name, n_resamples, confidence, seed)}
         if name != DEFAULT:
             difference = paired_seed_difference(evaluation, DEFAULT, name, n_resamples, confidence, seed)
             better = improvements.loc[name]
@@ -235,6 +250,21 @@ def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confi
                     "p_default_better_high": float(better["poi_high"])}
         rows.append(row)
     return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
+
+
+def _against_nearest(evaluation: pd.DataFrame, greedy: pd.DataFrame, name: str, n_resamples: int,
+                     confidence: float, seed: int) -> dict[str, float]:
+    """Variant ``name`` minus nearest-feasible flying its talents, paired by (training seed, instance), with
+    :func:`paired_seed_difference`'s interval; NaN where the table has no such nearest rows."""
+    empty = {"nearest_mean": np.nan, "minus_nearest": np.nan, "minus_nearest_low": np.nan,
+             "minus_nearest_high": np.nan}
+    if "talents_of" not in greedy or not (greedy["talents_of"] == name).any():
+        return empty
+    rows = pd.concat([evaluation[evaluation["policy"] == name], greedy[greedy["talents_of"] == name]])
+    difference = paired_seed_difference(rows, name, NEAREST, n_resamples, confidence, seed)
+    return {"nearest_mean": float(greedy.loc[greedy["talents_of"] == name, "completion_rate"].mean()),
+            "minus_nearest": difference["mean_difference"], "minus_nearest_low": difference["ci_low"],
+            "minus_nearest_high": difference["ci_high"]}
 
 
 def ablation_summary(comparison: pd.DataFrame, training_wall_s: dict[str, dict[int, float]] | None = None,

@@ -614,13 +614,18 @@ def _ablation_markdown(table: pd.DataFrame) -> list[str]:
         "default minus variant [95 % CI]": [interval(*v, "+.3f") for v in zip(
             table["default_minus_variant"], table["difference_low"], table["difference_high"])],
         "P(default > variant) [95 % CI]": [interval(*v, ".2f") for v in zip(
-            table["p_default_better"], table["p_default_better_low"], table["p_default_better_high"])]})
+            table["p_default_better"], table["p_default_better_low"], table["p_default_better_high"])],
+        "variant minus nearest-feasible on its team [95 % CI]": [interval(*v, "+.3f") for v in zip(
+            table["minus_nearest"], table["minus_nearest_low"], table["minus_nearest_high"])]})
+    instances = int(table["pairs"].max() // max(int(table["seeds"].max()), 1))
     return ["## Ablations (docs/ablations.md)", "",
             (f"The MRTA co-design retrained with one setting changed, {int(table['seeds'].min())} training seed(s) "
-             f"per variant, every variant on the same {int(table['cells'].iloc[0])} evaluation instances "
-             "(scale x episode). IQM and mean over seeds and instances with stratified-bootstrap intervals over "
-             "seeds; *default minus variant* is paired by training seed and instance (bootstrap over instances, "
-             "then seeds); P(default > variant) is the probability of improvement over seeds (rliable)."), "",
+             f"per variant, every variant on the same {instances} evaluation instances "
+             f"({int(table['cells'].iloc[0])} scales). IQM and mean over seeds and scales with stratified-bootstrap "
+             "intervals over seeds; *default minus variant* and *minus nearest-feasible* (the greedy rule flying "
+             "the variant's own learned talents) are paired by training seed and instance (bootstrap over "
+             "instances, then seeds); P(default > variant) is the probability of improvement over seeds "
+             "(rliable)."), "",
             _markdown_table(shown), ""]
 
 
