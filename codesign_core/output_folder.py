@@ -64,6 +64,9 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
 BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, ".*.tmp", ".codesign-probe-*")
 #: budget settings a command may raise on resume without changing what it computes so far
 EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions",)}
+#: list arguments a command may extend on a rerun (the old entries kept): ``ablate --variants`` adds
+#: variants to an ablation, reusing the trainings it has
+EXTENSIBLE_ARGUMENTS: dict[str, tuple[str, ...]] = {"ablate": ("variants",)}
 
 
 class FolderInUseError(RunFolderError):
@@ -216,12 +219,19 @@ def _check_contents(folder: Path, command: str, config: RunConfig, arguments: di
                              "or use another --out")
     if force:
         return True
-    changed = _differences(marker["arguments"], arguments)
+    changed = [key for key in _differences(marker["arguments"], arguments)
+               if not _extends(command, key, marker["arguments"].get(key), arguments.get(key))]
     if changed:
         raise RunFolderError(f"{folder} holds results of another `codesign {command}` ({', '.join(changed)} "
                              "differ); use another --out, or --force to replace them")
     check_run_folder(folder, config, allowed=EXTENSIBLE.get(command, ()))
     return False
+
+
+def _extends(command: str, key: str, old: Any, new: Any) -> bool:
+    """Whether argument ``key`` of ``command`` went from ``old`` to ``new`` by adding entries only."""
+    return (key in EXTENSIBLE_ARGUMENTS.get(command, ()) and isinstance(old, list) and isinstance(new, list)
+            and set(old) <= set(new))
 
 
 def _holds_codesign_config(folder: Path) -> bool:

@@ -200,8 +200,15 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     assert [v["variant"] for v in summary["variants"]] == [DEFAULT, "gae-0.95"]
     assert all(v["minus_nearest"] is not None for v in summary["variants"])
     assert "## Ablations" in (run / "report.md").read_text()
-    # a rerun with other variants is refused without --force
+    # a rerun with other variants is refused without --force; one that adds variants extends the ablation
     assert main(["ablate", "--run", str(run), "--variants", "paper-network"]) == 2
+    trained = (run / "ablations" / "gae-0.95" / "seed-0" / "gae-0.95" / "training_history.parquet").stat().st_mtime_ns
+    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95,paper-network"]) == 0
+    table = read_table(run / "ablations" / "ablations.parquet", "ablations")
+    assert set(table["policy"]) == {DEFAULT, "gae-0.95", "paper-network", "nearest"}
+    assert (run / "ablations" / "gae-0.95" / "seed-0" / "gae-0.95" / "training_history.parquet").stat().st_mtime_ns \
+        == trained  # reused, not retrained
+    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95"]) == 2  # dropping one is not extending
 
 
 def _fake_run(folder, **training):

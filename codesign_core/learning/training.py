@@ -138,6 +138,7 @@ class TrainingRecorder(BaseCallback):
         self.completion: list[float] = []
         self.reward: list[float] = []
         self.rollout_pending = False
+        self.updates_this_call = 0
 
     @property
     def history_path(self) -> Path:
@@ -165,12 +166,14 @@ class TrainingRecorder(BaseCallback):
     def _on_training_end(self) -> None:
         if self.rollout_pending:
             self._record_update()
-        write_table(pd.DataFrame(self.rows), self.history_path, HISTORY_TABLE)
+        if self.updates_this_call:  # a finished training resumed with nothing to do is left untouched
+            write_table(pd.DataFrame(self.rows), self.history_path, HISTORY_TABLE)
 
     def _record_update(self) -> None:
         model, settings = self.model, self.settings
         self.rollout_pending = False
         self.updates += 1
+        self.updates_this_call += 1
         n = len(self.completion)
         logged = model.logger.name_to_value
         row = {
