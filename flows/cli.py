@@ -205,7 +205,7 @@ def ablate(
     run_dir: opt.RunDirOpt,
     variants: Annotated[str | None, typer.Option(
         help=("Comma-separated ablations (default: all): paper-network, talent-logprob-every-decision, gae-0.95, "
-              "reward-per-success, imitation-warm-start."))] = None,
+              "reward-per-success, imitation-warm-start, imitation-long, imitation-lr-1e-4."))] = None,
     seeds: Annotated[int | None, typer.Option(min=2, max=32, help=(
         "Training seeds per variant (default: the run's, at least 2); seeds the run lacks are trained for the "
         "default variant too."))] = None,

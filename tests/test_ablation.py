@@ -56,7 +56,7 @@ def test_variants_are_parsed_in_registry_order_and_unknown_ones_refused():
     assert parse_variants("gae-0.95, paper-network") == ["paper-network", "gae-0.95"]
     for bad in ("gae-0.9", "default", "", "paper-network,,gae-0.95"):
         with pytest.raises(ValueError, match="choose from paper-network, talent-logprob-every-decision, gae-0.95, "
-                                             "reward-per-success, imitation-warm-start"):
+                                             "reward-per-success, imitation-warm-start, imitation-long"):
             parse_variants(bad)
 
 

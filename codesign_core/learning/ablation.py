@@ -77,6 +77,12 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("imitation-warm-start", {"imitation_decisions": 65536, "imitation_epochs": 8},
             "behaviour cloning of nearest-feasible (65,536 expert decisions, 8 epochs, talents uniform over "
             "the boundary) before PPO, at the same PPO budget"),
+    Variant("imitation-long", {"imitation_decisions": 131072, "imitation_epochs": 12},
+            "the warm start with twice the expert decisions (131,072) and 12 epochs: a closer clone of "
+            "nearest-feasible before PPO"),
+    Variant("imitation-lr-1e-4", {"imitation_decisions": 65536, "imitation_epochs": 8, "learning_rate": 1e-4},
+            "the warm start, then PPO at learning rate 1e-4 instead of 3e-4, to refine the clone rather "
+            "than move away from it"),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
