@@ -33,7 +33,7 @@ import socket
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -279,4 +279,24 @@ def claim_folder(out: Path, command: str, config: RunConfig, arguments: dict[str
             shutil.rmtree(out, ignore_errors=True)
         raise
     with held:
+        yield created
+
+
+@contextlib.contextmanager
+def prepared_folder(out: Path, command: str, config: RunConfig, arguments: dict[str, Any] | None = None,
+                    force: bool = False, inside: Path | None = None,
+                    check: Callable[[], None] | None = None) -> Iterator[bool]:
+    """:func:`claim_folder`, ``check()`` (a read-only check of the folder's contents, under the lock), then
+    the resolved configuration written to ``out/config.yaml``: how every command (the CLI's and the
+    deployments' reproduction) prepares its folder. Yields whether this call created the folder; a failing
+    check removes a folder this call created, as a refused claim does."""
+    with claim_folder(out, command, config, arguments, force, inside) as created:
+        try:
+            if check is not None:
+                check()
+        except BaseException:
+            if created:
+                remove_if_without_results(Path(out))
+            raise
+        atomic_write_text(Path(out) / "config.yaml", config.to_yaml())
         yield created

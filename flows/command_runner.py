@@ -19,8 +19,8 @@ import typer
 from pydantic import ValidationError
 
 from codesign_core.config import ConfigError, RunConfig, format_validation_error
-from codesign_core.io import CorruptFileError, atomic_write_text
-from codesign_core.output_folder import claim_folder, folder_lock, remove_if_without_results
+from codesign_core.io import CorruptFileError
+from codesign_core.output_folder import folder_lock, prepared_folder, remove_if_without_results
 from flows.cli_options import Executor, UsageError
 from flows.interrupts import (
     exit_after_interrupt,
@@ -131,11 +131,9 @@ def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any
     check_services(cfg, ray_address)
     if check is not None and out.is_dir():
         check()  # read-only, before the claim writes its marker and lock
-    with claim_folder(out, command, cfg, arguments, force, inside) as created:
+    # the check again under the lock (another writer may have changed the folder), before config.yaml
+    with prepared_folder(out, command, cfg, arguments, force, inside, check=check) as created:
         try:
-            if check is not None:
-                check()
-            atomic_write_text(out / "config.yaml", cfg.to_yaml())
             with shared_prefect_api(executor or cfg.execution.executor):
                 run()
         except BaseException:

@@ -18,8 +18,8 @@ from prefect import flow
 from prefect.futures import as_completed
 
 from codesign_core.config import CASES, RunConfig, resolve_config
-from codesign_core.io import atomic_write_text, read_table
-from codesign_core.output_folder import claim_folder
+from codesign_core.io import read_table
+from codesign_core.output_folder import prepared_folder
 from codesign_core.run_folder import TASK_RESULTS, seed_folder
 from codesign_core.vocabulary import parse_scales
 from flows.evaluate import evaluate_policies
@@ -157,7 +157,5 @@ def reproduce_preset(preset: str = "quick", out_dir: str = "runs/quick", config_
     """
     cfg = resolve_config(preset, Path(config_file) if config_file else None, {"seed": seed})
     out = Path(out_dir)
-    with claim_folder(out, "run", cfg, force=force):
-        atomic_write_text(out / "config.yaml", cfg.to_yaml())
-        with task_results_in(out / TASK_RESULTS):
-            return reproduce(cfg, str(out))
+    with prepared_folder(out, "run", cfg, force=force), task_results_in(out / TASK_RESULTS):
+        return reproduce(cfg, str(out))
