@@ -109,8 +109,12 @@ def test_serve_registers_deployments_and_a_triggered_smoke_run_completes(prefect
         # in-process executors: this test is about scheduling (Ray has tests of its own), and it is faster
         threads = tmp_path / "threads.yaml"
         threads.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n")
-        run = httpx.post(f"{api}/deployments/{found['smoke-on-demand']['id']}/create_flow_run",
-                         json={"parameters": {"config_file": str(threads)}}, timeout=10)
+        def create_run():  # a loaded server answers 503 for a while: a transient refusal, so ask again
+            response = httpx.post(f"{api}/deployments/{found['smoke-on-demand']['id']}/create_flow_run",
+                                  json={"parameters": {"config_file": str(threads)}}, timeout=10)
+            return None if response.status_code == 503 else response
+
+        run = _wait(create_run, 60, "the flow run to be created", proc, log)
         assert run.status_code == 201, run.text
         run_id = run.json()["id"]
 
