@@ -32,7 +32,6 @@ def evaluation_policies(policy: list[str], talents: str | None) -> tuple[list[st
     either the heuristics and OR-Tools have no team, which is bad input.
     """
     from codesign_core.evaluation.policies import check_policy_labels, resolve_policy
-    from codesign_core.learning.trained_policy import TrainedPolicy
     from codesign_core.vocabulary import parse_talents
 
     specs = []
@@ -47,7 +46,7 @@ def evaluation_policies(policy: list[str], talents: str | None) -> tuple[list[st
     learned = [spec for spec in specs if spec.learned]
     if talents is None and not learned:
         raise UsageError("--talents fixed:RANGE_KM,SPEED_KMH,CAPACITY is required for heuristic and OR-Tools policies")
-    team = parse_talents(talents) if talents is not None else TrainedPolicy(learned[0].name).talents
+    team = parse_talents(talents) if talents is not None else learned[0].loaded.talents
     return list(dict.fromkeys(policy)), [float(x) for x in team]
 
 

@@ -65,7 +65,7 @@ def evaluate_chunk(
     seeds = _integer_seeds(seeds)
     if not _is_integer(seed) or int(seed) < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    spec = resolve_policy(policy)
+    spec = resolve_policy(policy, fingerprint=False)  # the checkpoint is read once, here
     env_spec = EnvSpec(InstanceSpec(scale.n_tasks, scale.n_uavs), allow_late_arrivals=allow_late_arrivals)
     start = time.perf_counter()
     if spec.learned:

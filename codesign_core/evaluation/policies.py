@@ -19,8 +19,9 @@ Kinds (:data:`POLICY_KINDS`), written to the evaluation table's ``policy_kind`` 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -39,12 +40,14 @@ LEARNED_KINDS: tuple[str, ...] = ("codesign", "fixed-talent")
 class PolicySpec:
     """A resolved policy. ``name``: the word, or the path as given; ``label``: its evaluation-table label
     (the word, or the training folder's name); ``fingerprint``: SHA-256 of a trained policy's checkpoint
-    (part of cache keys), empty for the others."""
+    (part of cache keys), empty for the others; ``loaded``: the trained policy loaded while resolving it
+    (reused by :func:`build_actor`, so a checkpoint is read once; not part of the spec's identity)."""
 
     kind: str
     name: str
     label: str
     fingerprint: str = ""
+    loaded: Any = field(default=None, compare=False, repr=False)
 
     @property
     def learned(self) -> bool:
@@ -68,11 +71,12 @@ def policy_label(policy: str) -> str:
     return label
 
 
-def resolve_policy(policy: str | PolicySpec) -> PolicySpec:
+def resolve_policy(policy: str | PolicySpec, fingerprint: bool = True) -> PolicySpec:
     """The :class:`PolicySpec` of a policy word or checkpoint path (a spec is returned as it is).
 
     An unknown word that is no existing path raises ``ValueError`` listing the words; a corrupt or foreign
-    checkpoint raises :class:`~codesign_core.io.CorruptFileError` (loaded now, before any work)."""
+    checkpoint raises :class:`~codesign_core.io.CorruptFileError` (loaded now, before any work). With
+    ``fingerprint=False`` the checkpoint's digest is left empty (a caller that only plays it)."""
     if isinstance(policy, PolicySpec):
         return policy
     text = str(policy)
@@ -84,7 +88,7 @@ def resolve_policy(policy: str | PolicySpec) -> PolicySpec:
 
     trained = TrainedPolicy(text)
     return PolicySpec("codesign" if trained.codesign else "fixed-talent", text, trained.label,
-                      checkpoint_fingerprint(text))
+                      checkpoint_fingerprint(text) if fingerprint else "", trained)
 
 
 def check_policy_labels(policies: Sequence[str]) -> list[str]:
@@ -122,7 +126,7 @@ def build_actor(spec: PolicySpec, env_spec, talents, instances: Sequence, *, see
     if spec.learned:
         from codesign_core.learning.trained_policy import TrainedPolicy
 
-        trained = TrainedPolicy(spec.name)
+        trained = spec.loaded if spec.loaded is not None else TrainedPolicy(spec.name)
         return Actor(trained, check_talents(np.asarray(trained.talents, dtype=float)))
     if talents is None:
         raise ValueError(f"policy '{spec.name}' needs talents (range_km, speed_kmh, capacity), e.g. fixed:9.4,33,3")

@@ -355,7 +355,7 @@ def make_actor(policy: str, spec: EnvSpec, talents, instance_seed: int, *, seed:
     then ignored and may be None). ``label`` is the evaluation table's."""
     from codesign_core.evaluation.policies import build_actor, resolve_policy
 
-    resolved = resolve_policy(str(policy))
+    resolved = resolve_policy(str(policy), fingerprint=False)
     if isinstance(talents, str):
         talents = parse_talents(talents)
     instances = generate_instances(np.array([instance_seed], dtype=np.int64), spec.instance) \
