@@ -174,6 +174,9 @@ class TrainingConfig(_Strict):
         "GAE lambda; 1.0 = Monte-Carlo returns minus the critic's baseline (the reward comes at the episode's "
         "end, gamma 1); `codesign ablate` compares 0.95"))
     clip_range: float = Field(0.2, gt=0.0, le=1.0)
+    target_kl: float | None = Field(None, gt=0.0, le=10.0, description=(
+        "SB3's early stop: an update's epochs stop once the approximate KL to the rollout's policy exceeds "
+        "1.5 x target_kl; null = no limit (the paper)"))
     ent_coef: float = Field(0.0, ge=0.0)
     vf_coef: float = Field(0.5, ge=0.0)
     max_grad_norm: float = Field(0.5, gt=0.0)
@@ -188,9 +191,16 @@ class TrainingConfig(_Strict):
         "when the reward 10 x completion is paid: all at the episode's end (the paper) or 10/N_T at each "
         "success (the same return at gamma 1, earlier credit)"))
     imitation_decisions: int = Field(0, ge=0, le=10**8, description=(
-        "behaviour cloning of nearest-feasible before PPO (codesign_core/learning/imitation.py): this many expert "
+        "behaviour cloning of a teacher before PPO (codesign_core/learning/imitation.py): this many expert "
         "decisions, talents drawn uniformly over the boundary; 0 = none (the paper)"))
     imitation_epochs: int = Field(8, ge=1, le=100, description="passes over the expert decisions")
+    imitation_teacher: Literal["nearest", "ortools"] = Field("nearest", description=(
+        "whom the warm start clones: nearest-feasible, or the OR-Tools planner's plans (replayed in the "
+        "environment, `imitation_ortools_solutions` solutions per instance)"))
+    imitation_ortools_solutions: int = Field(100, ge=1, le=100_000, description=(
+        "the OR-Tools teacher's search budget per instance (deterministic)"))
+    imitation_learning_rate: float | None = Field(None, gt=0.0, le=1.0, description=(
+        "the cloning's Adam learning rate; null = learning_rate"))
     checkpoint_every: int = Field(1, ge=1, le=10**6, description="updates between checkpoints")
     keep_checkpoints: int = Field(3, ge=1, le=1000, description="most recent checkpoints kept on disk")
     seeds: int = Field(1, ge=1, le=32, description="independent training seeds of every learned policy "

@@ -78,3 +78,30 @@ def test_training_with_a_warm_start_records_it_and_does_not_redo_it_on_resume(tm
     history = train(settings.model_copy(update={"total_decisions": 3 * 512}), out, boundary=BOUNDARY, seed=1)
     assert history["update"].tolist() == [1, 2, 3]
     assert (out / "imitation.json").stat().st_mtime_ns == stamp  # resumed from the checkpoint, no second cloning
+
+
+def test_the_ortools_teacher_replays_plans_at_least_as_good_as_nearest_feasible_on_the_same_instances():
+    """With one env the instance stream does not depend on the teacher, so both play the same episodes; the
+    planner never serves fewer tasks than nearest-feasible on an instance (its seed), and here serves more."""
+    from codesign_core.learning.imitation import make_teacher
+
+    spec = EnvSpec(InstanceSpec(20, 2))
+    per_episode = {}
+    for name in ("nearest", "ortools"):
+        env = TalentVecEnv(spec, 1, pinned_talents=(6.0, 30.0, 3), seed=5)
+        demos = collect_demonstrations(env, 200, seed=6, teacher=make_teacher(name, 1, 30))
+        rows = demos.observations["mask"]
+        assert rows[np.arange(len(demos)), demos.actions[:, 0].astype(int)].all()  # allowed by the mask
+        ids = demos.observations["episode_id"][:, 0]
+        per_episode[name] = np.array([demos.returns[ids == episode][0] for episode in np.unique(ids)])
+    n = min(per_episode["nearest"].size, per_episode["ortools"].size)
+    assert n >= 5
+    assert (per_episode["ortools"][:n] >= per_episode["nearest"][:n]).all()
+    assert per_episode["ortools"][:n].sum() > per_episode["nearest"][:n].sum()
+
+
+def test_an_unknown_teacher_is_refused():
+    from codesign_core.learning.imitation import make_teacher
+
+    with pytest.raises(ValueError, match="unknown imitation teacher"):
+        make_teacher("oracle", 4)

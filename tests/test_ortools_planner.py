@@ -96,3 +96,18 @@ def test_planner_config_validation():
             PlannerConfig(**bad)
     fractions = PlannerConfig().budget_fractions
     assert len(fractions) == 8 and fractions[0] == pytest.approx(0.3) and fractions[-1] == 1.0
+
+
+def test_tasks_farther_than_the_range_are_left_out_not_a_solver_failure():
+    """A short range puts some tasks beyond reach of any trip; the model drops them and still plans the rest."""
+    short = np.array([5.0, 30.0, 3.0])
+    spec, core = _instances(20, 2, SEEDS[:3], short)
+    for b in range(3):
+        instance = core.instances[b]
+        far = np.linalg.norm(instance.task_xy_km - instance.depot_xy_km, axis=1) > short[0]
+        plan = plan_instance(instance, spec, short, PlannerConfig(solution_limit=30))
+        planned = {action - 1 for route in plan.routes for action in route if action > 0}
+        assert not planned & set(np.flatnonzero(far))
+        assert replay_successes(instance, spec, short, plan.routes) >= plan.seed_tasks
+    assert any((np.linalg.norm(core.instances[b].task_xy_km - core.instances[b].depot_xy_km, axis=1)
+                > short[0]).any() for b in range(3))  # the case this test is about occurs

@@ -292,7 +292,10 @@ def plan_instance(instance: Instance, spec: EnvSpec, talents, config: PlannerCon
             # Any trip reaching task n has flown at least the leg out of the depot. This floor is what
             # makes the reset exact: right after a reload the search would otherwise let the free slack
             # swallow the first leg (cumul floored at 0 instead of d(depot, n)).
-            range_dim.CumulVar(index).SetMin(int(dist_mm[0, n]))
+            if dist_mm[0, n] <= range_mm:
+                range_dim.CumulVar(index).SetMin(int(dist_mm[0, n]))
+            else:  # farther from the depot than the range: no trip reaches it (the floor would be infeasible)
+                routing.ActiveVar(index).SetValue(0)
     drop_penalty = int(10 * cost.max() * n_nodes + 1)
     for task in range(n_tasks):
         routing.AddDisjunction([manager.NodeToIndex(1 + task)], drop_penalty)
@@ -359,6 +362,11 @@ class PlanPolicy:
         self.plans = [[list(route) for route in plan] for plan in plans]
         self.cursor = [[0] * len(plan) for plan in plans]
         self.deviations = np.zeros(len(plans), dtype=np.int64)
+
+    def set_plan(self, episode: int, routes: list[list[int]]) -> None:
+        """Replace batch entry ``episode``'s plan (a new episode started there), cursors at the start."""
+        self.plans[episode] = [list(route) for route in routes]
+        self.cursor[episode] = [0] * len(routes)
 
     def __call__(self, env: BatchedMRTAFlood) -> np.ndarray:
         actions = np.zeros(env.batch_size, dtype=np.int64)

@@ -83,6 +83,15 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("imitation-lr-1e-4", {"imitation_decisions": 65536, "imitation_epochs": 8, "learning_rate": 1e-4},
             "the warm start, then PPO at learning rate 1e-4 instead of 3e-4, to refine the clone rather "
             "than move away from it"),
+    Variant("target-kl-0.02", {"target_kl": 0.02},
+            "PPO's epochs stop early once the approximate KL to the rollout policy exceeds 0.03 (SB3's "
+            "target_kl 0.02)"),
+    Variant("imitation-target-kl", {"imitation_decisions": 65536, "imitation_epochs": 8, "target_kl": 0.02},
+            "the warm start, then PPO with target_kl 0.02, so that no update moves far from the clone"),
+    Variant("imitation-ortools", {"imitation_decisions": 65536, "imitation_epochs": 8,
+                                  "imitation_teacher": "ortools", "target_kl": 0.02},
+            "imitation-target-kl with the OR-Tools planner as the teacher (100 solutions per instance) "
+            "instead of nearest-feasible"),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)

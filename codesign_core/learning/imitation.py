@@ -1,10 +1,12 @@
-"""Behaviour cloning warm start: the policy imitates nearest-feasible before talent-infused PPO begins.
+"""Behaviour cloning warm start: the policy imitates a teacher before talent-infused PPO begins.
 
 A lever of docs/ablations.md (``TrainingConfig.imitation_decisions``), not part of the paper. PPO from a
 random policy spends much of a small budget learning what a greedy rule already knows, so the policy first
-learns to pick the task nearest-feasible picks, and the critic learns the returns nearest-feasible earns:
+learns to pick the task the teacher picks, and the critic learns the returns the teacher earns. The teacher
+(``TrainingConfig.imitation_teacher``) is nearest-feasible (:class:`NearestTeacher`) or the OR-Tools
+planner's plans replayed in the environment (:class:`PlannerTeacher`, a stronger and slower teacher):
 
-1. :func:`collect_demonstrations` plays nearest-feasible on the training environment. In co-design the
+1. :func:`collect_demonstrations` plays the teacher on the training environment. In co-design the
    design step's talents are drawn uniformly over the boundary's ``y`` square, so the task policy is
    cloned over every team the talent network may later propose (the talent network itself is not trained
    here: it starts PPO where it would without the warm start).
@@ -26,6 +28,52 @@ import torch
 
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.evaluation.heuristics import NearestFeasible
+from codesign_core.evaluation.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
+
+
+class NearestTeacher:
+    """Nearest-feasible's task for every env (vectorized); the design step's entry is ignored."""
+
+    def __init__(self):
+        self.rule = NearestFeasible()
+
+    def __call__(self, env: TalentVecEnv) -> np.ndarray:
+        return self.rule(env.core)
+
+
+class PlannerTeacher:
+    """The OR-Tools planner's task for every env: each episode is planned once, at its first task decision
+    (after the design step, when the talents are known), and its plan replayed (:class:`PlanPolicy`).
+
+    ``solution_limit`` bounds each search, so the teacher is deterministic; a 50-task instance takes about
+    0.1-1 s of one core at 100 solutions. :attr:`planned` counts the planned episodes."""
+
+    def __init__(self, n_envs: int, solution_limit: int):
+        self.config = PlannerConfig(solution_limit=solution_limit)
+        self.replay = PlanPolicy([[] for _ in range(n_envs)])
+        self.episode = np.full(n_envs, -1, dtype=np.int64)  # the episode id each env's plan belongs to
+        self.planned = 0
+
+    def __call__(self, env: TalentVecEnv) -> np.ndarray:
+        core = env.core
+        for b in np.flatnonzero(~env.design_pending & (env.episode_id != self.episode) & ~core.done):
+            plan = plan_instance(core.instances[b], core.spec, core.talents[b], self.config)
+            self.replay.set_plan(int(b), plan.routes)
+            self.episode[b] = env.episode_id[b]
+            self.planned += 1
+        for b in np.flatnonzero(env.design_pending):  # nothing to replay yet: an empty plan, never advanced
+            self.replay.set_plan(int(b), [[] for _ in range(core.spec.n_uavs)])
+            self.episode[b] = -1
+        return self.replay(core)
+
+
+def make_teacher(name: str, n_envs: int, ortools_solutions: int = 100):
+    """The teacher called ``name`` (``TrainingConfig.imitation_teacher``) for ``n_envs`` parallel episodes."""
+    if name == "nearest":
+        return NearestTeacher()
+    if name == "ortools":
+        return PlannerTeacher(n_envs, ortools_solutions)
+    raise ValueError(f"unknown imitation teacher '{name}' (choose from nearest, ortools)")
 
 
 @dataclass
@@ -43,11 +91,12 @@ class Demonstrations:
         return int(self.actions.shape[0])
 
 
-def collect_demonstrations(env: TalentVecEnv, decisions: int, seed: int = 0) -> Demonstrations:
-    """Play nearest-feasible on ``env`` until ``decisions`` steps (design steps included) are recorded;
-    only complete episodes are kept. In co-design the design step's ``y`` is uniform on [0, 1]^2."""
+def collect_demonstrations(env: TalentVecEnv, decisions: int, seed: int = 0, teacher=None) -> Demonstrations:
+    """Play ``teacher`` (default nearest-feasible; see :func:`make_teacher`) on ``env`` until ``decisions``
+    steps (design steps included) are recorded; only complete episodes are kept. In co-design the design
+    step's ``y`` is uniform on [0, 1]^2."""
     rng = np.random.default_rng(seed)
-    expert = NearestFeasible()
+    expert = teacher if teacher is not None else NearestTeacher()
     n_envs = env.num_envs
     steps: list[dict[str, np.ndarray]] = []
     actions = []
@@ -57,7 +106,7 @@ def collect_demonstrations(env: TalentVecEnv, decisions: int, seed: int = 0) -> 
     obs = env.reset()
     recorded = 0
     while recorded < decisions:
-        task = expert(env.core).astype(float)
+        task = expert(env).astype(float)
         design = obs["first_decision"][:, 0] > 0
         task[design] = 0.0  # the design step's task part is the no-op
         action = np.column_stack([task, rng.uniform(0.0, 1.0, size=(n_envs, 2))])
@@ -140,13 +189,15 @@ def clone_behaviour(policy, demonstrations: Demonstrations, epochs: int, batch_s
 
 
 def warm_start(policy, env: TalentVecEnv, decisions: int, epochs: int, batch_size: int, learning_rate: float,
-               seed: int = 0) -> dict[str, float]:
-    """Collect ``decisions`` nearest-feasible decisions on ``env`` and clone them into ``policy``; returns
-    what :func:`clone_behaviour` returns plus the demonstrations' size, the expert's mean completion and the
-    wall seconds (a record for ``imitation.json``)."""
+               seed: int = 0, teacher: str = "nearest", ortools_solutions: int = 100) -> dict[str, float]:
+    """Collect ``decisions`` of ``teacher``'s decisions on ``env`` and clone them into ``policy``; returns
+    what :func:`clone_behaviour` returns plus the teacher, the demonstrations' size, the expert's mean
+    completion and the wall seconds of collecting and of cloning (a record for ``imitation.json``)."""
     start = time.perf_counter()
-    demonstrations = collect_demonstrations(env, decisions, seed=seed)
+    demonstrations = collect_demonstrations(env, decisions, seed=seed,
+                                            teacher=make_teacher(teacher, env.num_envs, ortools_solutions))
+    collected = time.perf_counter()
     fit = clone_behaviour(policy, demonstrations, epochs, batch_size, learning_rate, seed=seed)
-    return {"decisions": len(demonstrations), "episodes": demonstrations.episodes,
-            "expert_completion": demonstrations.expert_completion, "epochs": epochs, **fit,
-            "wall_s": time.perf_counter() - start}
+    return {"teacher": teacher, "decisions": len(demonstrations), "episodes": demonstrations.episodes,
+            "expert_completion": demonstrations.expert_completion, "epochs": epochs, "learning_rate": learning_rate,
+            **fit, "collect_s": collected - start, "wall_s": time.perf_counter() - start}

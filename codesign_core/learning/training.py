@@ -72,15 +72,17 @@ IMITATION_ENVS = 64
 
 def imitation_warm_start(model, settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents,
                          seed: int, out_dir: Path) -> dict:
-    """Clone nearest-feasible into ``model.policy`` before PPO (:mod:`codesign_core.learning.imitation`) on
-    instances of their own seed stream; the record goes to ``out_dir/imitation.json``."""
+    """Clone the teacher (``settings.imitation_teacher``) into ``model.policy`` before PPO
+    (:mod:`codesign_core.learning.imitation`) on instances of their own seed stream; the record goes to
+    ``out_dir/imitation.json``."""
     from codesign_core.learning.imitation import warm_start
 
     stream = int(np.random.SeedSequence([seed, 0x1A17]).generate_state(1)[0])
     env = TalentVecEnv(training_env_spec(settings), IMITATION_ENVS, boundary=boundary, pinned_talents=pinned_talents,
                        seed=stream)
     record = warm_start(model.policy, env, settings.imitation_decisions, settings.imitation_epochs,
-                        settings.batch_size, settings.learning_rate, seed=stream)
+                        settings.batch_size, settings.imitation_learning_rate or settings.learning_rate, seed=stream,
+                        teacher=settings.imitation_teacher, ortools_solutions=settings.imitation_ortools_solutions)
     atomic_write_text(out_dir / "imitation.json", json.dumps(record, indent=2) + "\n")
     return record
 
@@ -104,8 +106,8 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
     return PPO(
         TalentInfusedPolicy, env, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
         batch_size=settings.batch_size, n_epochs=settings.n_epochs, gamma=settings.gamma,
-        gae_lambda=settings.gae_lambda, clip_range=settings.clip_range, ent_coef=settings.ent_coef,
-        vf_coef=settings.vf_coef, max_grad_norm=settings.max_grad_norm, seed=seed,
+        gae_lambda=settings.gae_lambda, clip_range=settings.clip_range, target_kl=settings.target_kl,
+        ent_coef=settings.ent_coef, vf_coef=settings.vf_coef, max_grad_norm=settings.max_grad_norm, seed=seed,
         policy_kwargs=policy_kwargs, rollout_buffer_class=InstanceRolloutBuffer, verbose=0, device="cpu",
     )
 
