@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 PRESET ?= quick
 OUT    ?= runs/$(PRESET)
 
-.PHONY: setup run test test-slow bench lint clean
+.PHONY: setup run test test-slow test-ui chromium bench lint clean
 
 # A quiet set-up: one line of progress; pip's full output goes to $(VENV)/setup.log (its tail shows on failure).
 $(BIN)/codesign: pyproject.toml
@@ -25,8 +25,21 @@ run: setup
 test: setup
 	$(BIN)/python -m pytest -q
 
-test-slow: setup
+test-slow: setup chromium
 	$(BIN)/python -m pytest -q -m slow
+
+# the Prefect UI in a real browser (tests/test_ui_browser.py): `codesign ui`, a smoke run, headless Chromium
+test-ui: setup chromium
+	$(BIN)/python -m pytest -q -m slow tests/test_ui_browser.py
+
+# Debian's chromium for the browser test; installed with apt-get when missing (root, or sudo when there is one)
+chromium:
+	@command -v chromium > /dev/null || { \
+		echo "installing Debian's chromium (log: /tmp/codesign-chromium-apt.log) ..."; \
+		SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+		{ $$SUDO apt-get update && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y chromium; } \
+			> /tmp/codesign-chromium-apt.log 2>&1 \
+			|| { tail -n 20 /tmp/codesign-chromium-apt.log; echo "could not install chromium"; exit 1; }; }
 
 bench: setup
 	$(BIN)/python benchmarks/pareto_stage.py
