@@ -207,6 +207,8 @@ class TrainingConfig(_Strict):
                                                   "of a reproduction (co-design and baselines, both cases)")
     executor: Literal["threads", "processes", "ray"] = Field(
         "ray", description="where the reproduction's trainings run side by side (one training per core)")
+    device: Literal["auto", "cpu", "cuda"] = Field("auto", description=(
+        "where the network trains: auto = CUDA when present, else the CPU (codesign_core/policy/device.py)"))
 
     @property
     def decisions_per_update(self) -> int:

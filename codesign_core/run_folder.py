@@ -25,7 +25,8 @@ TASK_RESULTS = ".task-results"
 RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.parquet", "morphology.parquet",
                                 "costs.parquet", "report.md", "report.html", "config.yaml")
 #: settings that say where work runs, not what is computed
-PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"))
+PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"),
+                                               ("training", "device"))
 
 
 def seed_folder(case_folder: Path | str, training_seed: int) -> Path:

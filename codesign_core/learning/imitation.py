@@ -157,16 +157,17 @@ def clone_behaviour(policy, demonstrations: Demonstrations, epochs: int, batch_s
     rng = np.random.default_rng(seed)
     parameters = [p for name, p in policy.net.named_parameters() if not name.startswith("talents.")]
     optimizer = torch.optim.Adam(parameters, lr=learning_rate)
-    observations = {key: torch.as_tensor(value) for key, value in demonstrations.observations.items()}
-    actions = torch.as_tensor(demonstrations.actions[:, 0]).round().long()
-    returns = torch.as_tensor(demonstrations.returns, dtype=torch.float32)
+    device = policy.device
+    observations = {key: torch.as_tensor(value, device=device) for key, value in demonstrations.observations.items()}
+    actions = torch.as_tensor(demonstrations.actions[:, 0], device=device).round().long()
+    returns = torch.as_tensor(demonstrations.returns, dtype=torch.float32, device=device)
     episode_ids = demonstrations.observations["episode_id"][:, 0].astype(np.int64)
     policy.set_training_mode(True)
     result: dict[str, float] = {}
     for _ in range(epochs):
         sums = np.zeros(4)  # cross-entropy x tasks, correct tasks, task decisions, squared error x rows
         for rows in episode_minibatches(episode_ids, batch_size, rng):
-            index = torch.as_tensor(rows)
+            index = torch.as_tensor(rows, device=device)
             distribution, values = policy._distribution({key: value[index] for key, value in observations.items()})
             task = 1.0 - distribution.flag
             chosen = actions[index]

@@ -92,11 +92,13 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
     """The PPO model (policy, algorithm, VecEnv) for co-design or fixed talents.
 
     ``env_factory(spec, n_envs, boundary, pinned_talents, seed)`` builds the rollout VecEnv (default: in
-    process; the orchestration layer offers Ray actors, ``tasks.ray_rollouts``).
+    process; the orchestration layer offers Ray actors, ``tasks.ray_rollouts``). The network lives on
+    ``settings.device`` (:func:`codesign_core.policy.device.resolve_device`); the environment stays in NumPy.
     """
     from stable_baselines3 import PPO
 
     from codesign_core.policy.buffer import InstanceRolloutBuffer
+    from codesign_core.policy.device import resolve_device
     from codesign_core.policy.network import PolicyConfig
     from codesign_core.policy.sb3_policy import TalentInfusedPolicy
 
@@ -108,7 +110,8 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
         batch_size=settings.batch_size, n_epochs=settings.n_epochs, gamma=settings.gamma,
         gae_lambda=settings.gae_lambda, clip_range=settings.clip_range, target_kl=settings.target_kl,
         ent_coef=settings.ent_coef, vf_coef=settings.vf_coef, max_grad_norm=settings.max_grad_norm, seed=seed,
-        policy_kwargs=policy_kwargs, rollout_buffer_class=InstanceRolloutBuffer, verbose=0, device="cpu",
+        policy_kwargs=policy_kwargs, rollout_buffer_class=InstanceRolloutBuffer, verbose=0,
+        device=resolve_device(settings.device),
     )
 
 
@@ -252,8 +255,8 @@ def _talent_columns(model, boundary: TalentBoundary | None, pinned_talents) -> d
         r, v, c = (float(x) for x in pinned_talents)
         return {"talent_range_km": r, "talent_speed_kmh": v, "talent_capacity": c,
                 "talent_y1": np.nan, "talent_y2": np.nan, "talent_std_y1": 0.0, "talent_std_y2": 0.0}
-    y = model.policy.learned_talents_y().numpy()
-    std = model.policy.net.talents.log_std.detach().exp().numpy()
+    y = model.policy.learned_talents_y().cpu().numpy()
+    std = model.policy.net.talents.log_std.detach().exp().cpu().numpy()
     r, v, c = (float(x) for x in talent_array(boundary.decode(y[None, :]))[0])
     return {"talent_range_km": r, "talent_speed_kmh": v, "talent_capacity": c, "talent_y1": float(y[0]),
             "talent_y2": float(y[1]), "talent_std_y1": float(std[0]), "talent_std_y2": float(std[1])}

@@ -1,0 +1,34 @@
+"""Where the network lives (codesign_core/policy/device.py): auto, cpu, cuda, and cuda refused without one."""
+
+from __future__ import annotations
+
+import pytest
+
+from codesign_core.config import TrainingConfig
+from codesign_core.policy import device
+
+
+def test_auto_takes_cuda_only_when_there_is_one(monkeypatch):
+    monkeypatch.setattr(device, "cuda_available", lambda: False)
+    assert device.resolve_device("auto") == "cpu" and device.resolve_device("cpu") == "cpu"
+    with pytest.raises(ValueError, match="no CUDA device") as error:
+        device.resolve_device("cuda")
+    assert "\n" not in str(error.value)
+    monkeypatch.setattr(device, "cuda_available", lambda: True)
+    assert device.resolve_device("auto") == "cuda" and device.resolve_device("cuda") == "cuda"
+    assert device.resolve_device("cpu") == "cpu"
+    with pytest.raises(ValueError, match="choose from auto, cpu, cuda"):
+        device.resolve_device("tpu")
+
+
+def test_the_training_model_is_built_on_the_resolved_device(monkeypatch):
+    from codesign_core.learning.training import make_model
+
+    settings = TrainingConfig(n_tasks=6, n_uavs=2, n_envs=2, n_steps=8, batch_size=8, width=16)
+    model = make_model(settings, None, (9.4, 33.0, 3), env_seed=0)
+    assert model.device.type == "cpu" and next(model.policy.parameters()).device.type == "cpu"
+    monkeypatch.setattr(device, "cuda_available", lambda: False)
+    with pytest.raises(ValueError, match="no CUDA device"):
+        make_model(settings.model_copy(update={"device": "cuda"}), None, (9.4, 33.0, 3), env_seed=0)
+    with pytest.raises(ValueError):
+        TrainingConfig(device="gpu")
