@@ -43,15 +43,17 @@ def checkpoint_fingerprint(path: str | Path) -> str:
 
 class TrainedPolicy:
     """Deterministic trained policy; ``talents`` (3,) = the team it was trained (or learned) to be;
-    ``label`` = its name in evaluation tables (the training folder's name).
+    ``label`` = its name in evaluation tables (the training folder's name). Inference runs on ``device``
+    (``auto``, ``cpu`` or ``cuda``; :func:`codesign_core.policy.device.resolve_device`).
 
     A corrupt or foreign checkpoint raises ``CorruptFileError``
     (see :func:`codesign_core.learning.checkpoint.load_checkpoint`), a training folder named like a built-in
     policy (``edf``, ...) ``ValueError``.
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, device: str = "cpu"):
         from codesign_core.evaluation.policies import policy_label
+        from codesign_core.policy.device import resolve_device
 
         self.label = policy_label(str(path))
         self.path = resolve_checkpoint(path)
@@ -62,12 +64,13 @@ class TrainedPolicy:
             self.net.load_state_dict({k.removeprefix("net."): v for k, v in state["policy"].items()})
         except Exception as exc:  # noqa: BLE001 - any mismatch means the file is not one of ours
             raise CorruptFileError(f"{self.path}: checkpoint does not fit the policy ({type(exc).__name__})") from None
-        self.net.eval()
+        self.device = torch.device(resolve_device(device))
+        self.net.to(self.device).eval()
         self.codesign = bool(state.get("codesign"))
         self.settings = settings
         if self.codesign:
             self.boundary = TalentBoundary.from_dict(state.get("boundary") or {})
-            y = self.net.talents.mean().detach().numpy()[None, :]
+            y = self.net.talents.mean().detach().cpu().numpy()[None, :]
             self.talents = talent_array(self.boundary.decode(y))[0]
         else:
             self.boundary = None
@@ -89,8 +92,7 @@ class TrainedPolicy:
         obs["first_decision"] = torch.zeros_like(obs["first_decision"])  # task decisions (the design is done)
         with torch.no_grad():
             logits, _ = self.net.decode(self._encoding, obs)
-        return logits.argmax(dim=-1).numpy()
+        return logits.argmax(dim=-1).cpu().numpy()
 
-    @staticmethod
-    def _tensors(obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-        return {key: torch.as_tensor(value).float() for key, value in obs.items()}
+    def _tensors(self, obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        return {key: torch.as_tensor(value, device=self.device).float() for key, value in obs.items()}
