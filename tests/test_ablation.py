@@ -160,7 +160,9 @@ def test_report_gains_an_ablation_section_and_refuses_a_bad_table(tmp_path):
     table = _table({DEFAULT: {0: [0.8, 0.6, 0.7, 0.9], 1: [0.6, 0.8, 0.9, 0.7]},
                     "gae-0.95": {0: [0.7, 0.5, 0.6, 0.8], 1: [0.5, 0.7, 0.8, 0.6]}})
     lines = "\n".join(_ablation_markdown(ablation_comparison(table, n_resamples=200)))
-    assert "## Ablations" in lines and "| gae-0.95 | GAE lambda 0.95 instead of 1.0 | 2 |" in lines
+    rows = [[cell.strip() for cell in line.strip("|").split("|")]
+            for line in lines.splitlines() if line.startswith("|")]
+    assert "## Ablations" in lines and ["gae-0.95", "GAE lambda 0.95 instead of 1.0", "2"] in [r[:3] for r in rows]
     assert "+0.100 [+0.100, +0.100]" in lines and "1.00 [1.00, 1.00]" in lines
     # a run folder's ablation table that lacks a column, or a variant on other instances, is refused
     (tmp_path / "ablations").mkdir()

@@ -60,3 +60,26 @@ def test_improvement_over_a_policy_that_played_fewer_instances_pairs_on_those():
     assert aggregates.set_index("policy").loc["ortools", "n_tasks"] == 1
     row = improvements.set_index("policy").loc["ortools"]  # instance 0 only: codesign 0.9, 0.9 vs ortools 1.0, 0.8
     assert row["n_tasks"] == 1 and np.isclose(row["probability_of_improvement"], 0.5)
+
+
+def test_markdown_tables_keep_the_cell_text():
+    import markdown
+
+    from codesign_core.reporting.report import _markdown_table
+
+    frame = pd.DataFrame({"stage": ["train", "  training mrta/seed-0/codesign", "a|b"],
+                          "mean [95 % CI]": ["0.882 [0.873, 0.891]", "0.100 [0.100, 0.100]", ""],
+                          "error": [1.23e-4, np.nan, 0.5], "n": [3, 40, 500]})
+    text = _markdown_table(frame, {"error": ".1e"})
+    lines = text.splitlines()
+    assert len(lines) == 2 + len(frame) and all(line.startswith("|") and line.endswith("|") for line in lines)
+    # cells as written: numbers not re-read (0.100 stays 0.100), formats applied, NaN kept, '|' escaped
+    cells = [[cell.strip() for cell in line[1:-1].split(" | ")] for line in lines]
+    assert cells[0] == ["stage", "mean [95 % CI]", "error", "n"]
+    assert cells[2] == ["train", "0.882 [0.873, 0.891]", "1.2e-04", "3"]
+    assert cells[3] == ["training mrta/seed-0/codesign", "0.100 [0.100, 0.100]", "nan", "40"]
+    assert cells[4] == ["a\\|b", "", "5.0e-01", "500"]
+    assert "|   training mrta" in lines[3]  # leading spaces kept
+    # and it is a Markdown table: one <tr> per row, the escaped pipe a literal in its cell
+    html = markdown.markdown(text, extensions=["tables"])
+    assert html.count("<tr>") == 1 + len(frame) and ">a|b</td>" in html

@@ -3,6 +3,8 @@ checked against values worked out by hand."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -12,6 +14,7 @@ from codesign_core.evaluation.statistics import (
     AGGREGATE_COLUMNS,
     IMPROVEMENT_COLUMNS,
     aggregate_table,
+    bootstrap_mean_ci,
     improvement_table,
     interquartile_mean,
     mean_score,
@@ -137,6 +140,112 @@ def test_interval_narrows_with_more_runs():
     low_f, high_f = stratified_bootstrap_ci(few, mean_score, seed=0)
     low_m, high_m = stratified_bootstrap_ci(many, mean_score, seed=0)
     assert high_m - low_m < 0.6 * (high_f - low_f)
+
+
+def test_columns_are_resampled_independently_not_paired():
+    # two identical columns: a paired scheme (the same runs drawn for every task) would keep them equal in
+    # every resample; the stratified one draws each column on its own, so they (almost) never are
+    scores = np.repeat(np.arange(6.0)[:, None], 2, axis=1)
+    samples = stratified_bootstrap_samples(scores, n_resamples=1000, seed=0)
+    assert np.mean(np.all(samples[:, :, 0] == samples[:, :, 1], axis=1)) < 0.02
+
+
+def test_bootstrap_distribution_of_the_mean_matches_its_exact_moments():
+    # one task, 10 runs: the bootstrap means have expectation mean(x) and variance var(x, ddof=0) / 10
+    x = np.array([0.1, 0.3, 0.35, 0.4, 0.5, 0.55, 0.7, 0.8, 0.9, 1.0])
+    means = stratified_bootstrap_samples(x[:, None], n_resamples=4000, seed=3).mean(axis=(1, 2))
+    assert means.mean() == pytest.approx(x.mean(), abs=0.005)
+    assert means.var() == pytest.approx(x.var() / x.size, rel=0.1)
+
+
+def test_interval_by_hand_tiny_case():
+    # 2 runs x 1 task [[0], [1]]: a resample's mean is 0, 0.5 or 1 with probabilities 1/4, 1/2, 1/4, so the
+    # 10 % and 90 % quantiles are 0 and 1, the 30 % and 70 % quantiles both 0.5
+    assert stratified_bootstrap_ci([[0.0], [1.0]], mean_score, confidence=0.8) == (0.0, 1.0)
+    assert stratified_bootstrap_ci([[0.0], [1.0]], mean_score, confidence=0.4) == (0.5, 0.5)
+    assert bootstrap_mean_ci([0.0, 1.0], confidence=0.8) == (0.0, 1.0)
+    assert bootstrap_mean_ci([0.0, 1.0], confidence=0.4) == (0.5, 0.5)
+
+
+def _hand_stratified_ci(scores, batched_statistic, n_resamples, confidence, seed):
+    """The stratified bootstrap written out: runs drawn with replacement within each task column."""
+    rng = np.random.default_rng(seed)
+    n_runs, n_tasks = scores.shape
+    rows = rng.integers(0, n_runs, size=(n_resamples, n_runs, n_tasks))
+    values = batched_statistic(scores[rows, np.arange(n_tasks)])
+    return tuple(np.quantile(values, [(1 - confidence) / 2, (1 + confidence) / 2]))
+
+
+def test_intervals_agree_with_a_hand_written_bootstrap():
+    scores = np.random.default_rng(7).random((6, 4))
+    by_hand = {interquartile_mean: lambda b: stats.trim_mean(b.reshape(len(b), -1), 0.25, axis=1),
+               mean_score: lambda b: b.mean(axis=(1, 2))}
+    for statistic, batched in by_hand.items():
+        expected = _hand_stratified_ci(scores, batched, 20000, 0.9, seed=11)
+        assert stratified_bootstrap_ci(scores, statistic, 20000, 0.9, seed=1) == pytest.approx(expected, abs=0.01)
+    x, y = scores, scores[:5] - 0.1
+    rng = np.random.default_rng(5)
+    columns = np.arange(4)
+    poi = [probability_of_improvement(x[rng.integers(0, 6, (6, 4)), columns], y[rng.integers(0, 5, (5, 4)), columns])
+           for _ in range(4000)]
+    expected = np.quantile(poi, [0.05, 0.95])
+    assert probability_of_improvement_ci(x, y, 4000, 0.9, seed=1) == pytest.approx(tuple(expected), abs=0.03)
+    values = scores.ravel()
+    means = values[np.random.default_rng(2).integers(0, values.size, (20000, values.size))].mean(axis=1)
+    assert bootstrap_mean_ci(values, 20000, 0.9, rng=4) == pytest.approx(tuple(np.quantile(means, [0.05, 0.95])),
+                                                                         abs=0.005)
+
+
+def test_intervals_cover_a_known_mean_at_about_their_level():
+    # 200 data sets of 8 runs x 3 tasks drawn around a known mean 0.6: the 95 % intervals of the mean
+    # cover it about 95 % of the time (a little less: the percentile bootstrap is narrow for few runs),
+    # the 50 % intervals about half the time; intervals that were too wide or too narrow would fail
+    rng = np.random.default_rng(0)
+    hits = {0.95: 0, 0.5: 0}
+    for k in range(200):
+        scores = 0.6 + rng.normal(0.0, 0.1, size=(8, 3))
+        for level in hits:
+            low, high = stratified_bootstrap_ci(scores, mean_score, n_resamples=500, confidence=level, seed=k)
+            hits[level] += low <= 0.6 <= high
+    assert 0.86 <= hits[0.95] / 200 <= 0.99
+    assert 0.35 <= hits[0.5] / 200 <= 0.62
+
+
+def test_degenerate_scores_give_the_point_without_warnings():
+    same = np.full((5, 3), 0.7)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert stratified_bootstrap_ci(same, interquartile_mean) == (pytest.approx(0.7),) * 2
+        assert stratified_bootstrap_ci(same, mean_score) == (mean_score(same),) * 2
+        assert probability_of_improvement_ci(same, same) == (0.5, 0.5)
+        assert bootstrap_mean_ci(np.full(4, 0.3)) == (np.mean(np.full(4, 0.3)),) * 2
+        # constant within each task (every run scores the same per task): resamples equal the data too
+        per_task = np.tile([0.2, 0.9, 0.4], (4, 1))
+        assert stratified_bootstrap_ci(per_task, mean_score) == (mean_score(per_task),) * 2
+        frame = pd.DataFrame({"policy": "A", "run": np.repeat([0, 1, 2], 2), "n_tasks": [50, 100] * 3,
+                              "n_uavs": [5, 10] * 3, "completion_rate": 1.0})
+        row = aggregate_table(frame).iloc[0]
+        assert row["iqm_low"] == row["iqm"] == row["iqm_high"] == 1.0
+        assert row["mean_low"] == row["mean"] == row["mean_high"] == 1.0
+
+
+def test_bootstrap_mean_ci():
+    rng = np.random.default_rng(8)
+    few, many = rng.random(10), rng.random(200)
+    low, high = bootstrap_mean_ci(few)
+    assert low < few.mean() < high
+    assert bootstrap_mean_ci(few, 2000, rng=3) == bootstrap_mean_ci(few, 2000, rng=3)
+    assert bootstrap_mean_ci(few, rng=3) != bootstrap_mean_ci(few, rng=4)
+    # one generator for several intervals: consumed, so the second interval uses other resamples
+    shared = np.random.default_rng(0)
+    assert bootstrap_mean_ci(few, rng=shared) != bootstrap_mean_ci(few, rng=shared)
+    low_m, high_m = bootstrap_mean_ci(many)
+    assert high_m - low_m < 0.5 * (high - low)  # width shrinks as 1 / sqrt(n)
+    assert bootstrap_mean_ci([0.25]) == (0.25, 0.25)
+    with pytest.raises(ValueError, match="finite"):
+        bootstrap_mean_ci([0.1, np.nan])
+    with pytest.raises(ValueError, match="finite"):
+        bootstrap_mean_ci([])
 
 
 def test_single_run_interval_is_the_point_estimate():

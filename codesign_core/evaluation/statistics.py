@@ -14,7 +14,11 @@ such as "the co-design policy beats the fixed-talent baseline" should rest on
   ``probability_of_improvement`` with ``StratifiedIndependentBootstrap``).
 
 rliable itself is not a dependency (its 1.2.0 release pins ``arch < 8``, which does not import under
-pandas 3); this module re-implements the estimators with numpy and scipy only (no Prefect, no Ray).
+pandas 3); this module re-implements the estimators with numpy and scipy only (no Prefect, no Ray). The
+resampling is ``scipy.stats.bootstrap``'s (``method="percentile"``, as rliable): the stratified bootstrap
+is its multi-sample form, one sample per task column resampled independently (``paired=False``), the
+statistic evaluated on the columns side by side (:func:`stratified_bootstrap_ci`);
+:func:`bootstrap_mean_ci` is the plain one-sample percentile interval of a mean.
 
 Conventions (rliable's): the scores of one policy are a float matrix of shape ``(n_runs, n_tasks)``.
 A *run* is one training seed of the policy; a *task* is a stratum of the evaluation, here an evaluation
@@ -26,9 +30,10 @@ scores with ``ValueError``). The uncertainty quantified by every interval below 
 Edge cases (the same everywhere):
 
 * ``n_runs == 1``: the stratified bootstrap cannot vary the runs, every resample equals the data, so the
-  interval is the point estimate at both ends, ``(point, point)``; it is returned without resampling.
-  For the probability of improvement that holds when *both* policies have a single run; if only one has,
-  the other is still resampled.
+  interval is the point estimate at both ends, ``(point, point)``; it is returned without resampling
+  (``scipy.stats.bootstrap`` refuses samples of one value). The same holds, exactly, when every run scores
+  the same on each task (degenerate data, e.g. identical scores). For the probability of improvement that
+  holds when *both* policies are so; if only one is, the other is still resampled.
 * NaN or infinite scores, arrays that are not 2-d, empty arrays, and score matrices with different
   numbers of tasks raise ``ValueError`` with a one-line message.
 * Intervals are deterministic for a given ``seed`` (``numpy.random.Generator(PCG64(seed))``).
@@ -36,7 +41,7 @@ Edge cases (the same everywhere):
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -46,6 +51,7 @@ __all__ = [
     "AGGREGATE_COLUMNS",
     "IMPROVEMENT_COLUMNS",
     "aggregate_table",
+    "bootstrap_mean_ci",
     "improvement_table",
     "interquartile_mean",
     "mean_score",
@@ -166,24 +172,76 @@ def _generator(seed: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(seed))
 
 
-def _stratified_chunks(rng: np.random.Generator, scores: np.ndarray, n_resamples: int,
-                       chunk: int) -> Iterator[np.ndarray]:
-    """Stratified resamples of ``scores`` (n_runs, n_tasks) in chunks of shape (b, n_runs, n_tasks).
-
-    Entry ``[b, i, j]`` is ``scores[k, j]`` with ``k`` drawn uniformly from the runs, independently for
-    every resample ``b``, slot ``i`` and task ``j``: runs are drawn with replacement within each task
-    column, so each column of a resample only holds values of that column.
-    """
-    n_runs, n_tasks = scores.shape
-    columns = np.arange(n_tasks)
-    for start in range(0, n_resamples, chunk):
-        size = min(chunk, n_resamples - start)
-        rows = rng.integers(0, n_runs, size=(size, n_runs, n_tasks))
-        yield scores[rows, columns]
-
-
 def _chunk_size(n_resamples: int, elements_per_resample: int) -> int:
     return max(1, min(n_resamples, _CHUNK_ELEMENTS // max(1, elements_per_resample)))
+
+
+def _percentile_bootstrap(samples: Sequence[np.ndarray], statistic: Callable[..., np.ndarray], n_resamples: int,
+                          confidence: float, rng: np.random.Generator, batch: int | None = None) -> np.ndarray:
+    """``scipy.stats.bootstrap`` percentile interval of a vectorized statistic of independent 1-d samples.
+
+    Each sample is resampled with replacement, independently of the others (``paired=False``), to its own
+    size; ``statistic(*resampled, axis=-1)`` gets arrays of shape (batch, n_i) and returns shape (batch,) or
+    (k, batch). Returns ``[low, high]`` (shape (2,) or (2, k)): the ``(1 -/+ confidence) / 2`` quantiles
+    (linear interpolation, as ``np.quantile``) of the statistic over the resamples. Every sample must hold
+    two or more values (scipy refuses fewer; callers hold single values fixed instead).
+    """
+    result = stats.bootstrap(tuple(samples), statistic, n_resamples=n_resamples, batch=batch, vectorized=True,
+                             paired=False, axis=-1, confidence_level=float(confidence), method="percentile",
+                             rng=rng)
+    return np.array([result.confidence_interval.low, result.confidence_interval.high], dtype=float)
+
+
+def bootstrap_mean_ci(values, n_resamples: int = 2000, confidence: float = 0.95,
+                      rng: np.random.Generator | int = 0) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of a 1-d sample (``scipy.stats.bootstrap``).
+
+    ``values``: the sample (e.g. one policy's completion per episode, or paired differences); NaN and
+    infinite values raise ``ValueError``. ``rng``: a ``numpy.random.Generator`` (consumed, so that a caller
+    drawing several intervals from one generator gets distinct resamples) or an integer seed
+    (``numpy.random.Generator(PCG64(seed))``). A sample of one value, or of identical values, has every
+    resample equal to itself: ``(mean, mean)`` is returned without resampling (scipy refuses a sample of
+    one value).
+    """
+    array = np.asarray(values, dtype=float).ravel()
+    if array.size < 1 or not np.isfinite(array).all():
+        raise ValueError(f"values must be a non-empty sample of finite numbers, got {array.size} values")
+    _check_bootstrap_args(n_resamples, confidence)
+    if np.all(array == array[0]):
+        point = float(np.mean(array))
+        return point, point
+    rng = rng if isinstance(rng, np.random.Generator) else _generator(int(rng))
+    low, high = _percentile_bootstrap([array], np.mean, n_resamples, confidence, rng,
+                                      _chunk_size(n_resamples, array.size))
+    return float(low), float(high)
+
+
+def _fixed(scores: np.ndarray) -> bool:
+    """Whether every stratified resample of ``scores`` equals ``scores`` (one run, or every column constant)."""
+    return bool(np.all(scores == scores[0]))
+
+
+def _stratified(scores: np.ndarray, statistic: Callable[[np.ndarray], np.ndarray], n_resamples: int,
+                confidence: float, seed: int) -> np.ndarray:
+    """Stratified bootstrap of ``statistic`` through ``scipy.stats.bootstrap`` -> ``[low, high]`` per value.
+
+    The stratified bootstrap (rliable's ``StratifiedBootstrap``) draws, for every resample, ``n_runs`` runs
+    with replacement independently within each task column. That is scipy's multi-sample bootstrap with
+    each task column as one sample and ``paired=False`` (each sample resampled independently, to its own
+    size); the statistic sees the resampled columns side by side again, as a (n_runs, n_tasks) matrix.
+    ``statistic`` maps a batch of shape (b, n_runs, n_tasks) to (b,) or (k, b). Resamples are processed in
+    batches of at most ``_CHUNK_ELEMENTS`` scores (a fixed function of the shape, so results depend only on
+    the seed).
+    """
+
+    def on_matrices(*columns: np.ndarray, axis: int = -1) -> np.ndarray:
+        matrices = np.stack(columns, axis=-1)  # (..., n_runs, n_tasks)
+        flat = matrices.reshape(-1, *matrices.shape[-2:])
+        values = np.asarray(statistic(flat), dtype=float)
+        return values.reshape(*values.shape[:-1], *matrices.shape[:-2])
+
+    return _percentile_bootstrap(list(scores.T), on_matrices, n_resamples, confidence, _generator(seed),
+                                 _chunk_size(n_resamples, scores.size))
 
 
 def stratified_bootstrap_samples(scores, n_resamples: int = 2000, seed: int = 0) -> np.ndarray:
@@ -191,12 +249,22 @@ def stratified_bootstrap_samples(scores, n_resamples: int = 2000, seed: int = 0)
 
     ``scores``: shape (n_runs, n_tasks). Each resample draws ``n_runs`` runs with replacement
     independently within each task column (tasks are strata, as in rliable's ``StratifiedBootstrap``).
-    These are exactly the matrices that :func:`stratified_bootstrap_ci` evaluates for the same ``seed``.
+    These are exactly the matrices that :func:`stratified_bootstrap_ci` evaluates for the same ``seed``:
+    they are recorded from the same ``scipy.stats.bootstrap`` call. With one run (or constant columns)
+    every resample is the data.
     """
     array = _as_scores(scores)
     _check_bootstrap_args(n_resamples, 0.5)
-    chunk = _chunk_size(n_resamples, array.size)
-    return np.concatenate(list(_stratified_chunks(_generator(seed), array, n_resamples, chunk)), axis=0)
+    if _fixed(array):
+        return np.repeat(array[None], n_resamples, axis=0)
+    seen: list[np.ndarray] = []
+
+    def record(batch: np.ndarray) -> np.ndarray:
+        seen.append(batch.copy())
+        return batch.mean(axis=(1, 2))
+
+    _stratified(array, record, n_resamples, 0.5, seed)
+    return np.concatenate(seen, axis=0)
 
 
 #: statistics with a vectorized form over a batch of resamples (others are applied resample by resample)
@@ -214,19 +282,14 @@ def _apply(statistic: Callable, batch: np.ndarray) -> np.ndarray:
     return np.fromiter((float(statistic(sample)) for sample in batch), dtype=float, count=batch.shape[0])
 
 
-def _bootstrap_distribution(scores: np.ndarray, statistics: Sequence[Callable], n_resamples: int,
-                            seed: int) -> np.ndarray:
-    """Values of each statistic on the same stratified resamples -> shape (n_resamples, len(statistics))."""
-    chunk = _chunk_size(n_resamples, scores.size)
-    parts = [np.stack([_apply(statistic, batch) for statistic in statistics], axis=1)
-             for batch in _stratified_chunks(_generator(seed), scores, n_resamples, chunk)]
-    return np.concatenate(parts, axis=0)
-
-
-def _percentile_interval(distribution: np.ndarray, confidence: float) -> np.ndarray:
-    """Percentile interval per column of a (n_resamples, k) distribution -> shape (2, k)."""
-    alpha = (1.0 - float(confidence)) / 2.0
-    return np.quantile(distribution, [alpha, 1.0 - alpha], axis=0)
+def _stratified_intervals(scores: np.ndarray, statistics: Sequence[Callable], n_resamples: int,
+                          confidence: float, seed: int) -> np.ndarray:
+    """Percentile intervals of several statistics on the same stratified resamples -> shape (2, k)."""
+    if _fixed(scores):
+        points = np.array([float(statistic(scores)) for statistic in statistics])
+        return np.stack([points, points])
+    return _stratified(scores, lambda batch: np.stack([_apply(s, batch) for s in statistics]), n_resamples,
+                       confidence, seed)
 
 
 def stratified_bootstrap_ci(scores, statistic: Callable = interquartile_mean, n_resamples: int = 2000,
@@ -237,21 +300,17 @@ def stratified_bootstrap_ci(scores, statistic: Callable = interquartile_mean, n_
     (e.g. :func:`interquartile_mean`, :func:`mean_score`; these two and ``np.mean`` are evaluated
     vectorized over all resamples, any other callable once per resample). Each of the ``n_resamples``
     resamples draws ``n_runs`` runs with replacement independently within each task column (tasks are
-    strata; rliable's ``StratifiedBootstrap``); all resample indices are drawn at once from
-    ``numpy.random.Generator(PCG64(seed))``, so the interval is deterministic for a given seed. Returns
-    ``(low, high)``, the ``(1 - confidence) / 2`` and ``(1 + confidence) / 2`` quantiles of the statistic
-    over the resamples.
+    strata; rliable's ``StratifiedBootstrap``): ``scipy.stats.bootstrap`` with one sample per task column,
+    ``paired=False``, ``method="percentile"``, ``rng=numpy.random.Generator(PCG64(seed))``, so the interval
+    is deterministic for a given seed. Returns ``(low, high)``, the ``(1 - confidence) / 2`` and
+    ``(1 + confidence) / 2`` quantiles of the statistic over the resamples.
 
-    With ``n_runs == 1`` every resample equals the data: ``(point, point)`` is returned, with
-    ``point = statistic(scores)``, without resampling.
+    With ``n_runs == 1`` (or when every run scores the same on each task) every resample equals the data:
+    ``(point, point)`` is returned, with ``point = statistic(scores)``, without resampling.
     """
     array = _as_scores(scores)
     _check_bootstrap_args(n_resamples, confidence)
-    if array.shape[0] == 1:
-        point = float(statistic(array))
-        return point, point
-    low, high = _percentile_interval(_bootstrap_distribution(array, [statistic], n_resamples, seed),
-                                     confidence)[:, 0]
+    low, high = _stratified_intervals(array, [statistic], n_resamples, confidence, seed)[:, 0]
     return float(low), float(high)
 
 
@@ -261,26 +320,32 @@ def probability_of_improvement_ci(scores_x, scores_y, n_resamples: int = 2000, c
 
     ``scores_x``: (n_runs_x, n_tasks), ``scores_y``: (n_runs_y, n_tasks). Each resample draws the runs of
     X and, independently, the runs of Y with replacement within each task column (rliable's
-    ``StratifiedIndependentBootstrap``), and evaluates P(X > Y) on the pair. Deterministic for a given
-    ``seed``. Returns ``(low, high)``. If both policies have a single run, the point estimate is returned
-    at both ends; if only one has, only the other one varies.
+    ``StratifiedIndependentBootstrap``), and evaluates P(X > Y) on the pair: ``scipy.stats.bootstrap`` with
+    the ``2 * n_tasks`` columns as independent samples (``paired=False``, ``method="percentile"``).
+    Deterministic for a given ``seed``. Returns ``(low, high)``. If both policies have a single run (or
+    constant columns), the point estimate is returned at both ends; if only one has, only the other one
+    varies (it is held fixed outside the resampling).
     """
     x = _as_scores(scores_x, "scores_x")
     y = _as_scores(scores_y, "scores_y")
     _same_tasks(x, y)
     _check_bootstrap_args(n_resamples, confidence)
-    if x.shape[0] == 1 and y.shape[0] == 1:
+    fixed_x, fixed_y = _fixed(x), _fixed(y)
+    if fixed_x and fixed_y:
         point = probability_of_improvement(x, y)
         return point, point
-    rng = _generator(seed)
-    chunk = _chunk_size(n_resamples, (x.shape[0] + y.shape[0]) * x.shape[1])
-    values = []
-    for start in range(0, n_resamples, chunk):
-        size = min(chunk, n_resamples - start)
-        bx = next(_stratified_chunks(rng, x, size, size))
-        by = next(_stratified_chunks(rng, y, size, size))
-        values.append(_poi_per_task(bx, by).mean(axis=-1))
-    low, high = _percentile_interval(np.concatenate(values)[:, None], confidence)[:, 0]
+    n_tasks = x.shape[1]
+
+    def poi(*columns: np.ndarray, axis: int = -1) -> np.ndarray:
+        bx = x if fixed_x else np.stack(columns[:n_tasks], axis=-1)
+        by = y if fixed_y else np.stack(columns[-n_tasks:], axis=-1)
+        batch = np.broadcast_shapes(bx.shape[:-2], by.shape[:-2])
+        bx, by = np.broadcast_to(bx, batch + bx.shape[-2:]), np.broadcast_to(by, batch + by.shape[-2:])
+        return _poi_per_task(bx, by).mean(axis=-1)
+
+    columns = ([] if fixed_x else list(x.T)) + ([] if fixed_y else list(y.T))
+    low, high = _percentile_bootstrap(columns, poi, n_resamples, confidence, _generator(seed),
+                                      _chunk_size(n_resamples, (x.shape[0] + y.shape[0]) * n_tasks))
     return float(low), float(high)
 
 
@@ -347,11 +412,8 @@ def aggregate_table(frame: pd.DataFrame, policy_col: str = "policy", run_col: st
     for policy, matrix in score_matrices(frame, policy_col, run_col, task_cols, score_col).items():
         scores = matrix.to_numpy(dtype=float)
         iqm, mean = interquartile_mean(scores), mean_score(scores)
-        if scores.shape[0] == 1:
-            (iqm_low, mean_low), (iqm_high, mean_high) = (iqm, mean), (iqm, mean)
-        else:
-            distribution = _bootstrap_distribution(scores, [interquartile_mean, mean_score], n_resamples, seed)
-            (iqm_low, mean_low), (iqm_high, mean_high) = _percentile_interval(distribution, confidence)
+        (iqm_low, mean_low), (iqm_high, mean_high) = _stratified_intervals(
+            scores, [interquartile_mean, mean_score], n_resamples, confidence, seed)
         rows.append({"policy": policy, "n_runs": scores.shape[0], "n_tasks": scores.shape[1],
                      "iqm": iqm, "iqm_low": float(iqm_low), "iqm_high": float(iqm_high),
                      "mean": mean, "mean_low": float(mean_low), "mean_high": float(mean_high)})

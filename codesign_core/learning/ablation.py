@@ -194,6 +194,11 @@ def paired_seed_difference(evaluation: pd.DataFrame, reference: str, other: str,
     resample draws the evaluation cells (instances) with replacement, then, within each drawn cell, the
     training seeds with replacement (``numpy.random.Generator(PCG64(seed))``, deterministic). Returns
     ``{"pairs", "mean_difference", "ci_low", "ci_high"}``.
+
+    Hand-written, not ``scipy.stats.bootstrap``: scipy resamples the observations *within* each of a fixed
+    set of samples (independently, or by shared indices when ``paired``), so it cannot first draw *which*
+    samples (the instances) enter a resample, with repeats, and then redraw the seeds inside each drawn one;
+    that nesting is what lets the interval reflect the instances as well as the seeds.
     """
     keys = ["training_seed", *CELL_COLUMNS]
     cells = evaluation.groupby(["policy", *keys], sort=True)["completion_rate"].mean()

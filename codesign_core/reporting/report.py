@@ -23,6 +23,7 @@ import pandas as pd
 from codesign_core.config import CASES
 from codesign_core.evaluation.harness import paired_difference, summarize
 from codesign_core.evaluation.policies import LEARNED_KINDS
+from codesign_core.evaluation.statistics import bootstrap_mean_ci
 from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
@@ -291,7 +292,8 @@ def single_vs_multi_robot(evaluation: pd.DataFrame, policy: str = CODESIGN, resa
                           seed: int = 0) -> pd.DataFrame:
     """Per task count: the multi-robot team's completion minus the single robot's, both played by
     ``policy`` on the same instances (paired by ``instance_digest``, and by training seed), with a 95 %
-    bootstrap interval of the mean difference. Empty for a table without instance digests (older runs)."""
+    bootstrap interval of the mean difference (:func:`~codesign_core.evaluation.statistics.bootstrap_mean_ci`).
+    Empty for a table without instance digests (older runs)."""
     if "instance_digest" not in evaluation or not {"mrta", "srta"} <= set(evaluation["case"]):
         return pd.DataFrame()
     rows = evaluation[evaluation["policy"] == policy]
@@ -303,11 +305,10 @@ def single_vs_multi_robot(evaluation: pd.DataFrame, policy: str = CODESIGN, resa
     out = []
     for n_tasks, group in paired.groupby(level="n_tasks"):
         delta = (group["completion_rate"] - group["completion_rate_single"]).to_numpy()
-        means = rng.choice(delta, size=(resamples, delta.size)).mean(axis=1)
+        low, high = bootstrap_mean_ci(delta, resamples, 0.95, rng)
         out.append({"n_tasks": int(n_tasks), "n_uavs": int(group["n_uavs"].iloc[0]), "pairs": delta.size,
                     "multi": group["completion_rate"].mean(), "single": group["completion_rate_single"].mean(),
-                    "mean_difference": delta.mean(), "ci_low": np.quantile(means, 0.025),
-                    "ci_high": np.quantile(means, 0.975)})
+                    "mean_difference": delta.mean(), "ci_low": low, "ci_high": high})
     return pd.DataFrame(out)
 
 
@@ -363,20 +364,28 @@ def write_figures(run: RunResults) -> dict[str, Path]:
 
 
 # ------------------------------------------------------------------------------------------------ text
+def _cell(value, form: str | None) -> str:
+    """One table cell as text: ``format(value, form)`` for a finite number given a format, else ``str``;
+    a ``|`` is escaped (it would end the cell)."""
+    if form is not None and isinstance(value, (int, float, np.integer, np.floating)) and np.isfinite(value):
+        text = format(value, form)
+    else:
+        text = str(value)
+    return text.replace("|", "\\|")
+
+
 def _markdown_table(frame: pd.DataFrame, formats: dict[str, str] | None = None) -> str:
+    """``frame`` as a Markdown (pipe) table through ``DataFrame.to_markdown`` (tabulate), no index.
+
+    Every cell is made text first (:func:`_cell`, with ``formats[column]`` for numbers of that column), and
+    tabulate is told not to re-read numbers (``disable_numparse``) nor strip spaces, so that what the report
+    writes (``0.882 [0.873, 0.891]``, ``0.100``) is exactly what the table shows."""
     formats = formats or {}
-    header = "| " + " | ".join(frame.columns) + " |"
-    rule = "|" + "|".join("---" for _ in frame.columns) + "|"
-    lines = [header, rule]
-    for row in frame.itertuples(index=False):
-        cells = []
-        for column, value in zip(frame.columns, row):
-            if column in formats and isinstance(value, (int, float, np.integer, np.floating)) and np.isfinite(value):
-                cells.append(format(value, formats[column]))
-            else:
-                cells.append(str(value))
-        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
-    return "\n".join(lines)
+    cells = [[_cell(value, formats.get(column)) for value in frame.iloc[:, i]]
+             for i, column in enumerate(frame.columns)]
+    text = pd.DataFrame(dict(enumerate(cells)), index=range(len(frame)), columns=range(frame.shape[1]))
+    headers = [str(column).replace("|", "\\|") for column in frame.columns]
+    return text.to_markdown(index=False, headers=headers, disable_numparse=True, preserve_whitespace=True)
 
 
 def _completion_markdown(summary: pd.DataFrame) -> str:
