@@ -88,10 +88,11 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "target_kl 0.02)"),
     Variant("imitation-target-kl", {"imitation_decisions": 65536, "imitation_epochs": 8, "target_kl": 0.02},
             "the warm start, then PPO with target_kl 0.02, so that no update moves far from the clone"),
-    Variant("imitation-ortools", {"imitation_decisions": 65536, "imitation_epochs": 8,
-                                  "imitation_teacher": "ortools", "target_kl": 0.02},
-            "imitation-target-kl with the OR-Tools planner as the teacher (100 solutions per instance) "
-            "instead of nearest-feasible"),
+    Variant("imitation-ortools", {"imitation_decisions": 32768, "imitation_epochs": 12,
+                                  "imitation_teacher": "ortools", "imitation_ortools_solutions": 50,
+                                  "target_kl": 0.02},
+            "imitation-target-kl with the OR-Tools planner as the teacher (50 solutions per instance; 32,768 "
+            "decisions and 12 epochs, as its plans cost about 2 s of one core per episode)"),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
