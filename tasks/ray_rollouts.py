@@ -59,7 +59,7 @@ class RayTalentVecEnv(VecEnv):
             from tasks.ray_cluster import ray_init_arguments
 
             address, kwargs = ray_init_arguments(workers, ray_address)
-            ray.init(address=address, **kwargs)
+            ray.init(**({"address": address} if address else {}), **kwargs)
         self._ray = ray
         per = num_envs // workers
         actor = ray.remote(num_cpus=1)(_Worker)

@@ -9,7 +9,8 @@ def test_local_cluster_is_sized_and_quiet(monkeypatch):
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     monkeypatch.setenv("PREFECT_API_URL", "http://127.0.0.1:4200/api")
     address, kwargs = ray_init_arguments(3)
-    assert address is None and kwargs["num_cpus"] == 3 and kwargs["include_dashboard"] is False
+    assert address is None and kwargs["address"] == "local"  # its own cluster, never another process's
+    assert kwargs["num_cpus"] == 3 and kwargs["include_dashboard"] is False
     env = kwargs["runtime_env"]["env_vars"]
     assert env["PREFECT_API_URL"] == "http://127.0.0.1:4200/api" and WORKER_ENV.items() <= env.items()
 
