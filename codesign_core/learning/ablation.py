@@ -93,6 +93,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
                                   "target_kl": 0.02},
             "imitation-target-kl with the OR-Tools planner as the teacher (50 solutions per instance; 32,768 "
             "decisions and 12 epochs, as its plans cost about 2 s of one core per episode)"),
+    Variant("imitation-ortools-no-kl", {"imitation_decisions": 32768, "imitation_epochs": 12,
+                                        "imitation_teacher": "ortools", "imitation_ortools_solutions": 50},
+            "imitation-ortools without the KL early stop (PPO as in the default after the clone)"),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
