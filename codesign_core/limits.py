@@ -10,8 +10,14 @@ yet small enough that no arithmetic overflows:
 
 * :data:`MAX_RANGE_KM` = 1000 km, :data:`MAX_SPEED_KMH` = 500 km/h, :data:`MAX_CAPACITY` = 1000 packages.
 
-Evaluation scales (``TASKSxUAVS``): :data:`MAX_TASKS` = 10,000 tasks and :data:`MAX_UAVS` = 1,000 UAVs
-per episode.
+Evaluation scales (``TASKSxUAVS``): :data:`MAX_TASKS` = 1,000 tasks and :data:`MAX_UAVS` = 1,000 UAVs
+per episode, chosen from the measured memory of an evaluation chunk (docs/environment.md, "Scale limits";
+``benchmarks/scale_latency.py``). A learned policy encodes a chunk's instances at once, and its graph
+encoder holds about 14 float32 arrays of N x N per episode: 56 N² bytes, 53.5 MiB per episode at 1,000
+tasks, so the default chunk of 25 episodes peaks at 1.3 GiB (two side by side on 2 cores: 2.6 GiB), while
+2,000 tasks would need 5.2 GiB per chunk and 10,000 tasks 130 GiB. The heuristics and the core need
+O(N + R) bytes per episode. UAVs cost O(R) per episode and per decision (peer embeddings of width 128),
+far less than tasks; 1,000 UAVs is ten times the largest benchmarked team (1000x100).
 
 Files: YAML and JSON inputs are read up to :data:`MAX_TEXT_FILE_BYTES` (16 MiB) and may nest at most
 :data:`MAX_NESTING_DEPTH` (64) levels; checkpoints up to :data:`MAX_CHECKPOINT_BYTES` (1 GiB) on disk and
@@ -31,8 +37,9 @@ MAX_RANGE_KM: float = 1000.0
 MAX_SPEED_KMH: float = 500.0
 #: largest package capacity of a UAV, packages
 MAX_CAPACITY: int = 1000
-#: most tasks of one episode (an evaluation scale, the gymnasium environment)
-MAX_TASKS: int = 10_000
+#: most tasks of one episode (an evaluation scale, the gymnasium environment): a learned policy's chunk of 25
+#: episodes at this size peaks at 1.3 GiB (56 N² bytes per episode, measured)
+MAX_TASKS: int = 1_000
 #: most UAVs of one episode
 MAX_UAVS: int = 1_000
 #: largest YAML or JSON input file, bytes (16 MiB)

@@ -26,7 +26,7 @@ TALENT_COLUMNS: tuple[str, ...] = ("range_km", "speed_kmh", "capacity")
 
 @dataclass(frozen=True, order=True)
 class Scale:
-    """A team/task scale: ``n_tasks`` tasks in [1, 10,000], ``n_uavs`` UAVs in [1, 1,000]
+    """A team/task scale: ``n_tasks`` tasks in [1, 1,000], ``n_uavs`` UAVs in [1, 1,000]
     (:data:`~codesign_core.limits.MAX_TASKS`, :data:`~codesign_core.limits.MAX_UAVS`); ``ValueError`` otherwise."""
 
     n_tasks: int
@@ -43,8 +43,9 @@ class Scale:
 def parse_scales(text: str) -> list[Scale]:
     """``"50x5,100x10"`` -> scales; raises ``ValueError`` naming the malformed entry.
 
-    Each scale is ``TASKSxUAVS`` with 1 to 10,000 tasks and 1 to 1,000 UAVs (:data:`MAX_TASKS`,
-    :data:`MAX_UAVS`): a bigger episode would not fit in memory or time.
+    Each scale is ``TASKSxUAVS`` with 1 to 1,000 tasks and 1 to 1,000 UAVs (:data:`MAX_TASKS`,
+    :data:`MAX_UAVS`): a learned policy's memory grows with the square of the task count (56 N² bytes per
+    episode), and at the limit a chunk of 25 episodes peaks at 1.3 GiB (:mod:`codesign_core.limits`).
     """
     scales = []
     for part in str(text).split(","):
@@ -53,7 +54,7 @@ def parse_scales(text: str) -> list[Scale]:
             raise ValueError(f"malformed scale '{part.strip()}': expected TASKSxUAVS with both >= 1, e.g. 50x5")
         if int(match[1]) > MAX_TASKS or int(match[2]) > MAX_UAVS:
             raise ValueError(f"scale '{part.strip()}' is too large: at most {MAX_TASKS:,} tasks and "
-                             f"{MAX_UAVS:,} UAVs per scale")
+                             f"{MAX_UAVS:,} UAVs per scale (memory grows with tasks squared; docs/environment.md)")
         scales.append(Scale(int(match[1]), int(match[2])))
     if len(set(scales)) != len(scales):
         raise ValueError(f"duplicate scale in '{text}'")
