@@ -145,7 +145,9 @@ class EvaluationConfig(_Strict):
         "OR-Tools plays the first N instances of each scale (the slowest policy by far; None: all of them); "
         "comparisons with it pair on those instances"))
     allow_late_arrivals: bool = False
-    executor: Literal["threads", "processes", "ray"] = "ray"
+    executor: Literal["auto", "threads", "processes", "ray"] = Field("auto", description=(
+        "where the chunks run; auto: in process (threads) for a small evaluation, Ray for a large one or when a "
+        "Ray address is given (flows/executors.py: evaluation_executor)"))
     animation_frames: int = Field(150, ge=0, le=2000, description=(
         "frames of the report's episode animation per case (the co-design and nearest-feasible side by side "
         "on one instance of the training scale, docs/render.md); 0: none"))

@@ -23,7 +23,7 @@ from codesign_core.learning.ablation import (
 )
 from codesign_core.reporting.report import ReportInputError, load_run
 from flows.evaluate import evaluate_policies
-from flows.executors import with_executor
+from flows.executors import on_evaluation_executor
 from tasks.report import report
 from tasks.reproduce import learned_talents
 from tasks.train import train_policy
@@ -47,18 +47,20 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
     for future in futures:
         future.result()
 
-    evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
+    def evaluate(policies: list[str], talents: list[float], folder: Path) -> dict[str, str]:
+        return on_evaluation_executor(evaluate_policies, cfg, policies)(cfg, policies, talents, str(folder))
+
     tables = []
     for seed in seeds:
         folders = [item.folder for item in plan if item.seed == seed]  # the default first
-        paths = evaluate(cfg, [str(f) for f in folders], learned_talents(str(folders[0])),
-                         str(out / "evaluation" / f"seed-{seed}"))
+        paths = evaluate([str(f) for f in folders], learned_talents(str(folders[0])),
+                         out / "evaluation" / f"seed-{seed}")
         table = label_variants(read_table(Path(paths["evaluation"]), "evaluation"))
         table.insert(0, "training_seed", seed)
         tables.append(table)
         for item in (item for item in plan if item.seed == seed):  # the greedy rule on each variant's team
-            paths = evaluate(cfg, [NEAREST], learned_talents(str(item.folder)),
-                             str(out / "evaluation" / f"seed-{seed}" / f"{NEAREST}-{item.variant}"))
+            paths = evaluate([NEAREST], learned_talents(str(item.folder)),
+                             out / "evaluation" / f"seed-{seed}" / f"{NEAREST}-{item.variant}")
             table = label_nearest(read_table(Path(paths["evaluation"]), "evaluation"), item.variant)
             table.insert(0, "training_seed", seed)
             tables.append(table)

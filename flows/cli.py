@@ -67,8 +67,9 @@ def run(
     config: opt.ConfigOpt = None,
     seed: opt.SeedOpt = None,
     executor: Annotated[opt.Executor | None, typer.Option(
-        help="Where the NSGA-II runs go: threads (default), processes, ray. Trainings and evaluations "
-             "use training.executor and evaluation.executor (Ray by default).")] = None,
+        help="Where the NSGA-II runs go: threads (default), processes, ray. Trainings use training.executor "
+             "(Ray by default), evaluations evaluation.executor (auto by default: see `codesign evaluate --help`).")
+    ] = None,
     workers: opt.WorkersOpt = None,
     ray_address: Annotated[str | None, typer.Option(
         help="An existing Ray cluster for every Ray stage (default: RAY_ADDRESS, else a local one).")] = None,
@@ -108,7 +109,7 @@ def evaluate(
         help="OR-Tools search budget per instance, in solutions (deterministic).")] = None,
     ortools_time_limit: Annotated[float | None, typer.Option(
         help="Safety cap in seconds on one OR-Tools search (a capped plan depends on the machine).")] = None,
-    executor: opt.ExecutorOpt = None,
+    executor: opt.EvaluationExecutorOpt = None,
     workers: opt.WorkersOpt = None,
     ray_address: opt.RayOpt = None,
     force: opt.ForceOpt = False,
@@ -118,8 +119,8 @@ def evaluate(
     Episode seeds of each scale derive from --seed, so every policy, in this run or another with the
     same seed, plays the same instances. A --policy PATH (checkpoint or training folder) plays with its
     learned (or pinned) talents; without --talents the heuristics get the first checkpoint's talents. Chunks
-    of episodes run in parallel (Ray by default) and are cached: an interrupted evaluation resumes without
-    replaying finished chunks.
+    of episodes run in parallel (--executor auto: in process for a small evaluation, on Ray for a large one)
+    and are cached: an interrupted evaluation resumes without replaying finished chunks.
     """
     policies, team = inputs.evaluation_policies(policy, talents)
     scale_list = inputs.scale_labels(scales)
@@ -127,8 +128,9 @@ def evaluate(
     evaluation = {"scales": scale_list, "episodes": episodes, "ortools_time_limit_s": ortools_time_limit,
                   "ortools_solution_limit": ortools_solution_limit, "executor": execution.pop("executor")}
     cfg = resolve_config(preset.value, config, {"seed": seed, "evaluation": evaluation, "execution": execution})
-    runner.run_in_folder(cfg, out, "evaluate", runner.evaluation_flow(cfg, policies, team, out), force=force,
-                         arguments=inputs.evaluation_identity(policies, team), executor=cfg.evaluation.executor)
+    where = runner.evaluation_executor(cfg, policies)  # auto: threads or ray
+    runner.run_in_folder(cfg, out, "evaluate", runner.evaluation_flow(cfg, policies, team, out, where), force=force,
+                         arguments=inputs.evaluation_identity(policies, team), executor=where)
 
 
 @app.command()

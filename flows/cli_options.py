@@ -11,6 +11,8 @@ from typing import Annotated
 
 import typer
 
+from flows.executors import AUTO_RAY_MIN_WORK_S
+
 
 class Preset(str, Enum):
     smoke = "smoke"
@@ -24,6 +26,15 @@ class Case(str, Enum):
 
 
 class Executor(str, Enum):
+    threads = "threads"
+    processes = "processes"
+    ray = "ray"
+
+
+class EvaluationExecutor(str, Enum):
+    """Where an evaluation's chunks run: ``auto`` picks threads or ray (``flows.executors.evaluation_executor``)."""
+
+    auto = "auto"
     threads = "threads"
     processes = "processes"
     ray = "ray"
@@ -48,6 +59,13 @@ ExecutorOpt = Annotated[
     Executor | None,
     typer.Option(help="Where parallel tasks run: threads (default, fastest on small machines), processes, ray."),
 ]
+EvaluationExecutorOpt = Annotated[EvaluationExecutor | None, typer.Option(
+    "--executor", help=(
+        "Where the chunks of episodes run: auto (the default of evaluation.executor), threads, processes, ray. auto "
+        "runs them in this process (threads) when the evaluation's estimated work (episodes x tasks x a cost per task "
+        f"of each policy's kind) is under {AUTO_RAY_MIN_WORK_S:.0f} s of one core, and on Ray when it is larger or a "
+        "Ray address is given (--ray-address, execution.ray_address, RAY_ADDRESS): a local Ray cluster takes 10-15 s "
+        "to start on 2 cores, more than a small evaluation takes."))]
 WorkersOpt = Annotated[int | None, typer.Option(help="Parallel workers (default: CPU count).")]
 RayOpt = Annotated[str | None, typer.Option(help="Address of an existing Ray cluster (with --executor ray).")]
 RunDirOpt = Annotated[Path, typer.Option("--run", help="A finished run folder (from `codesign run`).")]

@@ -13,6 +13,7 @@ from flows import cli_options as opt
 from flows import command_inputs as inputs
 from flows import command_runner as runner
 from flows.cli_options import UsageError
+from flows.prefect_api import UI_HOST, UI_PORT
 
 
 def register(app: typer.Typer) -> None:
@@ -20,13 +21,14 @@ def register(app: typer.Typer) -> None:
 
     def ui(
         host: Annotated[str, typer.Option(
-            help="Interface to bind; anything but 127.0.0.1 exposes the UI to the network.")] = "127.0.0.1",
-        port: Annotated[int, typer.Option(min=1, max=65535, help="Port of the UI and API.")] = 4200,
+            help="Interface to bind; anything but 127.0.0.1 exposes the UI to the network.")] = UI_HOST,
+        port: Annotated[int, typer.Option(min=1, max=65535, help="Port of the UI and API.")] = UI_PORT,
     ) -> None:
-        """Start a Prefect server (UI + API) and print how to point runs at it.
+        """Start a Prefect server (UI + API) on the Prefect database of PREFECT_HOME. Stop with Ctrl-C.
 
-        In another shell, `export PREFECT_API_URL=http://HOST:PORT/api`; every `codesign` command then
-        reports to this server and its task graph shows in the UI. Stop with Ctrl-C.
+        While it runs, every `codesign` command of the same PREFECT_HOME reports to it without further
+        setting (it announces itself in PREFECT_HOME/codesign-ui.json) and prints its flow run's link;
+        PREFECT_API_URL, when set, still wins. Runs of earlier commands (on temporary servers) show too.
         """
         raise typer.Exit(runner.run_prefect_server(host, port))
 
@@ -38,8 +40,9 @@ def register(app: typer.Typer) -> None:
         """Serve the reproduction's deployments from this process: smoke-on-demand, quick-on-demand and
         paper-weekly (cron, default Sundays 02:00 UTC). One flow run at a time.
 
-        Needs a Prefect server: `codesign ui` in another shell and `export PREFECT_API_URL=...`. Trigger a
-        run with `prefect deployment run 'reproduce-preset/quick-on-demand'` or from the UI.
+        Needs a Prefect server: `codesign ui` in another shell (found by itself), or PREFECT_API_URL. Trigger
+        a run from the UI, or with `PREFECT_API_URL=http://127.0.0.1:4200/api prefect deployment run
+        'reproduce-preset/quick-on-demand'` (Prefect's own CLI needs the variable).
         """
         inputs.check_serve_inputs(runs_root, paper_cron)
         runner.serve_deployments(runs_root, paper_cron)

@@ -166,15 +166,17 @@ def finished_run(run_dir: Path) -> RunResults:
 
 
 def check_serve_inputs(runs_root: Path, paper_cron: str) -> None:
-    """Refuse a bad ``serve --paper-cron``, an unusable ``--runs-root``, and a missing Prefect server."""
+    """Refuse a bad ``serve --paper-cron``, an unusable ``--runs-root``, and a missing Prefect server (neither
+    ``PREFECT_API_URL`` nor a running ``codesign ui``: :func:`flows.prefect_api.lasting_server`)."""
     from prefect.client.schemas.schedules import CronSchedule
-    from prefect.settings import PREFECT_API_URL
     from pydantic import ValidationError
+
+    from flows.prefect_api import lasting_server
 
     try:
         CronSchedule(cron=paper_cron)
     except ValidationError:
         raise UsageError(f"--paper-cron '{paper_cron}' is not a valid cron expression") from None
     check_out_path(runs_root, "--runs-root")
-    if not PREFECT_API_URL.value():
-        raise UsageError("no Prefect server: start one with `codesign ui` and export PREFECT_API_URL")
+    if lasting_server() is None:
+        raise UsageError("no Prefect server: start one with `codesign ui` (or export PREFECT_API_URL)")

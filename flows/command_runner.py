@@ -21,7 +21,7 @@ from pydantic import ValidationError
 from codesign_core.config import ConfigError, RunConfig, format_validation_error
 from codesign_core.io import CorruptFileError
 from codesign_core.output_folder import folder_lock, prepared_folder, remove_if_without_results
-from flows.cli_options import Executor, UsageError
+from flows.cli_options import EvaluationExecutor, Executor, UsageError
 from flows.interrupts import (
     exit_after_interrupt,
     install_signal_handlers,
@@ -34,6 +34,12 @@ if TYPE_CHECKING:
     from codesign_core.reporting.report import RunResults
     from flows.command_inputs import AblationInputs
 
+#: the Prefect settings every command starts with, unless the environment sets them (benchmarks/small_command.py
+#: runs its bare flow under the same): no analytics, and up to 120 s for a temporary server to start on a busy machine
+PREFECT_DEFAULTS = {"PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+                    "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120"}
+
+
 def run_interruptibly(dispatch: Callable[[], int]) -> int:
     """Return ``dispatch()`` (a command line's exit code), run under codesign's SIGINT and SIGTERM handlers.
 
@@ -42,8 +48,8 @@ def run_interruptibly(dispatch: Callable[[], int]) -> int:
     signal number: 130 (SIGINT) or 143 (SIGTERM). Without one, the previous handlers are restored and an
     exception from ``dispatch`` propagates.
     """
-    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
-    os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
+    for name, value in PREFECT_DEFAULTS.items():
+        os.environ.setdefault(name, value)
     # Ray's C++ failure handler would turn SIGTERM into an abort (SIGABRT) before Python sees it
     os.environ.setdefault("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", "1")
     previous = install_signal_handlers()
@@ -61,12 +67,13 @@ def run_interruptibly(dispatch: Callable[[], int]) -> int:
     return code
 
 
-def execution_overrides(executor: Executor | None, workers: int | None, ray_address: str | None) -> dict[str, Any]:
+def execution_overrides(executor: Executor | EvaluationExecutor | None, workers: int | None,
+                        ray_address: str | None) -> dict[str, Any]:
     """The ``execution`` overrides of --executor, --workers and --ray-address (None: keep the config's).
 
-    A Ray address implies the Ray executor; with another executor it is bad input.
+    A Ray address implies the Ray executor (``auto`` included); with another executor it is bad input.
     """
-    if ray_address is not None and executor not in (None, Executor.ray):
+    if ray_address is not None and executor is not None and executor.value not in ("ray", "auto"):
         raise UsageError("--ray-address needs --executor ray")
     if ray_address is not None:
         executor = Executor.ray
@@ -118,29 +125,35 @@ def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any
     ``arguments`` are the command's inputs that identify its results beside ``cfg`` (a rerun with others
     is refused unless ``force``); ``inside`` is the one codesign folder ``out`` may lie in (a run folder);
     ``executor`` is where the flow's tasks run (default: ``cfg.execution.executor``), so that its workers
-    share one Prefect API; ``check`` is a read-only check of an existing ``out``, run before the claim and
-    again under its lock.
+    share one Prefect API (:func:`flows.prefect_api.command_server`: ``PREFECT_API_URL``, a running
+    ``codesign ui``, or a temporary server); ``check`` is a read-only check of an existing ``out``, run before
+    the claim and again under its lock.
 
     The services the flow needs are checked first, so nothing is written when they do not answer. A
     failure before any result leaves no folder behind that this command created; an interrupt (and any
-    failure after results exist) keeps everything, so rerunning the command resumes.
+    failure after results exist) keeps everything, so rerunning the command resumes. At the end it prints
+    where the results are and the link to the flow run that works after the command
+    (:func:`flows.prefect_api.run_link_line`).
     """
-    from flows.executors import shared_prefect_api
+    from flows.prefect_api import command_server, run_link_line, started_flow_runs
     from flows.services import check_services
 
     check_services(cfg, ray_address)
     if check is not None and out.is_dir():
         check()  # read-only, before the claim writes its marker and lock
+    earlier_runs = len(started_flow_runs())
     # the check again under the lock (another writer may have changed the folder), before config.yaml
     with prepared_folder(out, command, cfg, arguments, force, inside, check=check) as created:
         try:
-            with shared_prefect_api(executor or cfg.execution.executor):
+            with command_server(executor or cfg.execution.executor) as server:
                 run()
         except BaseException:
             if created and received_signal() is None:
                 remove_if_without_results(out)
             raise
     typer.echo(f"results in {out}")
+    if flow_runs := started_flow_runs()[earlier_runs:]:
+        typer.echo(run_link_line(server, flow_runs[0]))
 
 
 # the flows of the commands, each a callable for run_in_folder ------------------------------------------
@@ -148,8 +161,9 @@ def pareto_flow(cfg: RunConfig, case: str, out: Path) -> Callable[[], Any]:
     """The talent Pareto front and boundary model of ``case`` into ``out`` (NSGA-II on ``cfg.execution``)."""
     from flows.executors import with_executor
     from flows.pareto import talent_pareto
+    from flows.prefect_api import recorded
 
-    flow = with_executor(talent_pareto, cfg.execution)
+    flow = recorded(with_executor(talent_pareto, cfg.execution))
     return lambda: flow(cfg, case, str(out))
 
 
@@ -157,31 +171,43 @@ def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
     """The paper's reproduction into the run folder ``out``, its task results kept in the folder."""
     from codesign_core.run_folder import TASK_RESULTS
     from flows.executors import task_results_in
+    from flows.prefect_api import recorded
     from flows.reproduce import reproduce
+
+    flow = recorded(reproduce)
 
     def reproduction() -> None:
         with task_results_in(out / TASK_RESULTS):
-            reproduce(cfg, str(out))
+            flow(cfg, str(out))
 
     return reproduction
 
 
 def reproduction_executor(cfg: RunConfig) -> str:
     """The executor a reproduction shares its Prefect API for: the first of its stages' executors that is
-    not in-process threads (NSGA-II, evaluation, training), else threads."""
+    not in-process threads (NSGA-II, evaluation, training), else threads. An evaluation's ``auto`` counts:
+    it may run on Ray."""
     runners = {cfg.execution.executor, cfg.evaluation.executor, cfg.training.executor} - {"threads"}
     return next(iter(sorted(runners)), "threads")
 
 
-def evaluation_flow(cfg: RunConfig, policies: list[str], team: list[float], out: Path) -> Callable[[], Any]:
-    """The evaluation of ``policies`` flying ``team`` into ``out``, its chunks on ``cfg.evaluation.executor``."""
-    from flows.evaluate import evaluate_policies
-    from flows.executors import make_task_runner
+def evaluation_executor(cfg: RunConfig, policies: list[str]) -> str:
+    """Where the chunks of the evaluation of ``policies`` run: ``cfg.evaluation.executor``, ``auto`` resolved to
+    threads or ray (:func:`flows.executors.evaluation_executor`)."""
+    from flows.executors import evaluation_executor as resolve
 
-    ex = cfg.execution
-    flow = evaluate_policies.with_options(
-        task_runner=make_task_runner(cfg.evaluation.executor, ex.workers, ex.ray_address)
-    )
+    return resolve(cfg.evaluation, cfg.execution, policies)
+
+
+def evaluation_flow(cfg: RunConfig, policies: list[str], team: list[float], out: Path,
+                    executor: str) -> Callable[[], Any]:
+    """The evaluation of ``policies`` flying ``team`` into ``out``, its chunks on ``executor`` (threads,
+    processes or ray)."""
+    from flows.evaluate import evaluate_policies
+    from flows.executors import with_executor
+    from flows.prefect_api import recorded
+
+    flow = recorded(with_executor(evaluate_policies, cfg.execution, executor))
     return lambda: flow(cfg, policies, team, str(out))
 
 
@@ -189,10 +215,11 @@ def training_flow(cfg: RunConfig, out: Path, boundary: Path | None, pinned: list
                   rollouts: dict[str, Any] | None) -> Callable[[], Any]:
     """One training into ``out``: co-design against ``boundary`` (None: the preset's), or with the
     ``pinned`` talents; episodes in-process, or in the Ray actors of ``rollouts``."""
+    from flows.prefect_api import recorded
     from flows.train import train_flow
 
-    return lambda: train_flow(cfg, str(out), str(boundary) if boundary else None, pinned,
-                              rollouts)
+    flow = recorded(train_flow)
+    return lambda: flow(cfg, str(out), str(boundary) if boundary else None, pinned, rollouts)
 
 
 def nested_flow(cfg: RunConfig, run_dir: Path, candidates: int) -> Callable[[], Any]:
@@ -200,8 +227,9 @@ def nested_flow(cfg: RunConfig, run_dir: Path, candidates: int) -> Callable[[], 
     from codesign_core.run_folder import TASK_RESULTS
     from flows.executors import task_results_in, with_executor
     from flows.nested import nested_codesign
+    from flows.prefect_api import recorded
 
-    flow = with_executor(nested_codesign, cfg.execution, cfg.training.executor)
+    flow = recorded(with_executor(nested_codesign, cfg.execution, cfg.training.executor))
 
     def nested_search() -> None:
         with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
@@ -215,9 +243,10 @@ def ablation_flow(plan: AblationInputs, run_dir: Path) -> Callable[[], Any]:
     from codesign_core.run_folder import TASK_RESULTS
     from flows.ablate import ablate
     from flows.executors import task_results_in, with_executor
+    from flows.prefect_api import recorded
 
     cfg = plan.cfg
-    flow = with_executor(ablate, cfg.execution, cfg.training.executor)
+    flow = recorded(with_executor(ablate, cfg.execution, cfg.training.executor))
 
     def ablations() -> None:
         with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
@@ -229,22 +258,25 @@ def ablation_flow(plan: AblationInputs, run_dir: Path) -> Callable[[], Any]:
 def run_prefect_server(host: str, port: int) -> int:
     """Run a Prefect server (UI + API) on ``host:port`` until it stops; returns its exit code.
 
-    Warns when ``host`` exposes it to the network, refuses a port already in use, and prints how to point
-    runs at it.
+    Warns when ``host`` exposes it to the network, refuses a port already in use, and announces the server
+    (:func:`flows.prefect_api.announced_ui`), so that the commands of this PREFECT_HOME report to it.
     """
     import subprocess
 
     if host not in ("127.0.0.1", "localhost", "::1"):
         typer.echo(f"warning: binding {host} makes the Prefect UI and API reachable from the network, "
                    "without authentication", err=True)
+    from flows.prefect_api import announced_ui
     from flows.services import check_port_free
 
     check_port_free(host, port)
-    url = f"http://{host}:{port}"
-    typer.echo(f"Prefect UI: {url}\nIn another shell:  export PREFECT_API_URL={url}/api")
     command = [sys.executable, "-m", "prefect", "server", "start", "--host", host, "--port", str(port)]
-    env = {**os.environ, "PREFECT_SERVER_ANALYTICS_ENABLED": "false", "PREFECT_UI_API_URL": f"{url}/api"}
-    code = subprocess.call(command, env=env)  # an interrupt stops the server with the rest of the tree (main)
+    with announced_ui(host, port) as url:
+        typer.echo(f"Prefect UI: {url}\ncodesign commands of this PREFECT_HOME report to it (other Prefect clients: "
+                   f"export PREFECT_API_URL={url}/api)")
+        env = {**os.environ, "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+               "PREFECT_UI_API_URL": f"http://{host}:{port}/api"}  # where the browser finds the API
+        code = subprocess.call(command, env=env)  # an interrupt stops the server with the rest of the tree (main)
     if code != 0:
         typer.echo(f"error: the Prefect server stopped with exit code {code}", err=True)
     return code
@@ -261,9 +293,14 @@ def write_run_report(run: RunResults, run_dir: Path) -> None:
 
 def serve_deployments(runs_root: Path, paper_cron: str) -> None:
     """Serve the reproduction's deployments (run folders under ``runs_root``, the paper one on ``paper_cron``)
-    from this process, one flow run at a time, until interrupted."""
+    from this process, one flow run at a time, until interrupted, on the server of ``PREFECT_API_URL`` or of a
+    running ``codesign ui``."""
     from prefect import serve
 
     from flows.deployments import reproduction_deployments
+    from flows.prefect_api import lasting_server, reporting_to_lasting
 
-    serve(*reproduction_deployments(runs_root, paper_cron), limit=1)
+    if (server := lasting_server()) is None:
+        raise UsageError("no Prefect server: start one with `codesign ui` (or export PREFECT_API_URL)")
+    with reporting_to_lasting(server):
+        serve(*reproduction_deployments(runs_root, paper_cron), limit=1)

@@ -1,8 +1,9 @@
 """Where a flow's parallel tasks execute: Prefect task runners over threads, processes or Ray.
 
-Workers in other processes (a process pool, Ray) must all talk to *one* Prefect API. Without a server,
-each of them would start its own temporary one (6-15 s each), so :func:`shared_prefect_api` starts a
-single temporary server in the driver and exports ``PREFECT_API_URL`` before any worker starts.
+An evaluation may also say ``auto`` (the default of ``evaluation.executor``): :func:`evaluation_executor` then
+picks in-process threads for a small evaluation and Ray for a large one, or whenever a Ray cluster's address
+is given. Workers in other processes (a process pool, Ray) must all talk to *one* Prefect API: see
+:func:`flows.prefect_api.command_server`.
 """
 
 from __future__ import annotations
@@ -14,6 +15,17 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from tasks.ray_cluster import WORKER_ENV, ray_init_arguments  # noqa: F401  (WORKER_ENV: the workers' environment)
+
+#: ``auto`` runs an evaluation on Ray from this much estimated work, in seconds of one core. Starting a local
+#: Ray cluster and its workers costs about 10-15 s on 2 cores, and spreading the chunks over W workers saves at
+#: most (1 - 1/W) of the work (half of it on 2 cores), so Ray pays off from about twice its start-up.
+AUTO_RAY_MIN_WORK_S = 30.0
+#: rough seconds of one core per task of one episode, by kind of policy, rounded up from a quick run's
+#: evaluation timings on 2 cores (chunks of 25 episodes): the heuristics 1e-6 to 1.5e-5 s, a trained policy
+#: 8e-5 to 3e-4 s
+SECONDS_PER_TASK = {"heuristic": 2e-5, "learned": 3e-4}
+#: OR-Tools' rough seconds of one core per task and per solution of its search budget (the same run: 2e-5 to 9e-5 s)
+PLANNER_SECONDS_PER_TASK_AND_SOLUTION = 1e-4
 
 
 def make_task_runner(executor: str, workers: int | None = None, ray_address: str | None = None):
@@ -35,15 +47,6 @@ def make_task_runner(executor: str, workers: int | None = None, ray_address: str
     raise ValueError(f"unknown executor '{executor}' (choose from threads, processes, ray)")
 
 
-def _drain_prefect_workers(timeout_s: float = 10.0) -> None:
-    """Send queued logs and events before the server stops (else they retry against a dead server)."""
-    from prefect.events.worker import EventsWorker
-    from prefect.logging.handlers import APILogWorker
-
-    APILogWorker.drain_all(timeout=timeout_s)
-    EventsWorker.drain_all(timeout=timeout_s)
-
-
 def with_executor(flow, execution, executor: str | None = None):
     """``flow`` with the task runner of ``executor`` (default: ``execution.executor``), sized and
     addressed by ``execution`` (an ExecutionConfig)."""
@@ -52,34 +55,44 @@ def with_executor(flow, execution, executor: str | None = None):
     )
 
 
-@contextlib.contextmanager
-def shared_prefect_api(executor: str) -> Iterator[str | None]:
-    """Make every worker use one Prefect API; yields its URL (None: in-process threads need nothing).
+def estimated_evaluation_work_s(evaluation, policies: list[str]) -> float:
+    """Rough seconds of one core to play ``policies`` (policy words or checkpoint paths) under ``evaluation``
+    (an EvaluationConfig): episodes x tasks x the cost per task of the policy's kind (:data:`SECONDS_PER_TASK`;
+    OR-Tools: :data:`PLANNER_SECONDS_PER_TASK_AND_SOLUTION` x its solution limit, capped per episode by its
+    time limit, on the episodes it plays)."""
+    from codesign_core.evaluation.policies import REGISTRY
+    from codesign_core.vocabulary import parse_scales
 
-    If ``PREFECT_API_URL`` is already set (a real ``prefect server start``), it is used as is.
-    """
-    from prefect.settings import PREFECT_API_URL, temporary_settings
+    total = 0.0
+    for scale in parse_scales(",".join(evaluation.scales)):
+        for policy in policies:
+            kind = REGISTRY.get(str(policy), "learned")  # a word names a heuristic or the planner, a path a policy
+            if kind == "planner":
+                episodes = min(evaluation.episodes, evaluation.ortools_episodes or evaluation.episodes)
+                per_episode = min(scale.n_tasks * evaluation.ortools_solution_limit
+                                  * PLANNER_SECONDS_PER_TASK_AND_SOLUTION, evaluation.ortools_time_limit_s)
+            else:
+                episodes, per_episode = evaluation.episodes, scale.n_tasks * SECONDS_PER_TASK[kind]
+            total += episodes * per_episode
+    return total
 
-    configured = PREFECT_API_URL.value()
-    if executor == "threads" or configured:
-        yield configured
-        return
-    from prefect.server.api.server import SubprocessASGIServer
 
-    server = SubprocessASGIServer()
-    server.start()
-    previous = os.environ.get("PREFECT_API_URL")
-    os.environ["PREFECT_API_URL"] = server.api_url
-    try:
-        with temporary_settings({PREFECT_API_URL: server.api_url}):
-            yield server.api_url
-            _drain_prefect_workers()
-    finally:
-        if previous is None:
-            os.environ.pop("PREFECT_API_URL", None)
-        else:
-            os.environ["PREFECT_API_URL"] = previous
-        server.stop()
+def evaluation_executor(evaluation, execution, policies: list[str]) -> str:
+    """Where the chunks of an evaluation of ``policies`` run: ``evaluation.executor`` (an EvaluationConfig),
+    with ``auto`` resolved: ``ray`` when a Ray address is given (``execution.ray_address``, an ExecutionConfig,
+    or ``RAY_ADDRESS``) or the estimated work (:func:`estimated_evaluation_work_s`) is at least
+    :data:`AUTO_RAY_MIN_WORK_S`, else ``threads`` (in process: no cluster to start)."""
+    if evaluation.executor != "auto":
+        return evaluation.executor
+    if execution.ray_address or os.environ.get("RAY_ADDRESS"):
+        return "ray"
+    return "ray" if estimated_evaluation_work_s(evaluation, policies) >= AUTO_RAY_MIN_WORK_S else "threads"
+
+
+def on_evaluation_executor(flow, cfg, policies: list[str]):
+    """``flow`` (an evaluation flow) with the task runner where ``cfg``'s (a RunConfig's) evaluation of
+    ``policies`` runs (:func:`evaluation_executor`)."""
+    return with_executor(flow, cfg.execution, evaluation_executor(cfg.evaluation, cfg.execution, policies))
 
 
 @contextlib.contextmanager

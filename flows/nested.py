@@ -14,7 +14,7 @@ from codesign_core.learning.nested import nested_comparison, spread_designs
 from codesign_core.run_folder import seed_folder
 from codesign_core.vocabulary import TALENT_COLUMNS
 from flows.evaluate import evaluate_policies
-from flows.executors import with_executor
+from flows.executors import on_evaluation_executor
 from tasks.report import report
 from tasks.reproduce import learned_talents
 from tasks.train import train_policy
@@ -39,10 +39,10 @@ def nested_codesign(cfg: RunConfig, run_dir: str, candidates: int) -> dict[str, 
     codesign_dir = seed_folder(run / "mrta", cfg.seed) / "codesign"  # the run's first training seed
     scale = f"{cfg.training.n_tasks}x{cfg.training.n_uavs}"
     eval_config = cfg.model_copy(update={"evaluation": cfg.evaluation.model_copy(update={"scales": [scale]})})
-    evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
+    policies = [str(codesign_dir), *map(str, folders.values())]
+    evaluate = on_evaluation_executor(evaluate_policies, eval_config, policies)
     # every policy here is a checkpoint flying its own talents; the talents argument is for heuristics
-    paths = evaluate(eval_config, [str(codesign_dir), *map(str, folders.values())], learned_talents(str(codesign_dir)),
-                     str(out / "evaluation"))
+    paths = evaluate(eval_config, policies, learned_talents(str(codesign_dir)), str(out / "evaluation"))
     evaluation = read_table(Path(paths["evaluation"]), "evaluation")
     wall = {name: float(read_table(folder / "training_history.parquet", "training_history")["wall_s"].iloc[-1])
             for name, folder in {"codesign": codesign_dir, **folders}.items()}

@@ -23,7 +23,7 @@ from codesign_core.output_folder import prepared_folder
 from codesign_core.run_folder import TASK_RESULTS, seed_folder
 from codesign_core.vocabulary import parse_scales
 from flows.evaluate import evaluate_policies
-from flows.executors import task_results_in, with_executor
+from flows.executors import on_evaluation_executor, task_results_in, with_executor
 from flows.pareto import talent_pareto
 from tasks.report import render_case_episode, report
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables
@@ -111,14 +111,14 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
                                "seeds": seeds} for case in CASES})
     timed(BOTH_CASES, "train", start)
 
-    evaluate = with_executor(evaluate_policies, cfg.execution, cfg.evaluation.executor)
     for case in CASES:
         start = time.perf_counter()
         for record in (r for r in trained if r["case"] == case):
             seed, folder = record["training_seed"], seed_folder(out / case, record["training_seed"])
             learned = [str(folder / "codesign"), *(str(folder / f"baseline-{name}") for name in record["baselines"])]
-            paths = evaluate(case_cfgs[case], [*learned, *HEURISTICS_AND_PLANNER], record["talents"],
-                             str(folder / "evaluation"))
+            policies = [*learned, *HEURISTICS_AND_PLANNER]
+            evaluate = on_evaluation_executor(evaluate_policies, case_cfgs[case], policies)
+            paths = evaluate(case_cfgs[case], policies, record["talents"], str(folder / "evaluation"))
             table = read_table(Path(paths["evaluation"]), "evaluation")
             table.insert(0, "case", case)
             table.insert(1, "training_seed", seed)

@@ -2,8 +2,9 @@
 Prefect traceback or minutes of Ray retries.
 
 * ``PREFECT_API_URL``, when set, must answer ``GET /health``.
-* A Ray address (``--ray-address``, ``execution.ray_address``, or ``RAY_ADDRESS`` when a stage runs on
-  Ray) must accept a TCP connection.
+* A Ray address (``--ray-address``, ``execution.ray_address``, or ``RAY_ADDRESS`` when a stage may run on
+  Ray: ``ray``, or an evaluation's ``auto``, which joins the cluster of ``RAY_ADDRESS``) must accept a TCP
+  connection.
 * ``codesign ui --port`` must be free on its host.
 """
 
@@ -62,7 +63,8 @@ def check_services(config, ray_address: str | None = None) -> None:
 
     if url := os.environ.get("PREFECT_API_URL") or PREFECT_API_URL.value():  # the environment, or a profile
         check_prefect_api(url)
-    uses_ray = "ray" in {config.execution.executor, config.evaluation.executor, config.training.executor}
+    executors = {config.execution.executor, config.evaluation.executor, config.training.executor}
+    uses_ray = bool(executors & {"ray", "auto"})  # auto goes to the cluster of RAY_ADDRESS when it is set
     for address in (ray_address, config.execution.ray_address, os.environ.get("RAY_ADDRESS") if uses_ray else None):
         if address:
             check_ray_address(address)

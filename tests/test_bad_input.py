@@ -226,6 +226,7 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
                        "    battery_energy_wh: [50, 180]\n    propeller_diameter_m: [0.15, 0.3]\n"
                        "    packages: [2, 7]\n")
     huge_scale = _write(tmp / "huge_scale.yaml", "evaluation:\n  scales: [20000x5]\n")
+    bad_executor = _write(tmp / "bad_executor.yaml", "evaluation:\n  executor: fast\n")
     # files: deep nesting, devices, FIFOs, files over the size limit
     deep_yaml = _write(tmp / "deep.yaml", "pareto: " + "[" * 1000 + "]" * 1000 + "\n")
     deep_json = _write(tmp / "deep.json", "[" * 100_000 + "]" * 100_000)
@@ -298,6 +299,10 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "evaluate: truncated checkpoint": ([*ev, "--policy", str(truncated_pt)], "truncated.pt"),
         "evaluate: scale not a number": ([*ev, "--policy", "edf", *team, "--scales", "fifty"], "fifty"),
         "evaluate: zero episodes": ([*ev, "--policy", "edf", *team, "--episodes", "0"], "evaluation.episodes"),
+        "evaluate: unknown executor": ([*ev, "--policy", "edf", *team, "--executor", "fast"], "--executor"),
+        "evaluate: unknown executor in the config": ([*ev[:-2], "--policy", "edf", *team, "--config",
+                                                      str(bad_executor)], "evaluation.executor"),
+        "pareto: auto is an evaluation's executor": (["pareto", "--out", out, "--executor", "auto"], "--executor"),
         "evaluate: talents without prefix": ([*ev, "--policy", "edf", "--talents", "9.4,33,3"], "9.4,33,3"),
         "evaluate: talents not numbers": ([*ev, "--policy", "edf", "--talents", "fixed:far,fast,3"], "far"),
         "evaluate: zero OR-Tools solutions": ([*ev, "--policy", "ortools", *team, "--ortools-solution-limit", "0"],
@@ -340,7 +345,13 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "pareto: infinite morphology bound": (["pareto", "--out", out, "--config", str(inf_bound)],
                                               "mrta.bounds.motor_power_w"),
         "evaluate: 10**8 tasks in a scale": ([*ev, "--policy", "edf", *team, "--scales", "100000000x5"],
-                                             "10,000 tasks"),
+                                             "1,000 tasks"),
+        "evaluate: one task over the scale limit": ([*ev, "--policy", "edf", *team, "--scales", "50x5,1001x100"],
+                                                    "'1001x100' is too large"),
+        "evaluate: 10,000 tasks (a chunk would need 130 GiB)": ([*ev, "--policy", "nearest", *team, "--scales",
+                                                                 "10000x1000"], "at most 1,000 tasks"),
+        "render: scale over the limit": (["render", "--policy", "nearest", *team, "--versus", "edf", "--scale",
+                                          "2000x5", "--out", str(tmp / "fly.gif")], "'2000x5' is too large"),
         "evaluate: 5000 UAVs in a scale": ([*ev, "--policy", "edf", *team, "--scales", "50x5000"], "1,000 UAVs"),
         "run: too many tasks in the config's scales": (["run", "--out", out, "--config", str(huge_scale)],
                                                         "evaluation.scales"),
@@ -549,6 +560,12 @@ def _api_env_too_many_tasks(tmp: Path):
     _env(n_tasks=20_000)
 
 
+def _api_scale_one_task_over(tmp: Path):
+    from codesign_core.vocabulary import Scale
+
+    Scale(1_001, 5)
+
+
 def _api_evaluate_chunk(seeds, seed=0):
     def call(tmp: Path):
         from codesign_core.evaluation.harness import evaluate_chunk
@@ -700,9 +717,12 @@ API_CASES = {
     "check_run_folder: other configuration": (_api_run_folder_other_config, "RunFolderError", "differ"),
     # numbers
     "parse_talents: capacity 2**63": (_api_talents_huge_capacity, "ValueError", "[1, 1000]"),
-    "parse_scales: 10**8 tasks": (_api_scales_huge, "ValueError", "10,000 tasks"),
+    "parse_scales: 10**8 tasks": (_api_scales_huge, "ValueError", "1,000 tasks"),
     "MRTAFlood-v0: capacity 2**63": (_api_env_huge_capacity, "ValueError", "capacity"),
     "MRTAFlood-v0: 20,000 tasks": (_api_env_too_many_tasks, "ValueError", "tasks"),
+    "Scale: 1,001 tasks": (_api_scale_one_task_over, "ValueError", "[1, 1,000], got 1001"),
+    "resolve_config: 2000 tasks in a scale": (_api_config({"evaluation": {"scales": ["2000x200"]}}), "ConfigError",
+                                              "1,000 tasks"),
     "evaluate_chunk: capacity 2**63": (_api_evaluate_chunk_huge_capacity, "ValueError", "capacity"),
     "resolve_config: NaN UAV constant": (_api_config({"uav": {"air_density_kgm3": float("nan")}}), "ConfigError",
                                          "uav.air_density_kgm3"),
@@ -781,7 +801,7 @@ def test_values_at_the_limits_and_integer_types_are_still_accepted(tmp_path):
     from codesign_core.vocabulary import Scale, parse_scales, parse_talents
 
     assert parse_talents(f"fixed:{MAX_RANGE_KM:g},{MAX_SPEED_KMH:g},{MAX_CAPACITY}").tolist() == [1000.0, 500.0, 1000.0]
-    assert parse_scales(f"{MAX_TASKS}x{MAX_UAVS}") == [Scale(10_000, 1_000)]
+    assert parse_scales(f"{MAX_TASKS}x{MAX_UAVS}") == [Scale(1_000, 1_000)]
     env = _env()
     obs, _ = env.reset(seed=0)
     for as_type in (np.int64, lambda a: np.array(a, dtype=np.int32)):  # numpy scalar, 0-d integer array

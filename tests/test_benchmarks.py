@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -33,3 +35,28 @@ def test_invariant_soak_benchmark_reports_what_it_checked():
     out = _run("invariant_soak.py", "--batches", "1", "--batch-size", "8")
     assert out["violations"] == 0 and out["episodes"] == 2 * 4 * 3 * 8
     assert out["decisions"] > 0 and out["feasibility_mask"]["steps_checked"] > 0
+
+
+def test_scale_latency_benchmark_prints_latency_and_memory_per_scale_and_policy():
+    out = _run("scale_latency.py", "--scales", "20x2,30x3", "--episodes", "2")
+    assert out["benchmark"] == "scale_latency" and set(out["scales"]) == {"20x2", "30x3"}
+    for policies in out["scales"].values():
+        assert set(policies) == {"nearest", "learned"}
+        for figures in policies.values():
+            assert {"ms_per_decision", "step_ms", "decisions", "peak_mib", "peak_mib_per_episode"} <= set(figures)
+            assert figures["ms_per_decision"] > 0 and figures["decisions"] > 0 and figures["peak_mib"] >= 0
+        assert policies["learned"]["encode_s"] >= 0
+
+
+def test_scale_latency_benchmark_refuses_a_scale_over_the_limit():
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "scale_latency.py"), "--scales", "2000x5"],
+                            capture_output=True, text=True, timeout=120, check=False, cwd=ROOT)
+    assert result.returncode == 2 and "'2000x5' is too large" in result.stderr and not result.stdout
+
+
+@pytest.mark.slow  # three fresh Prefect processes, each starting a temporary server: about 30 s
+def test_small_command_benchmark_compares_a_bare_flow_with_the_command():
+    out = _run("small_command.py", "--repeats", "1", "--episodes", "2")
+    assert {"bare_flow_wall_s", "evaluate_wall_s", "difference_s"} <= set(out)
+    assert out["bare_flow_wall_s"] > 0 and out["evaluate_wall_s"] > 0
+    assert out["difference_s"] == round(out["evaluate_wall_s"] - out["bare_flow_wall_s"], 2)
