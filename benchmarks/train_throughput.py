@@ -5,6 +5,10 @@ single-decision inference latency at 150 tasks / 15 UAVs (cached encoding, as in
 (issue 4): overall >= 560 decisions/s; latency <= 1 ms.
 
     python benchmarks/train_throughput.py [--n-envs 16 --n-steps 128 --batch-size 512 --epochs 10 --updates 2]
+                                          [--device auto|cpu|cuda]
+
+``--device`` (default cpu, the figures in docs/training.md) is where the network runs; on a GPU, pass
+large batches (e.g. ``--n-envs 256 --batch-size 4096``). The JSON names the device (the card's name on CUDA).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.policy.buffer import InstanceRolloutBuffer
+from codesign_core.policy.device import DEVICES, resolve_device
 from codesign_core.policy.sb3_policy import TalentInfusedPolicy
 from codesign_core.talents.boundary import TalentBoundary
 
@@ -52,13 +57,13 @@ class PhaseTimer(BaseCallback):
         return True
 
 
-def latency_ms(n_tasks=150, n_uavs=15, repeats=200) -> float:
+def latency_ms(n_tasks=150, n_uavs=15, repeats=200, device: str = "cpu") -> float:
     env = TalentVecEnv(EnvSpec(InstanceSpec(n_tasks, n_uavs)), 1, boundary=BOUNDARY, seed=0)
     model = PPO(TalentInfusedPolicy, env, n_steps=8, batch_size=8, verbose=0,
-                rollout_buffer_class=InstanceRolloutBuffer)
+                rollout_buffer_class=InstanceRolloutBuffer, device=device)
     obs = env.reset()
     obs, *_ = env.step(np.array([[0.0, 0.5, 0.5]]))  # past the design step
-    tensors = {k: torch.as_tensor(v) for k, v in obs.items()}
+    tensors = {k: torch.as_tensor(v, device=device) for k, v in obs.items()}
     with torch.no_grad():
         model.policy(tensors)  # fills the encoding cache, as the episode's first decision does
         start = time.perf_counter()
@@ -77,7 +82,12 @@ def main() -> None:
     parser.add_argument("--rollout", choices=["inprocess", "ray"], default="inprocess",
                         help="where the episodes live: this process, or Ray actors (tasks.ray_rollouts)")
     parser.add_argument("--rollout-workers", type=int, default=2)
+    parser.add_argument("--device", choices=DEVICES, default="cpu", help="where the network runs")
     args = parser.parse_args()
+    try:
+        device = resolve_device(args.device)
+    except ValueError as exc:
+        parser.exit(2, f"error: --device {args.device}: {exc}\n")
     torch.set_num_threads(1)
     spec = EnvSpec(InstanceSpec(50, 5))
     if args.rollout == "ray":
@@ -87,7 +97,8 @@ def main() -> None:
     else:
         env = TalentVecEnv(spec, args.n_envs, boundary=BOUNDARY, seed=0)
     model = PPO(TalentInfusedPolicy, env, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.epochs,
-                gamma=1.0, learning_rate=5e-5, verbose=0, seed=0, rollout_buffer_class=InstanceRolloutBuffer)
+                gamma=1.0, learning_rate=5e-5, verbose=0, seed=0, rollout_buffer_class=InstanceRolloutBuffer,
+                device=device)
     timer = PhaseTimer()
     decisions = args.n_envs * args.n_steps * args.updates
     start = time.perf_counter()
@@ -95,12 +106,14 @@ def main() -> None:
     total = time.perf_counter() - start
     update_s = total - timer.rollout_s
     print(json.dumps({
-        "benchmark": "train_throughput", "rollout": args.rollout, "n_tasks": 50, "n_uavs": 5, "n_envs": args.n_envs,
+        "benchmark": "train_throughput", "device": device,
+        "device_name": torch.cuda.get_device_name() if device == "cuda" else "cpu",
+        "rollout": args.rollout, "n_tasks": 50, "n_uavs": 5, "n_envs": args.n_envs,
         "n_steps": args.n_steps, "batch_size": args.batch_size, "epochs": args.epochs, "decisions": decisions,
         "rollout_decisions_per_s": round(decisions / timer.rollout_s, 1),
         "update_decisions_per_s": round(decisions / update_s, 1),
         "overall_decisions_per_s": round(decisions / total, 1),
-        "latency_ms_150x15": round(latency_ms(), 3),
+        "latency_ms_150x15": round(latency_ms(device=device), 3),
     }))
 
 

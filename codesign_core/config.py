@@ -131,7 +131,7 @@ class ExecutionConfig(_Strict):
 class EvaluationConfig(_Strict):
     """Evaluation on fixed instances: scales, episodes per scale, chunking, OR-Tools budget, executor.
 
-    ``scales`` are ``TASKSxUAVS`` with at most 10,000 tasks and 1,000 UAVs each
+    ``scales`` are ``TASKSxUAVS`` with at most 1,000 tasks and 1,000 UAVs each
     (:data:`codesign_core.limits.MAX_TASKS`, :data:`codesign_core.limits.MAX_UAVS`)."""
 
     scales: list[str] = ["50x5", "100x10", "150x15"]
@@ -148,6 +148,8 @@ class EvaluationConfig(_Strict):
     executor: Literal["auto", "threads", "processes", "ray"] = Field("auto", description=(
         "where the chunks run; auto: in process (threads) for a small evaluation, Ray for a large one or when a "
         "Ray address is given (flows/executors.py: evaluation_executor)"))
+    device: Literal["auto", "cpu", "cuda"] = Field("auto", description=(
+        "where a trained policy's network infers: auto = CUDA when present, else the CPU"))
     animation_frames: int = Field(150, ge=0, le=2000, description=(
         "frames of the report's episode animation per case (the co-design and nearest-feasible side by side "
         "on one instance of the training scale, docs/render.md); 0: none"))

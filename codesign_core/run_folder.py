@@ -26,7 +26,7 @@ RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.par
                                 "costs.parquet", "report.md", "report.html", "config.yaml")
 #: settings that say where work runs, not what is computed
 PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"),
-                                               ("training", "device"))
+                                               ("training", "device"), ("evaluation", "device"))
 
 
 def seed_folder(case_folder: Path | str, training_seed: int) -> Path:

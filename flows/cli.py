@@ -73,6 +73,7 @@ def run(
     workers: opt.WorkersOpt = None,
     ray_address: Annotated[str | None, typer.Option(
         help="An existing Ray cluster for every Ray stage (default: RAY_ADDRESS, else a local one).")] = None,
+    device: opt.DeviceOpt = None,
     force: opt.ForceOpt = False,
 ) -> None:
     """The paper's reproduction for both cases (MRTA, SRTA): talent Pareto, co-design training, baselines
@@ -84,8 +85,9 @@ def run(
     finished stages are reused and interrupted trainings continue from their checkpoints. A folder
     made with another configuration is refused unless --force.
     """
-    overrides = {"seed": seed, "execution": runner.execution_overrides(executor, workers, ray_address)}
-    cfg = resolve_config(preset.value, config, overrides)
+    overrides = {"seed": seed, "execution": runner.execution_overrides(executor, workers, ray_address),
+                 "training": {"device": opt.choice(device)}, "evaluation": {"device": opt.choice(device)}}
+    cfg = inputs.check_devices(resolve_config(preset.value, config, overrides))
     runner.run_in_folder(cfg, out, "run", runner.reproduction_flow(cfg, out), force=force,
                          executor=runner.reproduction_executor(cfg))
 
@@ -112,6 +114,7 @@ def evaluate(
     executor: opt.EvaluationExecutorOpt = None,
     workers: opt.WorkersOpt = None,
     ray_address: opt.RayOpt = None,
+    device: opt.DeviceOpt = None,
     force: opt.ForceOpt = False,
 ) -> None:
     """Evaluate policies on the same instances at every scale (paper Fig. 6).
@@ -126,8 +129,10 @@ def evaluate(
     scale_list = inputs.scale_labels(scales)
     execution = runner.execution_overrides(executor, workers, ray_address)
     evaluation = {"scales": scale_list, "episodes": episodes, "ortools_time_limit_s": ortools_time_limit,
-                  "ortools_solution_limit": ortools_solution_limit, "executor": execution.pop("executor")}
-    cfg = resolve_config(preset.value, config, {"seed": seed, "evaluation": evaluation, "execution": execution})
+                  "ortools_solution_limit": ortools_solution_limit, "executor": execution.pop("executor"),
+                  "device": opt.choice(device)}
+    cfg = inputs.check_devices(resolve_config(preset.value, config, {"seed": seed, "evaluation": evaluation,
+                                                                      "execution": execution}))
     where = runner.evaluation_executor(cfg, policies)  # auto: threads or ray
     runner.run_in_folder(cfg, out, "evaluate", runner.evaluation_flow(cfg, policies, team, out, where), force=force,
                          arguments=inputs.evaluation_identity(policies, team), executor=where)
@@ -153,6 +158,7 @@ def train(
     ] = opt.Rollout.inprocess,
     rollout_workers: Annotated[int, typer.Option(help="Ray rollout actors (with --rollout ray).")] = 2,
     ray_address: opt.RayOpt = None,
+    device: opt.DeviceOpt = None,
     force: opt.ForceOpt = False,
 ) -> None:
     """Train one policy with talent-infused PPO (paper stage c).
@@ -162,7 +168,8 @@ def train(
     after an interruption, even SIGKILL, resumes from the latest checkpoint.
     """
     pinned, boundary = inputs.training_talents(talents, boundary)
-    cfg = resolve_config(preset.value, config, {"seed": seed, "training": {"total_decisions": total_decisions}})
+    cfg = inputs.check_devices(resolve_config(preset.value, config, {
+        "seed": seed, "training": {"total_decisions": total_decisions, "device": opt.choice(device)}}))
     rollouts = inputs.rollout_spec(rollout, rollout_workers, ray_address, cfg.training.n_envs)
     identity = {"talents": pinned, "boundary": runner.file_digest(boundary) if boundary is not None else None}
     runner.run_in_folder(cfg, out, "train", runner.training_flow(cfg, out, boundary, pinned, rollouts),

@@ -40,6 +40,14 @@ class EvaluationExecutor(str, Enum):
     ray = "ray"
 
 
+class Device(str, Enum):
+    """Where the network runs (``codesign_core.policy.device``)."""
+
+    auto = "auto"
+    cpu = "cpu"
+    cuda = "cuda"
+
+
 class Rollout(str, Enum):
     inprocess = "inprocess"
     ray = "ray"
@@ -47,6 +55,11 @@ class Rollout(str, Enum):
 
 class UsageError(ValueError):
     """Bad command-line input (exit code 2)."""
+
+
+def choice(option: Enum | None) -> str | None:
+    """An enum option's value, None when it was not given (a config override of None keeps the config's)."""
+    return None if option is None else option.value
 
 
 PresetOpt = Annotated[Preset, typer.Option(
@@ -66,6 +79,10 @@ EvaluationExecutorOpt = Annotated[EvaluationExecutor | None, typer.Option(
         f"of each policy's kind) is under {AUTO_RAY_MIN_WORK_S:.0f} s of one core, and on Ray when it is larger or a "
         "Ray address is given (--ray-address, execution.ray_address, RAY_ADDRESS): a local Ray cluster takes 10-15 s "
         "to start on 2 cores, more than a small evaluation takes."))]
+DeviceOpt = Annotated[Device | None, typer.Option(
+    "--device", help=(
+        "Where the network trains and infers: auto (the default: CUDA when PyTorch sees a GPU, else the CPU), "
+        "cpu, cuda (refused with exit code 2 on a machine without CUDA). The environment stays on the CPU."))]
 WorkersOpt = Annotated[int | None, typer.Option(help="Parallel workers (default: CPU count).")]
 RayOpt = Annotated[str | None, typer.Option(help="Address of an existing Ray cluster (with --executor ray).")]
 RunDirOpt = Annotated[Path, typer.Option("--run", help="A finished run folder (from `codesign run`).")]

@@ -180,3 +180,16 @@ def check_serve_inputs(runs_root: Path, paper_cron: str) -> None:
     check_out_path(runs_root, "--runs-root")
     if lasting_server() is None:
         raise UsageError("no Prefect server: start one with `codesign ui` (or export PREFECT_API_URL)")
+
+
+def check_devices(cfg: RunConfig) -> RunConfig:
+    """Refuse (``UsageError``, one line) a training or evaluation device this machine lacks (``cuda`` without
+    a CUDA device), from an option or a --config file alike, before anything is written; returns ``cfg``."""
+    from codesign_core.policy.device import resolve_device
+
+    for name, device in (("training.device", cfg.training.device), ("evaluation.device", cfg.evaluation.device)):
+        try:
+            resolve_device(device)
+        except ValueError as exc:
+            raise UsageError(f"--device / {name} {device}: {exc}") from None
+    return cfg

@@ -37,7 +37,7 @@ def evaluate_policies(cfg: RunConfig, policies: list[str], talents: list[float],
                     policy, scale.n_tasks, scale.n_uavs, list(talents), played.tolist(),
                     policy_seed(cfg.seed, scale, k), ev.allow_late_arrivals,
                     ev.ortools_solution_limit, ev.ortools_time_limit_s,
-                    specs[policy].fingerprint, EVALUATION_COLUMNS))
+                    specs[policy].fingerprint, EVALUATION_COLUMNS, ev.device))
     with Progress(transient=True) as progress:
         bar = progress.add_task(f"evaluating {len(policies)} policies", total=len(futures))
         for _ in as_completed(futures):

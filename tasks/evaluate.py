@@ -20,7 +20,8 @@ from tasks.results import CACHED
 @task(name="evaluate-chunk", retries=2, **CACHED)
 def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[float], seeds: list[int],
                       seed: int, allow_late_arrivals: bool, ortools_solution_limit: int, ortools_time_limit_s: float,
-                      policy_fingerprint: str = "", columns: tuple[str, ...] = EVALUATION_COLUMNS) -> pd.DataFrame:
+                      policy_fingerprint: str = "", columns: tuple[str, ...] = EVALUATION_COLUMNS,
+                      device: str = "cpu") -> pd.DataFrame:
     """Play one chunk of episodes with one policy (cached: a rerun skips finished chunks).
 
     ``policy_fingerprint`` (a checkpoint's SHA-256) and ``columns`` (the evaluation table's layout, which
@@ -35,7 +36,7 @@ def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[floa
     return evaluate_chunk(policy, Scale(n_tasks, n_uavs), np.asarray(talents), np.asarray(seeds, dtype=np.int64),
                           seed=seed, allow_late_arrivals=allow_late_arrivals,
                           planner=PlannerConfig(solution_limit=ortools_solution_limit,
-                                                time_limit_s=ortools_time_limit_s))
+                                                time_limit_s=ortools_time_limit_s), device=device)
 
 
 @task(name="write-evaluation", cache_policy=NO_CACHE)

@@ -32,3 +32,32 @@ def test_the_training_model_is_built_on_the_resolved_device(monkeypatch):
         make_model(settings.model_copy(update={"device": "cuda"}), None, (9.4, 33.0, 3), env_seed=0)
     with pytest.raises(ValueError):
         TrainingConfig(device="gpu")
+
+
+@pytest.mark.parametrize("command", ["train", "evaluate", "run", "run-config"])
+def test_cuda_on_a_machine_without_it_is_one_line_exit_2_and_writes_nothing(command, tmp_path, monkeypatch, capsys):
+    from flows.cli import main
+    from tests.test_bad_input import _assert_refused, _snapshot
+
+    monkeypatch.setattr(device, "cuda_available", lambda: False)  # whatever this machine has
+    out = str(tmp_path / "out")
+    config = tmp_path / "device.yaml"
+    config.write_text("training:\n  device: cuda\n")
+    argv = {"train": ["train", "--preset", "smoke", "--out", out, "--device", "cuda"],
+            "evaluate": ["evaluate", "--policy", "nearest", "--talents", "fixed:10,23,4", "--scales", "20x2",
+                         "--episodes", "2", "--out", out, "--device", "cuda"],
+            "run": ["run", "--preset", "smoke", "--out", out, "--device", "cuda"],
+            "run-config": ["run", "--preset", "smoke", "--config", str(config), "--out", out]}[command]
+    before = _snapshot(tmp_path)
+    code = main(argv)
+    _assert_refused(code, capsys, "PyTorch sees no CUDA device", tmp_path, before)
+
+
+def test_the_device_option_reaches_the_configuration(monkeypatch):
+    from codesign_core.config import resolve_config
+    from flows import command_inputs
+
+    monkeypatch.setattr(device, "cuda_available", lambda: True)
+    cfg = resolve_config("smoke", None, {"training": {"device": "cuda"}, "evaluation": {"device": "cpu"}})
+    assert command_inputs.check_devices(cfg) is cfg
+    assert resolve_config("smoke").training.device == "auto" == resolve_config("smoke").evaluation.device

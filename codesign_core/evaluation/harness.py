@@ -56,12 +56,14 @@ def evaluate_chunk(
     seed: int = 0,
     allow_late_arrivals: bool = False,
     planner: PlannerConfig = PlannerConfig(),
+    device: str = "cpu",
 ) -> pd.DataFrame:
     """Play one chunk of episodes (instance ``seeds``) with ``policy``; one row per episode.
 
     ``seeds``: a non-empty 1-d sequence of non-negative integers (instance seeds); ``seed``: a
     non-negative integer (the stochastic policy's). Floats, bools and strings raise ``ValueError``, as do
-    talents outside :func:`codesign_core.limits.check_talents`' limits.
+    talents outside :func:`codesign_core.limits.check_talents`' limits. ``device``: where a trained policy
+    infers (``auto``, ``cpu``, ``cuda``; the results do not depend on it beyond floating-point rounding).
     """
     seeds = _integer_seeds(seeds)
     if not _is_integer(seed) or int(seed) < 0:
@@ -73,7 +75,7 @@ def evaluate_chunk(
         torch_threads_one()
     # the planner plans every instance before the episodes start (the same instances the core generates)
     instances = generate_instances(seeds, env_spec.instance) if spec.kind == "planner" else []
-    actor = build_actor(spec, env_spec, talents, instances, seed=seed, planner=planner)
+    actor = build_actor(spec, env_spec, talents, instances, seed=seed, planner=planner, device=device)
     talents, act, plans = actor.talents, actor.act, actor.plans or []
     core = BatchedMRTAFlood(env_spec, len(seeds))
     core.reset(seeds, talents)

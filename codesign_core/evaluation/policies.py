@@ -116,17 +116,19 @@ class Actor:
 
 
 def build_actor(spec: PolicySpec, env_spec, talents, instances: Sequence, *, seed: int = 0,
-                planner: PlannerConfig = PlannerConfig()) -> Actor:
+                planner: PlannerConfig = PlannerConfig(), device: str = "cpu") -> Actor:
     """Make the player of ``spec`` for episodes on ``instances`` (the core's, one per episode) of
     ``env_spec`` (an :class:`~codesign_core.env.core.EnvSpec`). A trained policy flies its own talents
     (``talents`` is ignored); the others fly ``talents`` (3,) = (range km, speed km/h, capacity), checked
-    by :func:`codesign_core.limits.check_talents`. ``seed`` seeds a stochastic rule (Feas-RND)."""
+    by :func:`codesign_core.limits.check_talents`. ``seed`` seeds a stochastic rule (Feas-RND); ``device``
+    is where a trained policy infers (``auto``, ``cpu``, ``cuda``)."""
     from codesign_core.limits import check_talents
 
     if spec.learned:
         from codesign_core.learning.trained_policy import TrainedPolicy
 
-        trained = spec.loaded if spec.loaded is not None else TrainedPolicy(spec.name)
+        trained = spec.loaded if spec.loaded is not None else TrainedPolicy(spec.name, device)
+        trained.to(device)
         return Actor(trained, check_talents(np.asarray(trained.talents, dtype=float)))
     if talents is None:
         raise ValueError(f"policy '{spec.name}' needs talents (range_km, speed_kmh, capacity), e.g. fixed:9.4,33,3")

@@ -78,6 +78,15 @@ class TrainedPolicy:
         self._encoding = None
         self._observer: Observer | None = None
 
+    def to(self, device: str) -> TrainedPolicy:
+        """Move the network to ``device`` (``auto``, ``cpu`` or ``cuda``); returns self."""
+        from codesign_core.policy.device import resolve_device
+
+        self.device = torch.device(resolve_device(device))
+        self.net.to(self.device)
+        self._encoding = None
+        return self
+
     def start(self, env: BatchedMRTAFlood) -> None:
         """Encode the instances of a freshly reset core once (they stay fixed until the next reset)."""
         self._observer = Observer(env, include_adjacency=False)

@@ -25,5 +25,5 @@ def resolve_device(name: str) -> str:
     if name == "auto":
         return "cuda" if cuda_available() else "cpu"
     if name == "cuda" and not cuda_available():
-        raise ValueError("--device cuda: PyTorch sees no CUDA device on this machine (use --device cpu or auto)")
+        raise ValueError("PyTorch sees no CUDA device on this machine (use the device cpu or auto)")
     return name
