@@ -17,6 +17,7 @@ import typer
 
 from codesign_core.config import ConfigError, resolve_config
 from codesign_core.io import CorruptFileError
+from codesign_core.learning.ablation import ABLATIONS
 from flows import cli_options as opt
 from flows import cli_watch
 from flows import command_inputs as inputs
@@ -213,8 +214,7 @@ def nested(
 def ablate(
     run_dir: opt.RunDirOpt,
     variants: Annotated[str | None, typer.Option(
-        help=("Comma-separated ablations (default: all): paper-network, talent-logprob-every-decision, gae-0.95, "
-              "reward-per-success, imitation-warm-start, imitation-long, imitation-lr-1e-4."))] = None,
+        help=f"Comma-separated ablations (default: all): {', '.join(ABLATIONS)} (docs/ablations.md).")] = None,
     seeds: Annotated[int | None, typer.Option(min=2, max=32, help=(
         "Training seeds per variant (default: the run's, at least 2); seeds the run lacks are trained for the "
         "default variant too."))] = None,
