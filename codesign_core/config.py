@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from codesign_core.limits import MAX_CAPACITY
+from codesign_core.limits import ENCODER_BYTES_PER_TASK_PAIR, MAX_CAPACITY, MAX_CHUNK_ENCODER_BYTES
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyBounds, UAVConstants, srta_bounds
 from codesign_core.vocabulary import parse_scales
 
@@ -158,6 +158,18 @@ class EvaluationConfig(_Strict):
     @classmethod
     def _scales(cls, value: list[str]) -> list[str]:
         return [scale.label for scale in parse_scales(",".join(value))]
+
+    @model_validator(mode="after")
+    def _chunk_fits_in_memory(self) -> EvaluationConfig:
+        """A learned policy encodes a chunk's episodes at once: C x 56 N² bytes at N tasks, at most 4 GiB."""
+        n = max(scale.n_tasks for scale in parse_scales(",".join(self.scales)))
+        largest = MAX_CHUNK_ENCODER_BYTES // (ENCODER_BYTES_PER_TASK_PAIR * n * n)
+        if self.chunk_size > largest:
+            need = self.chunk_size * ENCODER_BYTES_PER_TASK_PAIR * n * n / 1024**3
+            raise ValueError(f"chunk_size {self.chunk_size} at {n:,} tasks would need about {need:.1f} GiB per chunk "
+                             f"in a learned policy's encoder (56 bytes x tasks² per episode; at most 4 GiB): "
+                             f"use a chunk_size of at most {largest}")
+        return self
 
 
 class TrainingConfig(_Strict):

@@ -42,6 +42,12 @@ MAX_CAPACITY: int = 1000
 MAX_TASKS: int = 1_000
 #: most UAVs of one episode
 MAX_UAVS: int = 1_000
+#: bytes a learned policy's graph encoder holds per episode and per pair of tasks (about 14 float32 N x N
+#: arrays; measured at 500, 1,000 and 2,000 tasks, docs/environment.md)
+ENCODER_BYTES_PER_TASK_PAIR: int = 56
+#: most memory one evaluation chunk may need in a learned policy's encoder, bytes (4 GiB): a chunk of C
+#: episodes at N tasks needs C x 56 N² bytes
+MAX_CHUNK_ENCODER_BYTES: int = 4 * 1024**3
 #: largest YAML or JSON input file, bytes (16 MiB)
 MAX_TEXT_FILE_BYTES: int = 16 * 1024 * 1024
 #: deepest nesting of lists / mappings in a YAML or JSON input

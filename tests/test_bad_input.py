@@ -723,6 +723,9 @@ API_CASES = {
     "Scale: 1,001 tasks": (_api_scale_one_task_over, "ValueError", "[1, 1,000], got 1001"),
     "resolve_config: 2000 tasks in a scale": (_api_config({"evaluation": {"scales": ["2000x200"]}}), "ConfigError",
                                               "1,000 tasks"),
+    "resolve_config: a chunk too large for memory at 1000 tasks": (
+        _api_config({"evaluation": {"scales": ["50x5", "1000x100"], "chunk_size": 100}}), "ConfigError",
+        "use a chunk_size of at most 76"),
     "evaluate_chunk: capacity 2**63": (_api_evaluate_chunk_huge_capacity, "ValueError", "capacity"),
     "resolve_config: NaN UAV constant": (_api_config({"uav": {"air_density_kgm3": float("nan")}}), "ConfigError",
                                          "uav.air_density_kgm3"),
