@@ -150,6 +150,14 @@ class EvaluationConfig(_Strict):
         "Ray address is given (flows/executors.py: evaluation_executor)"))
     device: Literal["auto", "cpu", "cuda"] = Field("auto", description=(
         "where a trained policy's network infers: auto = CUDA when present, else the CPU"))
+    generalization_scales: list[str] = Field(default_factory=list, description=(
+        "MRTA scales far beyond the training scale, evaluated apart (the co-design, nearest-feasible and "
+        "OR-Tools on the first generalization_ortools_episodes instances) and reported in their own table; "
+        "none by default, 300x30, 500x50 and 1000x100 in the paper preset"))
+    generalization_episodes: int = Field(25, ge=1, le=100_000, description="episodes per generalization scale")
+    generalization_ortools_episodes: int = Field(5, ge=0, le=100_000, description=(
+        "OR-Tools plays the first N instances of each generalization scale (each search capped by "
+        "ortools_time_limit_s, and flagged when capped); 0: none"))
     animation_frames: int = Field(150, ge=0, le=2000, description=(
         "frames of the report's episode animation per case (the co-design and nearest-feasible side by side "
         "on one instance of the training scale, docs/render.md); 0: none"))
@@ -159,10 +167,24 @@ class EvaluationConfig(_Strict):
     def _scales(cls, value: list[str]) -> list[str]:
         return [scale.label for scale in parse_scales(",".join(value))]
 
+    @field_validator("generalization_scales")
+    @classmethod
+    def _generalization_scales(cls, value: list[str]) -> list[str]:
+        return [scale.label for scale in parse_scales(",".join(value))] if value else []
+
+    def generalization(self) -> EvaluationConfig:
+        """This evaluation at the generalization scales: their scales and episodes, OR-Tools on the first
+        ``generalization_ortools_episodes`` instances (``ortools_episodes`` 1 when 0: the caller leaves
+        OR-Tools out), no nested generalization."""
+        return self.model_copy(update={
+            "scales": list(self.generalization_scales), "episodes": self.generalization_episodes,
+            "ortools_episodes": max(1, min(self.generalization_ortools_episodes, self.generalization_episodes)),
+            "generalization_scales": []})
+
     @model_validator(mode="after")
     def _chunk_fits_in_memory(self) -> EvaluationConfig:
         """A learned policy encodes a chunk's episodes at once: C x 56 N² bytes at N tasks, at most 4 GiB."""
-        n = max(scale.n_tasks for scale in parse_scales(",".join(self.scales)))
+        n = max(scale.n_tasks for scale in parse_scales(",".join([*self.scales, *self.generalization_scales])))
         largest = MAX_CHUNK_ENCODER_BYTES // (ENCODER_BYTES_PER_TASK_PAIR * n * n)
         if self.chunk_size > largest:
             need = self.chunk_size * ENCODER_BYTES_PER_TASK_PAIR * n * n / 1024**3

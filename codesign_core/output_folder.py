@@ -49,7 +49,8 @@ MARKER_VERSION = 1
 #: what each command writes into its folder (``fnmatch`` patterns of top-level entries)
 OUTPUTS: dict[str, tuple[str, ...]] = {
     "run": (*CASES, "figures", TASK_RESULTS, f"{TASK_RESULTS}-refused", "evaluation.parquet", "morphology.parquet",
-            "costs.parquet", "report.md", "report.html", "config.yaml", "nested", "ablations"),
+            "costs.parquet", "generalization.parquet", "report.md", "report.html", "config.yaml", "nested",
+            "ablations"),
     "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", "config.yaml"),
     "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
               "config.yaml"),

@@ -81,6 +81,25 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
     return [results[case, seed] for case, spec in cases.items() for seed in spec["seeds"]]
 
 
+def evaluate_generalization(case_cfg: RunConfig, case_folder: Path, trained: list[dict]) -> list[pd.DataFrame]:
+    """Each training seed's MRTA co-design, nearest-feasible and OR-Tools (first instances only) flying its
+    learned talents at ``evaluation.generalization_scales``, into ``seed-<s>/generalization/``; the tables,
+    with ``case`` and ``training_seed``."""
+    ev = case_cfg.evaluation
+    cfg = case_cfg.model_copy(update={"evaluation": ev.generalization()})
+    tables = []
+    for record in (r for r in trained if r["case"] == "mrta"):
+        folder = seed_folder(case_folder, record["training_seed"])
+        policies = [str(folder / "codesign"), "nearest", *(["ortools"] if ev.generalization_ortools_episodes else [])]
+        evaluate = on_evaluation_executor(evaluate_policies, cfg, policies)
+        paths = evaluate(cfg, policies, record["talents"], str(folder / "generalization"))
+        table = read_table(Path(paths["evaluation"]), "evaluation")
+        table.insert(0, "case", "mrta")
+        table.insert(1, "training_seed", record["training_seed"])
+        tables.append(table)
+    return tables
+
+
 @flow(name="reproduce", log_prints=True)
 def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     """Every stage for both cases into ``out_dir``; returns the paths of the run's tables.
@@ -92,7 +111,7 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     the same instances for every seed and policy (rows carry ``training_seed``).
     """
     out = Path(out_dir)
-    costs, evaluations, designs = [], [], []
+    costs, evaluations, designs, generalization = [], [], [], []
     case_cfgs = {case: case_config(cfg, case) for case in CASES}
     training = with_executor(train_policies, cfg.execution, cfg.training.executor)
     seeds = cfg.training_seeds()
@@ -125,6 +144,11 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
             evaluations.append(table)
         timed(case, "evaluate", start)
 
+        if case == "mrta" and cfg.evaluation.generalization_scales:
+            start = time.perf_counter()
+            generalization.extend(evaluate_generalization(case_cfgs[case], out / case, trained))
+            timed(case, "generalize", start)
+
         start = time.perf_counter()
         bounds = cfg.case_bounds(case)
         bounds_arg = {"lower": list(bounds.lower), "upper": list(bounds.upper)}
@@ -142,7 +166,8 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
             render_case_episode(str(seed_folder(out / case, seeds[0]) / "codesign"),
                                 f"{training.n_tasks}x{training.n_uavs}", cfg.seed,
                                 cfg.evaluation.animation_frames, str(out / "figures" / f"episode_{case}.gif"))
-    write_run_tables(str(out), pd.concat(evaluations, ignore_index=True), pd.DataFrame(designs), pd.DataFrame(costs))
+    write_run_tables(str(out), pd.concat(evaluations, ignore_index=True), pd.DataFrame(designs), pd.DataFrame(costs),
+                     pd.concat(generalization, ignore_index=True) if generalization else None)
     paths = report(str(out))
     return {**{name: str(out / f"{name}.parquet") for name in ("evaluation", "morphology", "costs")}, **paths}
 

@@ -14,6 +14,11 @@ evaluation:
   ortools_solution_limit: 300
   ortools_time_limit_s: 30.0
   ortools_episodes: 50  # the ceiling on the first 50 instances of each scale: 1-30 s of search each
+  # far beyond the training scale (issue "paper scale"): its own table in the report; OR-Tools on the first
+  # 5 instances of each, each search capped at ortools_time_limit_s and flagged when capped
+  generalization_scales: ["300x30", "500x50", "1000x100"]
+  generalization_episodes: 25
+  generalization_ortools_episodes: 5
 training:  # paper section 4.B / the authors' settings: ~350k episodes, ~20M decisions
   n_tasks: 50
   n_uavs: 5

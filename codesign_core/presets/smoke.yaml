@@ -15,6 +15,9 @@ evaluation:
   ortools_solution_limit: 10
   ortools_time_limit_s: 5.0
   animation_frames: 20
+  generalization_scales: ["200x20"]  # the generalization table's plumbing, tiny
+  generalization_episodes: 2
+  generalization_ortools_episodes: 1
 training:
   n_tasks: 20
   n_uavs: 2

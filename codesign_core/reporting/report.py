@@ -71,6 +71,8 @@ REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
                          "talent_std_y2"),
     "nested": ("policy", "kind", "range_km", "speed_kmh", "capacity", "mean", "ci_low", "ci_high", "training_wall_s"),
     "ablations": ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate"),
+    "generalization": ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate",
+                       "reachability_bound", "planner_time_capped"),
 }
 #: the keys the report reads from nested/summary.json
 NESTED_SUMMARY_KEYS: tuple[str, ...] = (
@@ -110,6 +112,7 @@ class RunResults:
     nested_summary: dict | None = None
     ablations: pd.DataFrame | None = None  # from `codesign ablate`, if it ran: its evaluation rows
     ablation_comparison: pd.DataFrame | None = None  # and their comparison (codesign_core.learning.ablation)
+    generalization: pd.DataFrame | None = None  # evaluation rows at evaluation.generalization_scales, if any
 
 
 def _training_histories(case_folder: Path) -> list[tuple[int, Path]]:
@@ -179,6 +182,8 @@ def load_run(folder: Path) -> RunResults:
             raise ReportInputError(f"{summary_path} lacks {', '.join(missing)}")
     if (folder / "ablations" / "ablations.parquet").is_file():
         run.ablations, run.ablation_comparison = load_ablations(folder)
+    if (folder / "generalization.parquet").is_file():
+        run.generalization = _read(folder / "generalization.parquet", "generalization")
     return run
 
 
@@ -310,6 +315,60 @@ def single_vs_multi_robot(evaluation: pd.DataFrame, policy: str = CODESIGN, resa
                     "multi": group["completion_rate"].mean(), "single": group["completion_rate_single"].mean(),
                     "mean_difference": delta.mean(), "ci_low": low, "ci_high": high})
     return pd.DataFrame(out)
+
+
+def generalization_table(generalization: pd.DataFrame, resamples: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """Per generalization scale, over every training seed's co-design and its instances: episodes, the
+    co-design's and nearest-feasible's mean completion, their paired difference with a 95 % bootstrap
+    interval, OR-Tools and the co-design on the instances OR-Tools played (with how many of its searches hit
+    the time cap), and the mean reachability bound."""
+    rows = []
+    difference = paired_difference(generalization, CODESIGN, "nearest", resamples, seed).set_index(
+        ["n_tasks", "n_uavs"])
+    for (n_tasks, n_uavs), group in generalization.groupby(["n_tasks", "n_uavs"], sort=True):
+        mean = group.groupby("policy")["completion_rate"].mean()
+        planner = group[group["policy"] == "ortools"]
+        played = group[group.set_index(["training_seed", "episode_seed"]).index.isin(
+            planner.set_index(["training_seed", "episode_seed"]).index)]
+        pair = difference.loc[(n_tasks, n_uavs)] if (n_tasks, n_uavs) in difference.index else None
+        rows.append({
+            "n_tasks": n_tasks, "n_uavs": n_uavs, "episodes": int((group["policy"] == CODESIGN).sum()),
+            "codesign": mean.get(CODESIGN, np.nan), "nearest": mean.get("nearest", np.nan),
+            "difference": pair["mean_difference"] if pair is not None else np.nan,
+            "difference_low": pair["ci_low"] if pair is not None else np.nan,
+            "difference_high": pair["ci_high"] if pair is not None else np.nan,
+            "ortools_instances": len(planner), "ortools_capped": int(planner["planner_time_capped"].sum()),
+            "ortools": planner["completion_rate"].mean() if len(planner) else np.nan,
+            "codesign_on_ortools_instances": played.loc[played["policy"] == CODESIGN, "completion_rate"].mean()
+            if len(planner) else np.nan,
+            "bound": (group["reachability_bound"] / group["n_tasks"]).mean(),
+        })
+    return pd.DataFrame(rows)
+
+
+def _generalization_markdown(table: pd.DataFrame) -> list[str]:
+    def number(value: float) -> str:
+        return f"{value:.3f}" if np.isfinite(value) else "n/a"
+
+    shown = pd.DataFrame({
+        "scale": [f"{t}/{u}" for t, u in zip(table["n_tasks"], table["n_uavs"])],
+        "episodes (all seeds)": table["episodes"], "co-design": table["codesign"].map(number),
+        "nearest-feasible": table["nearest"].map(number),
+        "co-design minus nearest [95 % CI]": [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" if np.isfinite(m) else "n/a"
+                                              for m, lo, hi in zip(table["difference"], table["difference_low"],
+                                                                   table["difference_high"])],
+        "OR-Tools (its instances)": [
+            f"{number(o)} vs co-design {number(c)} on {n}" + (f", {k} time-capped" if k else "") if n else "not played"
+            for o, c, n, k in zip(table["ortools"], table["codesign_on_ortools_instances"], table["ortools_instances"],
+                                  table["ortools_capped"])],
+        "bound": table["bound"].map(number)})
+    return ["## Generalization beyond the training scale (MRTA)", "",
+            ("Every training seed's co-design, trained at the training scale, and nearest-feasible flying its "
+             "talents, on unseen instances of larger teams and task sets (`evaluation.generalization_scales`); "
+             "differences are paired by training seed and instance. OR-Tools plays only the first instances of "
+             "each scale (`evaluation.generalization_ortools_episodes`), each search capped by "
+             "`ortools_time_limit_s`; a capped search is flagged (its plan depends on the machine)."), "",
+            _markdown_table(shown), ""]
 
 
 def design_table(morphology: pd.DataFrame, case: str) -> pd.DataFrame:
@@ -553,6 +612,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         lines += ["## Single robot against the team (paper section 4.D)", "",
                   ("Both co-designs on the same instances (same task count, same depot, tasks and deadlines; "
                    "paired by instance digest and training seed)."), "", _markdown_table(shown), ""]
+    if run.generalization is not None and len(run.generalization):
+        lines += _generalization_markdown(generalization_table(run.generalization, seed=seed))
     if run.nested is not None and run.nested_summary is not None:
         lines += _nested_markdown(run.nested, run.nested_summary)
     if run.ablation_comparison is not None:
