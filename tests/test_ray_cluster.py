@@ -176,7 +176,7 @@ def _state(cluster: dict, env: dict | None = None) -> dict | subprocess.Complete
 def _run_files(out: Path) -> list[Path]:
     """Every file a smoke run writes (tests/test_flows.py checks their contents on threads)."""
     files = [Path(name) for name in ("config.yaml", "evaluation.parquet", "morphology.parquet", "costs.parquet",
-                                     "report.md", "report.html")]
+                                     "generalization.parquet", "report.md", "report.html")]
     for case in ("mrta", "srta"):
         files += [Path(case, name) for name in ("pareto.parquet", "boundary.json", "pareto_front.png")]
         files += [Path("figures", f"{kind}_{case}.png")
@@ -237,7 +237,9 @@ def test_smoke_run_on_a_two_node_ray_cluster(ray_cluster, tmp_path):
     trainings = len(list(out.glob("*/seed-0/codesign"))) + len(list(out.glob("*/seed-0/baseline-*")))
     assert len(finished.get("train-policy", [])) == trainings
     chunk = 3  # smoke: evaluation.chunk_size
-    chunks = sum(math.ceil(n / chunk) for n in evaluation.groupby(["case", "policy", "n_tasks"]).size())
+    generalization = read_table(out / "generalization.parquet", "generalization")  # smoke: 200x20, on Ray too
+    chunks = sum(math.ceil(n / chunk) for table in (evaluation, generalization)
+                 for n in table.groupby(["case", "training_seed", "policy", "n_tasks"]).size())
     assert len(finished.get("evaluate-chunk", [])) == chunks
     assert len(finished.get("nsga2-run", [])) == 2 * 6  # --ray-address puts the NSGA-II runs on Ray too
     used = {name: set(where) for name, where in finished.items()}
