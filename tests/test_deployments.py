@@ -18,6 +18,8 @@ import httpx
 import pytest
 import yaml
 
+from tests.processes import stop_group
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -42,16 +44,6 @@ def _wait(predicate, timeout_s: float, what: str, proc: subprocess.Popen | None 
     pytest.fail(f"timed out after {timeout_s:.0f} s waiting for {what}:\n{log.read_text()[-3000:] if log else ''}")
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-
-
 @pytest.fixture(scope="module")
 def prefect_server(tmp_path_factory):
     """`codesign ui` on a free port, in its own PREFECT_HOME; yields (api_url, env for clients)."""
@@ -69,7 +61,7 @@ def prefect_server(tmp_path_factory):
         assert f"PREFECT_API_URL={api}" in log.read_text()
         yield api, env | {"PREFECT_API_URL": api}
     finally:
-        _stop(proc)
+        stop_group(proc, signal.SIGINT, grace_s=20)
 
 
 def test_ui_listens_on_loopback_only(prefect_server):
@@ -124,7 +116,7 @@ def test_serve_registers_deployments_and_a_triggered_smoke_run_completes(prefect
 
         assert _wait(final_state, 540, "the smoke flow run", proc, log) == "COMPLETED", log.read_text()[-4000:]
     finally:
-        _stop(proc)
+        stop_group(proc, signal.SIGINT, grace_s=20)
     out = runs / "smoke-on-demand"
     for name in ("config.yaml", "evaluation.parquet", "morphology.parquet", "costs.parquet", "report.md",
                  "report.html", "mrta/pareto.parquet", "srta/boundary.json", "figures/completion_mrta.png"):

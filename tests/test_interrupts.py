@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from codesign_core.io import read_table
+from tests.processes import tagged_processes
 
 TAG = "CODESIGN_TEST_TAG"
 
@@ -32,19 +33,6 @@ def _start(args: list[str], tmp_path: Path, log: str) -> tuple[subprocess.Popen,
         process = subprocess.Popen([sys.executable, "-m", "flows.cli", *args], env=env, stdout=handle,
                                    stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parents[1])
     return process, tag
-
-
-def _tagged_processes(tag: str) -> list[int]:
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            if f"{TAG}={tag}".encode() in (entry / "environ").read_bytes():
-                found.append(int(entry.name))
-        except OSError:
-            continue
-    return found
 
 
 def _wait_for(condition, timeout_s: float, process: subprocess.Popen, what: str) -> None:
@@ -60,7 +48,7 @@ def _wait_for(condition, timeout_s: float, process: subprocess.Popen, what: str)
 
 def _assert_no_survivors(tag: str) -> None:
     deadline = time.monotonic() + 5  # reparented processes may need a moment to be reaped
-    while (alive := _tagged_processes(tag)) and time.monotonic() < deadline:
+    while (alive := tagged_processes(TAG, tag)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not alive, f"processes outlived the command: {alive}"
 

@@ -39,6 +39,7 @@ from pathlib import Path
 import pytest
 
 from codesign_core.io import read_table
+from tests.processes import stop_group, tagged_processes
 
 ROOT = Path(__file__).resolve().parents[1]
 TAG = "CODESIGN_RAY_CLUSTER_TEST_TAG"
@@ -87,38 +88,10 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
-def _tagged(tag: str) -> list[int]:
-    """PIDs of the processes whose environment carries ``tag`` (every process this test started)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            if f"{TAG}={tag}".encode() in (entry / "environ").read_bytes():
-                found.append(int(entry.name))
-        except OSError:
-            continue
-    return found
-
-
-def _stop(process: subprocess.Popen, grace_s: float) -> None:
-    """SIGTERM the process group of ``process`` (started with its own session), SIGKILL after ``grace_s``."""
-    if process.poll() is not None:
-        return
-    try:
-        os.killpg(process.pid, signal.SIGTERM)
-        process.wait(timeout=grace_s)
-    except ProcessLookupError:
-        return
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait(timeout=30)
-
-
 def _kill_survivors(tag: str, grace_s: float = 15.0) -> list[int]:
     """Wait ``grace_s`` for tagged processes to go, SIGKILL the rest; returns the ones that had to be killed."""
     deadline = time.monotonic() + grace_s
-    while (alive := _tagged(tag)) and time.monotonic() < deadline:
+    while (alive := tagged_processes(TAG, tag)) and time.monotonic() < deadline:
         time.sleep(0.5)
     for pid in alive:
         try:
@@ -147,7 +120,7 @@ def ray_cluster(tmp_path):
         ready, _, _ = select.select([helper.stdout], [], [], 300)
         line = helper.stdout.readline() if ready else ""
         if not line:
-            _stop(helper, 30)
+            stop_group(helper, grace_s=30)
             helper.wait(timeout=60)
             pytest.fail(f"the cluster did not start ({helper.returncode}): "
                         f"{(tmp_path / 'cluster.log').read_text()[-3000:]}")
@@ -157,7 +130,7 @@ def ray_cluster(tmp_path):
         try:
             helper.wait(timeout=90)
         except subprocess.TimeoutExpired:
-            _stop(helper, 30)
+            stop_group(helper, grace_s=30)
         survivors = _kill_survivors(tag)
         shutil.rmtree(base, ignore_errors=True)
         assert not survivors, f"processes outlived the cluster and were killed: {survivors}"
@@ -216,7 +189,7 @@ def test_smoke_run_on_a_two_node_ray_cluster(ray_cluster, tmp_path):
     try:
         code = command.wait(timeout=1200)
     finally:
-        _stop(command, 60)
+        stop_group(command, grace_s=60)
     assert code == 0, (tmp_path / "run.log").read_text()[-4000:]
 
     # the run folder is complete

@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 
 from tests.browser import HeadlessChromium, chromium_path
+from tests.processes import stop_group
 
 pytestmark = pytest.mark.slow
 
@@ -70,13 +71,7 @@ def ui_server(tmp_path):
                 time.sleep(1)
         yield {**env, "PREFECT_API_URL": api}, api, ui
     finally:
-        if server.poll() is None:
-            os.killpg(server.pid, signal.SIGINT)  # the command's own Ctrl-C path
-            try:
-                server.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(server.pid, signal.SIGKILL)
-                server.wait(timeout=30)
+        stop_group(server, signal.SIGINT)  # the command's own Ctrl-C path
         log.close()
 
 

@@ -127,8 +127,7 @@ def build_actor(spec: PolicySpec, env_spec, talents, instances: Sequence, *, see
     if spec.learned:
         from codesign_core.learning.trained_policy import TrainedPolicy
 
-        trained = spec.loaded if spec.loaded is not None else TrainedPolicy(spec.name, device)
-        trained.to(device)
+        trained = (spec.loaded if spec.loaded is not None else TrainedPolicy(spec.name)).to(device)
         return Actor(trained, check_talents(np.asarray(trained.talents, dtype=float)))
     if talents is None:
         raise ValueError(f"policy '{spec.name}' needs talents (range_km, speed_kmh, capacity), e.g. fixed:9.4,33,3")

@@ -92,7 +92,7 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
                                   "imitation_teacher": "ortools", "imitation_ortools_solutions": 50,
                                   "target_kl": 0.02},
             "imitation-target-kl with the OR-Tools planner as the teacher (50 solutions per instance; 32,768 "
-            "decisions and 12 epochs, as its plans cost about 2 s of one core per episode)"),
+            "decisions and 12 epochs, as its plans cost 0.6-1.6 s per episode)"),
     Variant("imitation-ortools-no-kl", {"imitation_decisions": 32768, "imitation_epochs": 12,
                                         "imitation_teacher": "ortools", "imitation_ortools_solutions": 50},
             "imitation-ortools without the KL early stop (PPO as in the default after the clone)"),

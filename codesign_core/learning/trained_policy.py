@@ -53,7 +53,6 @@ class TrainedPolicy:
 
     def __init__(self, path: str | Path, device: str = "cpu"):
         from codesign_core.evaluation.policies import policy_label
-        from codesign_core.policy.device import resolve_device
 
         self.label = policy_label(str(path))
         self.path = resolve_checkpoint(path)
@@ -64,8 +63,8 @@ class TrainedPolicy:
             self.net.load_state_dict({k.removeprefix("net."): v for k, v in state["policy"].items()})
         except Exception as exc:  # noqa: BLE001 - any mismatch means the file is not one of ours
             raise CorruptFileError(f"{self.path}: checkpoint does not fit the policy ({type(exc).__name__})") from None
-        self.device = torch.device(resolve_device(device))
-        self.net.to(self.device).eval()
+        self.net.eval()
+        self.to(device)
         self.codesign = bool(state.get("codesign"))
         self.settings = settings
         if self.codesign:
