@@ -117,7 +117,11 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     seeds = cfg.training_seeds()
 
     def timed(case: str, stage: str, start: float) -> None:
-        costs.append({"case": case, "stage": stage, "wall_s": time.perf_counter() - start})
+        # wall-clock ends too, so a memory sampler's timeline (benchmarks/reproduction_profile.py) can be cut by stage
+        wall_s = time.perf_counter() - start
+        finished = time.time()
+        costs.append({"case": case, "stage": stage, "wall_s": wall_s,
+                      "started_unix_s": finished - wall_s, "finished_unix_s": finished})
 
     pareto_flow = with_executor(talent_pareto, cfg.execution)
     for case in CASES:
