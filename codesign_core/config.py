@@ -158,6 +158,10 @@ class EvaluationConfig(_Strict):
     generalization_ortools_episodes: int = Field(5, ge=0, le=100_000, description=(
         "OR-Tools plays the first N instances of each generalization scale (each search capped by "
         "ortools_time_limit_s, and flagged when capped); 0: none"))
+    best_of_rollouts: int = Field(0, ge=0, le=1024, description=(
+        "K >= 2: the reproduction also evaluates every co-design as codesign@best-of-K (K rollouts per instance, "
+        "the greedy one and K - 1 sampled from the policy; the best is kept: a planner built on the policy) and "
+        "feas-rnd@best-of-K beside it, at the evaluation scales; 0: not"))
     animation_frames: int = Field(150, ge=0, le=2000, description=(
         "frames of the report's episode animation per case (the co-design and nearest-feasible side by side "
         "on one instance of the training scale, docs/render.md); 0: none"))
@@ -166,6 +170,13 @@ class EvaluationConfig(_Strict):
     @classmethod
     def _scales(cls, value: list[str]) -> list[str]:
         return [scale.label for scale in parse_scales(",".join(value))]
+
+    @field_validator("best_of_rollouts")
+    @classmethod
+    def _best_of_rollouts(cls, value: int) -> int:
+        if value == 1:
+            raise ValueError("best_of_rollouts 1 is the policy itself: use 0 (off) or K >= 2")
+        return value
 
     @field_validator("generalization_scales")
     @classmethod

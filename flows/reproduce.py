@@ -100,6 +100,12 @@ def evaluate_generalization(case_cfg: RunConfig, case_folder: Path, trained: lis
     return tables
 
 
+def best_of_rollouts(codesign: Path, evaluation) -> list[str]:
+    """The co-design and Feas-RND as best-of-K planners (``evaluation.best_of_rollouts`` K; none when 0)."""
+    k = evaluation.best_of_rollouts
+    return [f"{codesign}@best-of-{k}", f"feas-rnd@best-of-{k}"] if k else []
+
+
 @flow(name="reproduce", log_prints=True)
 def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     """Every stage for both cases into ``out_dir``; returns the paths of the run's tables.
@@ -139,7 +145,8 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
         for record in (r for r in trained if r["case"] == case):
             seed, folder = record["training_seed"], seed_folder(out / case, record["training_seed"])
             learned = [str(folder / "codesign"), *(str(folder / f"baseline-{name}") for name in record["baselines"])]
-            policies = [*learned, *HEURISTICS_AND_PLANNER]
+            planners = best_of_rollouts(folder / "codesign", case_cfgs[case].evaluation)
+            policies = [*learned, *HEURISTICS_AND_PLANNER, *planners]
             evaluate = on_evaluation_executor(evaluate_policies, case_cfgs[case], policies)
             paths = evaluate(case_cfgs[case], policies, record["talents"], str(folder / "evaluation"))
             table = read_table(Path(paths["evaluation"]), "evaluation")

@@ -49,6 +49,33 @@ def test_heuristics_choose_allowed_actions_by_their_rule(policy):
         core.step(actions)
 
 
+def test_best_of_k_names_are_parsed_and_refused_where_meaningless():
+    from codesign_core.config import EvaluationConfig
+    from codesign_core.evaluation.policies import policy_label, resolve_policy, split_rollouts
+
+    assert split_rollouts("runs/a/codesign@best-of-64") == ("runs/a/codesign", 64)
+    assert split_rollouts("nearest") == ("nearest", 1)
+    assert policy_label("feas-rnd@best-of-16") == "feas-rnd@best-of-16"
+    spec = resolve_policy("feas-rnd@best-of-16")
+    assert (spec.kind, spec.name, spec.rollouts) == ("heuristic", "feas-rnd", 16)
+    for bad in ["nearest@best-of-4", "edf@best-of-4", "ortools@best-of-4", "feas-rnd@best-of-1",
+                "feas-rnd@best-of-5000", "missing/folder@best-of-4"]:
+        with pytest.raises(ValueError):
+            resolve_policy(bad)
+    with pytest.raises(ValueError, match="best_of_rollouts 1"):
+        EvaluationConfig(best_of_rollouts=1)
+
+
+def test_best_of_k_random_rollouts_keep_each_instance_s_best():
+    seeds = episode_seeds(3, 20, 4)
+    one = evaluate_chunk("feas-rnd", Scale(20, 2), TALENTS, seeds, seed=1)
+    best = evaluate_chunk("feas-rnd@best-of-32", Scale(20, 2), TALENTS, seeds, seed=1)
+    assert (best["policy"] == "feas-rnd@best-of-32").all() and len(best) == len(seeds)
+    assert (best["instance_digest"] == one["instance_digest"]).all()
+    assert best["n_success"].mean() > one["n_success"].mean(), "32 random rollouts never beat one"
+    assert (best["n_success"] <= best["reachability_bound"]).all()
+
+
 def test_every_policy_plays_the_same_instances_and_respects_the_bound():
     seeds = episode_seeds(3, 20, 4)
     tables = {p: evaluate_chunk(p, Scale(20, 2), TALENTS, seeds, seed=1) for p in ["feas-rnd", "edf", "nearest"]}

@@ -51,6 +51,10 @@ def test_auto_keeps_a_small_evaluation_in_process(monkeypatch):
     policies = ["runs/x/codesign", "runs/x/baseline-a", "runs/x/baseline-b", "nearest", "edf", "feas-rnd", "ortools"]
     assert estimated_evaluation_work_s(smoke[0], policies) < AUTO_RAY_MIN_WORK_S
     assert evaluation_executor(*smoke, policies) == "threads"
+    # a best-of-K policy costs K rollouts
+    single, best = (estimated_evaluation_work_s(heuristics[0], [policy])
+                    for policy in ("runs/x/codesign", "runs/x/codesign@best-of-64"))
+    assert best == pytest.approx(64 * single)
 
 
 def test_auto_sends_a_large_evaluation_or_one_with_a_cluster_to_ray(monkeypatch):

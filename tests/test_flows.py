@@ -63,8 +63,12 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     assert all(digests["mrta", n] == digests["srta", n] for n in evaluation["n_tasks"].unique())
     for case in ("mrta", "srta"):
         policies = set(evaluation.loc[evaluation["case"] == case, "policy"])
-        assert {"codesign", "nearest", "edf", "feas-rnd", "ortools"} <= policies
+        assert {"codesign", "nearest", "edf", "feas-rnd", "ortools", "codesign@best-of-4",
+                "feas-rnd@best-of-4"} <= policies
         assert any(p.startswith("baseline-") for p in policies)
+        rows = evaluation[evaluation["case"] == case].pivot_table(
+            index=["training_seed", "episode_seed"], columns="policy", values="n_success")
+        assert (rows["codesign@best-of-4"] >= rows["codesign"]).all(), "the best of 4 includes the greedy rollout"
         # every policy plays the same instances
         seeds = evaluation[evaluation["case"] == case].groupby("policy")["episode_seed"].apply(tuple)
         assert seeds.nunique() == 1
@@ -73,6 +77,8 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     assert (morphology["capacity"] == morphology["target_capacity"]).all()
     costs = read(out / "costs.parquet", "costs")
     assert {"talent-pareto", "train", "evaluate", "finalize-morphology"} <= set(costs["stage"])
+    assert (costs["finished_unix_s"] - costs["started_unix_s"] - costs["wall_s"]).abs().max() < 1e-3
+    assert "`codesign@best-of-4`, `feas-rnd@best-of-4`: the policy as a planner" in report
     report = (out / "report.md").read_text()
     for heading in ("Talent Pareto front", "Task completion on unseen instances", "Designs (paper Table 2)",
                     "Compute cost (paper section 4.G)", "Over training seeds", "Single robot against the team"):

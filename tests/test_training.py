@@ -100,11 +100,22 @@ def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tm
     table = evaluate_chunk(str(run), Scale(20, 2), np.zeros(3), episode_seeds(0, 20, 4))
     assert (table["policy"] == "codesign").all() and (table["range_km"] == policy.talents[0]).all()
     assert (table["n_success"] <= table["reachability_bound"]).all()
+    # best of 8 rollouts: rollout 0 is the greedy one, so no instance completes less; seeded, so repeatable
+    seeds = episode_seeds(0, 20, 6)
+    greedy = evaluate_chunk(str(run), Scale(20, 2), np.zeros(3), seeds)
+    best = evaluate_chunk(f"{run}@best-of-8", Scale(20, 2), np.zeros(3), seeds, seed=3)
+    assert (best["policy"] == "codesign@best-of-8").all() and (best["policy_kind"] == "codesign").all()
+    assert (best["instance_digest"] == greedy["instance_digest"]).all()
+    assert (best["n_success"] >= greedy["n_success"]).all()
+    assert (best["n_success"] <= best["reachability_bound"]).all()
+    again = evaluate_chunk(f"{run}@best-of-8", Scale(20, 2), np.zeros(3), seeds, seed=3)
+    assert again.drop(columns="wall_s").equals(best.drop(columns="wall_s"))
     out = tmp_path / "eval"
     assert main(["evaluate", "--preset", "smoke", "--out", str(out), "--policy", str(run), "--policy", "nearest",
+                 "--policy", f"{run}@best-of-4", "--policy", "feas-rnd@best-of-4",
                  "--scales", "20x2", "--episodes", "4", "--executor", "threads"]) == 0
     evaluation = read_table(out / "evaluation.parquet", "evaluation")
-    assert set(evaluation["policy"]) == {"codesign", "nearest"}
+    assert set(evaluation["policy"]) == {"codesign", "nearest", "codesign@best-of-4", "feas-rnd@best-of-4"}
     assert evaluation.groupby("policy")["range_km"].nunique().eq(1).all()
     assert (evaluation["range_km"] == policy.talents[0]).all(), "heuristics play with the learned talents"
 

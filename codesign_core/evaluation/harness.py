@@ -64,6 +64,8 @@ def evaluate_chunk(
     non-negative integer (the stochastic policy's). Floats, bools and strings raise ``ValueError``, as do
     talents outside :func:`codesign_core.limits.check_talents`' limits. ``device``: where a trained policy
     infers (``auto``, ``cpu``, ``cuda``; the results do not depend on it beyond floating-point rounding).
+    A ``@best-of-K`` policy plays K rollouts of every instance and its row is the rollout with the most
+    successes (its ``decisions`` too); ``wall_s`` covers all K.
     """
     seeds = _integer_seeds(seeds)
     if not _is_integer(seed) or int(seed) < 0:
@@ -77,8 +79,9 @@ def evaluate_chunk(
     instances = generate_instances(seeds, env_spec.instance) if spec.kind == "planner" else []
     actor = build_actor(spec, env_spec, talents, instances, seed=seed, planner=planner, device=device)
     talents, act, plans = actor.talents, actor.act, actor.plans or []
-    core = BatchedMRTAFlood(env_spec, len(seeds))
-    core.reset(seeds, talents)
+    k = spec.rollouts  # a best-of-K policy: K consecutive episodes per instance, the best one is kept
+    core = BatchedMRTAFlood(env_spec, len(seeds) * k)
+    core.reset(np.repeat(seeds, k), talents)
     planned = np.array([plan.planned_tasks for plan in plans], dtype=np.int64) if plans else \
         np.full(len(seeds), -1, dtype=np.int64)
     capped = np.array([plan.time_capped for plan in plans]) if plans else np.zeros(len(seeds), dtype=bool)
@@ -87,7 +90,9 @@ def evaluate_chunk(
     while not core.done.all():
         core.step(act(core))
     wall = time.perf_counter() - start
-    n_success = core.n_success
+    # per instance, its rollout with the most successes (the first such: rollout 0, the greedy one, wins ties)
+    kept = np.arange(len(seeds)) * k + core.n_success.reshape(len(seeds), k).argmax(axis=1)
+    n_success = core.n_success[kept]
     return pd.DataFrame({
         "policy": spec.label,
         "policy_kind": spec.kind,
@@ -97,11 +102,11 @@ def evaluate_chunk(
         "n_tasks": np.int64(scale.n_tasks),
         "n_uavs": np.int64(scale.n_uavs),
         "episode_seed": seeds,
-        "instance_digest": [instance_digest(core.instances[i]) for i in range(len(seeds))],
+        "instance_digest": [instance_digest(core.instances[i]) for i in kept],
         "n_success": n_success.astype(np.int64),
         "completion_rate": n_success / scale.n_tasks,
-        "reachability_bound": core.reachability_bound().astype(np.int64),
-        "decisions": core.decisions.copy(),
+        "reachability_bound": core.reachability_bound()[kept].astype(np.int64),
+        "decisions": core.decisions[kept],
         "wall_s": wall / len(seeds),
         "planned_tasks": planned,
         "plan_deviations": act.deviations.copy() if plans else np.zeros(len(seeds), dtype=np.int64),

@@ -14,10 +14,20 @@ Kinds (:data:`POLICY_KINDS`), written to the evaluation table's ``policy_kind`` 
 * ``planner``: OR-Tools (:mod:`codesign_core.evaluation.ortools_planner`), the solver ceiling;
 * ``codesign``: a trained policy that learned its talents (flies them);
 * ``fixed-talent``: a trained policy with pinned talents, a baseline of the paper (flies them).
+
+Best of K rollouts: ``NAME@best-of-K`` plays K rollouts of every instance and keeps the one that completes
+the most tasks, the "sampling" decoding of the learned-routing literature (Kool et al. 2019; POMO, Kwon et
+al. 2020). The instance is known before the episode, as it is to OR-Tools, so this is a planner built on the
+policy, at K times its inference cost. For a trained policy rollout 0 is its greedy (arg-max) decision
+sequence and the others sample its task distribution, so the best of K is never below the policy alone; for
+Feas-RND all K are random (the compute-matched baseline). The deterministic rules and OR-Tools have no
+second rollout and refuse the suffix. Its label keeps the suffix (``codesign@best-of-64``) and its kind is
+the base policy's.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,19 +44,41 @@ REGISTRY: dict[str, str] = {**dict.fromkeys(HEURISTICS, "heuristic"), ORTOOLS: "
 POLICIES: tuple[str, ...] = tuple(REGISTRY)
 POLICY_KINDS: tuple[str, ...] = ("heuristic", "planner", "codesign", "fixed-talent")
 LEARNED_KINDS: tuple[str, ...] = ("codesign", "fixed-talent")
+#: the heuristics that draw at random: the only rules a best-of-K suffix applies to
+STOCHASTIC_HEURISTICS: tuple[str, ...] = ("feas-rnd",)
+MAX_ROLLOUTS = 1024
+_ROLLOUTS = re.compile(r"^(?P<base>.+)@best-of-(?P<k>[0-9]+)$")
+
+
+def split_rollouts(policy: str) -> tuple[str, int]:
+    """(the policy without its ``@best-of-K`` suffix, K); K = 1 without a suffix. K outside 2 ..
+    :data:`MAX_ROLLOUTS` raises ``ValueError``."""
+    match = _ROLLOUTS.match(str(policy))
+    if match is None:
+        return str(policy), 1
+    k = int(match["k"])
+    if not 2 <= k <= MAX_ROLLOUTS:
+        raise ValueError(f"policy {policy}: best-of-K needs 2 <= K <= {MAX_ROLLOUTS}, got {k}")
+    return match["base"], k
+
+
+def rollout_suffix(rollouts: int) -> str:
+    return f"@best-of-{rollouts}" if rollouts > 1 else ""
 
 
 @dataclass(frozen=True)
 class PolicySpec:
     """A resolved policy. ``name``: the word, or the path as given; ``label``: its evaluation-table label
     (the word, or the training folder's name); ``fingerprint``: SHA-256 of a trained policy's checkpoint
-    (part of cache keys), empty for the others; ``loaded``: the trained policy loaded while resolving it
-    (reused by :func:`build_actor`, so a checkpoint is read once; not part of the spec's identity)."""
+    (part of cache keys), empty for the others; ``rollouts``: K of a ``@best-of-K`` policy, else 1;
+    ``loaded``: the trained policy loaded while resolving it (reused by :func:`build_actor`, so a
+    checkpoint is read once; not part of the spec's identity)."""
 
     kind: str
     name: str
     label: str
     fingerprint: str = ""
+    rollouts: int = 1
     loaded: Any = field(default=None, compare=False, repr=False)
 
     @property
@@ -58,17 +90,18 @@ def policy_label(policy: str) -> str:
     """Table label of a policy: its name, or for a checkpoint its training folder's name.
 
     A training folder named like a built-in policy (``feas-rnd``, ``edf``, ``nearest``, ``ortools``) raises
-    ``ValueError``: its rows would be taken for the heuristic's.
+    ``ValueError``: its rows would be taken for the heuristic's. A ``@best-of-K`` suffix stays on the label.
     """
+    policy, rollouts = split_rollouts(policy)
     if policy in REGISTRY:
-        return policy
+        return policy + rollout_suffix(rollouts)
     path = Path(policy)
     folder = path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
     label = folder.name or str(path)
     if label in REGISTRY:
         raise ValueError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
                          f"built-in policy '{label}'; rename the training folder")
-    return label
+    return label + rollout_suffix(rollouts)
 
 
 def resolve_policy(policy: str | PolicySpec, fingerprint: bool = True) -> PolicySpec:
@@ -76,19 +109,26 @@ def resolve_policy(policy: str | PolicySpec, fingerprint: bool = True) -> Policy
 
     An unknown word that is no existing path raises ``ValueError`` listing the words; a corrupt or foreign
     checkpoint raises :class:`~codesign_core.io.CorruptFileError` (loaded now, before any work). With
-    ``fingerprint=False`` the checkpoint's digest is left empty (a caller that only plays it)."""
+    ``fingerprint=False`` the checkpoint's digest is left empty (a caller that only plays it). A
+    ``@best-of-K`` suffix on a deterministic rule or on OR-Tools raises ``ValueError``."""
     if isinstance(policy, PolicySpec):
         return policy
     text = str(policy)
-    if text in REGISTRY:
-        return PolicySpec(REGISTRY[text], text, text)
-    if not Path(text).exists():
-        raise ValueError(f"unknown policy '{text}' (choose from {', '.join(POLICIES)}, or a checkpoint path)")
+    base, rollouts = split_rollouts(text)
+    suffix = rollout_suffix(rollouts)
+    if base in REGISTRY:
+        if rollouts > 1 and base not in STOCHASTIC_HEURISTICS:
+            raise ValueError(f"policy {text}: '{base}' is deterministic, so its best of {rollouts} rollouts is its one "
+                             f"rollout (best-of-K applies to trained policies and {', '.join(STOCHASTIC_HEURISTICS)})")
+        return PolicySpec(REGISTRY[base], base, base + suffix, rollouts=rollouts)
+    if not Path(base).exists():
+        raise ValueError(f"unknown policy '{text}' (choose from {', '.join(POLICIES)}, or a checkpoint path, "
+                         "either with an optional @best-of-K suffix)")
     from codesign_core.learning.trained_policy import TrainedPolicy, checkpoint_fingerprint
 
-    trained = TrainedPolicy(text)
-    return PolicySpec("codesign" if trained.codesign else "fixed-talent", text, trained.label,
-                      checkpoint_fingerprint(text) if fingerprint else "", trained)
+    trained = TrainedPolicy(base)
+    return PolicySpec("codesign" if trained.codesign else "fixed-talent", base, trained.label + suffix,
+                      checkpoint_fingerprint(base) if fingerprint else "", rollouts, trained)
 
 
 def check_policy_labels(policies: Sequence[str]) -> list[str]:
@@ -120,14 +160,16 @@ def build_actor(spec: PolicySpec, env_spec, talents, instances: Sequence, *, see
     """Make the player of ``spec`` for episodes on ``instances`` (the core's, one per episode) of
     ``env_spec`` (an :class:`~codesign_core.env.core.EnvSpec`). A trained policy flies its own talents
     (``talents`` is ignored); the others fly ``talents`` (3,) = (range km, speed km/h, capacity), checked
-    by :func:`codesign_core.limits.check_talents`. ``seed`` seeds a stochastic rule (Feas-RND); ``device``
-    is where a trained policy infers (``auto``, ``cpu``, ``cuda``)."""
+    by :func:`codesign_core.limits.check_talents`. ``seed`` seeds a stochastic rule (Feas-RND) and a trained
+    policy's sampled rollouts (``spec.rollouts`` > 1: the episodes hold each instance's rollouts
+    consecutively); ``device`` is where a trained policy infers (``auto``, ``cpu``, ``cuda``)."""
     from codesign_core.limits import check_talents
 
     if spec.learned:
         from codesign_core.learning.trained_policy import TrainedPolicy
 
         trained = (spec.loaded if spec.loaded is not None else TrainedPolicy(spec.name)).to(device)
+        trained.set_rollouts(spec.rollouts, seed)
         return Actor(trained, check_talents(np.asarray(trained.talents, dtype=float)))
     if talents is None:
         raise ValueError(f"policy '{spec.name}' needs talents (range_km, speed_kmh, capacity), e.g. fixed:9.4,33,3")

@@ -1,4 +1,5 @@
-"""A trained policy as an evaluation policy on the batched core (deterministic: Gaussian mean, arg-max).
+"""A trained policy as an evaluation policy on the batched core (deterministic: Gaussian mean, arg-max;
+or, for a best-of-K evaluation, K rollouts per instance: the arg-max one and K - 1 sampled ones).
 
 Loads a checkpoint written by :mod:`codesign_core.learning.training` (``weights_only=True``), or the latest one of
 a training folder. Its talents are the learned ones (the talent network's mean, decoded by the boundary
@@ -76,6 +77,19 @@ class TrainedPolicy:
             self.talents = np.asarray(state["pinned_talents"], dtype=float)
         self._encoding = None
         self._observer: Observer | None = None
+        self.rollouts, self._generator = 1, None
+
+    def set_rollouts(self, rollouts: int, seed: int = 0) -> TrainedPolicy:
+        """Play ``rollouts`` (K) rollouts of every instance: the core's episodes hold them consecutively
+        (episode b is rollout b % K of instance b // K). Rollout 0 is the arg-max decision sequence, the
+        others sample the task distribution with a generator seeded by ``seed``. The instances are
+        encoded once, not K times. Returns self."""
+        if rollouts < 1:
+            raise ValueError(f"rollouts must be >= 1, got {rollouts}")
+        self.rollouts = int(rollouts)
+        self._generator = torch.Generator(device=self.device).manual_seed(int(seed)) if rollouts > 1 else None
+        self._encoding = None
+        return self
 
     def to(self, device: str) -> TrainedPolicy:
         """Move the network to ``device`` (``auto``, ``cpu`` or ``cuda``); returns self."""
@@ -84,14 +98,23 @@ class TrainedPolicy:
         self.device = torch.device(resolve_device(device))
         self.net.to(self.device)
         self._encoding = None
+        if getattr(self, "_generator", None) is not None:  # a generator lives on one device
+            self._generator = torch.Generator(device=self.device).manual_seed(self._generator.initial_seed())
         return self
 
     def start(self, env: BatchedMRTAFlood) -> None:
         """Encode the instances of a freshly reset core once (they stay fixed until the next reset)."""
+        if env.batch_size % self.rollouts:
+            raise ValueError(f"{env.batch_size} episodes do not hold {self.rollouts} rollouts of each instance")
         self._observer = Observer(env, include_adjacency=False)
         self._observer.refresh_static(np.arange(env.batch_size))
-        with torch.no_grad():
-            self._encoding = self.net.encode(self._tensors(self._observer.observe()))
+        static = self._tensors(self._observer.observe())
+        k = self.rollouts
+        with torch.no_grad():  # the K rollouts of an instance share its encoding
+            self._encoding = self.net.encode({key: value[::k] for key, value in static.items()})
+        episodes = torch.arange(env.batch_size, device=self.device)
+        self._instance = episodes // k if k > 1 else None
+        self._greedy = episodes % k == 0
 
     def __call__(self, env: BatchedMRTAFlood) -> np.ndarray:
         if self._encoding is None or self._observer is None or self._observer.env is not env:
@@ -99,8 +122,14 @@ class TrainedPolicy:
         obs = self._tensors(self._observer.observe())
         obs["first_decision"] = torch.zeros_like(obs["first_decision"])  # task decisions (the design is done)
         with torch.no_grad():
-            logits, _ = self.net.decode(self._encoding, obs)
-        return logits.argmax(dim=-1).cpu().numpy()
+            logits, _ = self.net.decode(self._encoding, obs, self._instance)
+            actions = logits.argmax(dim=-1)
+            if self._generator is not None:
+                probs = torch.softmax(logits, dim=-1).nan_to_num(0.0)
+                probs[probs.sum(dim=-1) == 0] = 1.0  # a finished episode allows nothing; its action is ignored
+                sampled = torch.multinomial(probs, 1, generator=self._generator)[:, 0]
+                actions = torch.where(self._greedy, actions, sampled)
+        return actions.cpu().numpy()
 
     def _tensors(self, obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
         return {key: torch.as_tensor(value, device=self.device).float() for key, value in obs.items()}

@@ -14,6 +14,7 @@ evaluation:
   episodes: 100
   ortools_solution_limit: 300
   ortools_time_limit_s: 30.0
+  best_of_rollouts: 64  # codesign@best-of-64 and feas-rnd@best-of-64 beside the policies (docs/ablations.md)
   ortools_episodes: 20
 training:
   n_tasks: 50

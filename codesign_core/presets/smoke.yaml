@@ -14,6 +14,7 @@ evaluation:
   chunk_size: 3
   ortools_solution_limit: 10
   ortools_time_limit_s: 5.0
+  best_of_rollouts: 4  # codesign@best-of-4 and feas-rnd@best-of-4 beside the policies (docs/ablations.md)
   animation_frames: 20
   generalization_scales: ["200x20"]  # the generalization table's plumbing, tiny
   generalization_episodes: 2

@@ -571,6 +571,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
                 lines += [f"![{key}](figures/{figures[key].name})", ""]
         lines += ["### Task completion on unseen instances", "",
                   _completion_markdown(completion_table(run.evaluation, case, seed)), ""]
+        lines += _best_of_note(run.evaluation, case)
         ceiling = ceiling_table(run.evaluation, case)
         if len(ceiling):
             shown = pd.DataFrame({
@@ -697,6 +698,18 @@ def _ablation_markdown(table: pd.DataFrame) -> list[str]:
              "instances, then seeds); P(default > variant) is the probability of improvement over seeds "
              "(rliable)."), "",
             _markdown_table(shown), ""]
+
+
+def _best_of_note(evaluation: pd.DataFrame, case: str) -> list[str]:
+    """What a ``@best-of-K`` row is, when the case has one."""
+    labels = [p for p in dict.fromkeys(evaluation.loc[evaluation["case"] == case, "policy"]) if "@best-of-" in p]
+    if not labels:
+        return []
+    return [(f"`{'`, `'.join(labels)}`: the policy as a planner, K rollouts per instance and the one with the most "
+             "successes kept (for a trained policy its greedy rollout and K - 1 sampled from its task "
+             "distribution; for Feas-RND K random ones, the compute-matched baseline). Like OR-Tools it sees "
+             "the instance before flying; the rows without the suffix are the policies as they fly, one "
+             "decision at a time."), ""]
 
 
 def _cost_markdown(costs: pd.DataFrame) -> str:
