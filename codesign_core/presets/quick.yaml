@@ -4,6 +4,7 @@
 # 204,800 decisions (100 PPO updates; the paper: about 20M), two at a time; claims are made over seeds.
 # Evaluation: 100 unseen instances per scale (the paper: 250), the same for every policy and seed; OR-Tools,
 # the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
+# The co-design also plays as a planner (best of 64 rollouts), and at three scales up to 20x the training one.
 seed: 0
 pareto:
   runs: 6
@@ -16,6 +17,11 @@ evaluation:
   ortools_time_limit_s: 30.0
   best_of_rollouts: 64  # codesign@best-of-64 and feas-rnd@best-of-64 beside the policies (docs/ablations.md)
   ortools_episodes: 20
+  # far beyond the training scale, as in the paper preset: the co-design and nearest-feasible on 25 instances
+  # of each, OR-Tools on the first 5 (each search capped at 30 s and flagged when capped)
+  generalization_scales: ["300x30", "500x50", "1000x100"]
+  generalization_episodes: 25
+  generalization_ortools_episodes: 5
 training:
   n_tasks: 50
   n_uavs: 5
