@@ -143,6 +143,7 @@ def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any
         check()  # read-only, before the claim writes its marker and lock
     earlier_runs = len(started_flow_runs())
     # the check again under the lock (another writer may have changed the folder), before config.yaml
+    server = None
     with prepared_folder(out, command, cfg, arguments, force, inside, check=check) as created:
         try:
             with command_server(executor or cfg.execution.executor) as server:
@@ -150,6 +151,9 @@ def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any
         except BaseException:
             if created and received_signal() is None:
                 remove_if_without_results(out)
+            if server is not None and (flow_runs := started_flow_runs()[earlier_runs:]):
+                # a failed or interrupted run is in Prefect's database too: where to look at it
+                typer.echo(run_link_line(server, flow_runs[0]), err=True)
             raise
     typer.echo(f"results in {out}")
     if flow_runs := started_flow_runs()[earlier_runs:]:

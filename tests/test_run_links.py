@@ -127,3 +127,18 @@ def test_codesign_ui_announces_itself_while_its_server_runs(tmp_path, monkeypatc
     assert seen["announced"] == "http://127.0.0.1:4321" and seen["command"][-2:] == ["--port", "4321"]
     assert not path.exists()
     assert "PREFECT_API_URL=http://127.0.0.1:4321/api" in capsys.readouterr().out
+
+
+def test_a_failed_run_also_says_where_to_look_at_it(prefect_api, tmp_path, capsys, monkeypatch):
+    import tasks.evaluate
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("an episode failed")
+
+    monkeypatch.setattr(tasks.evaluate, "evaluate_chunk", broken)
+    # a seed of its own: no cached chunk of another test's evaluation stands in for the broken one
+    assert main([*EVALUATE, "--seed", "91", "--out", str(tmp_path / "out")]) != 0
+    err = capsys.readouterr().err
+    link = next(line for line in err.splitlines() if LINK.search(line))
+    assert link.startswith(f"Prefect UI of this run: {_test_server_ui()}/runs/flow-run/"), err
+    assert _flow_name(LINK.search(link).group(1)) == "evaluate"
