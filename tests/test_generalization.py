@@ -16,7 +16,7 @@ def test_the_generalization_evaluation_is_the_runs_evaluation_at_its_own_scales(
     general = paper.generalization()
     assert general.scales == paper.generalization_scales and general.episodes == paper.generalization_episodes
     assert general.ortools_episodes == paper.generalization_ortools_episodes and general.generalization_scales == []
-    assert resolve_config("quick").evaluation.generalization_scales == []
+    assert resolve_config("quick").evaluation.generalization_scales == paper.generalization_scales
     with pytest.raises(ConfigError, match="too large"):
         resolve_config("quick", None, {"evaluation": {"generalization_scales": ["2000x20"]}})
     with pytest.raises(ConfigError, match="chunk_size of at most 76"):  # the largest scale of either list counts

@@ -390,3 +390,22 @@ def test_table_errors():
     other_tasks = frame[~((frame.policy == "B") & (frame.n_tasks == 100))]
     with pytest.raises(ValueError, match="other tasks"):
         improvement_table(other_tasks, "A")
+
+
+def test_adding_a_policy_moves_no_other_policy_s_interval():
+    import pandas as pd
+
+    from codesign_core.evaluation.harness import paired_difference, summarize
+
+    rng = np.random.default_rng(4)
+
+    def rows(policy: str) -> pd.DataFrame:
+        return pd.DataFrame({"policy": policy, "n_tasks": 50, "n_uavs": 5, "episode_seed": np.arange(40),
+                             "completion_rate": rng.uniform(0.7, 0.95, 40), "reachability_bound": 48})
+
+    table = pd.concat([rows("codesign"), rows("nearest")], ignore_index=True)
+    wider = pd.concat([table, rows("codesign@best-of-8"), rows("baseline-a")], ignore_index=True)
+    before, after = summarize(table).set_index("policy"), summarize(wider).set_index("policy")
+    pd.testing.assert_frame_equal(before, after.loc[before.index])
+    pd.testing.assert_frame_equal(paired_difference(table, "codesign", "nearest"),
+                                  paired_difference(wider, "codesign", "nearest"))

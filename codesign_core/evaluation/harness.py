@@ -29,7 +29,7 @@ from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, generate_instances, instance_digest
 from codesign_core.evaluation.ortools_planner import PlannerConfig
 from codesign_core.evaluation.policies import build_actor, resolve_policy
-from codesign_core.evaluation.statistics import bootstrap_mean_ci
+from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
 from codesign_core.vocabulary import Scale
 
 EVALUATION_COLUMNS: tuple[str, ...] = (
@@ -155,13 +155,13 @@ def chunk_seeds(seeds: np.ndarray, chunk_size: int) -> list[np.ndarray]:
 
 def summarize(evaluation: pd.DataFrame, resamples: int = 2000, seed: int = 0) -> pd.DataFrame:
     """Mean and median completion per (policy, scale) with a 95 % bootstrap interval of the mean
-    (percentile interval over episodes, :func:`codesign_core.evaluation.statistics.bootstrap_mean_ci`; one
-    generator seeded with ``seed`` serves every group in turn)."""
-    rng = np.random.default_rng(seed)
+    (percentile interval over episodes, :func:`codesign_core.evaluation.statistics.bootstrap_mean_ci`; each
+    group draws from its own generator, :func:`~codesign_core.evaluation.statistics.group_generator`, so
+    adding a policy to a table moves no other policy's interval)."""
     rows = []
     for (policy, n_tasks, n_uavs), group in evaluation.groupby(["policy", "n_tasks", "n_uavs"], sort=True):
         rates = group["completion_rate"].to_numpy()
-        low, high = bootstrap_mean_ci(rates, resamples, 0.95, rng)
+        low, high = bootstrap_mean_ci(rates, resamples, 0.95, group_generator(seed, policy, n_tasks, n_uavs))
         bound = (group["reachability_bound"] / group["n_tasks"]).mean()
         rows.append({
             "policy": policy, "n_tasks": n_tasks, "n_uavs": n_uavs, "episodes": rates.size,
@@ -176,8 +176,8 @@ def paired_difference(evaluation: pd.DataFrame, policy: str, reference: str, res
     """Per scale: mean completion of ``policy`` minus ``reference`` on the same instances (paired by
     ``episode_seed``, and by ``training_seed`` where the table has one: each training seed's policy
     against the reference of the same seed), with a 95 % bootstrap interval of the mean over the pairs
-    (:func:`codesign_core.evaluation.statistics.bootstrap_mean_ci`), and the pairs won / tied / lost."""
-    rng = np.random.default_rng(seed)
+    (:func:`codesign_core.evaluation.statistics.bootstrap_mean_ci`, a generator per scale and pair of
+    policies), and the pairs won / tied / lost."""
     rows = []
     index = ["training_seed", "episode_seed"] if "training_seed" in evaluation else "episode_seed"
     for (n_tasks, n_uavs), group in evaluation.groupby(["n_tasks", "n_uavs"], sort=True):
@@ -187,7 +187,7 @@ def paired_difference(evaluation: pd.DataFrame, policy: str, reference: str, res
         delta = (pair[policy] - pair[reference]).dropna().to_numpy()
         if delta.size == 0:
             continue
-        low, high = bootstrap_mean_ci(delta, resamples, 0.95, rng)
+        low, high = bootstrap_mean_ci(delta, resamples, 0.95, group_generator(seed, n_tasks, n_uavs, policy, reference))
         rows.append({"n_tasks": n_tasks, "n_uavs": n_uavs, "policy": policy, "reference": reference,
                      "episodes": delta.size, "mean_difference": delta.mean(), "ci_low": low, "ci_high": high,
                      "wins": int((delta > 0).sum()), "ties": int((delta == 0).sum()), "losses": int((delta < 0).sum())})

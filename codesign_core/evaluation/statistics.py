@@ -41,6 +41,7 @@ Edge cases (the same everywhere):
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -170,6 +171,13 @@ def probability_of_improvement(scores_x, scores_y) -> float:
 # ---------------------------------------------------------------------------------------- bootstrap
 def _generator(seed: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(seed))
+
+
+def group_generator(seed: int, *key) -> np.random.Generator:
+    """A generator of its own for one group of a table (``key``: e.g. policy, task count, team size), from
+    the table's ``seed``: a group's interval does not depend on which other groups the table holds."""
+    label = "/".join(str(part) for part in key).encode()
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), zlib.crc32(label)])))
 
 
 def _chunk_size(n_resamples: int, elements_per_resample: int) -> int:

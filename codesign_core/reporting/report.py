@@ -23,7 +23,7 @@ import pandas as pd
 from codesign_core.config import CASES
 from codesign_core.evaluation.harness import paired_difference, summarize
 from codesign_core.evaluation.policies import LEARNED_KINDS
-from codesign_core.evaluation.statistics import bootstrap_mean_ci
+from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
 from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
@@ -306,11 +306,10 @@ def single_vs_multi_robot(evaluation: pd.DataFrame, policy: str = CODESIGN, resa
     multi = rows[rows["case"] == "mrta"].set_index(keys)
     single = rows[rows["case"] == "srta"].set_index(keys)
     paired = multi[["n_uavs", "completion_rate"]].join(single[["completion_rate"]], rsuffix="_single", how="inner")
-    rng = np.random.default_rng(seed)
     out = []
     for n_tasks, group in paired.groupby(level="n_tasks"):
         delta = (group["completion_rate"] - group["completion_rate_single"]).to_numpy()
-        low, high = bootstrap_mean_ci(delta, resamples, 0.95, rng)
+        low, high = bootstrap_mean_ci(delta, resamples, 0.95, group_generator(seed, policy, n_tasks))
         out.append({"n_tasks": int(n_tasks), "n_uavs": int(group["n_uavs"].iloc[0]), "pairs": delta.size,
                     "multi": group["completion_rate"].mean(), "single": group["completion_rate_single"].mean(),
                     "mean_difference": delta.mean(), "ci_low": low, "ci_high": high})
