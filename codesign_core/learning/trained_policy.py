@@ -65,6 +65,7 @@ class TrainedPolicy:
         except Exception as exc:  # noqa: BLE001 - any mismatch means the file is not one of ours
             raise CorruptFileError(f"{self.path}: checkpoint does not fit the policy ({type(exc).__name__})") from None
         self.net.eval()
+        self.rollouts, self._generator = 1, None
         self.to(device)
         self.codesign = bool(state.get("codesign"))
         self.settings = settings
@@ -77,7 +78,6 @@ class TrainedPolicy:
             self.talents = np.asarray(state["pinned_talents"], dtype=float)
         self._encoding = None
         self._observer: Observer | None = None
-        self.rollouts, self._generator = 1, None
 
     def set_rollouts(self, rollouts: int, seed: int = 0) -> TrainedPolicy:
         """Play ``rollouts`` (K) rollouts of every instance: the core's episodes hold them consecutively
@@ -98,7 +98,7 @@ class TrainedPolicy:
         self.device = torch.device(resolve_device(device))
         self.net.to(self.device)
         self._encoding = None
-        if getattr(self, "_generator", None) is not None:  # a generator lives on one device
+        if self._generator is not None:  # a generator lives on one device
             self._generator = torch.Generator(device=self.device).manual_seed(self._generator.initial_seed())
         return self
 
