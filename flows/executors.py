@@ -83,11 +83,23 @@ def evaluation_executor(evaluation, execution, policies: list[str]) -> str:
     with ``auto`` resolved: ``ray`` when a Ray address is given (``execution.ray_address``, an ExecutionConfig,
     or ``RAY_ADDRESS``) or the estimated work (:func:`estimated_evaluation_work_s`) is at least
     :data:`AUTO_RAY_MIN_WORK_S`, else ``threads`` (in process: no cluster to start)."""
+    return _resolved(evaluation, execution, lambda: estimated_evaluation_work_s(evaluation, policies))
+
+
+def evaluation_jobs_executor(jobs) -> str:
+    """Where the chunks of several evaluations (:class:`flows.evaluate.EvaluationJob`, run together) go: as
+    :func:`evaluation_executor` for the first job's configuration, ``auto`` judged on the jobs' summed work."""
+    first = jobs[0].cfg
+    return _resolved(first.evaluation, first.execution,
+                     lambda: sum(estimated_evaluation_work_s(job.cfg.evaluation, job.policies) for job in jobs))
+
+
+def _resolved(evaluation, execution, work_s) -> str:
     if evaluation.executor != "auto":
         return evaluation.executor
     if execution.ray_address or os.environ.get("RAY_ADDRESS"):
         return "ray"
-    return "ray" if estimated_evaluation_work_s(evaluation, policies) >= AUTO_RAY_MIN_WORK_S else "threads"
+    return "ray" if work_s() >= AUTO_RAY_MIN_WORK_S else "threads"
 
 
 def on_evaluation_executor(flow, cfg, policies: list[str]):

@@ -22,8 +22,8 @@ from codesign_core.io import read_table
 from codesign_core.output_folder import prepared_folder
 from codesign_core.run_folder import TASK_RESULTS, seed_folder
 from codesign_core.vocabulary import parse_scales
-from flows.evaluate import evaluate_policies
-from flows.executors import on_evaluation_executor, task_results_in, with_executor
+from flows.evaluate import EvaluationJob, evaluate_jobs
+from flows.executors import evaluation_jobs_executor, task_results_in, with_executor
 from flows.pareto import talent_pareto
 from tasks.report import render_case_episode, report
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables
@@ -81,23 +81,31 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
     return [results[case, seed] for case, spec in cases.items() for seed in spec["seeds"]]
 
 
-def evaluate_generalization(case_cfg: RunConfig, case_folder: Path, trained: list[dict]) -> list[pd.DataFrame]:
-    """Each training seed's MRTA co-design, nearest-feasible and OR-Tools (first instances only) flying its
-    learned talents at ``evaluation.generalization_scales``, into ``seed-<s>/generalization/``; the tables,
-    with ``case`` and ``training_seed``."""
-    ev = case_cfg.evaluation
-    cfg = case_cfg.model_copy(update={"evaluation": ev.generalization()})
-    tables = []
-    for record in (r for r in trained if r["case"] == "mrta"):
-        folder = seed_folder(case_folder, record["training_seed"])
-        policies = [str(folder / "codesign"), "nearest", *(["ortools"] if ev.generalization_ortools_episodes else [])]
-        evaluate = on_evaluation_executor(evaluate_policies, cfg, policies)
-        paths = evaluate(cfg, policies, record["talents"], str(folder / "generalization"))
-        table = read_table(Path(paths["evaluation"]), "evaluation")
-        table.insert(0, "case", "mrta")
-        table.insert(1, "training_seed", record["training_seed"])
-        tables.append(table)
-    return tables
+def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
+                    trained: list[dict]) -> list[tuple[str, dict, EvaluationJob]]:
+    """Every evaluation of the reproduction, as (table, training record, job): per case and training seed,
+    that seed's trained policies with the heuristics, OR-Tools and the best-of-K planners flying its learned
+    talents, into ``seed-<s>/evaluation/`` (table ``evaluation``); and, at ``evaluation.generalization_scales``,
+    each seed's MRTA co-design, nearest-feasible and OR-Tools (first instances only), into
+    ``seed-<s>/generalization/`` (table ``generalization``)."""
+    jobs = []
+    for record in trained:
+        case, folder = record["case"], seed_folder(out / record["case"], record["training_seed"])
+        learned = [str(folder / "codesign"), *(str(folder / f"baseline-{name}") for name in record["baselines"])]
+        planners = best_of_rollouts(folder / "codesign", case_cfgs[case].evaluation)
+        job = EvaluationJob(cfg=case_cfgs[case], policies=[*learned, *HEURISTICS_AND_PLANNER, *planners],
+                            talents=record["talents"], out_dir=str(folder / "evaluation"))
+        jobs.append(("evaluation", record, job))
+    ev = case_cfgs["mrta"].evaluation
+    if ev.generalization_scales:
+        cfg = case_cfgs["mrta"].model_copy(update={"evaluation": ev.generalization()})
+        for record in (r for r in trained if r["case"] == "mrta"):
+            folder = seed_folder(out / "mrta", record["training_seed"])
+            solver = ["ortools"] if ev.generalization_ortools_episodes else []
+            job = EvaluationJob(cfg=cfg, policies=[str(folder / "codesign"), "nearest", *solver],
+                                talents=record["talents"], out_dir=str(folder / "generalization"))
+            jobs.append(("generalization", record, job))
+    return jobs
 
 
 def best_of_rollouts(codesign: Path, evaluation) -> list[str]:
@@ -140,26 +148,18 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
                                "seeds": seeds} for case in CASES})
     timed(BOTH_CASES, "train", start)
 
+    # every seed of both cases (and the generalization scales) as one pool of chunks
+    start = time.perf_counter()
+    jobs = evaluation_jobs(case_cfgs, out, trained)
+    evaluate = with_executor(evaluate_jobs, cfg.execution, evaluation_jobs_executor([job for *_, job in jobs]))
+    for (table_name, record, _), paths in zip(jobs, evaluate([job for *_, job in jobs])):
+        table = read_table(Path(paths["evaluation"]), "evaluation")
+        table.insert(0, "case", record["case"])
+        table.insert(1, "training_seed", record["training_seed"])
+        (evaluations if table_name == "evaluation" else generalization).append(table)
+    timed(BOTH_CASES, "evaluate", start)
+
     for case in CASES:
-        start = time.perf_counter()
-        for record in (r for r in trained if r["case"] == case):
-            seed, folder = record["training_seed"], seed_folder(out / case, record["training_seed"])
-            learned = [str(folder / "codesign"), *(str(folder / f"baseline-{name}") for name in record["baselines"])]
-            planners = best_of_rollouts(folder / "codesign", case_cfgs[case].evaluation)
-            policies = [*learned, *HEURISTICS_AND_PLANNER, *planners]
-            evaluate = on_evaluation_executor(evaluate_policies, case_cfgs[case], policies)
-            paths = evaluate(case_cfgs[case], policies, record["talents"], str(folder / "evaluation"))
-            table = read_table(Path(paths["evaluation"]), "evaluation")
-            table.insert(0, "case", case)
-            table.insert(1, "training_seed", seed)
-            evaluations.append(table)
-        timed(case, "evaluate", start)
-
-        if case == "mrta" and cfg.evaluation.generalization_scales:
-            start = time.perf_counter()
-            generalization.extend(evaluate_generalization(case_cfgs[case], out / case, trained))
-            timed(case, "generalize", start)
-
         start = time.perf_counter()
         bounds = cfg.case_bounds(case)
         bounds_arg = {"lower": list(bounds.lower), "upper": list(bounds.upper)}

@@ -57,6 +57,21 @@ def test_auto_keeps_a_small_evaluation_in_process(monkeypatch):
     assert best == pytest.approx(64 * single)
 
 
+def test_evaluations_run_together_are_judged_on_their_summed_work(monkeypatch):
+    from codesign_core.config import resolve_config
+    from flows.evaluate import EvaluationJob
+    from flows.executors import AUTO_RAY_MIN_WORK_S, estimated_evaluation_work_s, evaluation_jobs_executor
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    cfg = resolve_config("quick", overrides={"evaluation": {"scales": ["50x5"], "episodes": 40}})
+    job = EvaluationJob(cfg=cfg, policies=["runs/x/codesign"], talents=[9.0, 30.0, 3.0], out_dir="out")
+    one = estimated_evaluation_work_s(cfg.evaluation, job.policies)
+    assert one < AUTO_RAY_MIN_WORK_S
+    assert evaluation_jobs_executor([job]) == "threads"
+    many = int(AUTO_RAY_MIN_WORK_S // one) + 1  # each small, together worth a cluster
+    assert evaluation_jobs_executor([job] * many) == "ray"
+
+
 def test_auto_sends_a_large_evaluation_or_one_with_a_cluster_to_ray(monkeypatch):
     from flows.executors import evaluation_executor
 

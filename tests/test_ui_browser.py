@@ -98,7 +98,7 @@ def test_the_ui_shows_the_smoke_reproductions_task_graph_in_a_browser(ui_server,
     assert reproduce["state_type"] == "COMPLETED"
     subflows = _subflows(api, reproduce["id"])
     names = [name for name, _ in subflows]
-    assert names.count("talent-pareto") == 2 and names.count("evaluate") >= 2 and "train-policies" in names
+    assert names.count("talent-pareto") == 2 and names.count("evaluate-seeds") == 1 and "train-policies" in names
 
     with HeadlessChromium() as browser:
         browser.navigate(f"{ui}/runs/flow-run/{reproduce['id']}")
@@ -126,7 +126,7 @@ def test_the_ui_shows_the_smoke_reproductions_task_graph_in_a_browser(ui_server,
                 trainings = [name for name in tasks if name.startswith("train-")]
                 assert any(name.endswith("-codesign") for name in trainings)
                 text = browser.wait_for_text(*trainings[:10])
-            elif flow_name == "evaluate":
+            elif flow_name == "evaluate-seeds":  # every seed of both cases, one pool of chunks
                 chunks = [name for name in tasks if "-chunk" in name]
                 assert chunks
                 text = browser.wait_for_text(chunks[0])
