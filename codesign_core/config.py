@@ -195,7 +195,9 @@ class EvaluationConfig(_Strict):
     @model_validator(mode="after")
     def _chunk_fits_in_memory(self) -> EvaluationConfig:
         """A learned policy encodes a chunk's episodes at once: C x 56 N² bytes at N tasks, at most 4 GiB."""
-        n = max(scale.n_tasks for scale in parse_scales(",".join([*self.scales, *self.generalization_scales])))
+        # the two lists apart: a scale may be in both (e.g. `evaluate --scales` at the generalization scales)
+        n = max(scale.n_tasks for scales in (self.scales, self.generalization_scales) if scales
+                for scale in parse_scales(",".join(scales)))
         largest = MAX_CHUNK_ENCODER_BYTES // (ENCODER_BYTES_PER_TASK_PAIR * n * n)
         if self.chunk_size > largest:
             need = self.chunk_size * ENCODER_BYTES_PER_TASK_PAIR * n * n / 1024**3

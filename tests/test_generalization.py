@@ -19,6 +19,8 @@ def test_the_generalization_evaluation_is_the_runs_evaluation_at_its_own_scales(
     assert resolve_config("quick").evaluation.generalization_scales == paper.generalization_scales
     with pytest.raises(ConfigError, match="too large"):
         resolve_config("quick", None, {"evaluation": {"generalization_scales": ["2000x20"]}})
+    both = resolve_config("quick", None, {"evaluation": {"scales": ["300x30", "1000x100"]}}).evaluation
+    assert both.scales == ["300x30", "1000x100"]  # a scale may also be a generalization scale
     with pytest.raises(ConfigError, match="chunk_size of at most 76"):  # the largest scale of either list counts
         resolve_config("quick", None, {"evaluation": {"generalization_scales": ["1000x100"], "chunk_size": 80}})
 
