@@ -177,9 +177,7 @@ def command_server(executor: str) -> Iterator[PrefectServer]:
     if executor == "threads":  # in process: the flow starts Prefect's temporary server itself
         yield PrefectServer(None)
         return
-    from prefect.server.api.server import SubprocessASGIServer
-
-    temporary = SubprocessASGIServer()
+    temporary = _server_of_its_own()
     temporary.start()
     try:
         with reporting_to(temporary.api_url):
@@ -187,6 +185,46 @@ def command_server(executor: str) -> Iterator[PrefectServer]:
             _drain_prefect_workers()
     finally:
         temporary.stop()
+
+
+def _server_of_its_own():
+    """Prefect's temporary server (``SubprocessASGIServer``), started in a session of its own and set to stop
+    when the command's process dies.
+
+    In the command's process group, a Ctrl-C in the terminal (or a supervisor signalling the group) would
+    stop the server at the same moment as the command, which then retries for minutes to record its runs
+    as crashed on a server that is gone. Out of the group, only the command stops it (``stop()``), after
+    those records; and the parent-death signal (Linux) stops it even when the command is killed outright.
+    """
+    import functools
+    import subprocess
+    import types
+
+    from prefect.server.api import server as prefect_server
+
+    class OwnSessionServer(prefect_server.SubprocessASGIServer):
+        _instances: dict = {}  # not shared with the servers Prefect starts itself
+
+        def _run_uvicorn_command(self):
+            popen = functools.partial(subprocess.Popen, start_new_session=True, preexec_fn=_stop_with_parent)
+            prefect_server.subprocess = types.SimpleNamespace(**{**vars(subprocess), "Popen": popen})
+            try:
+                return super()._run_uvicorn_command()
+            finally:
+                prefect_server.subprocess = subprocess
+
+    return OwnSessionServer()
+
+
+def _stop_with_parent() -> None:
+    """In a child process before it runs: receive SIGTERM when the parent exits (Linux; elsewhere nothing)."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 # the flow runs a command started, for its link -------------------------------------------------------------

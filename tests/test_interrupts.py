@@ -25,13 +25,15 @@ from tests.processes import tagged_processes
 TAG = "CODESIGN_TEST_TAG"
 
 
-def _start(args: list[str], tmp_path: Path, log: str) -> tuple[subprocess.Popen, str]:
+def _start(args: list[str], tmp_path: Path, log: str, own_group: bool = False) -> tuple[subprocess.Popen, str]:
+    """The command as a child process (``own_group``: in a process group of its own, as a terminal's job)."""
     tag = uuid.uuid4().hex
     env = {**os.environ, TAG: tag, "PREFECT_HOME": str(tmp_path / "prefect-home")}
     env.pop("PREFECT_API_URL", None)  # the command starts (and must stop) its own temporary server
     with open(tmp_path / log, "w") as handle:  # the child keeps its own copy of the descriptor
         process = subprocess.Popen([sys.executable, "-m", "flows.cli", *args], env=env, stdout=handle,
-                                   stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parents[1])
+                                   stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parents[1],
+                                   start_new_session=own_group)
     return process, tag
 
 
@@ -121,3 +123,35 @@ def test_sigterm_during_a_reproduction_keeps_the_fronts_and_stops_ray(tmp_path):
     _assert_no_survivors(tag)
     assert (out / "mrta" / "pareto.parquet").read_bytes() == front
     assert (out / "report.md").is_file()
+
+
+def test_the_temporary_server_of_a_command_is_out_of_its_process_group():
+    """A terminal's Ctrl-C signals the whole group: the server must outlive the command's last records."""
+    import httpx
+
+    from flows.prefect_api import _server_of_its_own
+
+    server = _server_of_its_own()
+    server.start()
+    try:
+        pid = server.server_process.pid
+        assert os.getpgid(pid) != os.getpgid(0) and os.getsid(pid) == pid
+        assert httpx.get(server.api_url + "/health", timeout=10).status_code == 200
+    finally:
+        server.stop()
+    assert server.server_process is None
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_the_whole_group_during_training_on_ray_exits_promptly(tmp_path):
+    """SIGINT to every process of the command's group, as a terminal's Ctrl-C: the command exits 130 within
+    seconds (not after minutes of retries against a stopped Prefect server) and leaves nothing running."""
+    out = tmp_path / "run"
+    process, tag = _start(["run", "--preset", "smoke", "--out", str(out)], tmp_path, "run.log", own_group=True)
+    _wait_for(lambda: list(out.glob("*/seed-*/codesign/checkpoints/*.pt")), 600, process, "a co-design checkpoint")
+    started = time.monotonic()
+    os.killpg(process.pid, signal.SIGINT)
+    assert process.wait(timeout=60) == 130, (tmp_path / "run.log").read_text()[-2000:]
+    assert time.monotonic() - started < 30
+    _assert_no_survivors(tag)
+    assert (out / "mrta" / "pareto.parquet").is_file()
