@@ -142,7 +142,8 @@ class EvaluationConfig(_Strict):
     ortools_time_limit_s: float = Field(30.0, gt=0.0, le=3600.0, description=(
         "safety cap on one OR-Tools search; a capped plan is machine-dependent"))
     ortools_episodes: int | None = Field(None, ge=1, le=100_000, description=(
-        "OR-Tools plays the first N instances of each scale (the slowest policy by far; None: all of them); "
+        "OR-Tools and the best-of-K planners play the first N instances of each scale (the slowest policies; "
+        "None: all of them); "
         "comparisons with it pair on those instances"))
     allow_late_arrivals: bool = False
     executor: Literal["auto", "threads", "processes", "ray"] = Field("auto", description=(
@@ -161,7 +162,7 @@ class EvaluationConfig(_Strict):
     best_of_rollouts: int = Field(0, ge=0, le=1024, description=(
         "K >= 2: the reproduction also evaluates every co-design as codesign@best-of-K (K rollouts per instance, "
         "the greedy one and K - 1 sampled from the policy; the best is kept: a planner built on the policy) and "
-        "feas-rnd@best-of-K beside it, at the evaluation scales; 0: not"))
+        "feas-rnd@best-of-K beside it, at the evaluation scales, on the instances OR-Tools plays; 0: not"))
     animation_frames: int = Field(150, ge=0, le=2000, description=(
         "frames of the report's episode animation per case (the co-design and nearest-feasible side by side "
         "on one instance of the training scale, docs/render.md); 0: none"))

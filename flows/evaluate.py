@@ -66,8 +66,8 @@ def _submit_chunks(job: EvaluationJob, specs: dict) -> list:
         seeds = episode_seeds(job.cfg.seed, scale.n_tasks, ev.episodes)
         for k, chunk in enumerate(chunk_seeds(seeds, ev.chunk_size)):
             for policy in job.policies:
-                played = chunk  # OR-Tools may play only the first ortools_episodes instances of a scale
-                if specs[policy].kind == "planner" and ev.ortools_episodes is not None:
+                played = chunk  # the planners (OR-Tools, best-of-K) play the first ortools_episodes instances
+                if _plans(specs[policy]) and ev.ortools_episodes is not None:
                     played = chunk[: max(0, ev.ortools_episodes - k * ev.chunk_size)]
                 if played.size == 0:
                     continue
@@ -77,6 +77,11 @@ def _submit_chunks(job: EvaluationJob, specs: dict) -> list:
                     ev.ortools_solution_limit, ev.ortools_time_limit_s,
                     specs[policy].fingerprint, EVALUATION_COLUMNS, ev.device))
     return futures
+
+
+def _plans(spec) -> bool:
+    """A planner: OR-Tools, or a policy played as best of K rollouts (compared on OR-Tools' instances)."""
+    return spec.kind == "planner" or spec.rollouts > 1
 
 
 def _write_tables(job: EvaluationJob, specs: dict, futures: list) -> dict[str, str]:

@@ -72,8 +72,10 @@ def estimated_evaluation_work_s(evaluation, policies: list[str]) -> float:
                 episodes = min(evaluation.episodes, evaluation.ortools_episodes or evaluation.episodes)
                 per_episode = min(scale.n_tasks * evaluation.ortools_solution_limit
                                   * PLANNER_SECONDS_PER_TASK_AND_SOLUTION, evaluation.ortools_time_limit_s)
-            else:
-                episodes, per_episode = evaluation.episodes, rollouts * scale.n_tasks * SECONDS_PER_TASK[kind]
+            else:  # a best-of-K planner plays OR-Tools' instances
+                episodes = evaluation.episodes if rollouts == 1 else min(
+                    evaluation.episodes, evaluation.ortools_episodes or evaluation.episodes)
+                per_episode = rollouts * scale.n_tasks * SECONDS_PER_TASK[kind]
             total += episodes * per_episode
     return total
 

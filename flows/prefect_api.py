@@ -199,11 +199,12 @@ def _server_of_its_own():
     import functools
     import subprocess
     import types
+    import typing
 
     from prefect.server.api import server as prefect_server
 
     class OwnSessionServer(prefect_server.SubprocessASGIServer):
-        _instances: dict = {}  # not shared with the servers Prefect starts itself
+        _instances: typing.ClassVar[dict] = {}  # not shared with the servers Prefect starts itself
 
         def _run_uvicorn_command(self):
             popen = functools.partial(subprocess.Popen, start_new_session=True, preexec_fn=_stop_with_parent)

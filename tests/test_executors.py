@@ -54,7 +54,7 @@ def test_auto_keeps_a_small_evaluation_in_process(monkeypatch):
     # a best-of-K policy costs K rollouts
     single, best = (estimated_evaluation_work_s(heuristics[0], [policy])
                     for policy in ("runs/x/codesign", "runs/x/codesign@best-of-64"))
-    assert best == pytest.approx(64 * single)
+    assert best == pytest.approx(64 * single * 20 / 100)  # on OR-Tools' 20 instances of quick's 100
 
 
 def test_evaluations_run_together_are_judged_on_their_summed_work(monkeypatch):

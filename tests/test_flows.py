@@ -68,7 +68,9 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
         assert any(p.startswith("baseline-") for p in policies)
         rows = evaluation[evaluation["case"] == case].pivot_table(
             index=["training_seed", "episode_seed"], columns="policy", values="n_success")
-        assert (rows["codesign@best-of-4"] >= rows["codesign"]).all(), "the best of 4 includes the greedy rollout"
+        best = rows["codesign@best-of-4"].dropna()  # played on OR-Tools' instances only
+        assert best.index.equals(rows["ortools"].dropna().index)
+        assert (best >= rows.loc[best.index, "codesign"]).all(), "the best of 4 includes the greedy rollout"
         # every policy plays the same instances
         seeds = evaluation[evaluation["case"] == case].groupby("policy")["episode_seed"].apply(tuple)
         assert seeds.nunique() == 1
