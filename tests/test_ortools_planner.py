@@ -111,3 +111,22 @@ def test_tasks_farther_than_the_range_are_left_out_not_a_solver_failure():
         assert replay_successes(instance, spec, short, plan.routes) >= plan.seed_tasks
     assert any((np.linalg.norm(core.instances[b].task_xy_km - core.instances[b].depot_xy_km, axis=1)
                 > short[0]).any() for b in range(3))  # the case this test is about occurs
+
+
+def test_plans_free_their_routing_models():
+    """A routing model must not outlive its plan (a callback holding the model is a cycle through C++ that
+    Python never collects: about 6 MB per 50-task instance, without bound in a long-lived worker)."""
+    import psutil
+
+    from codesign_core.env.instance import episode_seeds
+
+    process, seeds = psutil.Process(), episode_seeds(0, 50, 4)
+
+    def plan_chunk() -> int:
+        evaluate_chunk("ortools", Scale(50, 5), np.array([8.9, 32.3, 4.0]), seeds,
+                       planner=PlannerConfig(solution_limit=30, time_limit_s=30.0))
+        return process.memory_info().rss
+
+    first = plan_chunk()
+    last = [plan_chunk() for _ in range(6)][-1]
+    assert last - first < 40 * 2**20, f"resident memory grew by {(last - first) / 2**20:.0f} MiB over 6 chunks"

@@ -310,11 +310,15 @@ def plan_instance(instance: Instance, spec: EnvSpec, talents, config: PlannerCon
     # stop as soon as every reachable task is served: no plan can do better (deterministic: cost only)
     most_drops_optimal = n_tasks - model.reachable()
     bound_reached = []
+    # The callback must not hold `routing`: the model keeps the callback alive, so a callback holding the
+    # model is a cycle through C++ that Python never collects, and every plan's model would leak (about
+    # 6 MB per 50-task instance, without bound in a long-lived evaluation worker).
+    cost_var, solver = routing.CostVar(), routing.solver()
 
     def at_solution() -> None:
-        if routing.CostVar().Value() // drop_penalty <= most_drops_optimal:
+        if cost_var.Value() // drop_penalty <= most_drops_optimal:
             bound_reached.append(True)
-            routing.solver().FinishCurrentSearch()
+            solver.FinishCurrentSearch()
 
     routing.AddAtSolutionCallback(at_solution)
     start = time.perf_counter()
