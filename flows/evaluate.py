@@ -11,7 +11,7 @@ from rich.progress import Progress
 from codesign_core.config import RunConfig
 from codesign_core.env.instance import episode_seeds
 from codesign_core.evaluation.harness import EVALUATION_COLUMNS, chunk_seeds, policy_seed
-from codesign_core.evaluation.policies import check_policy_labels, resolve_policy
+from codesign_core.evaluation.policies import check_policy_labels, plays_planner_instances, resolve_policy
 from codesign_core.vocabulary import parse_scales
 from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 
@@ -67,7 +67,8 @@ def _submit_chunks(job: EvaluationJob, specs: dict) -> list:
         for k, chunk in enumerate(chunk_seeds(seeds, ev.chunk_size)):
             for policy in job.policies:
                 played = chunk  # the planners (OR-Tools, best-of-K) play the first ortools_episodes instances
-                if _plans(specs[policy]) and ev.ortools_episodes is not None:
+                spec = specs[policy]
+                if plays_planner_instances(spec.kind, spec.rollouts) and ev.ortools_episodes is not None:
                     played = chunk[: max(0, ev.ortools_episodes - k * ev.chunk_size)]
                 if played.size == 0:
                     continue
@@ -77,11 +78,6 @@ def _submit_chunks(job: EvaluationJob, specs: dict) -> list:
                     ev.ortools_solution_limit, ev.ortools_time_limit_s,
                     specs[policy].fingerprint, EVALUATION_COLUMNS, ev.device))
     return futures
-
-
-def _plans(spec) -> bool:
-    """A planner: OR-Tools, or a policy played as best of K rollouts (compared on OR-Tools' instances)."""
-    return spec.kind == "planner" or spec.rollouts > 1
 
 
 def _write_tables(job: EvaluationJob, specs: dict, futures: list) -> dict[str, str]:

@@ -60,7 +60,7 @@ def estimated_evaluation_work_s(evaluation, policies: list[str]) -> float:
     (an EvaluationConfig): episodes x tasks x the cost per task of the policy's kind (:data:`SECONDS_PER_TASK`;
     OR-Tools: :data:`PLANNER_SECONDS_PER_TASK_AND_SOLUTION` x its solution limit, capped per episode by its
     time limit, on the episodes it plays)."""
-    from codesign_core.evaluation.policies import REGISTRY, split_rollouts
+    from codesign_core.evaluation.policies import REGISTRY, plays_planner_instances, split_rollouts
     from codesign_core.vocabulary import parse_scales
 
     total = 0.0
@@ -68,13 +68,13 @@ def estimated_evaluation_work_s(evaluation, policies: list[str]) -> float:
         for policy in policies:
             base, rollouts = split_rollouts(str(policy))  # a best-of-K policy costs K rollouts
             kind = REGISTRY.get(base, "learned")  # a word names a heuristic or the planner, a path a policy
+            episodes = evaluation.episodes
+            if plays_planner_instances(kind, rollouts):
+                episodes = min(episodes, evaluation.ortools_episodes or episodes)
             if kind == "planner":
-                episodes = min(evaluation.episodes, evaluation.ortools_episodes or evaluation.episodes)
                 per_episode = min(scale.n_tasks * evaluation.ortools_solution_limit
                                   * PLANNER_SECONDS_PER_TASK_AND_SOLUTION, evaluation.ortools_time_limit_s)
-            else:  # a best-of-K planner plays OR-Tools' instances
-                episodes = evaluation.episodes if rollouts == 1 else min(
-                    evaluation.episodes, evaluation.ortools_episodes or evaluation.episodes)
+            else:
                 per_episode = rollouts * scale.n_tasks * SECONDS_PER_TASK[kind]
             total += episodes * per_episode
     return total

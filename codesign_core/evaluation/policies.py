@@ -66,6 +66,13 @@ def rollout_suffix(rollouts: int) -> str:
     return f"@best-of-{rollouts}" if rollouts > 1 else ""
 
 
+def plays_planner_instances(kind: str, rollouts: int) -> bool:
+    """Whether a policy of ``kind`` played as best of ``rollouts`` is a planner: OR-Tools, or any best-of-K
+    policy. Planners play only the first ``evaluation.ortools_episodes`` instances of a scale, and are
+    compared with each other there."""
+    return kind == "planner" or rollouts > 1
+
+
 @dataclass(frozen=True)
 class PolicySpec:
     """A resolved policy. ``name``: the word, or the path as given; ``label``: its evaluation-table label
