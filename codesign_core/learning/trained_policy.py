@@ -79,6 +79,19 @@ class TrainedPolicy:
         self._encoding = None
         self._observer: Observer | None = None
 
+    @classmethod
+    def from_network(cls, net: ActorCritic, talents, label: str = "policy") -> TrainedPolicy:
+        """A live network (a training's, which keeps learning) flying ``talents`` (3,); it shares ``net``'s
+        weights and device, and infers as a loaded checkpoint does."""
+        self = cls.__new__(cls)
+        self.label, self.path, self.settings = label, None, None
+        self.net, self.codesign, self.boundary = net, False, None
+        self.talents = np.asarray(talents, dtype=float)
+        self.rollouts, self._generator = 1, None
+        self.device = next(net.parameters()).device
+        self._encoding, self._observer = None, None
+        return self
+
     def set_rollouts(self, rollouts: int, seed: int = 0) -> TrainedPolicy:
         """Play ``rollouts`` (K) rollouts of every instance: the core's episodes hold them consecutively
         (episode b is rollout b % K of instance b // K). Rollout 0 is the arg-max decision sequence, the

@@ -246,7 +246,44 @@ def train(
     # without reset, SB3 counts total_timesteps from num_timesteps on: ask for what is left of the budget
     remaining = max(0, int(settings.total_decisions) - int(model.num_timesteps))
     model.learn(remaining, callback=recorder, log_interval=None, reset_num_timesteps=False)
+    if settings.self_improvement_rounds > 0:
+        self_improve(model, settings, boundary, pinned_talents, seed, out_dir, recorder.updates,
+                     recorder.talents_meta, state)
     return pd.DataFrame(recorder.rows)
+
+
+SELF_IMPROVEMENT_RECORD = "self_improvement.json"
+
+
+def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents, seed: int,
+                 out_dir: Path, updates: int, talents_meta: dict, state: dict | None) -> None:
+    """The rounds of ``settings.self_improvement_rounds`` still to do after PPO
+    (:mod:`codesign_core.learning.self_improvement`), on the team the policy flies.
+
+    Each round rewrites the final checkpoint (``update_<updates>.pt``, atomically) with the improved weights
+    and the rounds' records (``self_improvement``), then ``out_dir/self_improvement.json``: a rerun resumes
+    after the last finished round, and a finished one does nothing."""
+    from codesign_core.learning.self_improvement import self_improvement_round
+
+    records = list(state.get("self_improvement", [])) if state is not None and updates == int(state["updates"]) \
+        else []
+    if len(records) >= settings.self_improvement_rounds:
+        return
+    if boundary is not None:
+        y = model.policy.learned_talents_y().detach().cpu().numpy()
+        talents = talent_array(boundary.decode(y[None, :]))[0]
+    else:
+        talents = np.asarray(pinned_talents, dtype=float)
+    spec = training_env_spec(settings)
+    for round_index in range(len(records), settings.self_improvement_rounds):
+        records.append(self_improvement_round(
+            model.policy, spec, talents, round_index, instances=settings.self_improvement_instances,
+            rollouts=settings.self_improvement_rollouts, epochs=settings.self_improvement_epochs,
+            batch_size=settings.batch_size,
+            learning_rate=settings.self_improvement_learning_rate or settings.learning_rate, seed=seed))
+        save_checkpoint(checkpoint_path(out_dir, updates), model, updates, settings,
+                        {**talents_meta, "self_improvement": records})
+        atomic_write_text(out_dir / SELF_IMPROVEMENT_RECORD, json.dumps(records, indent=2) + "\n")
 
 
 def _talent_columns(model, boundary: TalentBoundary | None, pinned_talents) -> dict:

@@ -1,0 +1,167 @@
+"""Self-improvement after PPO: the policy clones the best of its own sampled rollouts (expert iteration).
+
+A lever of docs/ablations.md (``TrainingConfig.self_improvement_rounds``), not part of the paper. Sampling K
+rollouts of the trained policy and keeping the best beats nearest-feasible where the arg-max policy does not
+(docs/ablations.md, "Inference"): the policy's distribution holds better decisions than its arg-max takes.
+Self-improvement moves them into the arg-max, as in the self-improvement training of neural combinatorial
+optimization (Pirnay and Grimm 2024; Luo et al. 2023) and expert iteration (Anthony et al. 2017). Each round:
+
+1. :func:`best_rollouts` draws training instances from the round's own seed stream and plays K rollouts of
+   each with the current policy on the team it flies (the talent network's mean in co-design, the pinned
+   talents otherwise): rollout 0 arg-max, K - 1 sampled, as ``NAME@best-of-K`` does at evaluation. Per
+   instance it keeps the decision sequence of the rollout with the most successes.
+2. :func:`replay_demonstrations` replays the kept sequences in the training environment (the episodes are
+   deterministic given the instance, the talents and the decisions) to record the observations PPO sees.
+3. :func:`~codesign_core.learning.imitation.clone_behaviour` fits the task policy to the kept decisions and the
+   critic to their returns. The talent network is not trained: the team stays the one PPO learned.
+
+Deterministic for a seed and a round: instance seeds and sampling come from generators seeded from them.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from codesign_core.env.codesign_vec_env import TalentVecEnv
+from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
+from codesign_core.learning.imitation import Demonstrations, clone_behaviour
+from codesign_core.learning.trained_policy import TrainedPolicy
+
+
+@dataclass
+class BestRollouts:
+    """Per instance (n,): its seed, the kept rollout's decisions (a (D_i,) int array each), its successes,
+    and the arg-max rollout's successes."""
+
+    seeds: np.ndarray
+    decisions: list[np.ndarray]
+    n_success: np.ndarray
+    greedy_success: np.ndarray
+
+
+#: instances whose K rollouts play side by side (bounds the memory of one batch: 4,096 episodes at K = 32)
+INSTANCES_PER_BATCH = 128
+
+
+def best_rollouts(net, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray, rollouts: int,
+                  seed: int) -> BestRollouts:
+    """Play ``rollouts`` (K) rollouts of every instance of ``seeds`` (n,) with ``net`` (an ``ActorCritic``)
+    flying ``talents`` (3,), and keep each instance's best (the first with the most successes: the arg-max
+    rollout wins ties). The instances play in batches of :data:`INSTANCES_PER_BATCH`."""
+    seeds = np.asarray(seeds, dtype=np.int64)
+    parts = [_best_of_batch(net, spec, talents, seeds[i:i + INSTANCES_PER_BATCH], rollouts, seed + i)
+             for i in range(0, seeds.size, INSTANCES_PER_BATCH)]
+    return BestRollouts(seeds, [d for part in parts for d in part.decisions],
+                        np.concatenate([part.n_success for part in parts]),
+                        np.concatenate([part.greedy_success for part in parts]))
+
+
+def _best_of_batch(net, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray, rollouts: int,
+                   seed: int) -> BestRollouts:
+    k = int(rollouts)
+    actor = TrainedPolicy.from_network(net, talents).set_rollouts(k, seed=seed)
+    core = BatchedMRTAFlood(spec, seeds.size * k)
+    core.reset(np.repeat(seeds, k), np.asarray(talents, dtype=float))
+    taken: list[np.ndarray] = []  # each step's actions (B,), -1 where the episode had ended
+    while not core.done.all():
+        running = ~core.done
+        actions = actor(core)
+        taken.append(np.where(running, actions, -1))
+        core.step(actions)
+    steps = np.stack(taken)  # (T, B)
+    success = core.n_success.reshape(seeds.size, k)
+    kept = np.arange(seeds.size) * k + success.argmax(axis=1)
+    decisions = [steps[steps[:, b] >= 0, b].astype(np.int64) for b in kept]
+    return BestRollouts(seeds, decisions, core.n_success[kept].astype(np.int64), success[:, 0].astype(np.int64))
+
+
+class _ScriptedInstances(TalentVecEnv):
+    """A fixed-talent training env whose episodes play the given instance seeds in order (then repeat them)."""
+
+    def __init__(self, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray):
+        self._script, self._used = np.asarray(seeds, dtype=np.int64), 0
+        super().__init__(spec, self._script.size, pinned_talents=talents)
+
+    def _next_seeds(self, k: int) -> np.ndarray:
+        index = (self._used + np.arange(k)) % self._script.size
+        self._used += k
+        return self._script[index]
+
+
+def replay_demonstrations(spec: EnvSpec, talents: np.ndarray, best: BestRollouts) -> Demonstrations:
+    """The kept rollouts replayed in the training environment: their observations (episode ids 0..n-1 in
+    instance order), actions and returns-to-go (gamma = 1). ``RuntimeError`` if a replay does not reproduce
+    its rollout's successes (the environment would not be deterministic)."""
+    env = _ScriptedInstances(spec, talents, best.seeds)
+    n = best.seeds.size
+    obs = env.reset()
+    position = np.zeros(n, dtype=np.int64)  # the next kept decision of each instance's first episode
+    open_episode = np.ones(n, dtype=bool)
+    rows: list[dict[str, np.ndarray]] = []
+    actions: list[np.ndarray] = []
+    rewards: list[np.ndarray] = []
+    episode_rows: list[np.ndarray] = []
+    successes = np.full(n, -1, dtype=np.int64)
+    while open_episode.any():
+        live = np.flatnonzero(open_episode)
+        task = env.core.mask.argmax(axis=1).astype(np.int64)  # a restarted episode's filler: any allowed action
+        task[live] = [best.decisions[i][position[i]] for i in live]
+        position[live] += 1
+        rows.append({key: np.array(value[live], copy=True) for key, value in obs.items()})
+        actions.append(task[live])
+        episode_rows.append(live)
+        obs, reward, done, infos = env.step(np.column_stack([task.astype(float), np.zeros((n, 2))]))
+        rewards.append(reward[live])
+        for i in np.flatnonzero(done & open_episode):
+            successes[i] = infos[i]["n_success"]
+            open_episode[i] = False
+    if not np.array_equal(successes, best.n_success):
+        raise RuntimeError("a replayed rollout did not reproduce its successes: the environment is not deterministic")
+    episode = np.concatenate(episode_rows)
+    order = np.argsort(episode, kind="stable")  # each episode's rows together, in decision order
+    reward = np.concatenate(rewards)[order]
+    episode = episode[order]
+    # returns-to-go (gamma = 1): the reward still to come in the same episode
+    total = np.bincount(episode, weights=reward, minlength=n)
+    before = np.cumsum(reward) - reward - np.concatenate([[0.0], np.cumsum(total)[:-1]])[episode]
+    returns = total[episode] - before
+    observations = {key: np.concatenate([row[key] for row in rows])[order] for key in rows[0]}
+    task_actions = np.concatenate(actions)[order].astype(float)
+    return Demonstrations(observations, np.column_stack([task_actions, np.zeros((task_actions.size, 2))]),
+                          returns, n, float(np.mean(best.n_success / spec.instance.n_tasks)))
+
+
+def round_seeds(seed: int, round_index: int, instances: int) -> tuple[np.ndarray, int]:
+    """A round's instance seeds (instances,) and its sampling seed, from the training seed."""
+    state = np.random.SeedSequence([int(seed), 0x5E1F, int(round_index)])
+    rng = np.random.default_rng(state)
+    return rng.integers(0, 2**62, size=instances), int(state.generate_state(1)[0])
+
+
+def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_index: int, *, instances: int,
+                           rollouts: int, epochs: int, batch_size: int, learning_rate: float,
+                           seed: int = 0) -> dict:
+    """One round on ``policy`` (a :class:`~codesign_core.policy.sb3_policy.TalentInfusedPolicy`, trained in
+    place) flying ``talents`` (3,); returns its record (a row of ``self_improvement.json``): the greedy and the
+    kept rollouts' mean completion on the round's instances (before the round's cloning), the cloning's fit,
+    and wall seconds."""
+    start = time.perf_counter()
+    seeds, sampling_seed = round_seeds(seed, round_index, instances)
+    policy.set_training_mode(False)
+    with torch.no_grad():
+        best = best_rollouts(policy.net, spec, talents, seeds, rollouts, sampling_seed)
+    demonstrations = replay_demonstrations(spec, talents, best)
+    collected = time.perf_counter()
+    fit = clone_behaviour(policy, demonstrations, epochs, batch_size, learning_rate, seed=sampling_seed)
+    n_tasks = spec.instance.n_tasks
+    return {"round": round_index + 1, "instances": int(instances), "rollouts": int(rollouts),
+            "greedy_completion": float(np.mean(best.greedy_success / n_tasks)),
+            "best_completion": float(np.mean(best.n_success / n_tasks)),
+            "improved_instances": int(np.sum(best.n_success > best.greedy_success)),
+            "decisions": len(demonstrations), "epochs": int(epochs), "learning_rate": float(learning_rate),
+            **{key: float(value) for key, value in fit.items()},
+            "collect_s": collected - start, "wall_s": time.perf_counter() - start}

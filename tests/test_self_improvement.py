@@ -1,0 +1,110 @@
+"""Self-improvement after PPO (codesign_core/learning/self_improvement.py): best rollouts, their replay, the
+cloning, and the training option's record and resume."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
+from codesign_core.env.instance import InstanceSpec
+from codesign_core.learning.imitation import clone_behaviour
+from codesign_core.learning.self_improvement import best_rollouts, replay_demonstrations, self_improvement_round
+from codesign_core.learning.trained_policy import TrainedPolicy
+from tests.test_talent_ppo import BOUNDARY, make_model
+
+SPEC = EnvSpec(InstanceSpec(12, 2))
+TALENTS = np.array([9.4, 33.0, 3.0])
+SEEDS = np.arange(100, 116)
+
+
+@pytest.fixture(scope="module")
+def played():
+    """An untrained fixed-talent policy and its best of 6 rollouts on SEEDS."""
+    torch.manual_seed(0)
+    model = make_model(codesign=False)
+    return model, best_rollouts(model.policy.net, SPEC, TALENTS, SEEDS, rollouts=6, seed=3)
+
+
+def test_the_kept_rollout_is_never_worse_than_the_greedy_one_and_its_replay_reproduces_it(played):
+    model, best = played
+    assert (best.n_success >= best.greedy_success).all() and (best.n_success > best.greedy_success).any()
+    # the greedy rollout is the policy's own arg-max play of the instance
+    core = BatchedMRTAFlood(SPEC, SEEDS.size)
+    core.reset(SEEDS, TALENTS)
+    greedy = TrainedPolicy.from_network(model.policy.net, TALENTS)
+    with torch.no_grad():
+        while not core.done.all():
+            core.step(greedy(core))
+    assert np.array_equal(core.n_success, best.greedy_success)
+
+    demos = replay_demonstrations(SPEC, TALENTS, best)  # raises if a replay misses its rollout's successes
+    ids = demos.observations["episode_id"][:, 0].astype(int)
+    assert len(demos) == sum(d.size for d in best.decisions) and demos.episodes == SEEDS.size
+    assert np.array_equal(np.bincount(ids), [d.size for d in best.decisions])
+    for i in (0, 7, 15):  # each episode's rows in decision order, with the kept decisions, allowed by the mask
+        assert np.array_equal(demos.actions[ids == i, 0], best.decisions[i])
+    assert demos.observations["mask"][np.arange(len(demos)), demos.actions[:, 0].astype(int)].all()
+    first = np.flatnonzero(np.diff(ids, prepend=-1))  # gamma = 1, paid at the end: 10 x completion everywhere
+    assert np.allclose(demos.returns[first], 10.0 * best.n_success / SPEC.instance.n_tasks)
+
+
+def test_best_rollouts_are_deterministic_for_a_seed_and_differ_between_seeds(played):
+    model, a = played
+    b, c = (best_rollouts(model.policy.net, SPEC, TALENTS, SEEDS, rollouts=6, seed=s) for s in (3, 4))
+    assert all(np.array_equal(x, y) for x, y in zip(a.decisions, b.decisions))
+    assert not all(np.array_equal(x, y) for x, y in zip(a.decisions, c.decisions))
+
+
+def test_cloning_the_kept_rollouts_makes_them_more_likely(played):
+    _, best = played
+    torch.manual_seed(1)
+    policy = make_model(codesign=False).policy  # a copy of its own: the fixture's policy stays untrained
+    policy.load_state_dict(played[0].policy.state_dict())
+    demos = replay_demonstrations(SPEC, TALENTS, best)
+    before = clone_behaviour(policy, demos, epochs=1, batch_size=128, learning_rate=0.0)
+    after = clone_behaviour(policy, demos, epochs=5, batch_size=128, learning_rate=3e-3)
+    assert after["cross_entropy"] < before["cross_entropy"] and after["task_accuracy"] > before["task_accuracy"]
+
+
+def test_a_round_records_the_greedy_and_the_kept_completion():
+    torch.manual_seed(0)
+    model = make_model(codesign=True)
+    record = self_improvement_round(model.policy, SPEC, TALENTS, 0, instances=16, rollouts=4, epochs=1,
+                                    batch_size=128, learning_rate=1e-3, seed=2)
+    assert record["round"] == 1 and record["instances"] == 16 and record["rollouts"] == 4
+    assert 0 <= record["greedy_completion"] <= record["best_completion"] <= 1
+    assert record["decisions"] > 0 and 0 <= record["task_accuracy"] <= 1
+    assert not any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.policy.net.talents.parameters())
+
+
+@pytest.mark.parametrize("codesign", [True, False])
+def test_training_with_self_improvement_records_each_round_and_resumes_after_the_last(tmp_path, codesign):
+    """Two rounds in one go, or one round and then a rerun asking for two: the same weights."""
+    from codesign_core.config import resolve_config
+    from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
+    from codesign_core.learning.training import train
+
+    settings = resolve_config("smoke").training.model_copy(update={
+        "total_decisions": 512, "self_improvement_instances": 8, "self_improvement_rollouts": 4,
+        "self_improvement_epochs": 1})
+    talents = {"boundary": BOUNDARY} if codesign else {"pinned_talents": (9.4, 33.0, 3)}
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    train(settings.model_copy(update={"self_improvement_rounds": 2}), whole, seed=1, **talents)
+    train(settings.model_copy(update={"self_improvement_rounds": 1}), split, seed=1, **talents)
+    assert len(json.loads((split / "self_improvement.json").read_text())) == 1
+    history = train(settings.model_copy(update={"self_improvement_rounds": 2}), split, seed=1, **talents)
+    assert history["update"].tolist() == [1]  # no PPO update was added by the rounds
+    records = json.loads((whole / "self_improvement.json").read_text())
+    assert [r["round"] for r in records] == [1, 2]
+    assert records == [{**r, "collect_s": records[i]["collect_s"], "wall_s": records[i]["wall_s"]}
+                       for i, r in enumerate(json.loads((split / "self_improvement.json").read_text()))]
+    a, b = (load_checkpoint(latest_checkpoint(folder)) for folder in (whole, split))
+    assert a["updates"] == b["updates"] == 1 and len(a["self_improvement"]) == 2
+    assert all(torch.equal(a["policy"][key], b["policy"][key]) for key in a["policy"])
+    stamp = latest_checkpoint(whole).stat().st_mtime_ns
+    train(settings.model_copy(update={"self_improvement_rounds": 2}), whole, seed=1, **talents)
+    assert latest_checkpoint(whole).stat().st_mtime_ns == stamp  # finished: nothing is redone
