@@ -59,13 +59,13 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
     "nested": ("candidate-*", "evaluation", "nested.parquet", "summary.json", "config.yaml"),
     # the variant folders are the names of codesign_core.learning.ablation.VARIANTS (tests/test_ablation.py checks)
     "ablate": ("default", "paper-network", "talent-logprob-every-decision", "gae-*", "reward-per-success",
-               "imitation-*", "target-kl-*",
+               "imitation-*", "target-kl-*", "self-improvement*",
                "evaluation", "ablations.parquet", "summary.json", "config.yaml"),
 }
 #: entries of any codesign folder that are bookkeeping, not outputs (``.NAME.*.tmp``: an atomic write cut short)
 BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, ".*.tmp", ".codesign-probe-*")
 #: budget settings a command may raise on resume without changing what it computes so far
-EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions",)}
+EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions", "training.self_improvement_rounds")}
 #: list arguments a command may extend on a rerun (the old entries kept): ``ablate --variants`` adds
 #: variants to an ablation, reusing the trainings it has
 EXTENSIBLE_ARGUMENTS: dict[str, tuple[str, ...]] = {"ablate": ("variants",)}

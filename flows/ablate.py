@@ -13,14 +13,18 @@ from prefect import flow
 from codesign_core.config import RunConfig
 from codesign_core.io import atomic_write_text, read_table, write_table
 from codesign_core.learning.ablation import (
+    DEFAULT,
     NEAREST,
+    VARIANTS,
     ablation_comparison,
     ablation_summary,
+    continue_from_default,
     label_nearest,
     label_variants,
     training_plan,
     variant_settings,
 )
+from codesign_core.learning.training import SELF_IMPROVEMENT_RECORD
 from codesign_core.reporting.report import ReportInputError, load_run
 from flows.evaluate import evaluate_policies
 from flows.executors import on_evaluation_executor
@@ -41,11 +45,20 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
     plan = training_plan(run, variants, seeds, run_seeds, same_budget)
     settings = cfg.training.model_dump(mode="json")
     boundary = str(run / "mrta" / "boundary.json")
-    futures = [train_policy.with_options(task_run_name=f"train-ablation-{item.variant}-seed{item.seed}").submit(
-        variant_settings(settings, item.variant), str(item.folder), boundary, None, item.seed)
-        for item in plan if not item.reused]
-    for future in futures:
-        future.result()
+
+    def train_all(items: list) -> None:
+        futures = [train_policy.with_options(task_run_name=f"train-ablation-{item.variant}-seed{item.seed}").submit(
+            variant_settings(settings, item.variant), str(item.folder), boundary, None, item.seed) for item in items]
+        for future in futures:
+            future.result()
+
+    # the variants acting after PPO continue the default's PPO training of their seed, once it is there
+    train_all([item for item in plan if not item.reused and not VARIANTS[item.variant].after_ppo])
+    defaults = {item.seed: item.folder for item in plan if item.variant == DEFAULT}
+    continued = [item for item in plan if VARIANTS[item.variant].after_ppo]
+    for item in continued:
+        continue_from_default(defaults[item.seed], item.folder)
+    train_all(continued)
 
     def evaluate(policies: list[str], talents: list[float], folder: Path) -> dict[str, str]:
         return on_evaluation_executor(evaluate_policies, cfg, policies)(cfg, policies, talents, str(folder))
@@ -69,7 +82,9 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
     wall: dict[str, dict[int, float]] = {}
     for item in plan:
         history = read_table(item.folder / "training_history.parquet", "training_history")
-        wall.setdefault(item.variant, {})[item.seed] = float(history["wall_s"].iloc[-1])
+        rounds = item.folder / SELF_IMPROVEMENT_RECORD  # after PPO (a continued variant: the default's PPO)
+        extra = sum(r["wall_s"] for r in json.loads(rounds.read_text())) if rounds.is_file() else 0.0
+        wall.setdefault(item.variant, {})[item.seed] = float(history["wall_s"].iloc[-1]) + extra
     comparison = ablation_comparison(evaluation)  # the report's bootstrap seed (0): the same intervals
     summary = ablation_summary(comparison, wall, cfg.training.total_decisions)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))

@@ -44,8 +44,15 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
             from tasks.ray_rollouts import ray_env_factory
 
             factory = ray_env_factory(ray_rollouts["workers"], ray_rollouts.get("ray_address"))
+        def report_round(record: dict) -> None:
+            logger.info(f"{Path(out_dir).parent.name}/{Path(out_dir).name}: self-improvement round "
+                        f"{record['round']}/{cfg.self_improvement_rounds}: greedy completion "
+                        f"{record['greedy_completion']:.3f}, best of {record['rollouts']} "
+                        f"{record['best_completion']:.3f} on {record['instances']} instances "
+                        f"({record['wall_s']:.0f} s)")
+
         history = train(cfg, Path(out_dir), boundary=boundary, pinned_talents=pinned_talents, seed=seed,
-                        on_update=report, env_factory=factory)
+                        on_update=report, env_factory=factory, on_round=report_round)
     kind = "co-design" if boundary is not None else f"fixed talents {pinned_talents}"
     plot_training_history(history, Path(out_dir) / "training_history.png", f"Training history ({kind})", boundary)
     return str(Path(out_dir) / "training_history.parquet")

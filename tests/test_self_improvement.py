@@ -108,3 +108,29 @@ def test_training_with_self_improvement_records_each_round_and_resumes_after_the
     stamp = latest_checkpoint(whole).stat().st_mtime_ns
     train(settings.model_copy(update={"self_improvement_rounds": 2}), whole, seed=1, **talents)
     assert latest_checkpoint(whole).stat().st_mtime_ns == stamp  # finished: nothing is redone
+
+
+def test_an_after_ppo_variant_continues_the_defaults_ppo_and_differs_from_it_only_after(tmp_path):
+    from codesign_core.config import resolve_config
+    from codesign_core.learning.ablation import VARIANTS, continue_from_default
+    from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
+    from codesign_core.learning.training import train
+
+    assert VARIANTS["self-improvement"].after_ppo and not VARIANTS["gae-0.95"].after_ppo
+    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 512})
+    default, variant = tmp_path / "default" / "codesign", tmp_path / "variant" / "self-improvement"
+    with pytest.raises(ValueError, match="no checkpoint"):
+        continue_from_default(default, variant)
+    train(settings, default, boundary=BOUNDARY, seed=1)
+    assert continue_from_default(default, variant) and not continue_from_default(default, variant)
+    rounds = settings.model_copy(update={"self_improvement_rounds": 1, "self_improvement_instances": 8,
+                                         "self_improvement_rollouts": 4, "self_improvement_epochs": 1})
+    seen = []
+    history = train(rounds, variant, boundary=BOUNDARY, seed=1, on_round=seen.append)
+    assert history["update"].tolist() == [1] and [r["round"] for r in seen] == [1]
+    before, after = (load_checkpoint(latest_checkpoint(f)) for f in (default, variant))
+    assert before["num_timesteps"] == after["num_timesteps"] and "self_improvement" not in before
+    assert not all(torch.equal(before["policy"][key], after["policy"][key]) for key in before["policy"])
+    # the talent network is the default's: the rounds train the task policy and the critic only
+    assert all(torch.equal(before["policy"][key], after["policy"][key]) for key in before["policy"]
+               if key.startswith("net.talents."))

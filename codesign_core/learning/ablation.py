@@ -58,6 +58,9 @@ class Variant:
     name: str
     overrides: dict[str, Any] = field(default_factory=dict)
     description: str = ""
+    #: its overrides act only after PPO (``self_improvement_*``): it continues the default's finished PPO
+    #: training of the same seed (:func:`continue_from_default`), so the two differ in that stage alone
+    after_ppo: bool = False
 
 
 #: the registry: variant name -> what it overrides in the run's training settings
@@ -96,6 +99,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("imitation-ortools-no-kl", {"imitation_decisions": 32768, "imitation_epochs": 12,
                                         "imitation_teacher": "ortools", "imitation_ortools_solutions": 50},
             "imitation-ortools without the KL early stop (PPO as in the default after the clone)"),
+    Variant("self-improvement", {"self_improvement_rounds": 8},
+            "after the default's PPO, 8 rounds in which the policy clones the best of its own 32 sampled "
+            "rollouts on 512 training instances (its learned talents; 4 epochs)", after_ppo=True),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
@@ -164,6 +170,30 @@ def training_plan(run_dir: Path, variants: list[str], seeds: list[int], run_trai
     for name in variants:
         plan += [PlannedTraining(name, seed, seed_folder(out / name, seed) / name, False) for seed in seeds]
     return plan
+
+
+#: what a continued variant takes over from the default's training folder
+CONTINUED_FILES: tuple[str, ...] = ("training_history.parquet", "imitation.json")
+
+
+def continue_from_default(default_folder: Path, folder: Path) -> bool:
+    """Give an ``after_ppo`` variant's training ``folder`` the default's final PPO checkpoint and history
+    (:data:`CONTINUED_FILES`), so that its training resumes after PPO; returns whether it did. A folder that
+    already holds a checkpoint (its own progress) is left alone; ``ValueError`` if the default has none."""
+    from codesign_core.io import atomic_write_bytes
+    from codesign_core.learning.checkpoint import latest_checkpoint
+
+    folder = Path(folder)
+    if latest_checkpoint(folder) is not None:
+        return False
+    checkpoint = latest_checkpoint(default_folder)
+    if checkpoint is None:
+        raise ValueError(f"{default_folder} holds no checkpoint to continue")
+    for name in CONTINUED_FILES:  # history first, then the checkpoint: the folder resumes only once both are in
+        if (Path(default_folder) / name).is_file():
+            atomic_write_bytes(folder / name, (Path(default_folder) / name).read_bytes())
+    atomic_write_bytes(folder / "checkpoints" / checkpoint.name, checkpoint.read_bytes())
+    return True
 
 
 def label_variants(evaluation: pd.DataFrame) -> pd.DataFrame:

@@ -215,8 +215,10 @@ def train(
     seed: int = 0,
     on_update: Callable[[dict], None] | None = None,
     env_factory=in_process_env,
+    on_round: Callable[[dict], None] | None = None,
 ) -> pd.DataFrame:
-    """Train (or resume) into ``out_dir``; returns the training history (one row per update)."""
+    """Train (or resume) into ``out_dir``; returns the training history (one row per update).
+    ``on_update`` gets each PPO update's history row, ``on_round`` each self-improvement round's record."""
     from stable_baselines3.common.logger import configure
 
     if (boundary is None) == (pinned_talents is None):
@@ -248,7 +250,7 @@ def train(
     model.learn(remaining, callback=recorder, log_interval=None, reset_num_timesteps=False)
     if settings.self_improvement_rounds > 0:
         self_improve(model, settings, boundary, pinned_talents, seed, out_dir, recorder.updates,
-                     recorder.talents_meta, state)
+                     recorder.talents_meta, state, on_round)
     return pd.DataFrame(recorder.rows)
 
 
@@ -256,7 +258,8 @@ SELF_IMPROVEMENT_RECORD = "self_improvement.json"
 
 
 def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents, seed: int,
-                 out_dir: Path, updates: int, talents_meta: dict, state: dict | None) -> None:
+                 out_dir: Path, updates: int, talents_meta: dict, state: dict | None,
+                 on_round: Callable[[dict], None] | None = None) -> None:
     """The rounds of ``settings.self_improvement_rounds`` still to do after PPO
     (:mod:`codesign_core.learning.self_improvement`), on the team the policy flies.
 
@@ -284,6 +287,8 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
         save_checkpoint(checkpoint_path(out_dir, updates), model, updates, settings,
                         {**talents_meta, "self_improvement": records})
         atomic_write_text(out_dir / SELF_IMPROVEMENT_RECORD, json.dumps(records, indent=2) + "\n")
+        if on_round is not None:
+            on_round(records[-1])
 
 
 def _talent_columns(model, boundary: TalentBoundary | None, pinned_talents) -> dict:
