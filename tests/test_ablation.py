@@ -211,6 +211,16 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     assert (run / "ablations" / "gae-0.95" / "seed-0" / "gae-0.95" / "training_history.parquet").stat().st_mtime_ns \
         == trained  # reused, not retrained
     assert main(["ablate", "--run", str(run), "--variants", "gae-0.95"]) == 2  # dropping one is not extending
+    # a variant acting after PPO continues the default's PPO training of its seed: the same history, then rounds
+    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95,paper-network,self-improvement"]) == 0
+    for seed, default in ((0, run / "mrta" / "seed-0" / "codesign"),
+                          (1, run / "ablations" / "default" / "seed-1" / "codesign")):
+        folder = run / "ablations" / "self-improvement" / f"seed-{seed}" / "self-improvement"
+        assert len(json.loads((folder / "self_improvement.json").read_text())) == 8
+        assert read_table(folder / "training_history.parquet", "training_history").equals(
+            read_table(default / "training_history.parquet", "training_history"))
+    table = read_table(run / "ablations" / "ablations.parquet", "ablations")
+    assert set(table["policy"]) == {DEFAULT, "gae-0.95", "paper-network", "self-improvement", "nearest"}
 
 
 def _fake_run(folder, **training):
