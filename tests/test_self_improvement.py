@@ -134,3 +134,15 @@ def test_an_after_ppo_variant_continues_the_defaults_ppo_and_differs_from_it_onl
     # the talent network is the default's: the rounds train the task policy and the critic only
     assert all(torch.equal(before["policy"][key], after["policy"][key]) for key in before["policy"]
                if key.startswith("net.talents."))
+
+
+def test_the_static_parts_of_k_rollouts_are_computed_once_per_instance_and_equal_computing_them_all():
+    from codesign_core.env.observation import Observer
+
+    core = BatchedMRTAFlood(SPEC, 5 * 3)
+    core.reset(np.repeat(np.arange(5), 3), TALENTS)
+    every, shared = Observer(core, include_adjacency=True), Observer(core, include_adjacency=True)
+    every.refresh_static(np.arange(core.batch_size))
+    shared.refresh_static_of_rollouts(3)
+    a, b = every.observe(), shared.observe()
+    assert all(np.array_equal(a[key], b[key]) for key in a)

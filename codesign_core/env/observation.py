@@ -123,6 +123,17 @@ class Observer:
             self.adjacency[envs] = adjacency
         self.depot[envs] = env.instances.depot_xy_km[envs] / env.spec.instance.area_km
 
+    def refresh_static_of_rollouts(self, rollouts: int) -> None:
+        """Recompute the static parts of every episode of a batch just reset with ``rollouts`` (K) consecutive
+        copies of each instance (episode b plays instance b // K): once per instance, then copied."""
+        k = int(rollouts)
+        first = np.arange(0, self.env.batch_size, k)
+        self.refresh_static(first)
+        self.task_features[...] = np.repeat(self.task_features[first], k, axis=0)
+        self.depot[...] = np.repeat(self.depot[first], k, axis=0)
+        if self.include_adjacency:
+            self.adjacency[...] = np.repeat(self.adjacency[first], k, axis=0)
+
     def observe(self) -> dict[str, np.ndarray]:
         """Observation of every episode (batch dimension first); arrays are fresh copies."""
         env, spec = self.env, self.env.spec

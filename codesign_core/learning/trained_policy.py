@@ -119,10 +119,10 @@ class TrainedPolicy:
         """Encode the instances of a freshly reset core once (they stay fixed until the next reset)."""
         if env.batch_size % self.rollouts:
             raise ValueError(f"{env.batch_size} episodes do not hold {self.rollouts} rollouts of each instance")
-        self._observer = Observer(env, include_adjacency=False)
-        self._observer.refresh_static(np.arange(env.batch_size))
-        static = self._tensors(self._observer.observe())
         k = self.rollouts
+        self._observer = Observer(env, include_adjacency=False)
+        self._observer.refresh_static_of_rollouts(k)  # the K rollouts of an instance share its static parts
+        static = self._tensors(self._observer.observe())
         with torch.no_grad():  # the K rollouts of an instance share its encoding
             self._encoding = self.net.encode({key: value[::k] for key, value in static.items()})
         episodes = torch.arange(env.batch_size, device=self.device)
