@@ -102,8 +102,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("self-improvement", {"self_improvement_rounds": 8},
             "after the default's PPO, 8 rounds in which the policy clones the best of its own 32 sampled "
             "rollouts on 512 training instances (its learned talents; 4 epochs)", after_ppo=True),
+    Variant("self-improvement-256", {"self_improvement_rounds": 8, "self_improvement_instances": 256},
+            "self-improvement at half the cost: 8 rounds of 256 instances x 32 rollouts", after_ppo=True),
     Variant("self-improvement-short", {"self_improvement_rounds": 4, "self_improvement_instances": 256},
-            "self-improvement at about an eighth of the cost: 4 rounds of 256 instances x 32 rollouts",
+            "self-improvement at a quarter of the cost: 4 rounds of 256 instances x 32 rollouts",
             after_ppo=True),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
