@@ -256,7 +256,7 @@ class TrainingConfig(_Strict):
     self_improvement_rounds: int = Field(0, ge=0, le=1000, description=(
         "rounds after PPO in which the policy clones the best of its own sampled rollouts "
         "(codesign_core/learning/self_improvement.py); 0 = none (the paper)"))
-    self_improvement_instances: int = Field(512, ge=1, le=10**6, description="training instances per round")
+    self_improvement_instances: int = Field(256, ge=1, le=10**6, description="training instances per round")
     self_improvement_rollouts: int = Field(32, ge=2, le=1024, description=(
         "rollouts per instance (the arg-max one and K - 1 sampled); the best one is cloned"))
     self_improvement_epochs: int = Field(4, ge=1, le=100, description="passes over each round's kept rollouts")

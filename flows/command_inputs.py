@@ -129,7 +129,7 @@ class AblationInputs:
 def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
                     total_decisions: int | None) -> AblationInputs:
     """The checked input of ``ablate``: refuses unknown variants, variants that change nothing in the
-    run's training settings, and a run without its MRTA boundary or without the co-design trainings the
+    run's training settings (without ``--variants``, such variants are left out), and a run without its MRTA boundary or without the co-design trainings the
     plan reuses."""
     from codesign_core.learning.ablation import ablation_seeds, parse_variants, training_plan, unchanged_variants
     from codesign_core.learning.checkpoint import latest_checkpoint
@@ -140,7 +140,9 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
         raise UsageError(f"--run {run_dir} has no MRTA boundary yet; finish `codesign run` first")
     run_training = previous.training.model_dump(mode="json")
     same = unchanged_variants(run_training, names)
-    if same:
+    if same and variants is None:  # all variants: those the run's own settings already hold are its default
+        names = [name for name in names if name not in same]
+    elif same:
         raise UsageError(f"variant(s) {', '.join(same)} change nothing in this run's training settings; leave "
                          "them out of --variants")
     seed_list = ablation_seeds(previous.seed, previous.training.seeds, seeds)

@@ -134,6 +134,12 @@ def test_an_after_ppo_variant_continues_the_defaults_ppo_and_differs_from_it_onl
     # the talent network is the default's: the rounds train the task policy and the critic only
     assert all(torch.equal(before["policy"][key], after["policy"][key]) for key in before["policy"]
                if key.startswith("net.talents."))
+    # a default that self-improved itself is continued from its PPO checkpoint, before its rounds
+    again = tmp_path / "again" / "self-improvement"
+    assert continue_from_default(variant, again)
+    kept = load_checkpoint(latest_checkpoint(again))
+    assert "self_improvement" not in kept and all(torch.equal(before["policy"][key], kept["policy"][key])
+                                                  for key in before["policy"])
 
 
 def test_the_static_parts_of_k_rollouts_are_computed_once_per_instance_and_equal_computing_them_all():
@@ -146,3 +152,12 @@ def test_the_static_parts_of_k_rollouts_are_computed_once_per_instance_and_equal
     shared.refresh_static_of_rollouts(3)
     a, b = every.observe(), shared.observe()
     assert all(np.array_equal(a[key], b[key]) for key in a)
+
+
+def test_the_report_says_when_the_policies_self_improved():
+    from codesign_core.config import resolve_config
+    from codesign_core.reporting.report import _network_statement
+
+    quick = resolve_config("quick").training.model_dump(mode="json")
+    assert "self-improved for 8 rounds" in _network_statement(quick)
+    assert "self-improved" not in _network_statement({**quick, "self_improvement_rounds": 0})

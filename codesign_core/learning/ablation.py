@@ -99,7 +99,7 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("imitation-ortools-no-kl", {"imitation_decisions": 32768, "imitation_epochs": 12,
                                         "imitation_teacher": "ortools", "imitation_ortools_solutions": 50},
             "imitation-ortools without the KL early stop (PPO as in the default after the clone)"),
-    Variant("self-improvement", {"self_improvement_rounds": 8},
+    Variant("self-improvement", {"self_improvement_rounds": 8, "self_improvement_instances": 512},
             "after the default's PPO, 8 rounds in which the policy clones the best of its own 32 sampled "
             "rollouts on 512 training instances (its learned talents; 4 epochs)", after_ppo=True),
     Variant("self-improvement-256", {"self_improvement_rounds": 8, "self_improvement_instances": 256},
@@ -186,7 +186,7 @@ def continue_from_default(default_folder: Path, folder: Path) -> bool:
     (:data:`CONTINUED_FILES`), so that its training resumes after PPO; returns whether it did. A folder that
     already holds a checkpoint (its own progress) is left alone; ``ValueError`` if the default has none."""
     from codesign_core.io import atomic_write_bytes
-    from codesign_core.learning.checkpoint import latest_checkpoint
+    from codesign_core.learning.checkpoint import latest_checkpoint, ppo_checkpoint
 
     folder = Path(folder)
     if latest_checkpoint(folder) is not None:
@@ -194,10 +194,12 @@ def continue_from_default(default_folder: Path, folder: Path) -> bool:
     checkpoint = latest_checkpoint(default_folder)
     if checkpoint is None:
         raise ValueError(f"{default_folder} holds no checkpoint to continue")
+    # a default that self-improved itself (a run configured with rounds) is continued from before its rounds
+    source = ppo_checkpoint(default_folder) or checkpoint
     for name in CONTINUED_FILES:  # history first, then the checkpoint: the folder resumes only once both are in
         if (Path(default_folder) / name).is_file():
             atomic_write_bytes(folder / name, (Path(default_folder) / name).read_bytes())
-    atomic_write_bytes(folder / "checkpoints" / checkpoint.name, checkpoint.read_bytes())
+    atomic_write_bytes(folder / "checkpoints" / checkpoint.name, source.read_bytes())
     return True
 
 

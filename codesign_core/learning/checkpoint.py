@@ -38,6 +38,17 @@ def checkpoint_path(folder: Path, updates: int) -> Path:
     return Path(folder) / "checkpoints" / f"update_{updates:06d}.pt"
 
 
+#: the final PPO checkpoint as it was before self-improvement rewrote it (never resumed from; see
+#: :func:`codesign_core.learning.training.self_improve`)
+PPO_CHECKPOINT = "before_self_improvement.pt"
+
+
+def ppo_checkpoint(folder: Path) -> Path | None:
+    """The copy of the final PPO checkpoint a self-improved training keeps, or None."""
+    path = Path(folder) / "checkpoints" / PPO_CHECKPOINT
+    return path if path.is_file() else None
+
+
 def latest_checkpoint(folder: Path) -> Path | None:
     """The checkpoint with the highest update number in ``folder/checkpoints``, or None."""
     folder = Path(folder) / "checkpoints"

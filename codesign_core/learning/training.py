@@ -41,8 +41,9 @@ from codesign_core.config import TrainingConfig
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.io import atomic_write_text, read_table, write_table
+from codesign_core.io import atomic_write_bytes, atomic_write_text, read_table, write_table
 from codesign_core.learning.checkpoint import (
+    PPO_CHECKPOINT,
     checkpoint_path,
     latest_checkpoint,
     load_checkpoint,
@@ -265,7 +266,9 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
 
     Each round rewrites the final checkpoint (``update_<updates>.pt``, atomically) with the improved weights
     and the rounds' records (``self_improvement``), then ``out_dir/self_improvement.json``: a rerun resumes
-    after the last finished round, and a finished one does nothing."""
+    after the last finished round, and a finished one does nothing. Before the first round, the PPO
+    checkpoint is copied to ``checkpoints/before_self_improvement.pt`` (never resumed from: an ablation
+    continues it)."""
     from codesign_core.learning.self_improvement import self_improvement_round
 
     records = list(state.get("self_improvement", [])) if state is not None and updates == int(state["updates"]) \
@@ -278,6 +281,9 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
     else:
         talents = np.asarray(pinned_talents, dtype=float)
     spec = training_env_spec(settings)
+    final = checkpoint_path(out_dir, updates)
+    if not records and final.is_file():  # keep PPO's own result: ablations continue it (continue_from_default)
+        atomic_write_bytes(final.parent / PPO_CHECKPOINT, final.read_bytes())
     for round_index in range(len(records), settings.self_improvement_rounds):
         records.append(self_improvement_round(
             model.policy, spec, talents, round_index, instances=settings.self_improvement_instances,

@@ -1,10 +1,11 @@
-# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, within 90 minutes
+# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 100 minutes
 # on 2 CPU cores. The Pareto stage is cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x
 # 40 generations). Every learned policy (2 co-designs, 3 baselines) is trained with 3 seeds: 15 trainings of
 # 204,800 decisions (100 PPO updates; the paper: about 20M), two at a time; claims are made over seeds.
 # Evaluation: 100 unseen instances per scale (the paper: 250), the same for every policy and seed; OR-Tools,
 # the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
 # The co-design also plays as a planner (best of 64 rollouts), and at three scales up to 20x the training one.
+# After PPO every learned policy self-improves for 8 rounds (docs/training.md).
 seed: 0
 pareto:
   runs: 6
@@ -31,4 +32,9 @@ training:
   batch_size: 512
   n_epochs: 10
   learning_rate: 0.0003
+  # after PPO, 8 rounds of cloning the policy's own best of 32 sampled rollouts on 256 training instances:
+  # the one lever measured to lift the learned allocation past nearest-feasible (docs/ablations.md,
+  # `self-improvement-256`: +0.006 [+0.003, +0.009] on the same team; about 3 min per training)
+  self_improvement_rounds: 8
+  self_improvement_instances: 256
   seeds: 3

@@ -522,9 +522,14 @@ def _network_statement(training: dict) -> str:
                "the paper's network: GCAPCN encoder and attention decoder only")
     talent_log_prob = ("at every decision (the authors' code)" if training.get("talent_log_prob_every_decision")
                        else "at the design step only (the paper)")
+    rounds = int(training.get("self_improvement_rounds") or 0)
+    improvement = (f" After PPO, every learned policy self-improved for {rounds} rounds, cloning its best of "
+                   f"{training.get('self_improvement_rollouts')} sampled rollouts on "
+                   f"{training.get('self_improvement_instances')} training instances per round (not in the paper; "
+                   "docs/training.md)." if rounds else "")
     return (f"Policy network: {network}; width {training.get('width')}, {training.get('encoder_layers')} encoder "
             f"layers. Talent log-probability counted {talent_log_prob}; GAE lambda {training.get('gae_lambda')}; "
-            f"{training.get('seeds', 1)} training seed(s) per learned policy.")
+            f"{training.get('seeds', 1)} training seed(s) per learned policy.{improvement}")
 
 
 def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) -> str:
