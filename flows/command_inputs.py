@@ -129,8 +129,8 @@ class AblationInputs:
 def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
                     total_decisions: int | None) -> AblationInputs:
     """The checked input of ``ablate``: refuses unknown variants, variants that change nothing in the
-    run's training settings (without ``--variants``, such variants are left out), and a run without its MRTA boundary or without the co-design trainings the
-    plan reuses."""
+    run's training settings (without ``--variants``, such variants are left out), and a run without its MRTA
+    boundary or without the co-design trainings the plan reuses."""
     from codesign_core.learning.ablation import ablation_seeds, parse_variants, training_plan, unchanged_variants
     from codesign_core.learning.checkpoint import latest_checkpoint
 
