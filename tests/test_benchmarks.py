@@ -60,3 +60,10 @@ def test_small_command_benchmark_compares_a_bare_flow_with_the_command():
     assert {"bare_flow_wall_s", "evaluate_wall_s", "difference_s"} <= set(out)
     assert out["bare_flow_wall_s"] > 0 and out["evaluate_wall_s"] > 0
     assert out["difference_s"] == round(out["evaluate_wall_s"] - out["bare_flow_wall_s"], 2)
+
+
+def test_self_improvement_round_benchmark_prints_both_phases():
+    out = _run("self_improvement_round.py", "--instances", "8", "--rollouts", "4", "--epochs", "1", "--tasks", "12",
+               "--uavs", "2")
+    assert out["episodes_played"] == 32 and out["kept_decisions"] > 0
+    assert out["collect_s"] > 0 and out["clone_s"] > 0 and 0 <= out["greedy_completion"] <= out["best_completion"]
