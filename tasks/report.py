@@ -37,7 +37,7 @@ def report(run_dir: str) -> dict[str, str]:
         designs = run.morphology[run.morphology["case"] == case]
         create_table_artifact(key=f"designs-{case}", table=_records(designs),
                               description=f"{case.upper()} talents and PSO morphology per policy ({run_dir})")
-    create_table_artifact(key="compute-costs", table=_records(cost_table(run.costs, run.histories)),
+    create_table_artifact(key="compute-costs", table=_records(cost_table(run.costs, run.histories, run.folder)),
                           description=f"wall time per stage ({run_dir})")
     return {name: str(path) for name, path in paths.items()}
 

@@ -161,3 +161,25 @@ def test_the_report_says_when_the_policies_self_improved():
     quick = resolve_config("quick").training.model_dump(mode="json")
     assert "self-improved for 8 rounds" in _network_statement(quick)
     assert "self-improved" not in _network_statement({**quick, "self_improvement_rounds": 0})
+
+
+def test_the_report_reads_a_trainings_rounds_and_refuses_a_corrupt_record(tmp_path):
+    from codesign_core.reporting.report import (
+        ReportInputError,
+        _self_improvement_text,
+        self_improvement_records,
+        training_folder,
+    )
+
+    folder = training_folder(tmp_path, "mrta", 0, "codesign")
+    assert folder == tmp_path / "mrta" / "seed-0" / "codesign" and self_improvement_records(folder) == []
+    folder.mkdir(parents=True)
+    rounds = [{"round": r, "greedy_completion": 0.85 + r / 100, "best_completion": 0.9, "rollouts": 32, "wall_s": 20.0}
+              for r in (1, 2)]
+    (folder / "self_improvement.json").write_text(json.dumps(rounds))
+    assert self_improvement_records(folder) == rounds
+    assert "2 rounds" in _self_improvement_text(rounds) and "0.860 to 0.870" in _self_improvement_text(rounds)
+    for bad in ("{", "[1, 2]", '[{"round": 1}]'):
+        (folder / "self_improvement.json").write_text(bad)
+        with pytest.raises(ReportInputError, match="self_improvement.json"):
+            self_improvement_records(folder)

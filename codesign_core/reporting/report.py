@@ -13,6 +13,7 @@ plots are the ones the text states.
 from __future__ import annotations
 
 import html
+import json
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -164,6 +165,7 @@ def load_run(folder: Path) -> RunResults:
         histories[case] = {}
         for seed, training in _training_histories(folder / case):
             histories[case][seed, training.parent.name] = _read(training, "training_history")
+            self_improvement_records(training.parent)  # checked before anything is written
         ordered = sorted(histories[case], key=lambda key: (key[1] != CODESIGN, key[1], key[0]))
         histories[case] = {key: histories[case][key] for key in ordered}
     run = RunResults(folder, config, fronts, boundaries, histories, tables["evaluation"], tables["morphology"],
@@ -375,7 +377,41 @@ def design_table(morphology: pd.DataFrame, case: str) -> pd.DataFrame:
     return morphology[morphology["case"] == case].reset_index(drop=True)
 
 
-def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], pd.DataFrame]]) -> pd.DataFrame:
+def training_folder(run_folder: Path, case: str, training_seed: int, name: str) -> Path:
+    """Where a training of the run lives (``case/seed-<s>/<name>``, or ``case/<name>`` for a single seed)."""
+    case_folder = Path(run_folder) / case
+    return case_folder / f"seed-{training_seed}" / name if training_seed >= 0 else case_folder / name
+
+
+def self_improvement_records(folder: Path) -> list[dict]:
+    """The rounds of a training's ``self_improvement.json`` ([] without one); ``ReportInputError`` if it is
+    not a list of round records."""
+    path = Path(folder) / "self_improvement.json"
+    if not path.is_file():
+        return []
+    try:
+        records = json.loads(path.read_text())
+        if not isinstance(records, list) or not all(
+                isinstance(r, dict) and all(isinstance(r.get(key), (int, float)) for key in (
+                    "round", "greedy_completion", "best_completion", "wall_s")) for r in records):
+            raise ValueError("not a list of round records")
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ReportInputError(f"{path} is unreadable ({type(exc).__name__}: {exc})") from None
+    return records
+
+
+def _self_improvement_text(records: list[dict]) -> str:
+    if not records:
+        return ""
+    first, last = records[0], records[-1]
+    return (f" Self-improvement: {len(records)} rounds; on each round's fresh training instances the greedy "
+            f"completion went from {first['greedy_completion']:.3f} to {last['greedy_completion']:.3f} (best of "
+            f"{last.get('rollouts', '?')}: {first['best_completion']:.3f} to {last['best_completion']:.3f}), "
+            f"{sum(r['wall_s'] for r in records):.0f} s.")
+
+
+def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], pd.DataFrame]],
+               run_folder: Path | None = None) -> pd.DataFrame:
     """Wall time per stage (as measured by the flow), the training time of each policy, and the paper's."""
     rows = []
     for stage, group in costs.groupby("stage", sort=False):
@@ -387,10 +423,15 @@ def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], p
         for (training_seed, policy), history in policies.items():
             if len(history):
                 name = f"{case}/seed-{training_seed}/{policy}" if training_seed >= 0 else f"{case}/{policy}"
-                rows.append({"stage": f"  training {name}", "wall_s": float(history["wall_s"].iloc[-1]),
-                             "detail": f"{int(history['decisions'].iloc[-1]):,} decisions, "
-                                       f"{history['decisions'].iloc[-1] / history['wall_s'].iloc[-1]:.0f} decisions/s",
-                             "paper": "9 h 57 min" if policy == CODESIGN else "6 h 49 min"})
+                rounds = self_improvement_records(training_folder(run_folder, case, training_seed, policy)) \
+                    if run_folder is not None else []
+                extra = sum(r["wall_s"] for r in rounds)
+                detail = (f"{int(history['decisions'].iloc[-1]):,} decisions, "
+                          f"{history['decisions'].iloc[-1] / history['wall_s'].iloc[-1]:.0f} decisions/s")
+                if rounds:
+                    detail += f", then {len(rounds)} self-improvement rounds in {extra:.0f} s"
+                rows.append({"stage": f"  training {name}", "wall_s": float(history["wall_s"].iloc[-1]) + extra,
+                             "detail": detail, "paper": "9 h 57 min" if policy == CODESIGN else "6 h 49 min"})
     return pd.DataFrame(rows)
 
 
@@ -567,8 +608,9 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         for (training_seed, name), history in run.histories[case].items():
             if len(history):
                 seed_text = f" (training seed {training_seed})" if training_seed >= 0 else ""
+                rounds = self_improvement_records(training_folder(run.folder, case, training_seed, name))
                 lines.append(f"- `{name}`{seed_text}: {_learned_talents(history)}; last update's training "
-                             f"completion {history['completion_rate'].iloc[-1]:.3f}.")
+                             f"completion {history['completion_rate'].iloc[-1]:.3f}.{_self_improvement_text(rounds)}")
         lines.append("")
         for key in (f"training_{case}", f"training_compared_{case}"):
             if key in figures:
@@ -626,7 +668,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
     lines += ["## Compute cost (paper section 4.G)", "",
               ("Wall time of each stage on this machine, as the flow measured it; stages that train both "
               "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti."),
-              "", _cost_markdown(cost_table(run.costs, run.histories)), ""]
+              "", _cost_markdown(cost_table(run.costs, run.histories, run.folder)), ""]
     return "\n".join(lines)
 
 
