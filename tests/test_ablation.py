@@ -40,7 +40,7 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     assert VARIANTS["reward-per-success"].overrides == {"reward_timing": "per_success"}
     assert VARIANTS["imitation-warm-start"].overrides["imitation_decisions"] > 0
     # the quick preset's defaults are what the ablations change, but the self-improvement it already takes
-    assert unchanged_variants(training, list(ABLATIONS)) == ["self-improvement-256"]
+    assert unchanged_variants(training, list(ABLATIONS)) == ["self-improvement-k64"]
     assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
 
 
@@ -244,9 +244,10 @@ def test_ablate_refuses_a_run_without_codesign_or_a_variant_that_changes_nothing
     tuned = _fake_run(tmp_path / "tuned", gae_lambda=0.95)
     assert main(["ablate", "--run", str(tuned), "--variants", "gae-0.95,paper-network"]) == 2
     assert "gae-0.95 change nothing" in capsys.readouterr().err
-    improved = _fake_run(tmp_path / "improved", self_improvement_rounds=8, self_improvement_instances=256)
-    assert main(["ablate", "--run", str(improved), "--variants", "self-improvement-256"]) == 2
-    assert "self-improvement-256 change nothing" in capsys.readouterr().err
+    improved = _fake_run(tmp_path / "improved", self_improvement_rounds=8, self_improvement_instances=256,
+                         self_improvement_rollouts=64)
+    assert main(["ablate", "--run", str(improved), "--variants", "self-improvement-k64"]) == 2
+    assert "self-improvement-k64 change nothing" in capsys.readouterr().err
     assert main(["ablate", "--run", str(improved)]) == 2  # all variants: the one it holds is left out
     assert "no co-design training in" in capsys.readouterr().err
     assert not any((folder / "ablations").exists() for folder in (run, tuned, improved))

@@ -1,4 +1,4 @@
-# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 100 minutes
+# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 110 minutes
 # on 2 CPU cores. The Pareto stage is cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x
 # 40 generations). Every learned policy (2 co-designs, 3 baselines) is trained with 3 seeds: 15 trainings of
 # 204,800 decisions (100 PPO updates; the paper: about 20M), two at a time; claims are made over seeds.
@@ -32,9 +32,10 @@ training:
   batch_size: 512
   n_epochs: 10
   learning_rate: 0.0003
-  # after PPO, 8 rounds of cloning the policy's own best of 32 sampled rollouts on 256 training instances:
-  # the one lever measured to lift the learned allocation past nearest-feasible (docs/ablations.md,
-  # `self-improvement-256`: +0.006 [+0.003, +0.009] on the same team; about 3 min per training)
+  # after PPO, 8 rounds of cloning the policy's own best of 64 sampled rollouts on 256 training instances:
+  # the lever measured to lift the learned allocation past nearest-feasible (docs/ablations.md,
+  # `self-improvement-k64`: +0.010 [+0.007, +0.013] on the same team; 33 s a round, about 4.4 min a training)
   self_improvement_rounds: 8
   self_improvement_instances: 256
+  self_improvement_rollouts: 64
   seeds: 3
