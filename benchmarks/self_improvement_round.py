@@ -1,7 +1,7 @@
 """Cost of one self-improvement round (codesign_core/learning/self_improvement.py); one JSON line.
 
-A fresh co-design policy (the full network, untrained: the cost does not depend on the weights beyond the
-episodes' lengths) plays K rollouts of N instances at the training scale, keeps the best of each, replays
+A fresh fixed-talent policy (the full network, untrained: the cost does not depend on the weights beyond
+the episodes' lengths) plays K rollouts of N instances at the training scale, keeps the best of each, replays
 them and clones them, as a round after PPO does. Prints the round's record with the seconds of its two
 phases (collect: the rollouts and the replay; clone: the cloning) and the decisions per second of each.
 
@@ -27,13 +27,7 @@ from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.learning.self_improvement import self_improvement_round
 from codesign_core.learning.training import make_model
-from codesign_core.talents.boundary import TalentBoundary
 
-BOUNDARY = TalentBoundary(
-    range_min_km=6.7, range_max_km=12.2, speed_quantiles=(0.05, 0.95), speed_degree=1,
-    speed_lower_coef=(40.0, -1.2), speed_upper_coef=(50.0, -1.8),
-    capacity_coef=(13.0, -0.9, 0.0, 0.0, 0.0, 0.0), capacity_r2=1.0, capacity_min=2, capacity_max=7,
-)
 TALENTS = np.array([9.0, 32.0, 4.0])
 
 
@@ -48,7 +42,7 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(0)
     settings = TrainingConfig(n_tasks=args.tasks, n_uavs=args.uavs, device="cpu")
-    model = make_model(settings, BOUNDARY, None, env_seed=0, seed=0)
+    model = make_model(settings, None, TALENTS, env_seed=0, seed=0)
     spec = EnvSpec(InstanceSpec(args.tasks, args.uavs))
     record = self_improvement_round(model.policy, spec, TALENTS, 0, instances=args.instances,
                                     rollouts=args.rollouts, epochs=args.epochs, batch_size=settings.batch_size,

@@ -24,8 +24,7 @@ from codesign_core.learning.ablation import (
     training_plan,
     variant_settings,
 )
-from codesign_core.learning.training import SELF_IMPROVEMENT_RECORD
-from codesign_core.reporting.report import ReportInputError, load_run
+from codesign_core.reporting.report import ReportInputError, load_run, self_improvement_records
 from flows.evaluate import evaluate_policies
 from flows.executors import on_evaluation_executor
 from tasks.report import report
@@ -82,9 +81,9 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
     wall: dict[str, dict[int, float]] = {}
     for item in plan:
         history = read_table(item.folder / "training_history.parquet", "training_history")
-        rounds = item.folder / SELF_IMPROVEMENT_RECORD  # after PPO (a continued variant: the default's PPO)
-        extra = sum(r["wall_s"] for r in json.loads(rounds.read_text())) if rounds.is_file() else 0.0
-        wall.setdefault(item.variant, {})[item.seed] = float(history["wall_s"].iloc[-1]) + extra
+        rounds = self_improvement_records(item.folder)  # after PPO (a continued variant: the default's PPO)
+        wall.setdefault(item.variant, {})[item.seed] = float(history["wall_s"].iloc[-1]) + sum(
+            r["wall_s"] for r in rounds)
     comparison = ablation_comparison(evaluation)  # the report's bootstrap seed (0): the same intervals
     summary = ablation_summary(comparison, wall, cfg.training.total_decisions)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))

@@ -41,6 +41,8 @@ def checkpoint_path(folder: Path, updates: int) -> Path:
 #: the final PPO checkpoint as it was before self-improvement rewrote it (never resumed from; see
 #: :func:`codesign_core.learning.training.self_improve`)
 PPO_CHECKPOINT = "before_self_improvement.pt"
+#: a training folder's record of its self-improvement rounds (one dict per round)
+SELF_IMPROVEMENT_RECORD = "self_improvement.json"
 
 
 def ppo_checkpoint(folder: Path) -> Path | None:

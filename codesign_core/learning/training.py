@@ -44,6 +44,7 @@ from codesign_core.env.instance import InstanceSpec
 from codesign_core.io import atomic_write_bytes, atomic_write_text, read_table, write_table
 from codesign_core.learning.checkpoint import (
     PPO_CHECKPOINT,
+    SELF_IMPROVEMENT_RECORD,
     checkpoint_path,
     latest_checkpoint,
     load_checkpoint,
@@ -255,9 +256,6 @@ def train(
     return pd.DataFrame(recorder.rows)
 
 
-SELF_IMPROVEMENT_RECORD = "self_improvement.json"
-
-
 def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents, seed: int,
                  out_dir: Path, updates: int, talents_meta: dict, state: dict | None,
                  on_round: Callable[[dict], None] | None = None) -> None:
@@ -275,11 +273,7 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
         else []
     if len(records) >= settings.self_improvement_rounds:
         return
-    if boundary is not None:
-        y = model.policy.learned_talents_y().detach().cpu().numpy()
-        talents = talent_array(boundary.decode(y[None, :]))[0]
-    else:
-        talents = np.asarray(pinned_talents, dtype=float)
+    talents = flown_talents(model, boundary, pinned_talents)
     spec = training_env_spec(settings)
     final = checkpoint_path(out_dir, updates)
     if not records and final.is_file():  # keep PPO's own result: ablations continue it (continue_from_default)
@@ -297,14 +291,22 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
             on_round(records[-1])
 
 
+def flown_talents(model, boundary: TalentBoundary | None, pinned_talents) -> np.ndarray:
+    """The team (3,) = (R km, v km/h, C) the current policy flies: the talent network's mean decoded by the
+    boundary in co-design, the pinned talents otherwise."""
+    if boundary is None:
+        return np.asarray(pinned_talents, dtype=float)
+    y = model.policy.learned_talents_y().detach().cpu().numpy()
+    return talent_array(boundary.decode(y[None, :]))[0]
+
+
 def _talent_columns(model, boundary: TalentBoundary | None, pinned_talents) -> dict:
     """Decoded talent mean and the Gaussian std (in the normalized y space) of the current policy."""
+    r, v, c = (float(x) for x in flown_talents(model, boundary, pinned_talents))
     if boundary is None:
-        r, v, c = (float(x) for x in pinned_talents)
         return {"talent_range_km": r, "talent_speed_kmh": v, "talent_capacity": c,
                 "talent_y1": np.nan, "talent_y2": np.nan, "talent_std_y1": 0.0, "talent_std_y2": 0.0}
-    y = model.policy.learned_talents_y().cpu().numpy()
+    y = model.policy.learned_talents_y().detach().cpu().numpy()
     std = model.policy.net.talents.log_std.detach().exp().cpu().numpy()
-    r, v, c = (float(x) for x in talent_array(boundary.decode(y[None, :]))[0])
     return {"talent_range_km": r, "talent_speed_kmh": v, "talent_capacity": c, "talent_y1": float(y[0]),
             "talent_y2": float(y[1]), "talent_std_y1": float(std[0]), "talent_std_y2": float(std[1])}

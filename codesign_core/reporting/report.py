@@ -25,6 +25,7 @@ from codesign_core.config import CASES
 from codesign_core.evaluation.harness import paired_difference, summarize
 from codesign_core.evaluation.policies import LEARNED_KINDS
 from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
+from codesign_core.learning.checkpoint import SELF_IMPROVEMENT_RECORD
 from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
@@ -386,7 +387,7 @@ def training_folder(run_folder: Path, case: str, training_seed: int, name: str) 
 def self_improvement_records(folder: Path) -> list[dict]:
     """The rounds of a training's ``self_improvement.json`` ([] without one); ``ReportInputError`` if it is
     not a list of round records."""
-    path = Path(folder) / "self_improvement.json"
+    path = Path(folder) / SELF_IMPROVEMENT_RECORD
     if not path.is_file():
         return []
     try:
