@@ -25,8 +25,8 @@ from codesign_core.config import CASES
 from codesign_core.evaluation.harness import paired_difference, summarize
 from codesign_core.evaluation.policies import LEARNED_KINDS
 from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
-from codesign_core.learning.checkpoint import SELF_IMPROVEMENT_RECORD
 from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
+from codesign_core.learning.checkpoint import SELF_IMPROVEMENT_RECORD
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
     plot_talent_front,
