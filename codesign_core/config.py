@@ -275,6 +275,20 @@ class TrainingConfig(_Strict):
     def decisions_per_update(self) -> int:
         return self.n_envs * self.n_steps
 
+    def inert_settings(self) -> tuple[str, ...]:
+        """The settings that change nothing here because the stage they tune is off: imitation's when
+        ``imitation_decisions`` is 0 (its OR-Tools budget also under the nearest teacher), self-improvement's
+        when ``self_improvement_rounds`` is 0. A run folder made with them resumes under other values."""
+        inert: list[str] = []
+        if self.imitation_decisions == 0:
+            inert += ["imitation_epochs", "imitation_teacher", "imitation_ortools_solutions", "imitation_learning_rate"]
+        elif self.imitation_teacher != "ortools":
+            inert.append("imitation_ortools_solutions")
+        if self.self_improvement_rounds == 0:
+            inert += ["self_improvement_instances", "self_improvement_rollouts", "self_improvement_epochs",
+                      "self_improvement_learning_rate"]
+        return tuple(inert)
+
 
 class RunConfig(_Strict):
     """Everything a run needs; ``seed`` is the master seed every stage derives its seeds from."""
@@ -304,6 +318,14 @@ class RunConfig(_Strict):
 
     def uav_constants(self) -> UAVConstants:
         return UAVConstants(**self.uav)
+
+    def inert_settings(self) -> tuple[str, ...]:
+        """Dotted keys that change no result of this configuration (:meth:`TrainingConfig.inert_settings`;
+        the generalization budgets when it plays no generalization scale)."""
+        inert = [f"training.{key}" for key in self.training.inert_settings()]
+        if not self.evaluation.generalization_scales:
+            inert += ["evaluation.generalization_episodes", "evaluation.generalization_ortools_episodes"]
+        return tuple(inert)
 
     def case_bounds(self, case: str) -> MorphologyBounds:
         """Morphology bounds of ``case`` ('mrta' or 'srta')."""

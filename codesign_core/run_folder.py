@@ -5,7 +5,8 @@ the same folder with the same configuration resumes (finished stages are reused,
 its checkpoints). A different configuration is refused, because the folder's tables, checkpoints and
 cached results would then describe two experiments; ``discard_run_outputs`` (``--force``) removes the
 previous run's outputs first. Where the work runs (``execution``, the evaluation and training executors)
-does not change results, so it may differ between the runs.
+does not change results, so it may differ between the runs; so may a setting of a stage the previous run
+left off (self-improvement's instances when it ran no rounds).
 """
 
 from __future__ import annotations
@@ -71,14 +72,17 @@ def saved_config(folder: Path) -> RunConfig | None:
 def check_run_folder(folder: Path, config: RunConfig, allowed: tuple[str, ...] = ()) -> None:
     """Refuse ``folder`` if it holds a run made with a configuration other than ``config``.
 
-    Placement settings (:data:`PLACEMENT_KEYS`) and the dotted keys in ``allowed`` may differ.
+    Placement settings (:data:`PLACEMENT_KEYS`), the dotted keys in ``allowed`` and the settings that changed
+    nothing in the previous run (:meth:`RunConfig.inert_settings`: a changed default of a stage it left off)
+    may differ.
     """
     previous = saved_config(folder)
     if previous is None:
         return
     changed = _differences(_without_placement(previous.model_dump(mode="json")),
                            _without_placement(config.model_dump(mode="json")))
-    changed = [key for key in changed if key not in allowed]
+    tolerated = {*allowed, *previous.inert_settings()}
+    changed = [key for key in changed if key not in tolerated]
     if changed:
         shown = ", ".join(changed[:4]) + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
         raise RunFolderError(f"{folder} holds a run made with another configuration ({shown} differ); "

@@ -43,3 +43,28 @@ def test_discard_removes_only_the_runs_outputs(tmp_path):
     removed = discard_run_outputs(tmp_path)
     assert len(removed) == len(RUN_OUTPUTS)
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+
+
+def test_a_setting_of_a_stage_the_run_left_off_may_change(tmp_path):
+    """A changed default of self-improvement does not refuse a folder whose run did no rounds; once it did
+    rounds, the same change is refused."""
+    (tmp_path / "config.yaml").write_text(resolve_config("smoke").to_yaml())
+    check_run_folder(tmp_path, resolve_config("smoke", overrides={"training": {"self_improvement_instances": 7,
+                                                                               "imitation_epochs": 3}}))
+    with_rounds = resolve_config("smoke", overrides={"training": {"self_improvement_rounds": 2}})
+    (tmp_path / "config.yaml").write_text(with_rounds.to_yaml())
+    changed = resolve_config("smoke", overrides={"training": {"self_improvement_rounds": 2,
+                                                              "self_improvement_instances": 7}})
+    with pytest.raises(RunFolderError, match="training.self_improvement_instances differ"):
+        check_run_folder(tmp_path, changed)
+
+
+def test_inert_settings_follow_the_stages_that_are_off():
+    trained = resolve_config("smoke", overrides={"training": {"imitation_decisions": 100,
+                                                              "imitation_teacher": "nearest"}})
+    assert "training.imitation_ortools_solutions" in trained.inert_settings()
+    assert "training.imitation_epochs" not in trained.inert_settings()
+    assert "training.imitation_epochs" in resolve_config("smoke").inert_settings()
+    assert "evaluation.generalization_episodes" not in trained.inert_settings()  # smoke plays 200x20
+    unscaled = resolve_config("smoke", overrides={"evaluation": {"generalization_scales": []}})
+    assert "evaluation.generalization_episodes" in unscaled.inert_settings()
