@@ -113,6 +113,12 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
                                        "self_improvement_rollouts": 32},
             "self-improvement at a quarter of the cost: 4 rounds of 256 instances x 32 rollouts",
             after_ppo=True),
+    Variant("self-improvement-k128", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
+                                       "self_improvement_rollouts": 128},
+            "self-improvement-k64 with the best of 128 rollouts per instance", after_ppo=True),
+    Variant("self-improvement-k64-long", {"self_improvement_rounds": 16, "self_improvement_instances": 256,
+                                           "self_improvement_rollouts": 64},
+            "self-improvement-k64 for 16 rounds instead of 8", after_ppo=True),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
