@@ -259,6 +259,9 @@ class TrainingConfig(_Strict):
     self_improvement_instances: int = Field(256, ge=1, le=10**6, description="training instances per round")
     self_improvement_rollouts: int = Field(32, ge=2, le=1024, description=(
         "rollouts per instance (the arg-max one and K - 1 sampled); the best one is cloned"))
+    self_improvement_symmetries: int = Field(1, ge=1, le=8, description=(
+        "split each instance's rollouts over its images under this many symmetries of the square, each "
+        "image's first rollout arg-max (POMO's augmentation); 1 = the instance alone; must divide the rollouts"))
     self_improvement_epochs: int = Field(4, ge=1, le=100, description="passes over each round's kept rollouts")
     self_improvement_learning_rate: float | None = Field(None, gt=0.0, le=1.0, description=(
         "the cloning's Adam learning rate; null = learning_rate"))
@@ -270,6 +273,13 @@ class TrainingConfig(_Strict):
         "ray", description="where the reproduction's trainings run side by side (one training per core)")
     device: Literal["auto", "cpu", "cuda"] = Field("auto", description=(
         "where the network trains: auto = CUDA when present, else the CPU (codesign_core/policy/device.py)"))
+
+    @model_validator(mode="after")
+    def _symmetries_divide_rollouts(self) -> TrainingConfig:
+        if self.self_improvement_rollouts % self.self_improvement_symmetries:
+            raise ValueError(f"self_improvement_symmetries {self.self_improvement_symmetries} must divide "
+                             f"self_improvement_rollouts {self.self_improvement_rollouts}")
+        return self
 
     @property
     def decisions_per_update(self) -> int:
@@ -285,8 +295,8 @@ class TrainingConfig(_Strict):
         elif self.imitation_teacher != "ortools":
             inert.append("imitation_ortools_solutions")
         if self.self_improvement_rounds == 0:
-            inert += ["self_improvement_instances", "self_improvement_rollouts", "self_improvement_epochs",
-                      "self_improvement_learning_rate"]
+            inert += ["self_improvement_instances", "self_improvement_rollouts", "self_improvement_symmetries",
+                      "self_improvement_epochs", "self_improvement_learning_rate"]
         return tuple(inert)
 
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 import codesign_core  # noqa: F401  (registers MRTAFlood-v0)
 from codesign_core.env.core import LATE, MISSED, SUCCESS, BatchedMRTAFlood, EnvSpec
 from codesign_core.env.gym_env import MRTAFloodEnv
-from codesign_core.env.instance import InstanceSpec, generate_instances
+from codesign_core.env.instance import InstanceSpec, apply_square_symmetry, generate_instances
 from codesign_core.env.vec_env import MRTAFloodVecEnv
 from codesign_core.evaluation.heuristics import make_heuristic
 
@@ -179,6 +179,26 @@ def test_same_seed_gives_the_same_episode():
     assert np.array_equal(oa, ob) and len(a) == len(b)
     assert all(np.array_equal(x, y) for step_a, step_b in zip(a, b) for x, y in zip(step_a, step_b))
     assert not np.array_equal(generate_instances([1]).task_xy_km, generate_instances([2]).task_xy_km)
+
+
+def test_the_symmetries_of_the_square_keep_every_distance_and_nearest_feasibles_outcome():
+    spec = InstanceSpec(30, 3)
+    base = generate_instances(np.full(8, 11), spec)
+    images = apply_square_symmetry(base, np.arange(8), spec.area_km)
+    assert np.array_equal(images.task_xy_km[0], base.task_xy_km[0])  # 0 is the identity, bit for bit
+    assert len({images.task_xy_km[k].tobytes() for k in range(8)}) == 8  # eight different images
+    points = np.concatenate([images.depot_xy_km[:, None], images.task_xy_km], axis=1)  # (8, N + 1, 2)
+    distances = np.linalg.norm(points[:, :, None] - points[:, None], axis=-1)
+    np.testing.assert_allclose(distances, np.broadcast_to(distances[0], distances.shape), atol=1e-12)
+    assert ((points >= 0) & (points <= spec.area_km)).all()
+    core = BatchedMRTAFlood(EnvSpec(spec), 8)  # nearest-feasible reads only distances: one outcome for all
+    core.reset(np.full(8, 11), (9.4, 33.0, 3), symmetries=np.arange(8))
+    rule = make_heuristic("nearest")
+    while not core.done.all():
+        core.step(rule(core))
+    assert (core.n_success == core.n_success[0]).all()
+    with pytest.raises(ValueError, match="one symmetry in 0..7"):
+        apply_square_symmetry(base, np.full(8, 8), spec.area_km)
 
 
 @pytest.mark.parametrize("n_tasks,n_uavs", SCALES)

@@ -59,6 +59,23 @@ def test_best_rollouts_are_deterministic_for_a_seed_and_differ_between_seeds(pla
     assert not all(np.array_equal(x, y) for x, y in zip(a.decisions, c.decisions))
 
 
+def test_rollouts_over_the_symmetries_of_the_square_keep_the_best_image_and_replay_it_there(played):
+    """S = 8, K = 8: one arg-max rollout on each image of each instance; the kept one is replayed (and so
+    cloned) on its image, the greedy column stays the instance's own arg-max play."""
+    model, six = played
+    net = model.policy.net
+    with torch.no_grad():
+        best = best_rollouts(net, SPEC, TALENTS, SEEDS, rollouts=8, seed=3, symmetries=8)
+        again = best_rollouts(net, SPEC, TALENTS, SEEDS, rollouts=8, seed=99, symmetries=8)  # no sampling
+    assert np.array_equal(best.greedy_success, six.greedy_success)
+    assert (best.n_success >= best.greedy_success).all() and (best.symmetries > 0).any()
+    assert ((best.symmetries >= 0) & (best.symmetries < 8)).all()
+    assert all(np.array_equal(x, y) for x, y in zip(best.decisions, again.decisions))
+    replay_demonstrations(SPEC, TALENTS, best)  # raises if an image's replay misses its successes
+    with pytest.raises(ValueError, match="divide the rollouts"):
+        best_rollouts(net, SPEC, TALENTS, SEEDS, rollouts=6, seed=3, symmetries=4)
+
+
 def test_cloning_the_kept_rollouts_makes_them_more_likely(played):
     _, best = played
     torch.manual_seed(1)

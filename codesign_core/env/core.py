@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from codesign_core.env import kernels
-from codesign_core.env.instance import Instances, InstanceSpec, generate_instances
+from codesign_core.env.instance import Instances, InstanceSpec, apply_square_symmetry, generate_instances
 from codesign_core.limits import check_talents
 
 #: task outcomes
@@ -159,10 +159,12 @@ class BatchedMRTAFlood:
         self.instances = Instances(*(np.array(state[f"instance_{name}"]) for name in self.INSTANCE_ARRAYS))
 
     # ------------------------------------------------------------------ episode control
-    def reset(self, seeds, talents, envs: np.ndarray | None = None) -> None:
+    def reset(self, seeds, talents, envs: np.ndarray | None = None, symmetries=None) -> None:
         """Start new episodes in ``envs`` (indices, default all) on instances ``seeds`` with ``talents``.
 
-        ``talents`` is (3,) for all or (len(envs), 3). The episodes advance to their first decision.
+        ``talents`` is (3,) for all or (len(envs), 3). ``symmetries`` (len(envs),), optional: play each
+        instance's image under that symmetry of the square (:func:`~codesign_core.env.instance.apply_square_symmetry`;
+        0 = the instance itself). The episodes advance to their first decision.
         """
         envs = self._rows if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
         if np.unique(envs).size != envs.size or (envs < 0).any() or (envs >= self.batch_size).any():
@@ -172,6 +174,8 @@ class BatchedMRTAFlood:
             raise ValueError(f"need one seed per reset episode: {seeds.shape[0]} seeds for {envs.shape[0]} episodes")
         talents = validate_talents(np.broadcast_to(np.asarray(talents, float), (envs.shape[0], 3)))
         new = generate_instances(seeds, self.spec.instance)
+        if symmetries is not None:
+            new = apply_square_symmetry(new, symmetries, self.spec.instance.area_km)
         if self.instances is None:
             self.instances = Instances(
                 np.zeros(self.batch_size, dtype=np.int64),

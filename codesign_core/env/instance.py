@@ -113,6 +113,32 @@ def generate_instances(seeds, spec: InstanceSpec = InstanceSpec()) -> Instances:
     return Instances(seeds.astype(np.int64), depot, tasks, deadlines)
 
 
+#: the symmetries of the square [0, A]^2 (the dihedral group D4), numbered 0..7: bit 2 swaps x and y (first),
+#: bit 0 mirrors x (x -> A - x), bit 1 mirrors y; 0 is the identity. Each keeps every distance, so an instance
+#: and its images pose the same problem, which a network that reads coordinates sees eight ways.
+SQUARE_SYMMETRIES = 8
+
+
+def apply_square_symmetry(instances: Instances, symmetries, area_km: float) -> Instances:
+    """The image of each instance under its symmetry (``symmetries`` (B,) in 0..7, see
+    :data:`SQUARE_SYMMETRIES`): depot and task positions moved, seeds and deadlines kept. Symmetry 0 returns
+    the positions unchanged, bit for bit."""
+    symmetries = np.asarray(symmetries).reshape(-1)
+    if (symmetries.shape[0] != len(instances) or not np.issubdtype(symmetries.dtype, np.integer)
+            or (symmetries < 0).any() or (symmetries >= SQUARE_SYMMETRIES).any()):
+        raise ValueError(f"need one symmetry in 0..{SQUARE_SYMMETRIES - 1} per instance")
+
+    def image(xy: np.ndarray) -> np.ndarray:  # (B, ..., 2)
+        s = symmetries.reshape((-1,) + (1,) * (xy.ndim - 2))
+        xy = np.where((s & 4 > 0)[..., None], xy[..., ::-1], xy)
+        x = np.where(s & 1 > 0, area_km - xy[..., 0], xy[..., 0])
+        y = np.where(s & 2 > 0, area_km - xy[..., 1], xy[..., 1])
+        return np.stack([x, y], axis=-1)
+
+    return Instances(instances.seeds.copy(), image(instances.depot_xy_km), image(instances.task_xy_km),
+                     instances.deadline_h.copy())
+
+
 def episode_seeds(master_seed: int, n_tasks: int, episodes: int) -> np.ndarray:
     """Evaluation instance seeds of one task count, derived from a master seed: the same for every policy
     and every team size (50/5 and 50/1 play the same instances)."""

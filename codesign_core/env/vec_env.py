@@ -30,11 +30,14 @@ class MRTAFloodVecEnv(VecEnv):
         self.render_mode = None
         super().__init__(num_envs, observation_space(spec, include_adjacency), spaces.Discrete(spec.n_tasks + 1))
 
-    def _next_seeds(self, k: int) -> np.ndarray:
-        return self._seed_rng.integers(0, 2**62, size=k)
+    def _next_instances(self, k: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """The next ``k`` episodes' instance seeds (k,) and their symmetries of the square (k,), or None for
+        the instances themselves. A subclass that scripts its instances overrides this."""
+        return self._seed_rng.integers(0, 2**62, size=k), None
 
     def _restart(self, envs: np.ndarray) -> None:
-        self.core.reset(self._next_seeds(envs.size), self.talents, envs)
+        seeds, symmetries = self._next_instances(envs.size)
+        self.core.reset(seeds, self.talents, envs, symmetries=symmetries)
         self.observer.refresh_static(envs)
 
     def seed(self, seed: int | None = None):

@@ -119,6 +119,13 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("self-improvement-k64-long", {"self_improvement_rounds": 16, "self_improvement_instances": 256,
                                            "self_improvement_rollouts": 64},
             "self-improvement-k64 for 16 rounds instead of 8", after_ppo=True),
+    Variant("self-improvement-k64-d8", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
+                                         "self_improvement_rollouts": 64, "self_improvement_symmetries": 8},
+            "self-improvement-k64 with the 64 rollouts split over the 8 symmetries of the square (8 each, the "
+            "first arg-max; POMO's augmentation), the best replayed and cloned on its image", after_ppo=True),
+    Variant("self-improvement-k64-e12", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
+                                          "self_improvement_rollouts": 64, "self_improvement_epochs": 12},
+            "self-improvement-k64 with 12 cloning epochs per round instead of 4", after_ppo=True),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)

@@ -28,6 +28,7 @@ import torch
 
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
+from codesign_core.env.instance import SQUARE_SYMMETRIES
 from codesign_core.learning.imitation import Demonstrations, clone_behaviour
 from codesign_core.learning.trained_policy import TrainedPolicy
 
@@ -35,12 +36,14 @@ from codesign_core.learning.trained_policy import TrainedPolicy
 @dataclass
 class BestRollouts:
     """Per instance (n,): its seed, the kept rollout's decisions (a (D_i,) int array each), its successes,
-    and the arg-max rollout's successes."""
+    the arg-max rollout's successes (on the instance itself), and the symmetry of the square the kept rollout
+    played the instance under (0: the instance itself; :data:`~codesign_core.env.instance.SQUARE_SYMMETRIES`)."""
 
     seeds: np.ndarray
     decisions: list[np.ndarray]
     n_success: np.ndarray
     greedy_success: np.ndarray
+    symmetries: np.ndarray
 
 
 #: instances whose K rollouts play side by side (bounds the memory of one batch: 4,096 episodes at K = 32)
@@ -48,24 +51,33 @@ INSTANCES_PER_BATCH = 128
 
 
 def best_rollouts(net, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray, rollouts: int,
-                  seed: int) -> BestRollouts:
+                  seed: int, symmetries: int = 1) -> BestRollouts:
     """Play ``rollouts`` (K) rollouts of every instance of ``seeds`` (n,) with ``net`` (an ``ActorCritic``)
     flying ``talents`` (3,), and keep each instance's best (the first with the most successes: the arg-max
-    rollout wins ties). The instances play in batches of :data:`INSTANCES_PER_BATCH`."""
+    rollout wins ties). With ``symmetries`` S > 1 the K rollouts are split over the instance's images under
+    the first S symmetries of the square, K / S each, and each image's first rollout is arg-max (POMO's
+    instance augmentation, Kwon et al. 2020): S greedy plans of one problem that the network reads
+    differently. The instances play in batches of :data:`INSTANCES_PER_BATCH`."""
+    if not 1 <= symmetries <= SQUARE_SYMMETRIES or rollouts % symmetries:
+        raise ValueError(f"symmetries must be in 1..{SQUARE_SYMMETRIES} and divide the rollouts "
+                         f"({rollouts}), got {symmetries}")
     seeds = np.asarray(seeds, dtype=np.int64)
-    parts = [_best_of_batch(net, spec, talents, seeds[i:i + INSTANCES_PER_BATCH], rollouts, seed + i)
+    parts = [_best_of_batch(net, spec, talents, seeds[i:i + INSTANCES_PER_BATCH], rollouts, seed + i, symmetries)
              for i in range(0, seeds.size, INSTANCES_PER_BATCH)]
     return BestRollouts(seeds, [d for part in parts for d in part.decisions],
                         np.concatenate([part.n_success for part in parts]),
-                        np.concatenate([part.greedy_success for part in parts]))
+                        np.concatenate([part.greedy_success for part in parts]),
+                        np.concatenate([part.symmetries for part in parts]))
 
 
 def _best_of_batch(net, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray, rollouts: int,
-                   seed: int) -> BestRollouts:
-    k = int(rollouts)
-    actor = TrainedPolicy.from_network(net, talents).set_rollouts(k, seed=seed)
+                   seed: int, symmetries: int) -> BestRollouts:
+    k, per_image = int(rollouts), int(rollouts) // symmetries
+    # episode b: instance b // K, image (b % K) // (K / S), rollout b % (K / S) of that image (0: arg-max)
+    actor = TrainedPolicy.from_network(net, talents).set_rollouts(per_image, seed=seed)
     core = BatchedMRTAFlood(spec, seeds.size * k)
-    core.reset(np.repeat(seeds, k), np.asarray(talents, dtype=float))
+    images = np.tile(np.repeat(np.arange(symmetries), per_image), seeds.size) if symmetries > 1 else None
+    core.reset(np.repeat(seeds, k), np.asarray(talents, dtype=float), symmetries=images)
     taken: list[np.ndarray] = []  # each step's actions (B,), -1 where the episode had ended
     while not core.done.all():
         running = ~core.done
@@ -74,29 +86,34 @@ def _best_of_batch(net, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray, r
         core.step(actions)
     steps = np.stack(taken)  # (T, B)
     success = core.n_success.reshape(seeds.size, k)
-    kept = np.arange(seeds.size) * k + success.argmax(axis=1)
+    best = success.argmax(axis=1)
+    kept = np.arange(seeds.size) * k + best
     decisions = [steps[steps[:, b] >= 0, b].astype(np.int64) for b in kept]
-    return BestRollouts(seeds, decisions, core.n_success[kept].astype(np.int64), success[:, 0].astype(np.int64))
+    return BestRollouts(seeds, decisions, core.n_success[kept].astype(np.int64), success[:, 0].astype(np.int64),
+                        (best // per_image).astype(np.int64))
 
 
 class _ScriptedInstances(TalentVecEnv):
-    """A fixed-talent training env whose episodes play the given instance seeds in order (then repeat them)."""
+    """A fixed-talent training env whose episodes play the given instance seeds, each under its symmetry of
+    the square, in order (then repeat them)."""
 
-    def __init__(self, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray):
+    def __init__(self, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray, symmetries: np.ndarray):
         self._script, self._used = np.asarray(seeds, dtype=np.int64), 0
+        self._symmetries = np.asarray(symmetries, dtype=np.int64)
         super().__init__(spec, self._script.size, pinned_talents=talents)
 
-    def _next_seeds(self, k: int) -> np.ndarray:
+    def _next_instances(self, k: int) -> tuple[np.ndarray, np.ndarray | None]:
         index = (self._used + np.arange(k)) % self._script.size
         self._used += k
-        return self._script[index]
+        return self._script[index], (self._symmetries[index] if self._symmetries.any() else None)
 
 
 def replay_demonstrations(spec: EnvSpec, talents: np.ndarray, best: BestRollouts) -> Demonstrations:
     """The kept rollouts replayed in the training environment: their observations (episode ids 0..n-1 in
     instance order), actions and returns-to-go (gamma = 1). ``RuntimeError`` if a replay does not reproduce
-    its rollout's successes (the environment would not be deterministic)."""
-    env = _ScriptedInstances(spec, talents, best.seeds)
+    its rollout's successes (the environment would not be deterministic). A rollout kept under a symmetry
+    of the square is replayed, and so cloned, on that image of its instance."""
+    env = _ScriptedInstances(spec, talents, best.seeds, best.symmetries)
     n = best.seeds.size
     obs = env.reset()
     position = np.zeros(n, dtype=np.int64)  # the next kept decision of each instance's first episode
@@ -144,7 +161,7 @@ def round_seeds(seed: int, round_index: int, instances: int) -> tuple[np.ndarray
 
 def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_index: int, *, instances: int,
                            rollouts: int, epochs: int, batch_size: int, learning_rate: float,
-                           seed: int = 0) -> dict:
+                           seed: int = 0, symmetries: int = 1) -> dict:
     """One round on ``policy`` (a :class:`~codesign_core.policy.sb3_policy.TalentInfusedPolicy`, trained in
     place) flying ``talents`` (3,); returns its record (a row of ``self_improvement.json``): the greedy and the
     kept rollouts' mean completion on the round's instances (before the round's cloning), the cloning's fit,
@@ -153,12 +170,13 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
     seeds, sampling_seed = round_seeds(seed, round_index, instances)
     policy.set_training_mode(False)
     with torch.no_grad():
-        best = best_rollouts(policy.net, spec, talents, seeds, rollouts, sampling_seed)
+        best = best_rollouts(policy.net, spec, talents, seeds, rollouts, sampling_seed, symmetries)
     demonstrations = replay_demonstrations(spec, talents, best)
     collected = time.perf_counter()
     fit = clone_behaviour(policy, demonstrations, epochs, batch_size, learning_rate, seed=sampling_seed)
     n_tasks = spec.instance.n_tasks
     return {"round": round_index + 1, "instances": int(instances), "rollouts": int(rollouts),
+            "symmetries": int(symmetries), "kept_under_symmetry": int(np.sum(best.symmetries > 0)),
             "greedy_completion": float(np.mean(best.greedy_success / n_tasks)),
             "best_completion": float(np.mean(best.n_success / n_tasks)),
             "improved_instances": int(np.sum(best.n_success > best.greedy_success)),

@@ -283,7 +283,8 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
             model.policy, spec, talents, round_index, instances=settings.self_improvement_instances,
             rollouts=settings.self_improvement_rollouts, epochs=settings.self_improvement_epochs,
             batch_size=settings.batch_size,
-            learning_rate=settings.self_improvement_learning_rate or settings.learning_rate, seed=seed))
+            learning_rate=settings.self_improvement_learning_rate or settings.learning_rate, seed=seed,
+            symmetries=settings.self_improvement_symmetries))
         save_checkpoint(checkpoint_path(out_dir, updates), model, updates, settings,
                         {**talents_meta, "self_improvement": records})
         atomic_write_text(out_dir / SELF_IMPROVEMENT_RECORD, json.dumps(records, indent=2) + "\n")

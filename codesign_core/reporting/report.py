@@ -565,8 +565,11 @@ def _network_statement(training: dict) -> str:
     talent_log_prob = ("at every decision (the authors' code)" if training.get("talent_log_prob_every_decision")
                        else "at the design step only (the paper)")
     rounds = int(training.get("self_improvement_rounds") or 0)
+    symmetries = int(training.get("self_improvement_symmetries") or 1)
+    images = (f" over {symmetries} symmetric images of each instance (each image's first rollout arg-max)"
+              if symmetries > 1 else "")
     improvement = (f" After PPO, every learned policy self-improved for {rounds} rounds, cloning its best of "
-                   f"{training.get('self_improvement_rollouts')} sampled rollouts on "
+                   f"{training.get('self_improvement_rollouts')} sampled rollouts{images} on "
                    f"{training.get('self_improvement_instances')} training instances per round (not in the paper; "
                    "docs/training.md)." if rounds else "")
     return (f"Policy network: {network}; width {training.get('width')}, {training.get('encoder_layers')} encoder "
