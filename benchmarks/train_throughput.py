@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
@@ -99,6 +100,7 @@ def main() -> None:
     model = PPO(TalentInfusedPolicy, env, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.epochs,
                 gamma=1.0, learning_rate=5e-5, verbose=0, seed=0, rollout_buffer_class=InstanceRolloutBuffer,
                 device=device)
+    model.set_logger(Logger(None, []))  # silent, and no SB3 log folder in /tmp
     timer = PhaseTimer()
     decisions = args.n_envs * args.n_steps * args.updates
     start = time.perf_counter()

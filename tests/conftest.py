@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 
 import pytest
 
 _PREFECT_HOME = tempfile.mkdtemp(prefix="codesign-prefect-home-")
+# removed when the test process exits (after the session's fixtures, the Prefect server's included, are torn
+# down), with SB3's default log folders inside it: an SB3 model learning without a logger of its own makes one
+atexit.register(shutil.rmtree, _PREFECT_HOME, ignore_errors=True)
 os.environ.setdefault("PREFECT_HOME", _PREFECT_HOME)
+os.environ.setdefault("SB3_LOGDIR", os.path.join(_PREFECT_HOME, "sb3-logs"))
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
 os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
