@@ -18,7 +18,7 @@ from codesign_core.learning.ablation import (
     VARIANTS,
     ablation_comparison,
     ablation_summary,
-    continue_from_default,
+    continue_training,
     label_nearest,
     label_variants,
     training_plan,
@@ -51,12 +51,12 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
         for future in futures:
             future.result()
 
-    # the variants acting after PPO continue the default's PPO training of their seed, once it is there
-    train_all([item for item in plan if not item.reused and not VARIANTS[item.variant].after_ppo])
-    defaults = {item.seed: item.folder for item in plan if item.variant == DEFAULT}
-    continued = [item for item in plan if VARIANTS[item.variant].after_ppo]
+    # a variant acting after PPO continues the PPO training of its seed it names, once that is there
+    train_all([item for item in plan if not item.reused and VARIANTS[item.variant].continues is None])
+    folders = {(item.variant, item.seed): item.folder for item in plan}
+    continued = [item for item in plan if VARIANTS[item.variant].continues is not None]
     for item in continued:
-        continue_from_default(defaults[item.seed], item.folder)
+        continue_training(folders[VARIANTS[item.variant].continues, item.seed], item.folder)
     train_all(continued)
 
     def evaluate(policies: list[str], talents: list[float], folder: Path) -> dict[str, str]:

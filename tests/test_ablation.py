@@ -44,6 +44,19 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
 
 
+def test_a_continuing_variant_changes_only_what_acts_after_the_ppo_it_continues_and_is_planned_after_it(tmp_path):
+    for name, variant in VARIANTS.items():
+        if variant.continues is None:
+            continue
+        source = VARIANTS[variant.continues]
+        assert source.continues is None, name  # one level: the source trains from scratch
+        before_rounds = {k: v for k, v in variant.overrides.items() if not k.startswith("self_improvement_")}
+        assert before_rounds == source.overrides and variant.overrides != source.overrides, name
+    plan = [(p.variant, p.seed) for p in training_plan(tmp_path, ["imitation-ortools-k64"], [0, 1], [0])]
+    assert plan == [(DEFAULT, 0), (DEFAULT, 1), ("imitation-ortools", 0), ("imitation-ortools", 1),
+                    ("imitation-ortools-k64", 0), ("imitation-ortools-k64", 1)]
+
+
 def test_the_ablate_command_owns_every_variant_folder():
     from codesign_core.output_folder import OUTPUTS
 

@@ -127,19 +127,19 @@ def test_training_with_self_improvement_records_each_round_and_resumes_after_the
     assert latest_checkpoint(whole).stat().st_mtime_ns == stamp  # finished: nothing is redone
 
 
-def test_an_after_ppo_variant_continues_the_defaults_ppo_and_differs_from_it_only_after(tmp_path):
+def test_a_continuing_variant_takes_over_the_defaults_ppo_and_differs_from_it_only_after(tmp_path):
     from codesign_core.config import resolve_config
-    from codesign_core.learning.ablation import VARIANTS, continue_from_default
+    from codesign_core.learning.ablation import DEFAULT, VARIANTS, continue_training
     from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
     from codesign_core.learning.training import train
 
-    assert VARIANTS["self-improvement"].after_ppo and not VARIANTS["gae-0.95"].after_ppo
+    assert VARIANTS["self-improvement"].continues == DEFAULT and VARIANTS["gae-0.95"].continues is None
     settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 512})
     default, variant = tmp_path / "default" / "codesign", tmp_path / "variant" / "self-improvement"
     with pytest.raises(ValueError, match="no checkpoint"):
-        continue_from_default(default, variant)
+        continue_training(default, variant)
     train(settings, default, boundary=BOUNDARY, seed=1)
-    assert continue_from_default(default, variant) and not continue_from_default(default, variant)
+    assert continue_training(default, variant) and not continue_training(default, variant)
     rounds = settings.model_copy(update={"self_improvement_rounds": 1, "self_improvement_instances": 8,
                                          "self_improvement_rollouts": 4, "self_improvement_epochs": 1})
     seen = []
@@ -153,7 +153,7 @@ def test_an_after_ppo_variant_continues_the_defaults_ppo_and_differs_from_it_onl
                if key.startswith("net.talents."))
     # a default that self-improved itself is continued from its PPO checkpoint, before its rounds
     again = tmp_path / "again" / "self-improvement"
-    assert continue_from_default(variant, again)
+    assert continue_training(variant, again)
     kept = load_checkpoint(latest_checkpoint(again))
     assert "self_improvement" not in kept and all(torch.equal(before["policy"][key], kept["policy"][key])
                                                   for key in before["policy"])

@@ -58,10 +58,17 @@ class Variant:
     name: str
     overrides: dict[str, Any] = field(default_factory=dict)
     description: str = ""
-    #: its overrides act only after PPO (``self_improvement_*``): it continues the default's finished PPO
-    #: training of the same seed (:func:`continue_from_default`), so the two differ in that stage alone
-    after_ppo: bool = False
+    #: the variant whose finished PPO training of the same seed this one continues (:func:`continue_training`),
+    #: when its own overrides act only after PPO (``self_improvement_*``), so the two differ in that stage
+    #: alone: the default for the self-improvement variants; None: trained from scratch
+    continues: str | None = None
 
+
+_IMITATION_WARM_START = {"imitation_decisions": 65536, "imitation_epochs": 8}
+_IMITATION_ORTOOLS = {"imitation_decisions": 32768, "imitation_epochs": 12, "imitation_teacher": "ortools",
+                      "imitation_ortools_solutions": 50, "target_kl": 0.02}
+_SELF_IMPROVEMENT_K64 = {"self_improvement_rounds": 8, "self_improvement_instances": 256,
+                         "self_improvement_rollouts": 64}
 
 #: the registry: variant name -> what it overrides in the run's training settings
 VARIANTS: dict[str, Variant] = {v.name: v for v in (
@@ -77,7 +84,7 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("reward-per-success", {"reward_timing": "per_success"},
             "the reward 10/N_T paid at each success instead of 10 x completion at the episode's end (the same "
             "return at gamma 1)"),
-    Variant("imitation-warm-start", {"imitation_decisions": 65536, "imitation_epochs": 8},
+    Variant("imitation-warm-start", _IMITATION_WARM_START,
             "behaviour cloning of nearest-feasible (65,536 expert decisions, 8 epochs, talents uniform over "
             "the boundary) before PPO, at the same PPO budget"),
     Variant("imitation-long", {"imitation_decisions": 131072, "imitation_epochs": 12},
@@ -91,9 +98,7 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "target_kl 0.02)"),
     Variant("imitation-target-kl", {"imitation_decisions": 65536, "imitation_epochs": 8, "target_kl": 0.02},
             "the warm start, then PPO with target_kl 0.02, so that no update moves far from the clone"),
-    Variant("imitation-ortools", {"imitation_decisions": 32768, "imitation_epochs": 12,
-                                  "imitation_teacher": "ortools", "imitation_ortools_solutions": 50,
-                                  "target_kl": 0.02},
+    Variant("imitation-ortools", _IMITATION_ORTOOLS,
             "imitation-target-kl with the OR-Tools planner as the teacher (50 solutions per instance; 32,768 "
             "decisions and 12 epochs, as its plans cost 0.6-1.6 s per episode)"),
     Variant("imitation-ortools-no-kl", {"imitation_decisions": 32768, "imitation_epochs": 12,
@@ -102,30 +107,33 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("self-improvement", {"self_improvement_rounds": 8, "self_improvement_instances": 512,
                                  "self_improvement_rollouts": 32},
             "after the default's PPO, 8 rounds in which the policy clones the best of its own 32 sampled "
-            "rollouts on 512 training instances (its learned talents; 4 epochs)", after_ppo=True),
+            "rollouts on 512 training instances (its learned talents; 4 epochs)", continues=DEFAULT),
     Variant("self-improvement-256", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
                                      "self_improvement_rollouts": 32},
-            "self-improvement at half the cost: 8 rounds of 256 instances x 32 rollouts", after_ppo=True),
-    Variant("self-improvement-k64", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
-                                      "self_improvement_rollouts": 64},
-            "self-improvement-256 with the best of 64 rollouts per instance instead of 32", after_ppo=True),
+            "self-improvement at half the cost: 8 rounds of 256 instances x 32 rollouts", continues=DEFAULT),
+    Variant("self-improvement-k64", _SELF_IMPROVEMENT_K64,
+            "self-improvement-256 with the best of 64 rollouts per instance instead of 32", continues=DEFAULT),
     Variant("self-improvement-short", {"self_improvement_rounds": 4, "self_improvement_instances": 256,
                                        "self_improvement_rollouts": 32},
             "self-improvement at a quarter of the cost: 4 rounds of 256 instances x 32 rollouts",
-            after_ppo=True),
+            continues=DEFAULT),
     Variant("self-improvement-k128", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
                                        "self_improvement_rollouts": 128},
-            "self-improvement-k64 with the best of 128 rollouts per instance", after_ppo=True),
+            "self-improvement-k64 with the best of 128 rollouts per instance", continues=DEFAULT),
     Variant("self-improvement-k64-long", {"self_improvement_rounds": 16, "self_improvement_instances": 256,
                                            "self_improvement_rollouts": 64},
-            "self-improvement-k64 for 16 rounds instead of 8", after_ppo=True),
+            "self-improvement-k64 for 16 rounds instead of 8", continues=DEFAULT),
     Variant("self-improvement-k64-d8", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
                                          "self_improvement_rollouts": 64, "self_improvement_symmetries": 8},
             "self-improvement-k64 with the 64 rollouts split over the 8 symmetries of the square (8 each, the "
-            "first arg-max; POMO's augmentation), the best replayed and cloned on its image", after_ppo=True),
+            "first arg-max; POMO's augmentation), the best replayed and cloned on its image", continues=DEFAULT),
+    Variant("imitation-warm-start-k64", {**_IMITATION_WARM_START, **_SELF_IMPROVEMENT_K64},
+            "imitation-warm-start, then self-improvement-k64 after its PPO", continues="imitation-warm-start"),
+    Variant("imitation-ortools-k64", {**_IMITATION_ORTOOLS, **_SELF_IMPROVEMENT_K64},
+            "imitation-ortools, then self-improvement-k64 after its PPO", continues="imitation-ortools"),
     Variant("self-improvement-k64-e12", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
                                           "self_improvement_rollouts": 64, "self_improvement_epochs": 12},
-            "self-improvement-k64 with 12 cloning epochs per round instead of 4", after_ppo=True),
+            "self-improvement-k64 with 12 cloning epochs per round instead of 4", continues=DEFAULT),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
@@ -177,7 +185,8 @@ class PlannedTraining:
 
 def training_plan(run_dir: Path, variants: list[str], seeds: list[int], run_training_seeds: list[int],
                   same_budget: bool = True) -> list[PlannedTraining]:
-    """Where each (variant, seed) training lives, the default first.
+    """Where each (variant, seed) training lives, the default first, and each variant that another one
+    continues (:attr:`Variant.continues`) before it, asked for or not.
 
     The default variant of a seed the run trained, at the run's own settings (``same_budget``), is the
     run's co-design ``RUN/mrta/seed-<s>/codesign`` (reused, not retrained); any other default seed is
@@ -191,33 +200,36 @@ def training_plan(run_dir: Path, variants: list[str], seeds: list[int], run_trai
             plan.append(PlannedTraining(DEFAULT, seed, seed_folder(run_dir / "mrta", seed) / CODESIGN_LABEL, True))
         else:
             plan.append(PlannedTraining(DEFAULT, seed, seed_folder(out / DEFAULT, seed) / CODESIGN_LABEL, False))
-    for name in variants:
+    continued = [VARIANTS[name].continues for name in variants]
+    names = [name for name in ABLATIONS if name in variants or name in continued]
+    for name in names:
         plan += [PlannedTraining(name, seed, seed_folder(out / name, seed) / name, False) for seed in seeds]
     return plan
 
 
-#: what a continued variant takes over from the default's training folder
+#: what a continued variant takes over from the training folder it continues
 CONTINUED_FILES: tuple[str, ...] = ("training_history.parquet", "imitation.json")
 
 
-def continue_from_default(default_folder: Path, folder: Path) -> bool:
-    """Give an ``after_ppo`` variant's training ``folder`` the default's final PPO checkpoint and history
-    (:data:`CONTINUED_FILES`), so that its training resumes after PPO; returns whether it did. A folder that
-    already holds a checkpoint (its own progress) is left alone; ``ValueError`` if the default has none."""
+def continue_training(source_folder: Path, folder: Path) -> bool:
+    """Give a continuing variant's training ``folder`` the final PPO checkpoint and history
+    (:data:`CONTINUED_FILES`) of ``source_folder`` (the variant it continues), so that its training resumes
+    after PPO; returns whether it did. A folder that already holds a checkpoint (its own progress) is left
+    alone; ``ValueError`` if the source has none."""
     from codesign_core.io import atomic_write_bytes
     from codesign_core.learning.checkpoint import latest_checkpoint, ppo_checkpoint
 
     folder = Path(folder)
     if latest_checkpoint(folder) is not None:
         return False
-    checkpoint = latest_checkpoint(default_folder)
+    checkpoint = latest_checkpoint(source_folder)
     if checkpoint is None:
-        raise ValueError(f"{default_folder} holds no checkpoint to continue")
-    # a default that self-improved itself (a run configured with rounds) is continued from before its rounds
-    source = ppo_checkpoint(default_folder) or checkpoint
+        raise ValueError(f"{source_folder} holds no checkpoint to continue")
+    # a source that self-improved itself (a run configured with rounds) is continued from before its rounds
+    source = ppo_checkpoint(source_folder) or checkpoint
     for name in CONTINUED_FILES:  # history first, then the checkpoint: the folder resumes only once both are in
-        if (Path(default_folder) / name).is_file():
-            atomic_write_bytes(folder / name, (Path(default_folder) / name).read_bytes())
+        if (Path(source_folder) / name).is_file():
+            atomic_write_bytes(folder / name, (Path(source_folder) / name).read_bytes())
     atomic_write_bytes(folder / "checkpoints" / checkpoint.name, source.read_bytes())
     return True
 

@@ -276,7 +276,7 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
     talents = flown_talents(model, boundary, pinned_talents)
     spec = training_env_spec(settings)
     final = checkpoint_path(out_dir, updates)
-    if not records and final.is_file():  # keep PPO's own result: ablations continue it (continue_from_default)
+    if not records and final.is_file():  # keep PPO's own result: ablations continue it (continue_training)
         atomic_write_bytes(final.parent / PPO_CHECKPOINT, final.read_bytes())
     for round_index in range(len(records), settings.self_improvement_rounds):
         records.append(self_improvement_round(
