@@ -104,6 +104,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("imitation-ortools-no-kl", {"imitation_decisions": 32768, "imitation_epochs": 12,
                                         "imitation_teacher": "ortools", "imitation_ortools_solutions": 50},
             "imitation-ortools without the KL early stop (PPO as in the default after the clone)"),
+    Variant("no-self-improvement", {"self_improvement_rounds": 0},
+            "the default's PPO alone, without the self-improvement rounds after it (for a run that has them, "
+            "as the quick preset does)", continues=DEFAULT),
     Variant("self-improvement", {"self_improvement_rounds": 8, "self_improvement_instances": 512,
                                  "self_improvement_rollouts": 32},
             "after the default's PPO, 8 rounds in which the policy clones the best of its own 32 sampled "
