@@ -163,6 +163,10 @@ class EvaluationConfig(_Strict):
         "K >= 2: the reproduction also evaluates every co-design as codesign@best-of-K (K rollouts per instance, "
         "the greedy one and K - 1 sampled from the policy; the best is kept: a planner built on the policy) and "
         "feas-rnd@best-of-K beside it, at the evaluation scales, on the instances OR-Tools plays; 0: not"))
+    augmented_symmetries: int = Field(0, ge=0, le=8, description=(
+        "S >= 2: the reproduction also evaluates every co-design as codesign@aug-S (its greedy plan on S "
+        "images of each instance under the symmetries of the square, the best kept: POMO's augmentation, a "
+        "planner), on the instances OR-Tools plays; 0: not"))
     animation_frames: int = Field(150, ge=0, le=2000, description=(
         "frames of the report's episode animation per case (the co-design and nearest-feasible side by side "
         "on one instance of the training scale, docs/render.md); 0: none"))
@@ -172,11 +176,11 @@ class EvaluationConfig(_Strict):
     def _scales(cls, value: list[str]) -> list[str]:
         return [scale.label for scale in parse_scales(",".join(value))]
 
-    @field_validator("best_of_rollouts")
+    @field_validator("best_of_rollouts", "augmented_symmetries")
     @classmethod
-    def _best_of_rollouts(cls, value: int) -> int:
+    def _best_of_rollouts(cls, value: int, info) -> int:
         if value == 1:
-            raise ValueError("best_of_rollouts 1 is the policy itself: use 0 (off) or K >= 2")
+            raise ValueError(f"{info.field_name} 1 is the policy itself: use 0 (off) or >= 2")
         return value
 
     @field_validator("generalization_scales")

@@ -109,9 +109,11 @@ def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
 
 
 def best_of_rollouts(codesign: Path, evaluation) -> list[str]:
-    """The co-design and Feas-RND as best-of-K planners (``evaluation.best_of_rollouts`` K; none when 0)."""
-    k = evaluation.best_of_rollouts
-    return [f"{codesign}@best-of-{k}", f"feas-rnd@best-of-{k}"] if k else []
+    """The co-design and Feas-RND as best-of-K planners (``evaluation.best_of_rollouts`` K; none when 0), and
+    the co-design's greedy plan over S images of each instance (``evaluation.augmented_symmetries`` S)."""
+    k, s = evaluation.best_of_rollouts, evaluation.augmented_symmetries
+    return [*([f"{codesign}@best-of-{k}", f"feas-rnd@best-of-{k}"] if k else []),
+            *([f"{codesign}@aug-{s}"] if s else [])]
 
 
 @flow(name="reproduce", log_prints=True)

@@ -62,6 +62,10 @@ def test_best_of_k_names_are_parsed_and_refused_where_meaningless():
                 "feas-rnd@best-of-5000", "missing/folder@best-of-4"]:
         with pytest.raises(ValueError):
             resolve_policy(bad)
+    assert split_rollouts("runs/a/codesign@aug-8") == ("runs/a/codesign", 8)
+    for bad in ["nearest@aug-8", "feas-rnd@aug-4", "runs/a/codesign@aug-9", "runs/a/codesign@aug-1"]:
+        with pytest.raises(ValueError, match="aug-S"):
+            resolve_policy(bad)
     with pytest.raises(ValueError, match="best_of_rollouts 1"):
         EvaluationConfig(best_of_rollouts=1)
 

@@ -64,13 +64,15 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     for case in ("mrta", "srta"):
         policies = set(evaluation.loc[evaluation["case"] == case, "policy"])
         assert {"codesign", "nearest", "edf", "feas-rnd", "ortools", "codesign@best-of-4",
-                "feas-rnd@best-of-4"} <= policies
+                "feas-rnd@best-of-4", "codesign@aug-8"} <= policies
         assert any(p.startswith("baseline-") for p in policies)
         rows = evaluation[evaluation["case"] == case].pivot_table(
             index=["training_seed", "episode_seed"], columns="policy", values="n_success")
         best = rows["codesign@best-of-4"].dropna()  # played on OR-Tools' instances only
         assert best.index.equals(rows["ortools"].dropna().index)
         assert (best >= rows.loc[best.index, "codesign"]).all(), "the best of 4 includes the greedy rollout"
+        augmented = rows["codesign@aug-8"].dropna()  # symmetry 0 is the instance itself
+        assert augmented.index.equals(best.index) and (augmented >= rows.loc[best.index, "codesign"]).all()
         # every policy plays the same instances
         seeds = evaluation[evaluation["case"] == case].groupby("policy")["episode_seed"].apply(tuple)
         assert seeds.nunique() == 1
@@ -81,6 +83,7 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     assert {"talent-pareto", "train", "evaluate", "finalize-morphology"} <= set(costs["stage"])
     assert (costs["finished_unix_s"] - costs["started_unix_s"] - costs["wall_s"]).abs().max() < 1e-3
     assert "`codesign@best-of-4`, `feas-rnd@best-of-4`: the policy as a planner" in report
+    assert "`codesign@aug-8`: the policy's greedy plan on S images" in report
     report = (out / "report.md").read_text()
     for heading in ("Talent Pareto front", "Task completion on unseen instances", "Designs (paper Table 2)",
                     "Compute cost (paper section 4.G)", "Over training seeds", "Single robot against the team"):

@@ -110,6 +110,11 @@ def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tm
     assert (best["n_success"] <= best["reachability_bound"]).all()
     again = evaluate_chunk(f"{run}@best-of-8", Scale(20, 2), np.zeros(3), seeds, seed=3)
     assert again.drop(columns="wall_s").equals(best.drop(columns="wall_s"))
+    # the greedy plan on 8 images of each instance (symmetry 0: the instance itself), the best kept
+    augmented = evaluate_chunk(f"{run}@aug-8", Scale(20, 2), np.zeros(3), seeds, seed=3)
+    assert (augmented["policy"] == "codesign@aug-8").all() and (augmented["policy_kind"] == "codesign").all()
+    assert (augmented["instance_digest"] == greedy["instance_digest"]).all()
+    assert (augmented["n_success"] >= greedy["n_success"]).all()
     out = tmp_path / "eval"
     assert main(["evaluate", "--preset", "smoke", "--out", str(out), "--policy", str(run), "--policy", "nearest",
                  "--policy", f"{run}@best-of-4", "--policy", "feas-rnd@best-of-4",

@@ -65,7 +65,9 @@ def evaluate_chunk(
     talents outside :func:`codesign_core.limits.check_talents`' limits. ``device``: where a trained policy
     infers (``auto``, ``cpu``, ``cuda``; the results do not depend on it beyond floating-point rounding).
     A ``@best-of-K`` policy plays K rollouts of every instance and its row is the rollout with the most
-    successes (its ``decisions`` too); ``wall_s`` covers all K.
+    successes (its ``decisions`` too); ``wall_s`` covers all K. An ``@aug-S`` policy plays its greedy rollout
+    on S images of every instance (symmetries of the square) and keeps the best the same way; its row's
+    ``instance_digest`` is the instance's own.
     """
     seeds = _integer_seeds(seeds)
     if not _is_integer(seed) or int(seed) < 0:
@@ -79,9 +81,12 @@ def evaluate_chunk(
     instances = generate_instances(seeds, env_spec.instance) if spec.kind == "planner" else []
     actor = build_actor(spec, env_spec, talents, instances, seed=seed, planner=planner, device=device)
     talents, act, plans = actor.talents, actor.act, actor.plans or []
-    k = spec.rollouts  # a best-of-K policy: K consecutive episodes per instance, the best one is kept
+    k = spec.rollouts  # best-of-K / aug-S: K (S) consecutive episodes per instance, the best one is kept
     core = BatchedMRTAFlood(env_spec, len(seeds) * k)
-    core.reset(np.repeat(seeds, k), talents)
+    # aug-S: episode b plays the instance's image under symmetry b % S (each image's episodes consecutive)
+    images = (np.tile(np.repeat(np.arange(spec.symmetries), k // spec.symmetries), len(seeds))
+              if spec.symmetries > 1 else None)
+    core.reset(np.repeat(seeds, k), talents, symmetries=images)
     planned = np.array([plan.planned_tasks for plan in plans], dtype=np.int64) if plans else \
         np.full(len(seeds), -1, dtype=np.int64)
     capped = np.array([plan.time_capped for plan in plans]) if plans else np.zeros(len(seeds), dtype=bool)
@@ -102,7 +107,8 @@ def evaluate_chunk(
         "n_tasks": np.int64(scale.n_tasks),
         "n_uavs": np.int64(scale.n_uavs),
         "episode_seed": seeds,
-        "instance_digest": [instance_digest(core.instances[i]) for i in kept],
+        "instance_digest": [instance_digest(core.instances[i]) for i in kept] if images is None else
+                           [instance_digest(instance) for instance in generate_instances(seeds, env_spec.instance)],
         "n_success": n_success.astype(np.int64),
         "completion_rate": n_success / scale.n_tasks,
         "reachability_bound": core.reachability_bound()[kept].astype(np.int64),

@@ -23,6 +23,13 @@ sequence and the others sample its task distribution, so the best of K is never 
 Feas-RND all K are random (the compute-matched baseline). The deterministic rules and OR-Tools have no
 second rollout and refuse the suffix. Its label keeps the suffix (``codesign@best-of-64``) and its kind is
 the base policy's.
+
+Instance augmentation: ``NAME@aug-S`` (a trained policy, 2 <= S <= 8) plays its greedy decision sequence on
+the instance's images under the first S symmetries of the square
+(:func:`~codesign_core.env.instance.apply_square_symmetry`) and keeps the best, POMO's "x8 augmentation".
+An image is the same problem (every distance kept) read through other coordinates, so the S greedy plans
+differ; a planner like best-of-K, at S times the policy's cost and with no sampling. The rules read only
+distances, which a symmetry keeps, so they refuse the suffix.
 """
 
 from __future__ import annotations
@@ -47,22 +54,38 @@ LEARNED_KINDS: tuple[str, ...] = ("codesign", "fixed-talent")
 #: the heuristics that draw at random: the only rules a best-of-K suffix applies to
 STOCHASTIC_HEURISTICS: tuple[str, ...] = ("feas-rnd",)
 MAX_ROLLOUTS = 1024
-_ROLLOUTS = re.compile(r"^(?P<base>.+)@best-of-(?P<k>[0-9]+)$")
+_SUFFIX = re.compile(r"^(?P<base>.+)@(?:best-of-(?P<k>[0-9]+)|aug-(?P<s>[0-9]+))$")
 
 
-def split_rollouts(policy: str) -> tuple[str, int]:
-    """(the policy without its ``@best-of-K`` suffix, K); K = 1 without a suffix. K outside 2 ..
-    :data:`MAX_ROLLOUTS` raises ``ValueError``."""
-    match = _ROLLOUTS.match(str(policy))
+def split_suffix(policy: str) -> tuple[str, int, int]:
+    """(the policy without its suffix, episodes per instance, symmetries): ``@best-of-K`` gives (K, 1),
+    ``@aug-S`` (S, S), no suffix (1, 1). K outside 2 .. :data:`MAX_ROLLOUTS` or S outside 2 ..
+    :data:`~codesign_core.env.instance.SQUARE_SYMMETRIES` raises ``ValueError``."""
+    from codesign_core.env.instance import SQUARE_SYMMETRIES
+
+    match = _SUFFIX.match(str(policy))
     if match is None:
-        return str(policy), 1
+        return str(policy), 1, 1
+    if match["s"] is not None:
+        s = int(match["s"])
+        if not 2 <= s <= SQUARE_SYMMETRIES:
+            raise ValueError(f"policy {policy}: aug-S needs 2 <= S <= {SQUARE_SYMMETRIES}, got {s}")
+        return match["base"], s, s
     k = int(match["k"])
     if not 2 <= k <= MAX_ROLLOUTS:
         raise ValueError(f"policy {policy}: best-of-K needs 2 <= K <= {MAX_ROLLOUTS}, got {k}")
-    return match["base"], k
+    return match["base"], k, 1
 
 
-def rollout_suffix(rollouts: int) -> str:
+def split_rollouts(policy: str) -> tuple[str, int]:
+    """(the policy without its ``@best-of-K`` or ``@aug-S`` suffix, the episodes it plays per instance)."""
+    base, rollouts, _ = split_suffix(policy)
+    return base, rollouts
+
+
+def rollout_suffix(rollouts: int, symmetries: int = 1) -> str:
+    if symmetries > 1:
+        return f"@aug-{symmetries}"
     return f"@best-of-{rollouts}" if rollouts > 1 else ""
 
 
@@ -77,7 +100,8 @@ def plays_planner_instances(kind: str, rollouts: int) -> bool:
 class PolicySpec:
     """A resolved policy. ``name``: the word, or the path as given; ``label``: its evaluation-table label
     (the word, or the training folder's name); ``fingerprint``: SHA-256 of a trained policy's checkpoint
-    (part of cache keys), empty for the others; ``rollouts``: K of a ``@best-of-K`` policy, else 1;
+    (part of cache keys), empty for the others; ``rollouts``: the episodes it plays per instance (K of a
+    ``@best-of-K`` policy, S of an ``@aug-S`` one), else 1; ``symmetries``: S of an ``@aug-S`` policy, else 1;
     ``loaded``: the trained policy loaded while resolving it (reused by :func:`build_actor`, so a
     checkpoint is read once; not part of the spec's identity)."""
 
@@ -87,6 +111,7 @@ class PolicySpec:
     fingerprint: str = ""
     rollouts: int = 1
     loaded: Any = field(default=None, compare=False, repr=False)
+    symmetries: int = 1
 
     @property
     def learned(self) -> bool:
@@ -99,16 +124,16 @@ def policy_label(policy: str) -> str:
     A training folder named like a built-in policy (``feas-rnd``, ``edf``, ``nearest``, ``ortools``) raises
     ``ValueError``: its rows would be taken for the heuristic's. A ``@best-of-K`` suffix stays on the label.
     """
-    policy, rollouts = split_rollouts(policy)
+    policy, rollouts, symmetries = split_suffix(policy)
     if policy in REGISTRY:
-        return policy + rollout_suffix(rollouts)
+        return policy + rollout_suffix(rollouts, symmetries)
     path = Path(policy)
     folder = path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
     label = folder.name or str(path)
     if label in REGISTRY:
         raise ValueError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
                          f"built-in policy '{label}'; rename the training folder")
-    return label + rollout_suffix(rollouts)
+    return label + rollout_suffix(rollouts, symmetries)
 
 
 def resolve_policy(policy: str | PolicySpec, fingerprint: bool = True) -> PolicySpec:
@@ -121,21 +146,24 @@ def resolve_policy(policy: str | PolicySpec, fingerprint: bool = True) -> Policy
     if isinstance(policy, PolicySpec):
         return policy
     text = str(policy)
-    base, rollouts = split_rollouts(text)
-    suffix = rollout_suffix(rollouts)
+    base, rollouts, symmetries = split_suffix(text)
+    suffix = rollout_suffix(rollouts, symmetries)
     if base in REGISTRY:
+        if symmetries > 1:
+            raise ValueError(f"policy {text}: '{base}' reads only distances and deadlines, which a symmetry keeps, "
+                             "so every image gives it the same plan (aug-S applies to trained policies)")
         if rollouts > 1 and base not in STOCHASTIC_HEURISTICS:
             raise ValueError(f"policy {text}: '{base}' is deterministic, so its best of {rollouts} rollouts is its one "
                              f"rollout (best-of-K applies to trained policies and {', '.join(STOCHASTIC_HEURISTICS)})")
         return PolicySpec(REGISTRY[base], base, base + suffix, rollouts=rollouts)
     if not Path(base).exists():
         raise ValueError(f"unknown policy '{text}' (choose from {', '.join(POLICIES)}, or a checkpoint path, "
-                         "either with an optional @best-of-K suffix)")
+                         "either with an optional @best-of-K suffix, or a checkpoint path with @aug-S)")
     from codesign_core.learning.trained_policy import TrainedPolicy, checkpoint_fingerprint
 
     trained = TrainedPolicy(base)
     return PolicySpec("codesign" if trained.codesign else "fixed-talent", base, trained.label + suffix,
-                      checkpoint_fingerprint(base) if fingerprint else "", rollouts, trained)
+                      checkpoint_fingerprint(base) if fingerprint else "", rollouts, trained, symmetries)
 
 
 def check_policy_labels(policies: Sequence[str]) -> list[str]:
@@ -176,7 +204,7 @@ def build_actor(spec: PolicySpec, env_spec, talents, instances: Sequence, *, see
         from codesign_core.learning.trained_policy import TrainedPolicy
 
         trained = (spec.loaded if spec.loaded is not None else TrainedPolicy(spec.name)).to(device)
-        trained.set_rollouts(spec.rollouts, seed)
+        trained.set_rollouts(spec.rollouts // spec.symmetries, seed)  # each image's rollouts share its encoding
         return Actor(trained, check_talents(np.asarray(trained.talents, dtype=float)))
     if talents is None:
         raise ValueError(f"policy '{spec.name}' needs talents (range_km, speed_kmh, capacity), e.g. fixed:9.4,33,3")

@@ -14,6 +14,7 @@ evaluation:
   ortools_solution_limit: 300
   ortools_time_limit_s: 30.0
   best_of_rollouts: 64  # codesign@best-of-64 and feas-rnd@best-of-64 beside the policies (docs/ablations.md)
+  augmented_symmetries: 8  # codesign@aug-8: its greedy plan on the 8 images of each instance under the square's symmetries
   ortools_episodes: 50  # the ceiling on the first 50 instances of each scale: 1-30 s of search each
   # far beyond the training scale (issue "paper scale"): its own table in the report; OR-Tools on the first
   # 5 instances of each, each search capped at ortools_time_limit_s and flagged when capped

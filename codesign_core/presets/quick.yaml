@@ -17,6 +17,7 @@ evaluation:
   ortools_solution_limit: 300
   ortools_time_limit_s: 30.0
   best_of_rollouts: 64  # codesign@best-of-64 and feas-rnd@best-of-64 beside the policies (docs/ablations.md)
+  augmented_symmetries: 8  # codesign@aug-8: its greedy plan on the 8 images of each instance under the square's symmetries
   ortools_episodes: 20
   # far beyond the training scale, as in the paper preset: the co-design and nearest-feasible on 25 instances
   # of each, OR-Tools on the first 5 (each search capped at 30 s and flagged when capped)

@@ -15,6 +15,7 @@ evaluation:
   ortools_solution_limit: 10
   ortools_time_limit_s: 5.0
   best_of_rollouts: 4  # codesign@best-of-4 and feas-rnd@best-of-4 beside the policies (docs/ablations.md)
+  augmented_symmetries: 8  # codesign@aug-8: its greedy plan on the 8 images of each instance under the square's symmetries
   animation_frames: 20
   generalization_scales: ["200x20"]  # the generalization table's plumbing, tiny
   generalization_episodes: 2

@@ -751,15 +751,22 @@ def _ablation_markdown(table: pd.DataFrame) -> list[str]:
 
 
 def _best_of_note(evaluation: pd.DataFrame, case: str) -> list[str]:
-    """What a ``@best-of-K`` row is, when the case has one."""
-    labels = [p for p in dict.fromkeys(evaluation.loc[evaluation["case"] == case, "policy"]) if "@best-of-" in p]
-    if not labels:
-        return []
-    return [(f"`{'`, `'.join(labels)}`: the policy as a planner, K rollouts per instance and the one with the most "
-             "successes kept (for a trained policy its greedy rollout and K - 1 sampled from its task "
-             "distribution; for Feas-RND K random ones, the compute-matched baseline). Like OR-Tools it sees "
-             "the instance before flying; the rows without the suffix are the policies as they fly, one "
-             "decision at a time."), ""]
+    """What a ``@best-of-K`` or ``@aug-S`` row is, when the case has one."""
+    policies = list(dict.fromkeys(evaluation.loc[evaluation["case"] == case, "policy"]))
+    sampled = [p for p in policies if "@best-of-" in p]
+    augmented = [p for p in policies if "@aug-" in p]
+    lines = []
+    if sampled:
+        lines += [(f"`{'`, `'.join(sampled)}`: the policy as a planner, K rollouts per instance and the one with the "
+                   "most successes kept (for a trained policy its greedy rollout and K - 1 sampled from its task "
+                   "distribution; for Feas-RND K random ones, the compute-matched baseline). Like OR-Tools it sees "
+                   "the instance before flying; the rows without the suffix are the policies as they fly, one "
+                   "decision at a time."), ""]
+    if augmented:
+        lines += [(f"`{'`, `'.join(augmented)}`: the policy's greedy plan on S images of each instance under the "
+                   "symmetries of the square (rotations and reflections: the same problem, other coordinates), "
+                   "the best kept (POMO's augmentation; a planner, with no sampling)."), ""]
+    return lines
 
 
 def _cost_markdown(costs: pd.DataFrame) -> str:
