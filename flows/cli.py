@@ -100,7 +100,9 @@ def evaluate(
     policy: Annotated[list[str], typer.Option(
         help="Policy to evaluate: feas-rnd, edf, nearest, ortools, or a checkpoint or training folder; "
              "repeat the option to compare several. A suffix @best-of-K (a trained policy or feas-rnd) plays "
-             "K rollouts per instance and keeps the best: e.g. runs/quick/mrta/seed-0/codesign@best-of-64.")],
+             "K rollouts per instance and keeps the best: e.g. runs/quick/mrta/seed-0/codesign@best-of-64; "
+             "@aug-S (a trained policy, S <= 8) plays its greedy plan on S rotated or mirrored images of each "
+             "instance and keeps the best.")],
     talents: Annotated[
         str | None, typer.Option(help="Team talents, fixed:RANGE_KM,SPEED_KMH,CAPACITY (e.g. fixed:9.4,33,3).")
     ] = None,
