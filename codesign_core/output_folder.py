@@ -39,6 +39,7 @@ from typing import Any
 
 from codesign_core.config import CASES, RunConfig
 from codesign_core.io import atomic_write_text, read_json_file
+from codesign_core.learning.checkpoint import IMITATION_RECORD, SELF_IMPROVEMENT_RECORD
 from codesign_core.run_folder import TASK_RESULTS, RunFolderError, check_run_folder, saved_config
 
 #: the marker naming the command that owns a folder (JSON)
@@ -53,7 +54,7 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
             "ablations"),
     "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", "config.yaml"),
     "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
-              "config.yaml"),
+              IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, "config.yaml"),
     "evaluate": ("evaluation.parquet", "evaluation_timing.parquet", "evaluation_summary.parquet",
                  "completion_*.png", "config.yaml"),
     "nested": ("candidate-*", "evaluation", "nested.parquet", "summary.json", "config.yaml"),

@@ -13,7 +13,6 @@ from prefect import flow
 from codesign_core.config import RunConfig
 from codesign_core.io import atomic_write_text, read_table, write_table
 from codesign_core.learning.ablation import (
-    DEFAULT,
     NEAREST,
     VARIANTS,
     ablation_comparison,

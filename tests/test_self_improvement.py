@@ -200,3 +200,20 @@ def test_the_report_reads_a_trainings_rounds_and_refuses_a_corrupt_record(tmp_pa
         (folder / "self_improvement.json").write_text(bad)
         with pytest.raises(ReportInputError, match="self_improvement.json"):
             self_improvement_records(folder)
+
+
+def test_codesign_train_adds_rounds_to_a_finished_training_with_a_warm_start(prefect_api, tmp_path):
+    """The train command owns the records a warm start and the rounds write, so a rerun with more rounds
+    continues the folder instead of refusing it."""
+    import yaml
+
+    from flows.cli import main
+
+    out, config = tmp_path / "policy", tmp_path / "more.yaml"
+    settings = {"imitation_decisions": 1024, "imitation_epochs": 1, "self_improvement_rounds": 1,
+                "self_improvement_instances": 4, "self_improvement_rollouts": 2, "self_improvement_epochs": 1}
+    for rounds in (1, 2):
+        config.write_text(yaml.safe_dump({"training": {**settings, "self_improvement_rounds": rounds}}))
+        assert main(["train", "--preset", "smoke", "--out", str(out), "--config", str(config)]) == 0
+        assert len(json.loads((out / "self_improvement.json").read_text())) == rounds
+    assert (out / "imitation.json").is_file()

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from codesign_core.learning.checkpoint import IMITATION_RECORD
 from codesign_core.run_folder import seed_folder
 
 #: the run's own co-design, the reference every ablation is compared with
@@ -211,7 +212,7 @@ def training_plan(run_dir: Path, variants: list[str], seeds: list[int], run_trai
 
 
 #: what a continued variant takes over from the training folder it continues
-CONTINUED_FILES: tuple[str, ...] = ("training_history.parquet", "imitation.json")
+CONTINUED_FILES: tuple[str, ...] = ("training_history.parquet", IMITATION_RECORD)
 
 
 def continue_training(source_folder: Path, folder: Path) -> bool:

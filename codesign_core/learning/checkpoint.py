@@ -43,6 +43,8 @@ def checkpoint_path(folder: Path, updates: int) -> Path:
 PPO_CHECKPOINT = "before_self_improvement.pt"
 #: a training folder's record of its self-improvement rounds (one dict per round)
 SELF_IMPROVEMENT_RECORD = "self_improvement.json"
+#: a training folder's record of its imitation warm start (the teacher, its decisions, the cloning's fit)
+IMITATION_RECORD = "imitation.json"
 
 
 def ppo_checkpoint(folder: Path) -> Path | None:

@@ -43,6 +43,7 @@ from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.io import atomic_write_bytes, atomic_write_text, read_table, write_table
 from codesign_core.learning.checkpoint import (
+    IMITATION_RECORD,
     PPO_CHECKPOINT,
     SELF_IMPROVEMENT_RECORD,
     checkpoint_path,
@@ -85,7 +86,7 @@ def imitation_warm_start(model, settings: TrainingConfig, boundary: TalentBounda
     record = warm_start(model.policy, env, settings.imitation_decisions, settings.imitation_epochs,
                         settings.batch_size, settings.imitation_learning_rate or settings.learning_rate, seed=stream,
                         teacher=settings.imitation_teacher, ortools_solutions=settings.imitation_ortools_solutions)
-    atomic_write_text(out_dir / "imitation.json", json.dumps(record, indent=2) + "\n")
+    atomic_write_text(out_dir / IMITATION_RECORD, json.dumps(record, indent=2) + "\n")
     return record
 
 
