@@ -67,6 +67,9 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
 BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, ".*.tmp", ".codesign-probe-*")
 #: budget settings a command may raise on resume without changing what it computes so far
 EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions", "training.self_improvement_rounds")}
+#: configuration sections a command does not read, so they may differ on resume (a preset's evaluation
+#: settings changed after a training started do not refuse the training's folder)
+UNREAD: dict[str, tuple[str, ...]] = {"train": ("evaluation",), "pareto": ("evaluation", "training")}
 #: list arguments a command may extend on a rerun (the old entries kept): ``ablate --variants`` adds
 #: variants to an ablation, reusing the trainings it has
 EXTENSIBLE_ARGUMENTS: dict[str, tuple[str, ...]] = {"ablate": ("variants",)}
@@ -227,7 +230,7 @@ def _check_contents(folder: Path, command: str, config: RunConfig, arguments: di
     if changed:
         raise RunFolderError(f"{folder} holds results of another `codesign {command}` ({', '.join(changed)} "
                              "differ); use another --out, or --force to replace them")
-    check_run_folder(folder, config, allowed=EXTENSIBLE.get(command, ()))
+    check_run_folder(folder, config, allowed=(*EXTENSIBLE.get(command, ()), *UNREAD.get(command, ())))
     return False
 
 

@@ -72,17 +72,17 @@ def saved_config(folder: Path) -> RunConfig | None:
 def check_run_folder(folder: Path, config: RunConfig, allowed: tuple[str, ...] = ()) -> None:
     """Refuse ``folder`` if it holds a run made with a configuration other than ``config``.
 
-    Placement settings (:data:`PLACEMENT_KEYS`), the dotted keys in ``allowed`` and the settings that changed
-    nothing in the previous run (:meth:`RunConfig.inert_settings`: a changed default of a stage it left off)
-    may differ.
+    Placement settings (:data:`PLACEMENT_KEYS`), the dotted keys in ``allowed`` (a section's name allows
+    every key in it) and the settings that changed nothing in the previous run
+    (:meth:`RunConfig.inert_settings`: a changed default of a stage it left off) may differ.
     """
     previous = saved_config(folder)
     if previous is None:
         return
     changed = _differences(_without_placement(previous.model_dump(mode="json")),
                            _without_placement(config.model_dump(mode="json")))
-    tolerated = {*allowed, *previous.inert_settings()}
-    changed = [key for key in changed if key not in tolerated]
+    tolerated = (*allowed, *previous.inert_settings())
+    changed = [key for key in changed if not any(key == t or key.startswith(f"{t}.") for t in tolerated)]
     if changed:
         shown = ", ".join(changed[:4]) + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
         raise RunFolderError(f"{folder} holds a run made with another configuration ({shown} differ); "

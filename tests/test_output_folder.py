@@ -146,6 +146,13 @@ def test_a_training_may_extend_its_budget_but_not_change_its_seed(tmp_path):
     with pytest.raises(RunFolderError, match="seed"), claim_folder(folder, "train", reseeded,
                                                                    {"talents": [9.0, 30.0, 3.0]}):
         pass
+    # the evaluation settings are not the training's: a preset changing them later does not refuse it
+    reevaluated = resolve_config("smoke", overrides={"evaluation": {"augmented_symmetries": 0, "episodes": 3}})
+    with claim_folder(folder, "train", reevaluated, {"talents": [9.0, 30.0, 3.0]}):
+        pass
+    run = _codesign_folder(tmp_path / "r", "run")  # a run evaluates: there they count
+    with pytest.raises(RunFolderError, match="evaluation.episodes"), claim_folder(run, "run", reevaluated):
+        pass
 
 
 # ------------------------------------------------------------------ one writer
