@@ -94,6 +94,9 @@ class SrtaCaseConfig(_Strict):
     # front. A quartic fitted to the lower quartile keeps them achievable (docs/pareto.md).
     capacity_degree: int = Field(4, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
     capacity_quantile: float | None = Field(0.25, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
+    training: dict[str, Any] = Field(default_factory=dict, description=(
+        "settings of the training section that differ for the single robot's trainings (its n_uavs is 1 "
+        "regardless), e.g. more self-improvement rounds; checked as the training section is"))
 
 
 class ParetoConfig(_Strict):
@@ -329,6 +332,23 @@ class RunConfig(_Strict):
         if negative:  # finiteness is checked by the model (allow_inf_nan=False)
             raise ValueError(f"UAV constant(s) must be >= 0: {', '.join(negative)}")
         return value
+
+    @model_validator(mode="after")
+    def _srta_training(self) -> RunConfig:
+        self.case_training("srta")  # unknown keys and bad values are refused here, as in the training section
+        return self
+
+    def case_training(self, case: str) -> TrainingConfig:
+        """The training settings of ``case``'s trainings: the training section, for SRTA with
+        ``srta.training``'s overrides and a single UAV."""
+        if case != "srta":
+            return self.training
+        try:
+            return TrainingConfig.model_validate({**self.training.model_dump(), **self.srta.training, "n_uavs": 1})
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            where = "".join(f".{part}" for part in first["loc"])
+            raise ValueError(f"srta.training{where}: {first['msg'].removeprefix('Value error, ')}") from None
 
     def uav_constants(self) -> UAVConstants:
         return UAVConstants(**self.uav)

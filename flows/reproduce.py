@@ -35,11 +35,12 @@ BOTH_CASES = "+".join(CASES)
 
 
 def case_config(cfg: RunConfig, case: str) -> RunConfig:
-    """The run configuration for one case: SRTA trains and is evaluated with a single UAV."""
+    """The run configuration for one case: SRTA trains and is evaluated with a single UAV, and trains with
+    ``srta.training``'s overrides."""
     if case != "srta":
         return cfg
     scales = [f"{s.n_tasks}x1" for s in parse_scales(",".join(cfg.evaluation.scales))]
-    return cfg.model_copy(update={"training": cfg.training.model_copy(update={"n_uavs": 1}),
+    return cfg.model_copy(update={"training": cfg.case_training("srta"),
                                   "evaluation": cfg.evaluation.model_copy(update={"scales": scales})})
 
 

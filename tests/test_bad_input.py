@@ -192,6 +192,7 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     a_list = _write(tmp / "list.yaml", "- pareto\n- runs\n")
     wrong_type = _write(tmp / "wrong_type.yaml", "pareto:\n  runs: many\n")
     no_episodes = _write(tmp / "no_episodes.yaml", "evaluation:\n  episodes: 0\n")
+    srta_unknown = _write(tmp / "srta_unknown.yaml", "srta:\n  training:\n    n_robots: 3\n")
     bad_boundary = _write(tmp / "bad_boundary.json", '{"range_km": {"min": 1')
     foreign_json = _write(tmp / "foreign.json", '{"hello": "world"}')
     random_pt = tmp / "random.pt"
@@ -283,6 +284,8 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "run: invalid value in the config file": (["run", "--out", out, "--config", str(no_episodes)],
                                                   "evaluation.episodes"),
         "run: zero workers": (["run", "--out", out, "--workers", "0"], "execution.workers"),
+        "run: unknown key in srta.training": (["run", "--out", out, "--config", str(srta_unknown)],
+                                              "srta.training.n_robots"),
         "run: folder of another configuration": (["run", "--preset", "smoke", "--out", str(other_run), "--seed", "5"],
                                                  "another configuration (seed differ)"),
         "run: folder with a corrupt config.yaml": (["run", "--preset", "smoke", "--out", str(broken_config_run)],

@@ -577,6 +577,15 @@ def _network_statement(training: dict) -> str:
             f"{training.get('seeds', 1)} training seed(s) per learned policy.{improvement}")
 
 
+def _single_robot_training(cfg: dict) -> str:
+    """The settings in which the single robot's trainings differ (``srta.training``), as a sentence."""
+    overrides = (cfg.get("srta") or {}).get("training") or {}
+    if not overrides:
+        return ""
+    shown = ", ".join(f"`{key}: {value}`" for key, value in overrides.items())
+    return f" The single robot's trainings differ in {shown}."
+
+
 def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) -> str:
     """The report as Markdown; figures are linked relative to the run folder."""
     cfg = run.config
@@ -594,7 +603,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         f"OR-Tools {_ortools_budget(evaluation)} per instance. The paper: 6 x 120 x 40, about 20M "
         "decisions, 250 episodes."),
         "",
-        _network_statement(training),
+        _network_statement(training) + _single_robot_training(cfg),
         "",
         ("Completion rate = tasks served before their deadline / tasks. *bound* = the mean reachability bound "
         "(tasks a UAV could serve flying straight from the depot, on time and with range to return). "
