@@ -105,6 +105,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("imitation-ortools-no-kl", {"imitation_decisions": 32768, "imitation_epochs": 12,
                                         "imitation_teacher": "ortools", "imitation_ortools_solutions": 50},
             "imitation-ortools without the KL early stop (PPO as in the default after the clone)"),
+    Variant("no-warm-start", {"imitation_decisions": 0, "target_kl": None},
+            "PPO from scratch without the KL early stop (the paper), then the run's own self-improvement (for a "
+            "run that warm-starts, as the quick preset does)"),
     Variant("no-self-improvement", {"self_improvement_rounds": 0},
             "the default's PPO alone, without the self-improvement rounds after it (for a run that has them, "
             "as the quick preset does)", continues=DEFAULT),

@@ -1,11 +1,11 @@
-# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 110 minutes
-# on 2 CPU cores. The Pareto stage is cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x
+# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 2.5 hours
+# on 2 CPU cores (estimated from its measured parts; not yet timed end to end). The Pareto stage is cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x
 # 40 generations). Every learned policy (2 co-designs, 3 baselines) is trained with 3 seeds: 15 trainings of
 # 204,800 decisions (100 PPO updates; the paper: about 20M), two at a time; claims are made over seeds.
 # Evaluation: 100 unseen instances per scale (the paper: 250), the same for every policy and seed; OR-Tools,
 # the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
 # The co-design also plays as a planner (best of 64 rollouts), and at three scales up to 20x the training one.
-# After PPO every learned policy self-improves for 8 rounds (docs/training.md).
+# Every learned policy warm-starts from a teacher before PPO and self-improves after it (docs/training.md).
 seed: 0
 pareto:
   runs: 6
@@ -33,10 +33,26 @@ training:
   batch_size: 512
   n_epochs: 10
   learning_rate: 0.0003
-  # after PPO, 8 rounds of cloning the policy's own best of 64 sampled rollouts on 256 training instances:
-  # the lever measured to lift the learned allocation past nearest-feasible (docs/ablations.md,
-  # `self-improvement-k64`: +0.010 [+0.007, +0.013] on the same team; 33 s a round, about 4.4 min a training)
+  # before PPO, a warm start cloning OR-Tools' plans (32,768 decisions, 50 solutions per instance, 12
+  # epochs) and PPO with the KL early stop; after PPO, 8 rounds of cloning the policy's own best of 64 sampled
+  # rollouts on 256 training instances. Together the lever measured to lift the learned allocation furthest
+  # past nearest-feasible (docs/ablations.md, `imitation-ortools-k64`: +0.026 [+0.023, +0.029] on its own
+  # team; the teacher's plans took 349-849 s a training, a round 33 s on one idle core)
+  imitation_decisions: 32768
+  imitation_epochs: 12
+  imitation_teacher: ortools
+  imitation_ortools_solutions: 50
+  target_kl: 0.02
   self_improvement_rounds: 8
   self_improvement_instances: 256
   self_improvement_rollouts: 64
   seeds: 3
+srta:
+  # the single robot: a warm start cloning nearest-feasible, PPO without the early stop, 24 rounds
+  # (docs/ablations.md, "The single robot": level with nearest-feasible at 50 and 100 tasks over 2 seeds)
+  training:
+    imitation_decisions: 65536
+    imitation_epochs: 8
+    imitation_teacher: nearest
+    target_kl: null
+    self_improvement_rounds: 24
