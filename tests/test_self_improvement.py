@@ -176,7 +176,7 @@ def test_the_report_says_when_the_policies_self_improved():
     from codesign_core.reporting.report import _network_statement
 
     quick = resolve_config("quick").training.model_dump(mode="json")
-    assert "self-improved for 8 rounds, cloning its best of 64" in _network_statement(quick)
+    assert "self-improved for 16 rounds, cloning its best of 64" in _network_statement(quick)
     assert "self-improved" not in _network_statement({**quick, "self_improvement_rounds": 0})
 
 

@@ -1,4 +1,4 @@
-# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 2.5 hours
+# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 3 hours
 # on 2 CPU cores (estimated from its measured parts; not yet timed end to end). The Pareto stage is cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x
 # 40 generations). Every learned policy (2 co-designs, 3 baselines) is trained with 3 seeds: 15 trainings of
 # 204,800 decisions (100 PPO updates; the paper: about 20M), two at a time; claims are made over seeds.
@@ -34,16 +34,17 @@ training:
   n_epochs: 10
   learning_rate: 0.0003
   # before PPO, a warm start cloning OR-Tools' plans (32,768 decisions, 50 solutions per instance, 12
-  # epochs) and PPO with the KL early stop; after PPO, 8 rounds of cloning the policy's own best of 64 sampled
-  # rollouts on 256 training instances. Together the lever measured to lift the learned allocation furthest
-  # past nearest-feasible (docs/ablations.md, `imitation-ortools-k64`: +0.026 [+0.023, +0.029] on its own
-  # team; the teacher's plans took 349-849 s a training, a round 33 s on one idle core)
+  # epochs) and PPO with the KL early stop; after PPO, 16 rounds of cloning the policy's own best of 64
+  # sampled rollouts on 256 training instances. Together the lever measured to lift the learned allocation
+  # furthest past nearest-feasible (docs/ablations.md, `imitation-ortools-k64-long`: +0.031 [+0.028, +0.034]
+  # on its own team, +0.023 at 50/5; the teacher's plans took 349-849 s a training, a round 33 s on one
+  # idle core)
   imitation_decisions: 32768
   imitation_epochs: 12
   imitation_teacher: ortools
   imitation_ortools_solutions: 50
   target_kl: 0.02
-  self_improvement_rounds: 8
+  self_improvement_rounds: 16
   self_improvement_instances: 256
   self_improvement_rollouts: 64
   seeds: 3
