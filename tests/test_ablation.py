@@ -42,7 +42,8 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     # the quick preset's defaults are what the ablations change, but the warm start, the KL early stop and the
     # rounds it already takes; `no-warm-start` and `no-self-improvement` take them away
     assert unchanged_variants(training, list(ABLATIONS)) == ["target-kl-0.02", "imitation-ortools",
-                                                             "imitation-ortools-no-kl", "imitation-ortools-k64-long"]
+                                                             "imitation-ortools-no-kl", "self-improvement-k64-long",
+                                                             "imitation-ortools-k64-long"]
     assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
 
 
