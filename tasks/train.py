@@ -9,6 +9,7 @@ from prefect.cache_policies import NO_CACHE
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from codesign_core.config import TrainingConfig
+from codesign_core.learning.checkpoint import latest_checkpoint
 from codesign_core.learning.training import in_process_env, train
 from codesign_core.reporting.figures import plot_training_history
 from codesign_core.talents.boundary import TalentBoundary
@@ -51,6 +52,9 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
                         f"{record['best_completion']:.3f} on {record['instances']} instances "
                         f"({record['wall_s']:.0f} s)")
 
+        if cfg.imitation_decisions > 0 and latest_checkpoint(Path(out_dir)) is None:  # its warm start logs nothing
+            logger.info(f"{Path(out_dir).parent.name}/{Path(out_dir).name}: warm start, cloning "
+                        f"{cfg.imitation_decisions:,} decisions of {cfg.imitation_teacher} before PPO")
         history = train(cfg, Path(out_dir), boundary=boundary, pinned_talents=pinned_talents, seed=seed,
                         on_update=report, env_factory=factory, on_round=report_round)
     kind = "co-design" if boundary is not None else f"fixed talents {pinned_talents}"
