@@ -139,6 +139,15 @@ def apply_square_symmetry(instances: Instances, symmetries, area_km: float) -> I
                      instances.deadline_h.copy())
 
 
+def rollout_symmetries(instances: int, rollouts: int, symmetries: int) -> np.ndarray | None:
+    """The symmetry each episode plays when every instance's ``rollouts`` consecutive episodes are split over
+    its first ``symmetries`` images, ``rollouts / symmetries`` consecutive episodes each: (instances x
+    rollouts,), or None when ``symmetries`` is 1 (every episode plays the instance itself)."""
+    if symmetries <= 1:
+        return None
+    return np.tile(np.repeat(np.arange(symmetries), rollouts // symmetries), instances)
+
+
 def episode_seeds(master_seed: int, n_tasks: int, episodes: int) -> np.ndarray:
     """Evaluation instance seeds of one task count, derived from a master seed: the same for every policy
     and every team size (50/5 and 50/1 play the same instances)."""

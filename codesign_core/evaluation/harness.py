@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
-from codesign_core.env.instance import InstanceSpec, generate_instances, instance_digest
+from codesign_core.env.instance import InstanceSpec, generate_instances, instance_digest, rollout_symmetries
 from codesign_core.evaluation.ortools_planner import PlannerConfig
 from codesign_core.evaluation.policies import build_actor, resolve_policy
 from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
@@ -84,8 +84,7 @@ def evaluate_chunk(
     k = spec.rollouts  # best-of-K / aug-S: K (S) consecutive episodes per instance, the best one is kept
     core = BatchedMRTAFlood(env_spec, len(seeds) * k)
     # aug-S: episode b plays the instance's image under symmetry b % S (each image's episodes consecutive)
-    images = (np.tile(np.repeat(np.arange(spec.symmetries), k // spec.symmetries), len(seeds))
-              if spec.symmetries > 1 else None)
+    images = rollout_symmetries(len(seeds), k, spec.symmetries)
     core.reset(np.repeat(seeds, k), talents, symmetries=images)
     planned = np.array([plan.planned_tasks for plan in plans], dtype=np.int64) if plans else \
         np.full(len(seeds), -1, dtype=np.int64)

@@ -102,8 +102,7 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("imitation-ortools", _IMITATION_ORTOOLS,
             "imitation-target-kl with the OR-Tools planner as the teacher (50 solutions per instance; 32,768 "
             "decisions and 12 epochs, as its plans cost 0.6-1.6 s per episode)"),
-    Variant("imitation-ortools-no-kl", {"imitation_decisions": 32768, "imitation_epochs": 12,
-                                        "imitation_teacher": "ortools", "imitation_ortools_solutions": 50},
+    Variant("imitation-ortools-no-kl", {k: v for k, v in _IMITATION_ORTOOLS.items() if k != "target_kl"},
             "imitation-ortools without the KL early stop (PPO as in the default after the clone)"),
     Variant("no-warm-start", {"imitation_decisions": 0, "target_kl": None},
             "PPO from scratch without the KL early stop (the paper), then the run's own self-improvement (for a "
@@ -124,14 +123,11 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
                                        "self_improvement_rollouts": 32},
             "self-improvement at a quarter of the cost: 4 rounds of 256 instances x 32 rollouts",
             continues=DEFAULT),
-    Variant("self-improvement-k128", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
-                                       "self_improvement_rollouts": 128},
+    Variant("self-improvement-k128", {**_SELF_IMPROVEMENT_K64, "self_improvement_rollouts": 128},
             "self-improvement-k64 with the best of 128 rollouts per instance", continues=DEFAULT),
-    Variant("self-improvement-k64-long", {"self_improvement_rounds": 16, "self_improvement_instances": 256,
-                                           "self_improvement_rollouts": 64},
+    Variant("self-improvement-k64-long", {**_SELF_IMPROVEMENT_K64, "self_improvement_rounds": 16},
             "self-improvement-k64 for 16 rounds instead of 8", continues=DEFAULT),
-    Variant("self-improvement-k64-d8", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
-                                         "self_improvement_rollouts": 64, "self_improvement_symmetries": 8},
+    Variant("self-improvement-k64-d8", {**_SELF_IMPROVEMENT_K64, "self_improvement_symmetries": 8},
             "self-improvement-k64 with the 64 rollouts split over the 8 symmetries of the square (8 each, the "
             "first arg-max; POMO's augmentation), the best replayed and cloned on its image", continues=DEFAULT),
     Variant("imitation-warm-start-k64", {**_IMITATION_WARM_START, **_SELF_IMPROVEMENT_K64},
@@ -141,8 +137,7 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("imitation-ortools-k64-long", {**_IMITATION_ORTOOLS, **_SELF_IMPROVEMENT_K64,
                                            "self_improvement_rounds": 16},
             "imitation-ortools-k64 with 16 rounds instead of 8", continues="imitation-ortools"),
-    Variant("self-improvement-k64-e12", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
-                                          "self_improvement_rollouts": 64, "self_improvement_epochs": 12},
+    Variant("self-improvement-k64-e12", {**_SELF_IMPROVEMENT_K64, "self_improvement_epochs": 12},
             "self-improvement-k64 with 12 cloning epochs per round instead of 4", continues=DEFAULT),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)

@@ -28,7 +28,7 @@ import torch
 
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
-from codesign_core.env.instance import SQUARE_SYMMETRIES
+from codesign_core.env.instance import SQUARE_SYMMETRIES, rollout_symmetries
 from codesign_core.learning.imitation import Demonstrations, clone_behaviour
 from codesign_core.learning.trained_policy import TrainedPolicy
 
@@ -76,7 +76,7 @@ def _best_of_batch(net, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray, r
     # episode b: instance b // K, image (b % K) // (K / S), rollout b % (K / S) of that image (0: arg-max)
     actor = TrainedPolicy.from_network(net, talents).set_rollouts(per_image, seed=seed)
     core = BatchedMRTAFlood(spec, seeds.size * k)
-    images = np.tile(np.repeat(np.arange(symmetries), per_image), seeds.size) if symmetries > 1 else None
+    images = rollout_symmetries(seeds.size, k, symmetries)
     core.reset(np.repeat(seeds, k), np.asarray(talents, dtype=float), symmetries=images)
     taken: list[np.ndarray] = []  # each step's actions (B,), -1 where the episode had ended
     while not core.done.all():
