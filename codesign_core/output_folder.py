@@ -37,10 +37,10 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from codesign_core.config import CASES, RunConfig
+from codesign_core.config import RunConfig
 from codesign_core.io import atomic_write_text, read_json_file
 from codesign_core.learning.checkpoint import IMITATION_RECORD, SELF_IMPROVEMENT_RECORD
-from codesign_core.run_folder import TASK_RESULTS, RunFolderError, check_run_folder, saved_config
+from codesign_core.run_folder import RUN_OUTPUTS, TASK_RESULTS, RunFolderError, check_run_folder, saved_config
 
 #: the marker naming the command that owns a folder (JSON)
 MARKER = ".codesign-folder.json"
@@ -49,9 +49,7 @@ LOCK = ".codesign.lock"
 MARKER_VERSION = 1
 #: what each command writes into its folder (``fnmatch`` patterns of top-level entries)
 OUTPUTS: dict[str, tuple[str, ...]] = {
-    "run": (*CASES, "figures", TASK_RESULTS, f"{TASK_RESULTS}-refused", "evaluation.parquet", "morphology.parquet",
-            "costs.parquet", "generalization.parquet", "report.md", "report.html", "config.yaml", "nested",
-            "ablations"),
+    "run": (*RUN_OUTPUTS, f"{TASK_RESULTS}-refused", "nested", "ablations"),
     "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", "config.yaml"),
     "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
               IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, "config.yaml"),

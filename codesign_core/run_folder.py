@@ -23,8 +23,9 @@ from codesign_core.io import read_yaml_file
 #: sub-folder of a run folder holding Prefect's persisted task results (the resume cache)
 TASK_RESULTS = ".task-results"
 #: what a reproduction writes into its folder (and all that ``discard_run_outputs`` removes)
-RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.parquet", "morphology.parquet",
-                                "costs.parquet", "generalization.parquet", "report.md", "report.html", "config.yaml")
+RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.parquet", "teams.parquet",
+                                "morphology.parquet", "costs.parquet", "generalization.parquet", "report.md",
+                                "report.html", "config.yaml")
 #: settings that say where work runs, not what is computed
 PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"),
                                                ("training", "device"), ("evaluation", "device"))

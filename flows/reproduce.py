@@ -4,8 +4,9 @@ Per case: talent Pareto + boundary -> co-design training -> baselines picked fro
 -> baseline trainings in parallel -> evaluation of every trained policy, the heuristics and OR-Tools on
 the same instances -> PSO morphology finalization of every trained design. The SRTA case trains one UAV
 and is evaluated with one UAV at the MRTA scales' task counts. Then the run's tables:
-``evaluation.parquet`` (with a ``case`` column), ``morphology.parquet``, ``costs.parquet`` (wall seconds
-per stage), and the report (figures, report.md, report.html, Prefect artifacts).
+``evaluation.parquet`` (with a ``case`` column), ``teams.parquet`` (nearest-feasible flying each
+baseline's talents, so the report can tell talents from policy), ``morphology.parquet``, ``costs.parquet``
+(wall seconds per stage), and the report (figures, report.md, report.html, Prefect artifacts).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from prefect.futures import as_completed
 from codesign_core.config import CASES, RunConfig, resolve_config
 from codesign_core.io import read_table
 from codesign_core.output_folder import prepared_folder
+from codesign_core.reporting.teams import TEAM_HEURISTIC
 from codesign_core.run_folder import TASK_RESULTS, seed_folder
 from codesign_core.vocabulary import parse_scales
 from flows.evaluate import EvaluationJob, evaluate_jobs
@@ -86,9 +88,10 @@ def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
                     trained: list[dict]) -> list[tuple[str, dict, EvaluationJob]]:
     """Every evaluation of the reproduction, as (table, training record, job): per case and training seed,
     that seed's trained policies with the heuristics, OR-Tools and the best-of-K planners flying its learned
-    talents, into ``seed-<s>/evaluation/`` (table ``evaluation``); and, at ``evaluation.generalization_scales``,
-    each seed's MRTA co-design, nearest-feasible and OR-Tools (first instances only), into
-    ``seed-<s>/generalization/`` (table ``generalization``)."""
+    talents, into ``seed-<s>/evaluation/`` (table ``evaluation``); nearest-feasible flying each baseline's
+    talents, into ``seed-<s>/teams/baseline-<name>/`` (table ``teams``; the record gains ``talents_of``, the
+    baseline); and, at ``evaluation.generalization_scales``, each seed's MRTA co-design, nearest-feasible and
+    OR-Tools (first instances only), into ``seed-<s>/generalization/`` (table ``generalization``)."""
     jobs = []
     for record in trained:
         case, folder = record["case"], seed_folder(out / record["case"], record["training_seed"])
@@ -97,6 +100,10 @@ def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
         job = EvaluationJob(cfg=case_cfgs[case], policies=[*learned, *HEURISTICS_AND_PLANNER, *planners],
                             talents=record["talents"], out_dir=str(folder / "evaluation"))
         jobs.append(("evaluation", record, job))
+        for name, pinned in record["baselines"].items():
+            job = EvaluationJob(cfg=case_cfgs[case], policies=[TEAM_HEURISTIC], talents=list(pinned),
+                                out_dir=str(folder / "teams" / f"baseline-{name}"))
+            jobs.append(("teams", {**record, "talents_of": f"baseline-{name}"}, job))
     ev = case_cfgs["mrta"].evaluation
     if ev.generalization_scales:
         cfg = case_cfgs["mrta"].model_copy(update={"evaluation": ev.generalization()})
@@ -128,7 +135,8 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     the same instances for every seed and policy (rows carry ``training_seed``).
     """
     out = Path(out_dir)
-    costs, evaluations, designs, generalization = [], [], [], []
+    costs, designs = [], []
+    tables: dict[str, list[pd.DataFrame]] = {"evaluation": [], "teams": [], "generalization": []}
     case_cfgs = {case: case_config(cfg, case) for case in CASES}
     training = with_executor(train_policies, cfg.execution, cfg.training.executor)
     seeds = cfg.training_seeds()
@@ -159,7 +167,9 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
         table = read_table(Path(paths["evaluation"]), "evaluation")
         table.insert(0, "case", record["case"])
         table.insert(1, "training_seed", record["training_seed"])
-        (evaluations if table_name == "evaluation" else generalization).append(table)
+        if table_name == "teams":
+            table.insert(2, "talents_of", record["talents_of"])
+        tables[table_name].append(table)
     timed(BOTH_CASES, "evaluate", start)
 
     for case in CASES:
@@ -180,8 +190,10 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
             render_case_episode(str(seed_folder(out / case, seeds[0]) / "codesign"),
                                 f"{training.n_tasks}x{training.n_uavs}", cfg.seed,
                                 cfg.evaluation.animation_frames, str(out / "figures" / f"episode_{case}.gif"))
-    write_run_tables(str(out), pd.concat(evaluations, ignore_index=True), pd.DataFrame(designs), pd.DataFrame(costs),
-                     pd.concat(generalization, ignore_index=True) if generalization else None)
+    optional = {name: pd.concat(tables[name], ignore_index=True) if tables[name] else None
+                for name in ("teams", "generalization")}
+    write_run_tables(str(out), pd.concat(tables["evaluation"], ignore_index=True), pd.DataFrame(designs),
+                     pd.DataFrame(costs), **optional)
     paths = report(str(out))
     return {**{name: str(out / f"{name}.parquet") for name in ("evaluation", "morphology", "costs")}, **paths}
 

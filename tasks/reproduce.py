@@ -42,10 +42,13 @@ def finalize(target: list[float], bounds: dict, uav: dict[str, float], seed: int
 
 @task(name="write-run-tables", cache_policy=NO_CACHE)
 def write_run_tables(out_dir: str, evaluation: pd.DataFrame, morphology: pd.DataFrame, costs: pd.DataFrame,
-                     generalization: pd.DataFrame | None = None) -> None:
+                     teams: pd.DataFrame | None = None, generalization: pd.DataFrame | None = None) -> None:
+    """The run's tables in ``out_dir``; ``teams`` and ``generalization`` only where they have rows."""
     out = Path(out_dir)
     write_table(evaluation, out / "evaluation.parquet", "evaluation")
     write_table(morphology, out / "morphology.parquet", "morphology")
     write_table(costs, out / "costs.parquet", "costs")
+    if teams is not None and len(teams):
+        write_table(teams, out / "teams.parquet", "teams")
     if generalization is not None and len(generalization):
         write_table(generalization, out / "generalization.parquet", "generalization")

@@ -76,6 +76,7 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
         # every policy plays the same instances
         seeds = evaluation[evaluation["case"] == case].groupby("policy")["episode_seed"].apply(tuple)
         assert seeds.nunique() == 1
+    _check_teams(read(out / "teams.parquet", "teams"), evaluation, (out / "report.md").read_text())
     morphology = read(out / "morphology.parquet", "morphology")
     assert {"codesign"} <= set(morphology["policy"]) and morphology["feasible"].all()
     assert (morphology["capacity"] == morphology["target_capacity"]).all()
@@ -97,6 +98,23 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypatch)
     _check_report_rebuilds_from_tables(out)
     _check_other_configuration_is_refused(out, tmp_path, capsys)
+
+
+def _check_teams(teams, evaluation, report):
+    """Nearest-feasible flies every baseline's talents, on the instances of the evaluation, for each seed."""
+    assert set(teams["policy"]) == {"nearest"}
+    for case in ("mrta", "srta"):
+        rows = evaluation[evaluation["case"] == case]
+        baselines = sorted(p for p in set(rows["policy"]) if p.startswith("baseline-"))
+        assert sorted(set(teams.loc[teams["case"] == case, "talents_of"])) == baselines
+        for baseline in baselines:
+            flown = teams[(teams["case"] == case) & (teams["talents_of"] == baseline)]
+            learned = rows[rows["policy"] == baseline]
+            assert flown[["training_seed", "n_tasks", "episode_seed"]].reset_index(drop=True).equals(
+                learned[["training_seed", "n_tasks", "episode_seed"]].reset_index(drop=True))
+            assert (flown[["range_km", "speed_kmh", "capacity"]].to_numpy()
+                    == learned[["range_km", "speed_kmh", "capacity"]].to_numpy()).all()
+    assert report.count("### Talents or policy") == 2
 
 
 def _check_report_published_as_artifacts():

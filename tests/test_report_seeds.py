@@ -83,3 +83,25 @@ def test_markdown_tables_keep_the_cell_text():
     # and it is a Markdown table: one <tr> per row, the escaped pipe a literal in its cell
     html = markdown.markdown(text, extensions=["tables"])
     assert html.count("<tr>") == 1 + len(frame) and ">a|b</td>" in html
+
+
+def test_team_comparison_splits_the_lead_over_a_baseline_into_talents_and_policy():
+    from codesign_core.reporting.teams import team_comparison
+
+    rng = np.random.default_rng(0)
+    rates = {name: rng.uniform(0.5, 1.0, size=(2, 4)) for name in ("codesign", "nearest", "baseline-b", "greedy-b")}
+    evaluation = pd.concat([_rows("mrta", policy, 5, seed, rates[policy][seed])
+                            for policy in ("codesign", "nearest", "baseline-b") for seed in (0, 1)], ignore_index=True)
+    teams = pd.concat([_rows("mrta", "nearest", 5, seed, rates["greedy-b"][seed]) for seed in (0, 1)],
+                      ignore_index=True).assign(talents_of="baseline-b")
+    table = team_comparison(evaluation, teams, "mrta").set_index("team")
+    assert table.index.tolist() == ["codesign", "baseline-b"] and table["pairs"].tolist() == [8, 8]
+    own, other = table.loc["codesign"], table.loc["baseline-b"]
+    assert np.isclose(own["lift"], (rates["codesign"] - rates["nearest"]).mean())
+    assert np.isclose(other["team_difference"], (rates["nearest"] - rates["greedy-b"]).mean())
+    # the co-design's lead = its talents' lead under the greedy rule + its lift - the baseline's lift
+    assert np.isclose(other["policy_difference"], other["team_difference"] + own["lift"] - other["lift"])
+    for column in ("lift", "team_difference", "policy_difference"):
+        assert other[f"{column}_low"] <= other[column] <= other[f"{column}_high"]
+    assert np.isnan(own["team_difference"])
+    assert team_comparison(evaluation, teams.iloc[:0], "srta").empty

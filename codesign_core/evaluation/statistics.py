@@ -56,6 +56,7 @@ __all__ = [
     "improvement_table",
     "interquartile_mean",
     "mean_score",
+    "paired_seed_difference",
     "probability_of_improvement",
     "probability_of_improvement_ci",
     "score_matrices",
@@ -76,6 +77,8 @@ IMPROVEMENT_COLUMNS: tuple[str, ...] = (
 #: the bootstrap works in chunks of at most this many resampled scores (bounds memory; results depend
 #: only on the seed, since the chunking is fixed)
 _CHUNK_ELEMENTS = 1 << 22
+#: the instance of a row of an evaluation table, by which :func:`paired_seed_difference` pairs two policies
+PAIRED_CELL_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs", "episode_seed")
 
 
 # --------------------------------------------------------------------------------------------- checks
@@ -461,3 +464,43 @@ def improvement_table(frame: pd.DataFrame, reference_policy, policy_col: str = "
                      "probability_of_improvement": probability_of_improvement(x, y),
                      "poi_low": low, "poi_high": high})
     return pd.DataFrame(rows, columns=list(IMPROVEMENT_COLUMNS))
+
+
+def paired_seed_difference(evaluation: pd.DataFrame, reference: str, other: str, n_resamples: int = 2000,
+                           confidence: float = 0.95, seed: int = 0,
+                           cells: Sequence[str] = PAIRED_CELL_COLUMNS) -> dict[str, float]:
+    """Mean of ``reference - other`` over the same (training seed, instance) pairs, with a bootstrap interval.
+
+    Rows sharing a (training seed, cell) are averaged first; both policies must cover the same pairs
+    (``ValueError`` otherwise). The interval is the percentile interval of a two-stage bootstrap: each
+    resample draws the evaluation cells (instances) with replacement, then, within each drawn cell, the
+    training seeds with replacement (``numpy.random.Generator(PCG64(seed))``, deterministic). Returns
+    ``{"pairs", "mean_difference", "ci_low", "ci_high"}``.
+
+    Hand-written, not ``scipy.stats.bootstrap``: scipy resamples the observations *within* each of a fixed
+    set of samples (independently, or by shared indices when ``paired``), so it cannot first draw *which*
+    samples (the instances) enter a resample, with repeats, and then redraw the seeds inside each drawn one;
+    that nesting is what lets the interval reflect the instances as well as the seeds.
+    """
+    keys = ["training_seed", *cells]
+    means_by_pair = evaluation.groupby(["policy", *keys], sort=True)["completion_rate"].mean()
+    x, y = means_by_pair.loc[reference], means_by_pair.loc[other]
+    if not x.index.equals(y.index):
+        raise ValueError(f"{reference!r} and {other!r} are not scored on the same (training seed, "
+                         f"instance) pairs ({len(x)} vs {len(y)})")
+    difference = (x - y).unstack(list(cells))  # (seeds, cells)
+    if difference.isna().any().any():
+        raise ValueError(f"some training seed of {reference!r} lacks an instance the others have")
+    matrix = difference.to_numpy(dtype=float)
+    n_seeds, n_cells = matrix.shape
+    rng = np.random.Generator(np.random.PCG64(seed))
+    means, chunk = [], max(1, (1 << 22) // matrix.size)
+    for start in range(0, n_resamples, chunk):
+        size = min(chunk, n_resamples - start)
+        columns = rng.integers(0, n_cells, size=(size, 1, n_cells))
+        rows = rng.integers(0, n_seeds, size=(size, n_seeds, n_cells))
+        means.append(matrix[rows, columns].mean(axis=(1, 2)))
+    alpha = (1.0 - confidence) / 2.0
+    low, high = np.quantile(np.concatenate(means), [alpha, 1.0 - alpha])
+    return {"pairs": int(matrix.size), "mean_difference": float(matrix.mean()), "ci_low": float(low),
+            "ci_high": float(high)}

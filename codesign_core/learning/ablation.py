@@ -11,7 +11,8 @@ compares each with the default:
 * the probability that the default completes more than the variant, with its interval
   (:func:`codesign_core.evaluation.statistics.improvement_table`);
 * the paired mean difference default minus variant over the same (training seed, instance) pairs, with a
-  two-stage bootstrap interval (:func:`paired_seed_difference`: instances with replacement, then training
+  two-stage bootstrap interval
+  (:func:`codesign_core.evaluation.statistics.paired_seed_difference`: instances with replacement, then training
   seeds with replacement within each instance), so that it reflects both the instances and the seeds.
 
 No Prefect, no Ray: the flow (``flows/ablate.py``) trains and evaluates, this module only plans folders and
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from codesign_core.evaluation.statistics import paired_seed_difference
 from codesign_core.learning.checkpoint import IMITATION_RECORD
 from codesign_core.run_folder import seed_folder
 
@@ -37,7 +39,6 @@ CODESIGN_LABEL = "codesign"
 #: the columns the comparison reads from an ablation evaluation table
 EVALUATION_COLUMNS: tuple[str, ...] = ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed",
                                        "completion_rate")
-CELL_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs", "episode_seed")
 #: the strata of the over-seeds aggregates: evaluation scales (a run's score on a scale is its mean
 #: completion over that scale's instances, as rliable scores a run on a task by its mean return)
 TASK_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs")
@@ -260,45 +261,6 @@ def _check_evaluation(evaluation: pd.DataFrame) -> None:
         raise ValueError("the ablation table has no rows")
     if DEFAULT not in set(evaluation["policy"]):
         raise ValueError(f"the ablation table has no rows of the '{DEFAULT}' variant")
-
-
-def paired_seed_difference(evaluation: pd.DataFrame, reference: str, other: str, n_resamples: int = 2000,
-                           confidence: float = 0.95, seed: int = 0) -> dict[str, float]:
-    """Mean of ``reference - other`` over the same (training seed, instance) pairs, with a bootstrap interval.
-
-    Rows sharing a (training seed, cell) are averaged first; both policies must cover the same pairs
-    (``ValueError`` otherwise). The interval is the percentile interval of a two-stage bootstrap: each
-    resample draws the evaluation cells (instances) with replacement, then, within each drawn cell, the
-    training seeds with replacement (``numpy.random.Generator(PCG64(seed))``, deterministic). Returns
-    ``{"pairs", "mean_difference", "ci_low", "ci_high"}``.
-
-    Hand-written, not ``scipy.stats.bootstrap``: scipy resamples the observations *within* each of a fixed
-    set of samples (independently, or by shared indices when ``paired``), so it cannot first draw *which*
-    samples (the instances) enter a resample, with repeats, and then redraw the seeds inside each drawn one;
-    that nesting is what lets the interval reflect the instances as well as the seeds.
-    """
-    keys = ["training_seed", *CELL_COLUMNS]
-    cells = evaluation.groupby(["policy", *keys], sort=True)["completion_rate"].mean()
-    x, y = cells.loc[reference], cells.loc[other]
-    if not x.index.equals(y.index):
-        raise ValueError(f"variants {reference!r} and {other!r} are not scored on the same (training seed, "
-                         f"instance) pairs ({len(x)} vs {len(y)})")
-    difference = (x - y).unstack(list(CELL_COLUMNS))  # (seeds, cells)
-    if difference.isna().any().any():
-        raise ValueError(f"some training seed of {reference!r} lacks an instance the others have")
-    matrix = difference.to_numpy(dtype=float)
-    n_seeds, n_cells = matrix.shape
-    rng = np.random.Generator(np.random.PCG64(seed))
-    means, chunk = [], max(1, (1 << 22) // matrix.size)
-    for start in range(0, n_resamples, chunk):
-        size = min(chunk, n_resamples - start)
-        columns = rng.integers(0, n_cells, size=(size, 1, n_cells))
-        rows = rng.integers(0, n_seeds, size=(size, n_seeds, n_cells))
-        means.append(matrix[rows, columns].mean(axis=(1, 2)))
-    alpha = (1.0 - confidence) / 2.0
-    low, high = np.quantile(np.concatenate(means), [alpha, 1.0 - alpha])
-    return {"pairs": int(matrix.size), "mean_difference": float(matrix.mean()), "ci_low": float(low),
-            "ci_high": float(high)}
 
 
 def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confidence: float = 0.95,

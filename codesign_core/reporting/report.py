@@ -1,7 +1,8 @@
 """The run report: the paper's figures and tables, rebuilt from the tables of one run folder.
 
 ``build_report(folder)`` reads ``config.yaml``, each case's front, boundary and training histories, and
-the run's ``evaluation``, ``morphology`` and ``costs`` tables; it writes ``figures/*.png``,
+the run's ``evaluation``, ``morphology`` and ``costs`` tables (and ``teams``, ``generalization``, the nested
+and ablation tables where the run has them); it writes ``figures/*.png``,
 ``report.md`` and ``report.html`` (the same content), atomically. Nothing here trains or evaluates: the
 report of a finished run can be rebuilt at any time (``codesign report DIR``).
 
@@ -33,6 +34,7 @@ from codesign_core.reporting.figures import (
     plot_training_comparison,
     plot_training_history,
 )
+from codesign_core.reporting.teams import team_comparison
 from codesign_core.talents.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS
 
@@ -73,6 +75,7 @@ REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
                          "talent_std_y2"),
     "nested": ("policy", "kind", "range_km", "speed_kmh", "capacity", "mean", "ci_low", "ci_high", "training_wall_s"),
     "ablations": ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate"),
+    "teams": ("case", "talents_of", "policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate"),
     "generalization": ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate",
                        "reachability_bound", "planner_time_capped"),
 }
@@ -115,6 +118,7 @@ class RunResults:
     ablations: pd.DataFrame | None = None  # from `codesign ablate`, if it ran: its evaluation rows
     ablation_comparison: pd.DataFrame | None = None  # and their comparison (codesign_core.learning.ablation)
     generalization: pd.DataFrame | None = None  # evaluation rows at evaluation.generalization_scales, if any
+    teams: pd.DataFrame | None = None  # nearest-feasible flying each baseline's talents (codesign_core.reporting.teams)
 
 
 def _training_histories(case_folder: Path) -> list[tuple[int, Path]]:
@@ -185,8 +189,9 @@ def load_run(folder: Path) -> RunResults:
             raise ReportInputError(f"{summary_path} lacks {', '.join(missing)}")
     if (folder / "ablations" / "ablations.parquet").is_file():
         run.ablations, run.ablation_comparison = load_ablations(folder)
-    if (folder / "generalization.parquet").is_file():
-        run.generalization = _read(folder / "generalization.parquet", "generalization")
+    for name in ("teams", "generalization"):
+        if (folder / f"{name}.parquet").is_file():
+            setattr(run, name, _read(folder / f"{name}.parquet", name))
     return run
 
 
@@ -651,6 +656,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         if f"completion_{case}" in figures:
             lines += [f"![{case} completion](figures/{figures[f'completion_{case}'].name})", ""]
         lines += _seed_markdown(*over_training_seeds(run.evaluation, case, seed))
+        if run.teams is not None:
+            lines += _team_markdown(team_comparison(run.evaluation, run.teams, case, CODESIGN, seed))
         if (run.folder / "figures" / f"episode_{case}.gif").is_file():
             lines += ["### One episode", "",
                       ("The co-design (first training seed) and nearest-feasible flying the same talents on the "
@@ -711,6 +718,30 @@ def _seed_markdown(aggregates: pd.DataFrame, improvements: pd.DataFrame) -> list
                 improvements["probability_of_improvement"], improvements["poi_low"], improvements["poi_high"])]})
         lines += [_markdown_table(better), ""]
     return lines
+
+
+def _team_markdown(table: pd.DataFrame) -> list[str]:
+    """The talents-or-policy table (:func:`codesign_core.reporting.teams.team_comparison`)."""
+    if table.empty:
+        return []
+
+    def interval(prefix: str) -> list[str]:
+        return [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" if np.isfinite(m) else "" for m, lo, hi in
+                zip(table[prefix], table[f"{prefix}_low"], table[f"{prefix}_high"])]
+
+    shown = pd.DataFrame({
+        "team": table["team"], "seeds": table["seeds"], "pairs": table["pairs"],
+        "nearest on it": table["nearest"].map("{:.3f}".format),
+        "its policy": table["learned"].map("{:.3f}".format),
+        "its policy minus nearest [95 % CI]": interval("lift"),
+        "co-design's team minus it, nearest flying both [95 % CI]": interval("team_difference"),
+        "co-design minus its policy [95 % CI]": interval("policy_difference")})
+    return ["### Talents or policy", "",
+            ("Nearest-feasible flies every learned policy's team on the same instances, for every training "
+             "seed. The co-design's lead over a baseline (last column) is the lead its talents give the "
+             "greedy rule (the team difference) plus its policy's lift over the greedy rule on its own team "
+             "minus the baseline's. Paired by training seed and instance; two-stage bootstrap intervals "
+             "(instances, then seeds)."), "", _markdown_table(shown), ""]
 
 
 def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
