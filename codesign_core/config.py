@@ -170,6 +170,10 @@ class EvaluationConfig(_Strict):
         "S >= 2: the reproduction also evaluates every co-design as codesign@aug-S (its greedy plan on S "
         "images of each instance under the symmetries of the square, the best kept: POMO's augmentation, a "
         "planner), on the instances OR-Tools plays; 0: not"))
+    landscape_points: int = Field(11, ge=0, le=101, description=(
+        "N >= 2: the report's talent landscape per case, nearest-feasible flying an N x N grid of the talent "
+        "boundary (y in [0, 1]^2) on the evaluation instances of every scale (codesign_core/evaluation/"
+        "landscape.py; N² x scales batched greedy episodes, about 25 s a case at N = 11 and 100 episodes); 0: none"))
     animation_frames: int = Field(150, ge=0, le=2000, description=(
         "frames of the report's episode animation per case (the co-design and nearest-feasible side by side "
         "on one instance of the training scale, docs/render.md); 0: none"))
@@ -179,11 +183,12 @@ class EvaluationConfig(_Strict):
     def _scales(cls, value: list[str]) -> list[str]:
         return [scale.label for scale in parse_scales(",".join(value))]
 
-    @field_validator("best_of_rollouts", "augmented_symmetries")
+    @field_validator("best_of_rollouts", "augmented_symmetries", "landscape_points")
     @classmethod
     def _best_of_rollouts(cls, value: int, info) -> int:
         if value == 1:
-            raise ValueError(f"{info.field_name} 1 is the policy itself: use 0 (off) or >= 2")
+            what = "one point is no grid" if info.field_name == "landscape_points" else "1 is the policy itself"
+            raise ValueError(f"{info.field_name}: {what}: use 0 (off) or >= 2")
         return value
 
     @field_validator("generalization_scales")

@@ -23,10 +23,12 @@ from codesign_core.io import read_table
 from codesign_core.output_folder import prepared_folder
 from codesign_core.reporting.teams import TEAM_HEURISTIC
 from codesign_core.run_folder import TASK_RESULTS, seed_folder
+from codesign_core.talents.boundary import TalentBoundary
 from codesign_core.vocabulary import parse_scales
 from flows.evaluate import EvaluationJob, evaluate_jobs
 from flows.executors import evaluation_jobs_executor, task_results_in, with_executor
 from flows.pareto import talent_pareto
+from tasks.evaluate import talent_landscape_task
 from tasks.report import render_case_episode, report
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables
 from tasks.train import train_policy
@@ -172,6 +174,14 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
         tables[table_name].append(table)
     timed(BOTH_CASES, "evaluate", start)
 
+    landscapes = {}
+    for case in CASES if cfg.evaluation.landscape_points else ():
+        start, ev = time.perf_counter(), case_cfgs[case].evaluation
+        boundary = TalentBoundary.load(out / case / "boundary.json").to_dict()
+        landscapes[case] = talent_landscape_task(boundary, list(ev.scales), ev.episodes, cfg.seed,
+                                                 ev.landscape_points, ev.allow_late_arrivals)
+        timed(case, "talent-landscape", start)
+
     for case in CASES:
         start = time.perf_counter()
         bounds = cfg.case_bounds(case)
@@ -193,7 +203,7 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     optional = {name: pd.concat(tables[name], ignore_index=True) if tables[name] else None
                 for name in ("teams", "generalization")}
     write_run_tables(str(out), pd.concat(tables["evaluation"], ignore_index=True), pd.DataFrame(designs),
-                     pd.DataFrame(costs), **optional)
+                     pd.DataFrame(costs), **optional, landscapes=landscapes)
     paths = report(str(out))
     return {**{name: str(out / f"{name}.parquet") for name in ("evaluation", "morphology", "costs")}, **paths}
 

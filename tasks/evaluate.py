@@ -39,6 +39,22 @@ def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[floa
                                                 time_limit_s=ortools_time_limit_s), device=device)
 
 
+@task(name="talent-landscape", **CACHED)
+def talent_landscape_task(boundary: dict, scales: list[str], episodes: int, master_seed: int, points: int,
+                          allow_late_arrivals: bool) -> pd.DataFrame:
+    """Nearest-feasible over a ``points x points`` grid of the boundary (``TalentBoundary.to_dict()``) on
+    the evaluation's instances of each scale (cached: :mod:`codesign_core.evaluation.landscape`)."""
+    from codesign_core.env.instance import episode_seeds
+    from codesign_core.evaluation.landscape import talent_landscape
+    from codesign_core.talents.boundary import TalentBoundary
+    from codesign_core.vocabulary import parse_scales
+
+    parsed = parse_scales(",".join(scales))
+    return talent_landscape(TalentBoundary.from_dict(boundary), parsed,
+                            {scale: episode_seeds(master_seed, scale.n_tasks, episodes) for scale in parsed},
+                            points, allow_late_arrivals=allow_late_arrivals)
+
+
 @task(name="write-evaluation", cache_policy=NO_CACHE)
 def write_evaluation_outputs(table: pd.DataFrame, out_dir: str) -> dict[str, str]:
     """evaluation.parquet (results), evaluation_timing.parquet (wall seconds per episode),

@@ -42,9 +42,13 @@ def finalize(target: list[float], bounds: dict, uav: dict[str, float], seed: int
 
 @task(name="write-run-tables", cache_policy=NO_CACHE)
 def write_run_tables(out_dir: str, evaluation: pd.DataFrame, morphology: pd.DataFrame, costs: pd.DataFrame,
-                     teams: pd.DataFrame | None = None, generalization: pd.DataFrame | None = None) -> None:
-    """The run's tables in ``out_dir``; ``teams`` and ``generalization`` only where they have rows."""
+                     teams: pd.DataFrame | None = None, generalization: pd.DataFrame | None = None,
+                     landscapes: dict[str, pd.DataFrame] | None = None) -> None:
+    """The run's tables in ``out_dir``; ``teams`` and ``generalization`` only where they have rows;
+    each case's talent landscape in ``<case>/landscape.parquet``."""
     out = Path(out_dir)
+    for case, landscape in (landscapes or {}).items():
+        write_table(landscape, out / case / "landscape.parquet", "landscape")
     write_table(evaluation, out / "evaluation.parquet", "evaluation")
     write_table(morphology, out / "morphology.parquet", "morphology")
     write_table(costs, out / "costs.parquet", "costs")

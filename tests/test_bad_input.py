@@ -228,6 +228,7 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
                        "    packages: [2, 7]\n")
     huge_scale = _write(tmp / "huge_scale.yaml", "evaluation:\n  scales: [20000x5]\n")
     bad_executor = _write(tmp / "bad_executor.yaml", "evaluation:\n  executor: fast\n")
+    one_point_grid = _write(tmp / "one_point_grid.yaml", "evaluation:\n  landscape_points: 1\n")
     # files: deep nesting, devices, FIFOs, files over the size limit
     deep_yaml = _write(tmp / "deep.yaml", "pareto: " + "[" * 1000 + "]" * 1000 + "\n")
     deep_json = _write(tmp / "deep.json", "[" * 100_000 + "]" * 100_000)
@@ -305,6 +306,8 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "evaluate: unknown executor": ([*ev, "--policy", "edf", *team, "--executor", "fast"], "--executor"),
         "evaluate: unknown executor in the config": ([*ev[:-2], "--policy", "edf", *team, "--config",
                                                       str(bad_executor)], "evaluation.executor"),
+        "run: a landscape grid of one point": (["run", "--out", out, "--config", str(one_point_grid)],
+                                               "one point is no grid"),
         "pareto: auto is an evaluation's executor": (["pareto", "--out", out, "--executor", "auto"], "--executor"),
         "evaluate: talents without prefix": ([*ev, "--policy", "edf", "--talents", "9.4,33,3"], "9.4,33,3"),
         "evaluate: talents not numbers": ([*ev, "--policy", "edf", "--talents", "fixed:far,fast,3"], "far"),

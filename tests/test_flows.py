@@ -77,6 +77,11 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
         seeds = evaluation[evaluation["case"] == case].groupby("policy")["episode_seed"].apply(tuple)
         assert seeds.nunique() == 1
     _check_teams(read(out / "teams.parquet", "teams"), evaluation, (out / "report.md").read_text())
+    for case in ("mrta", "srta"):  # the greedy rule over an 11 x 11 grid of the boundary, every scale
+        landscape = read(out / case / "landscape.parquet", "landscape")
+        assert len(landscape) == 121 * 3 and landscape["completion"].between(0, 1).all()
+        assert set(landscape["n_uavs"]) == ({1} if case == "srta" else {5, 10, 15})
+        assert (out / "figures" / f"landscape_{case}.png").is_file()
     morphology = read(out / "morphology.parquet", "morphology")
     assert {"codesign"} <= set(morphology["policy"]) and morphology["feasible"].all()
     assert (morphology["capacity"] == morphology["target_capacity"]).all()
@@ -114,7 +119,7 @@ def _check_teams(teams, evaluation, report):
                 learned[["training_seed", "n_tasks", "episode_seed"]].reset_index(drop=True))
             assert (flown[["range_km", "speed_kmh", "capacity"]].to_numpy()
                     == learned[["range_km", "speed_kmh", "capacity"]].to_numpy()).all()
-    assert report.count("### Talents or policy") == 2
+    assert report.count("### Talents or policy") == 2 and report.count("### Talent landscape") == 2
 
 
 def _check_report_published_as_artifacts():
@@ -140,6 +145,7 @@ def _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypa
     """The same command again (here in-process, on threads) reuses every finished stage."""
     checkpoints = {p: p.stat().st_mtime_ns for p in out.rglob("checkpoints/*.pt")}
     for target in ("tasks.pareto.run_nsga2", "tasks.evaluate.evaluate_chunk", "tasks.reproduce.finalize_morphology",
+                   "codesign_core.evaluation.landscape.evaluate_chunk",
                    "stable_baselines3.PPO.train", "stable_baselines3.PPO.collect_rollouts"):
         _forbid(monkeypatch, target)
     in_process = tmp_path / "threads.yaml"  # where work runs may change between the runs; results may not

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import math
 from pathlib import Path
 
 import numpy as np
@@ -150,4 +151,36 @@ def plot_training_history(history: pd.DataFrame, path: Path, title: str,
     for ax in axes:
         ax.set_xlabel("decisions (millions)")
     fig.suptitle(title)
+    _save(fig, path)
+
+
+def plot_talent_landscape(landscape: pd.DataFrame, teams: dict[str, np.ndarray], path: Path, title: str) -> None:
+    """Nearest-feasible's completion over the boundary grid (scales averaged), drawn in range x speed with
+    the capacity written on each grid point, and the learned teams on top.
+
+    ``landscape``: :func:`codesign_core.evaluation.landscape.landscape_over_scales` (one row per grid point);
+    ``teams``: a label -> talents (n, 3) of the teams to mark (e.g. every training seed's co-design)."""
+    plt = _pyplot()
+    points = math.isqrt(len(landscape))
+    grid = landscape.sort_values(["y1", "y2"])
+    shape = (points, points)
+    ranges, speeds = grid["range_km"].to_numpy().reshape(shape), grid["speed_kmh"].to_numpy().reshape(shape)
+    completion = grid["completion"].to_numpy().reshape(shape)
+    fig, ax = plt.subplots(figsize=(8.4, 5.6))
+    mesh = ax.pcolormesh(ranges, speeds, completion, shading="gouraud", cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label="nearest-feasible completion (mean over scales)")
+    for r, v, c in zip(grid["range_km"], grid["speed_kmh"], grid["capacity"]):
+        ax.text(r, v, f"{int(c)}", fontsize=6, ha="center", va="center", color="white", alpha=0.7)
+    best = grid.loc[grid["completion"].idxmax()]
+    ax.scatter([best["range_km"]], [best["speed_kmh"]], marker="s", s=90, facecolors="none", edgecolors="red",
+               linewidths=1.5, label=f"best grid point ({best['completion']:.3f})")
+    markers = iter(["*", "o", "^", "D", "v", "P"])
+    for label, talents in teams.items():
+        talents = np.atleast_2d(talents)
+        ax.scatter(talents[:, 0], talents[:, 1], marker=next(markers, "x"), s=110, edgecolors="black",
+                   linewidths=0.8, label=label, zorder=3)
+    ax.set_xlabel("flight range (km)")
+    ax.set_ylabel("nominal speed (km/h)")
+    ax.set_title(title)
+    ax.legend(fontsize=8, loc="best")
     _save(fig, path)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import html
 import json
+import math
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -24,6 +25,7 @@ import pandas as pd
 
 from codesign_core.config import CASES
 from codesign_core.evaluation.harness import paired_difference, summarize
+from codesign_core.evaluation.landscape import landscape_over_scales, share_of_grid_below
 from codesign_core.evaluation.policies import LEARNED_KINDS
 from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
 from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
@@ -31,12 +33,14 @@ from codesign_core.learning.checkpoint import SELF_IMPROVEMENT_RECORD
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
     plot_talent_front,
+    plot_talent_landscape,
     plot_training_comparison,
     plot_training_history,
 )
 from codesign_core.reporting.teams import team_comparison
 from codesign_core.talents.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS
+from codesign_core.vocabulary import TALENT_COLUMNS
 
 CASE_TITLES = {"mrta": "Multi-robot task allocation (MRTA)", "srta": "Single-robot task allocation (SRTA)"}
 CODESIGN = "codesign"
@@ -75,6 +79,7 @@ REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
                          "talent_std_y2"),
     "nested": ("policy", "kind", "range_km", "speed_kmh", "capacity", "mean", "ci_low", "ci_high", "training_wall_s"),
     "ablations": ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate"),
+    "landscape": ("y1", "y2", "range_km", "speed_kmh", "capacity", "n_tasks", "n_uavs", "episodes", "completion"),
     "teams": ("case", "talents_of", "policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate"),
     "generalization": ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate",
                        "reachability_bound", "planner_time_capped"),
@@ -119,6 +124,7 @@ class RunResults:
     ablation_comparison: pd.DataFrame | None = None  # and their comparison (codesign_core.learning.ablation)
     generalization: pd.DataFrame | None = None  # evaluation rows at evaluation.generalization_scales, if any
     teams: pd.DataFrame | None = None  # nearest-feasible flying each baseline's talents (codesign_core.reporting.teams)
+    landscapes: dict[str, pd.DataFrame] = field(default_factory=dict)  # case -> its talent landscape, if any
 
 
 def _training_histories(case_folder: Path) -> list[tuple[int, Path]]:
@@ -189,6 +195,9 @@ def load_run(folder: Path) -> RunResults:
             raise ReportInputError(f"{summary_path} lacks {', '.join(missing)}")
     if (folder / "ablations" / "ablations.parquet").is_file():
         run.ablations, run.ablation_comparison = load_ablations(folder)
+    for case in cases:
+        if (folder / case / "landscape.parquet").is_file():
+            run.landscapes[case] = _read(folder / case / "landscape.parquet", "landscape")
     for name in ("teams", "generalization"):
         if (folder / f"{name}.parquet").is_file():
             setattr(run, name, _read(folder / f"{name}.parquet", name))
@@ -461,6 +470,10 @@ def write_figures(run: RunResults) -> dict[str, Path]:
             paths[f"training_compared_{case}"] = figures / f"training_compared_{case}.png"
             plot_training_comparison(histories, paths[f"training_compared_{case}"],
                                      f"{label}: co-design and fixed-talent baselines during training")
+        if case in run.landscapes:
+            paths[f"landscape_{case}"] = figures / f"landscape_{case}.png"
+            plot_talent_landscape(landscape_over_scales(run.landscapes[case]), _trained_teams(run, case),
+                                  paths[f"landscape_{case}"], f"{label}: nearest-feasible over the talent boundary")
         paths[f"completion_{case}"] = figures / f"completion_{case}.png"
         plot_completion_by_scale(run.evaluation[run.evaluation["case"] == case], paths[f"completion_{case}"],
                                  f"{label} task completion on unseen instances "
@@ -658,6 +671,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         lines += _seed_markdown(*over_training_seeds(run.evaluation, case, seed))
         if run.teams is not None:
             lines += _team_markdown(team_comparison(run.evaluation, run.teams, case, CODESIGN, seed))
+        if case in run.landscapes:
+            lines += _landscape_markdown(run, case, figures)
         if (run.folder / "figures" / f"episode_{case}.gif").is_file():
             lines += ["### One episode", "",
                       ("The co-design (first training seed) and nearest-feasible flying the same talents on the "
@@ -717,6 +732,48 @@ def _seed_markdown(aggregates: pd.DataFrame, improvements: pd.DataFrame) -> list
             "P(improvement) [95 % CI]": [f"{p:.2f} [{lo:.2f}, {hi:.2f}]" for p, lo, hi in zip(
                 improvements["probability_of_improvement"], improvements["poi_low"], improvements["poi_high"])]})
         lines += [_markdown_table(better), ""]
+    return lines
+
+
+def _trained_teams(run: RunResults, case: str) -> dict[str, np.ndarray]:
+    """Label -> the talents (n, 3) every training seed's co-design and each baseline flew in the evaluation."""
+    rows = run.evaluation[run.evaluation["case"] == case]
+    teams = {CODESIGN: rows.loc[rows["policy"] == CODESIGN, ["training_seed", *TALENT_COLUMNS]]}
+    for name in sorted(p for p in set(rows["policy"]) if policy_kinds(rows).get(p) == "fixed-talent"):
+        teams[name] = rows.loc[rows["policy"] == name, ["training_seed", *TALENT_COLUMNS]]
+    return {name: frame.drop_duplicates("training_seed")[list(TALENT_COLUMNS)].to_numpy(dtype=float)
+            for name, frame in teams.items() if len(frame)}
+
+
+def _landscape_markdown(run: RunResults, case: str, figures: dict[str, Path]) -> list[str]:
+    """Where the trained teams lie on the greedy rule's landscape (:mod:`codesign_core.evaluation.landscape`)."""
+    landscape = run.landscapes[case]
+    grid = landscape_over_scales(landscape)
+    best = grid.loc[grid["completion"].idxmax()]
+    points, episodes = math.isqrt(len(grid)), int(landscape["episodes"].max())
+    lines = ["### Talent landscape", "",
+             (f"Nearest-feasible flies each point of a {points} x {points} grid of the talent boundary (y in "
+              f"[0, 1]², range then speed within its band; the capacity follows from the surface) on the "
+              f"evaluation's instances ({episodes} per scale), averaged over the scales. The best grid point, "
+              f"({best['range_km']:.2f} km, {best['speed_kmh']:.1f} km/h, {int(best['capacity'])} packages), "
+              f"completes {best['completion']:.3f}; the median point {grid['completion'].median():.3f}. Each "
+              "trained team, flown by the same rule on the same instances (per training seed; the share of "
+              "grid points it beats):"), ""]
+    rows = run.evaluation[run.evaluation["case"] == case]
+    flown = {CODESIGN: rows[rows["policy"] == "nearest"]}
+    if run.teams is not None:
+        teams = run.teams[(run.teams["case"] == case) & (run.teams["policy"] == "nearest")]
+        flown |= {name: group for name, group in teams.groupby("talents_of", sort=True)}
+    for name, group in flown.items():
+        per_seed = group.groupby("training_seed").agg(
+            completion=("completion_rate", "mean"), **{c: (c, "first") for c in TALENT_COLUMNS})
+        cells = [f"seed {s}: ({r.range_km:.2f} km, {r.speed_kmh:.1f} km/h, {int(r.capacity)}) "
+                 f"{r.completion:.3f}, above {share_of_grid_below(landscape, r.completion):.0%}"
+                 for s, r in per_seed.iterrows()]
+        lines.append(f"- `{name}`: " + "; ".join(cells))
+    lines.append("")
+    if f"landscape_{case}" in figures:
+        lines += [f"![{case} talent landscape](figures/{figures[f'landscape_{case}'].name})", ""]
     return lines
 
 
