@@ -355,6 +355,15 @@ class RunConfig(_Strict):
             where = "".join(f".{part}" for part in first["loc"])
             raise ValueError(f"srta.training{where}: {first['msg'].removeprefix('Value error, ')}") from None
 
+    def for_case(self, case: str) -> RunConfig:
+        """This configuration as one case's stages read it: SRTA trains with :meth:`case_training` (one
+        UAV, ``srta.training``'s overrides) and is evaluated with one UAV at the scales' task counts."""
+        if case != "srta":
+            return self
+        scales = [f"{s.n_tasks}x1" for s in parse_scales(",".join(self.evaluation.scales))]
+        return self.model_copy(update={"training": self.case_training("srta"),
+                                       "evaluation": self.evaluation.model_copy(update={"scales": scales})})
+
     def uav_constants(self) -> UAVConstants:
         return UAVConstants(**self.uav)
 

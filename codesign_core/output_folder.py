@@ -49,7 +49,7 @@ LOCK = ".codesign.lock"
 MARKER_VERSION = 1
 #: what each command writes into its folder (``fnmatch`` patterns of top-level entries)
 OUTPUTS: dict[str, tuple[str, ...]] = {
-    "run": (*RUN_OUTPUTS, f"{TASK_RESULTS}-refused", "nested", "ablations"),
+    "run": (*RUN_OUTPUTS, f"{TASK_RESULTS}-refused", "nested", "ablations", "ablations-*"),
     "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", "config.yaml"),
     "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
               IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, "config.yaml"),

@@ -1,6 +1,6 @@
-"""Flow ``ablate``: the co-design trained with a few settings changed (the paper's network, the authors'
-talent log-prob, GAE lambda 0.95) against the run's own co-design, over training seeds, on the same
-instances (docs/ablations.md)."""
+"""Flow ``ablate``: one case's co-design trained with a few settings changed (the paper's network, the
+authors' talent log-prob, GAE lambda 0.95, the warm starts, the rounds...) against the run's own co-design,
+over training seeds, on the same instances (docs/ablations.md)."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from codesign_core.learning.ablation import (
     NEAREST,
     VARIANTS,
     ablation_comparison,
+    ablation_folder,
     ablation_summary,
     continue_training,
     label_nearest,
@@ -33,19 +34,22 @@ from tasks.train import train_policy
 
 @flow(name="ablate", log_prints=True)
 def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], run_seeds: list[int],
-           same_budget: bool = True) -> dict[str, str]:
-    """Train every variant's MRTA co-design for every seed (side by side, on this flow's task runner; the
-    run's own co-design is reused where it exists at the same settings), evaluate each seed's variants on
-    the run's evaluation scales and instances, write ``run_dir/ablations/{ablations.parquet, summary.json}``
-    and rebuild the run's report. ``run_seeds``: the training seeds the run itself trained;
-    ``same_budget``: whether ``cfg``'s training settings are the run's (else the default is retrained)."""
-    run, out = Path(run_dir), Path(run_dir) / "ablations"
-    plan = training_plan(run, variants, seeds, run_seeds, same_budget)
+           same_budget: bool = True, case: str = "mrta") -> dict[str, str]:
+    """Train every variant of ``case``'s co-design for every seed (side by side, on this flow's task runner;
+    the run's own co-design is reused where it exists at the same settings), evaluate each seed's variants
+    on the case's evaluation scales and the run's instances, write ``{ablations.parquet, summary.json}`` into
+    the case's ablation folder (:func:`~codesign_core.learning.ablation.ablation_folder`) and rebuild the
+    run's report. ``cfg``: the run's configuration as the case reads it (``RunConfig.for_case``);
+    ``run_seeds``: the training seeds the run itself trained; ``same_budget``: whether ``cfg``'s training
+    settings are the run's (else the default is retrained)."""
+    run, out = Path(run_dir), ablation_folder(run_dir, case)
+    plan = training_plan(run, variants, seeds, run_seeds, same_budget, case)
     settings = cfg.training.model_dump(mode="json")
-    boundary = str(run / "mrta" / "boundary.json")
+    boundary = str(run / case / "boundary.json")
 
     def train_all(items: list) -> None:
-        futures = [train_policy.with_options(task_run_name=f"train-ablation-{item.variant}-seed{item.seed}").submit(
+        futures = [train_policy.with_options(
+            task_run_name=f"train-ablation-{case}-{item.variant}-seed{item.seed}").submit(
             variant_settings(settings, item.variant), str(item.folder), boundary, None, item.seed) for item in items]
         for future in futures:
             future.result()

@@ -224,18 +224,25 @@ def ablate(
         "default variant too."))] = None,
     total_decisions: Annotated[int | None, typer.Option(
         help="Training budget of each variant (default: the run's; another budget retrains the default too).")] = None,
+    case: Annotated[opt.Case, typer.Option(help=(
+        "Whose co-design: mrta (the team) or srta (the single robot, with its own training settings, "
+        "srta.training, and one UAV at the evaluation scales' task counts)."))] = opt.Case.mrta,
     force: opt.ForceOpt = False,
 ) -> None:
-    """Ablations of the MRTA co-design (docs/ablations.md): train each variant (the paper's network, the
-    authors' talent log-prob, GAE lambda 0.95) for every training seed, evaluate them with the run's own
-    co-design on the same instances, and compare them over seeds (IQM, mean, paired difference,
-    probability of improvement, with intervals).
+    """Ablations of one case's co-design (docs/ablations.md): train each variant (the paper's network, the
+    authors' talent log-prob, GAE lambda 0.95, the warm starts, the self-improvement rounds, ...) for every
+    training seed, evaluate them with the run's own co-design on the same instances, and compare them over
+    seeds (IQM, mean, paired difference, probability of improvement, and each variant against
+    nearest-feasible flying its own team, with intervals).
 
-    Writes RUN/ablations/: <variant>/seed-<s>/<variant>/ training folders, evaluation/, ablations.parquet,
-    summary.json; the run's report gains an "Ablations" section. Rerunning resumes.
+    Writes RUN/ablations/ (MRTA) or RUN/ablations-srta/: <variant>/seed-<s>/<variant>/ training folders,
+    evaluation/, ablations.parquet, summary.json; the run's report gains an "Ablations" section per case.
+    Rerunning resumes.
     """
-    plan = inputs.ablation_inputs(run_dir, variants, seeds, total_decisions)
-    runner.run_in_folder(plan.cfg, run_dir / "ablations", "ablate", runner.ablation_flow(plan, run_dir),
+    from codesign_core.learning.ablation import ablation_folder
+
+    plan = inputs.ablation_inputs(run_dir, variants, seeds, total_decisions, case.value)
+    runner.run_in_folder(plan.cfg, ablation_folder(run_dir, case.value), "ablate", runner.ablation_flow(plan, run_dir),
                          arguments={"variants": plan.names, "seeds": plan.seeds}, force=force, inside=run_dir,
                          executor=plan.cfg.training.executor)
 

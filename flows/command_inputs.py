@@ -124,21 +124,23 @@ class AblationInputs:
     seeds: list[int]  #: the training seeds of every variant
     run_seeds: list[int]  #: the run's own training seeds (their default trainings are reused)
     same_budget: bool  #: whether the run's training settings are unchanged (else the default is retrained)
+    case: str = "mrta"  #: whose co-design is ablated
 
 
 def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
-                    total_decisions: int | None) -> AblationInputs:
+                    total_decisions: int | None, case: str = "mrta") -> AblationInputs:
     """The checked input of ``ablate``: refuses unknown variants, variants that change nothing in the
-    run's training settings (without ``--variants``, such variants are left out), and a run without its MRTA
-    boundary or without the co-design trainings the plan reuses."""
+    case's training settings (without ``--variants``, such variants are left out), and a run without the
+    case's boundary or without the co-design trainings the plan reuses. ``cfg`` is the run's configuration
+    as the case reads it (:meth:`RunConfig.for_case`: SRTA's own training settings, one UAV)."""
     from codesign_core.learning.ablation import ablation_seeds, parse_variants, training_plan, unchanged_variants
     from codesign_core.learning.checkpoint import latest_checkpoint
 
     names = parse_variants(variants)  # before anything is read or written
     previous, cfg = finished_run_config(run_dir, total_decisions)
-    if not (run_dir / "mrta" / "boundary.json").is_file():
-        raise UsageError(f"--run {run_dir} has no MRTA boundary yet; finish `codesign run` first")
-    run_training = previous.training.model_dump(mode="json")
+    if not (run_dir / case / "boundary.json").is_file():
+        raise UsageError(f"--run {run_dir} has no {case.upper()} boundary yet; finish `codesign run` first")
+    run_training = previous.for_case(case).training.model_dump(mode="json")
     same = unchanged_variants(run_training, names)
     if same and variants is None:  # all variants: those the run's own settings already hold are its default
         names = [name for name in names if name not in same]
@@ -147,11 +149,12 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
                          "them out of --variants")
     seed_list = ablation_seeds(previous.seed, previous.training.seeds, seeds)
     same_budget = cfg.training == previous.training
-    plan = training_plan(run_dir, names, seed_list, previous.training_seeds(), same_budget)
+    cfg = cfg.for_case(case)
+    plan = training_plan(run_dir, names, seed_list, previous.training_seeds(), same_budget, case)
     missing = [str(item.folder) for item in plan if item.reused and latest_checkpoint(item.folder) is None]
     if missing:
         raise UsageError(f"--run {run_dir} has no co-design training in {missing[0]} yet; finish `codesign run` first")
-    return AblationInputs(names, cfg, seed_list, previous.training_seeds(), same_budget)
+    return AblationInputs(names, cfg, seed_list, previous.training_seeds(), same_budget, case)
 
 
 def finished_run(run_dir: Path) -> RunResults:

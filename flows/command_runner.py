@@ -254,7 +254,7 @@ def ablation_flow(plan: AblationInputs, run_dir: Path) -> Callable[[], Any]:
 
     def ablations() -> None:
         with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
-            flow(cfg, str(run_dir), plan.names, plan.seeds, plan.run_seeds, plan.same_budget)
+            flow(cfg, str(run_dir), plan.names, plan.seeds, plan.run_seeds, plan.same_budget, plan.case)
 
     return ablations
 

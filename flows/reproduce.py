@@ -24,7 +24,6 @@ from codesign_core.output_folder import prepared_folder
 from codesign_core.reporting.teams import TEAM_HEURISTIC
 from codesign_core.run_folder import TASK_RESULTS, seed_folder
 from codesign_core.talents.boundary import TalentBoundary
-from codesign_core.vocabulary import parse_scales
 from flows.evaluate import EvaluationJob, evaluate_jobs
 from flows.executors import evaluation_jobs_executor, task_results_in, with_executor
 from flows.pareto import talent_pareto
@@ -36,16 +35,6 @@ from tasks.train import train_policy
 HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
 #: the ``case`` of a cost row whose stage ran both cases side by side
 BOTH_CASES = "+".join(CASES)
-
-
-def case_config(cfg: RunConfig, case: str) -> RunConfig:
-    """The run configuration for one case: SRTA trains and is evaluated with a single UAV, and trains with
-    ``srta.training``'s overrides."""
-    if case != "srta":
-        return cfg
-    scales = [f"{s.n_tasks}x1" for s in parse_scales(",".join(cfg.evaluation.scales))]
-    return cfg.model_copy(update={"training": cfg.case_training("srta"),
-                                  "evaluation": cfg.evaluation.model_copy(update={"scales": scales})})
 
 
 @flow(name="train-policies", log_prints=True)
@@ -139,7 +128,7 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     out = Path(out_dir)
     costs, designs = [], []
     tables: dict[str, list[pd.DataFrame]] = {"evaluation": [], "teams": [], "generalization": []}
-    case_cfgs = {case: case_config(cfg, case) for case in CASES}
+    case_cfgs = {case: cfg.for_case(case) for case in CASES}
     training = with_executor(train_policies, cfg.execution, cfg.training.executor)
     seeds = cfg.training_seeds()
 

@@ -238,14 +238,23 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
             read_table(default / "training_history.parquet", "training_history"))
     table = read_table(run / "ablations" / "ablations.parquet", "ablations")
     assert set(table["policy"]) == {DEFAULT, "gae-0.95", "paper-network", "self-improvement", "nearest"}
+    # the single robot's co-design: its own folder, its boundary, one UAV, the MRTA ablation left alone
+    before = (run / "ablations" / "ablations.parquet").stat().st_mtime_ns
+    assert main(["ablate", "--run", str(run), "--case", "srta", "--variants", "gae-0.95", "--seeds", "2"]) == 0
+    single = read_table(run / "ablations-srta" / "ablations.parquet", "ablations")
+    assert set(single["policy"]) == {DEFAULT, "gae-0.95", "nearest"} and set(single["n_uavs"]) == {1}
+    assert (run / "ablations-srta" / "gae-0.95" / "seed-1" / "gae-0.95").is_dir()
+    assert (run / "ablations" / "ablations.parquet").stat().st_mtime_ns == before
+    report = (run / "report.md").read_text()
+    assert "## Ablations (docs/ablations.md)" in report and "## Ablations of the SRTA co-design" in report
 
 
-def _fake_run(folder, **training):
-    """A run folder with config.yaml and an MRTA boundary file, but no trained co-design."""
+def _fake_run(folder, case: str = "mrta", **training):
+    """A run folder with config.yaml and ``case``'s boundary file, but no trained co-design."""
     cfg = resolve_config("smoke", None, {"training": training})
-    (folder / "mrta").mkdir(parents=True)
+    (folder / case).mkdir(parents=True)
     (folder / "config.yaml").write_text(cfg.to_yaml())
-    (folder / "mrta" / "boundary.json").write_text("{}")
+    (folder / case / "boundary.json").write_text("{}")
     return folder
 
 
@@ -267,6 +276,25 @@ def test_ablate_refuses_a_run_without_codesign_or_a_variant_that_changes_nothing
     assert main(["ablate", "--run", str(improved)]) == 2  # all variants: the one it holds is left out
     assert "no co-design training in" in capsys.readouterr().err
     assert not any((folder / "ablations").exists() for folder in (run, tuned, improved))
+    # the single robot's ablation reads its own boundary and trainings
+    assert main(["ablate", "--run", str(run), "--case", "srta"]) == 2
+    assert "no SRTA boundary yet" in capsys.readouterr().err
+    single = _fake_run(tmp_path / "single", "srta")
+    assert main(["ablate", "--run", str(single), "--case", "srta", "--variants", "gae-0.95"]) == 2
+    assert f"{single / 'srta' / 'seed-0' / 'codesign'}" in capsys.readouterr().err
+    assert not (single / "ablations-srta").exists()
+
+
+def test_the_single_robot_plan_reuses_its_own_co_design(tmp_path):
+    from codesign_core.learning.ablation import ablation_folder
+
+    plan = training_plan(tmp_path, ["gae-0.95"], [0, 1], [0], case="srta")
+    assert [item.folder for item in plan] == [
+        tmp_path / "srta" / "seed-0" / "codesign", tmp_path / "ablations-srta" / "default" / "seed-1" / "codesign",
+        tmp_path / "ablations-srta" / "gae-0.95" / "seed-0" / "gae-0.95",
+        tmp_path / "ablations-srta" / "gae-0.95" / "seed-1" / "gae-0.95"]
+    assert [item.reused for item in plan] == [True, False, False, False]
+    assert ablation_folder(tmp_path) == tmp_path / "ablations"
 
 
 def test_every_variant_is_compared_with_nearest_feasible_flying_its_own_talents():

@@ -222,10 +222,9 @@ def test_codesign_train_adds_rounds_to_a_finished_training_with_a_warm_start(pre
 def test_the_single_robot_may_train_with_settings_of_its_own_and_the_report_says_so():
     from codesign_core.config import resolve_config
     from codesign_core.reporting.report import _single_robot_training
-    from flows.reproduce import case_config
 
     cfg = resolve_config("smoke", overrides={"srta": {"training": {"self_improvement_rounds": 3, "n_uavs": 4}}})
-    srta, mrta = case_config(cfg, "srta").training, case_config(cfg, "mrta").training
+    srta, mrta = cfg.for_case("srta").training, cfg.for_case("mrta").training
     assert (srta.self_improvement_rounds, srta.n_uavs) == (3, 1) and mrta.self_improvement_rounds == 0
     assert "`self_improvement_rounds: 3`" in _single_robot_training(cfg.model_dump(mode="json"))
     assert _single_robot_training(resolve_config("smoke").model_dump(mode="json")) == ""

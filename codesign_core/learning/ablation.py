@@ -189,21 +189,27 @@ class PlannedTraining:
     reused: bool
 
 
+def ablation_folder(run_dir: Path, case: str = "mrta") -> Path:
+    """Where the ablations of ``case``'s co-design live in a run folder: ``RUN/ablations`` for MRTA (the
+    first case ablated, so older runs keep their folder), ``RUN/ablations-srta`` for SRTA."""
+    return Path(run_dir) / ("ablations" if case == "mrta" else f"ablations-{case}")
+
+
 def training_plan(run_dir: Path, variants: list[str], seeds: list[int], run_training_seeds: list[int],
-                  same_budget: bool = True) -> list[PlannedTraining]:
+                  same_budget: bool = True, case: str = "mrta") -> list[PlannedTraining]:
     """Where each (variant, seed) training lives, the default first, and each variant that another one
     continues (:attr:`Variant.continues`) before it, asked for or not.
 
     The default variant of a seed the run trained, at the run's own settings (``same_budget``), is the
-    run's co-design ``RUN/mrta/seed-<s>/codesign`` (reused, not retrained); any other default seed is
-    trained into ``RUN/ablations/default/seed-<s>/codesign``. Variant ``v`` lives in
-    ``RUN/ablations/<v>/seed-<s>/<v>``, so each folder's name is its evaluation label (``codesign`` for the
+    run's co-design ``RUN/<case>/seed-<s>/codesign`` (reused, not retrained); any other default seed is
+    trained into ``ABL/default/seed-<s>/codesign``, ``ABL`` being :func:`ablation_folder`. Variant ``v``
+    lives in ``ABL/<v>/seed-<s>/<v>``, so each folder's name is its evaluation label (``codesign`` for the
     default)."""
-    run_dir, out = Path(run_dir), Path(run_dir) / "ablations"
+    run_dir, out = Path(run_dir), ablation_folder(run_dir, case)
     plan = []
     for seed in seeds:
         if same_budget and seed in run_training_seeds:
-            plan.append(PlannedTraining(DEFAULT, seed, seed_folder(run_dir / "mrta", seed) / CODESIGN_LABEL, True))
+            plan.append(PlannedTraining(DEFAULT, seed, seed_folder(run_dir / case, seed) / CODESIGN_LABEL, True))
         else:
             plan.append(PlannedTraining(DEFAULT, seed, seed_folder(out / DEFAULT, seed) / CODESIGN_LABEL, False))
     continued = [VARIANTS[name].continues for name in variants]

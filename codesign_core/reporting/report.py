@@ -29,6 +29,7 @@ from codesign_core.evaluation.landscape import landscape_over_scales, share_of_g
 from codesign_core.evaluation.policies import LEARNED_KINDS
 from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
 from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
+from codesign_core.learning.ablation import ablation_folder
 from codesign_core.learning.checkpoint import SELF_IMPROVEMENT_RECORD
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
@@ -120,8 +121,10 @@ class RunResults:
     cases: list[str] = field(default_factory=list)
     nested: pd.DataFrame | None = None  # from `codesign nested`, if it ran
     nested_summary: dict | None = None
-    ablations: pd.DataFrame | None = None  # from `codesign ablate`, if it ran: its evaluation rows
-    ablation_comparison: pd.DataFrame | None = None  # and their comparison (codesign_core.learning.ablation)
+    # from `codesign ablate`, per case it ran for: its evaluation rows, and their comparison
+    # (codesign_core.learning.ablation)
+    ablations: dict[str, pd.DataFrame] = field(default_factory=dict)
+    ablation_comparison: dict[str, pd.DataFrame] = field(default_factory=dict)
     generalization: pd.DataFrame | None = None  # evaluation rows at evaluation.generalization_scales, if any
     teams: pd.DataFrame | None = None  # nearest-feasible flying each baseline's talents (codesign_core.reporting.teams)
     landscapes: dict[str, pd.DataFrame] = field(default_factory=dict)  # case -> its talent landscape, if any
@@ -193,8 +196,9 @@ def load_run(folder: Path) -> RunResults:
         missing = [key for key in NESTED_SUMMARY_KEYS if key not in run.nested_summary]
         if missing:
             raise ReportInputError(f"{summary_path} lacks {', '.join(missing)}")
-    if (folder / "ablations" / "ablations.parquet").is_file():
-        run.ablations, run.ablation_comparison = load_ablations(folder)
+    for case in CASES:
+        if (ablation_folder(folder, case) / "ablations.parquet").is_file():
+            run.ablations[case], run.ablation_comparison[case] = load_ablations(folder, case)
     for case in cases:
         if (folder / case / "landscape.parquet").is_file():
             run.landscapes[case] = _read(folder / case / "landscape.parquet", "landscape")
@@ -204,13 +208,14 @@ def load_run(folder: Path) -> RunResults:
     return run
 
 
-def load_ablations(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """``RUN/ablations/ablations.parquet`` (from `codesign ablate`) and its comparison
+def load_ablations(folder: Path, case: str = "mrta") -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``ablations.parquet`` of ``case`` (from `codesign ablate`, in ``RUN/ablations`` for MRTA,
+    ``RUN/ablations-srta`` for SRTA) and its comparison
     (:func:`codesign_core.learning.ablation.ablation_comparison`); :class:`ReportInputError` for a table that lacks
     a column or cannot be compared (a variant on other seeds or instances than the default's)."""
     from codesign_core.learning.ablation import ablation_comparison
 
-    path = Path(folder) / "ablations" / "ablations.parquet"
+    path = ablation_folder(folder, case) / "ablations.parquet"
     table = _read(path, "ablations")
     try:
         return table, ablation_comparison(table)
@@ -698,8 +703,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         lines += _generalization_markdown(generalization_table(run.generalization, seed=seed))
     if run.nested is not None and run.nested_summary is not None:
         lines += _nested_markdown(run.nested, run.nested_summary)
-    if run.ablation_comparison is not None:
-        lines += _ablation_markdown(run.ablation_comparison)
+    for case, comparison in run.ablation_comparison.items():
+        lines += _ablation_markdown(comparison, case)
     lines += ["## Compute cost (paper section 4.G)", "",
               ("Wall time of each stage on this machine, as the flow measured it; stages that train both "
               "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti."),
@@ -821,7 +826,7 @@ def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
             _markdown_table(shown), ""]
 
 
-def _ablation_markdown(table: pd.DataFrame) -> list[str]:
+def _ablation_markdown(table: pd.DataFrame, case: str = "mrta") -> list[str]:
     def interval(m: float, lo: float, hi: float, form: str) -> str:
         return "" if not np.isfinite(m) else f"{m:{form}} [{lo:{form}}, {hi:{form}}]"
 
@@ -836,9 +841,11 @@ def _ablation_markdown(table: pd.DataFrame) -> list[str]:
         "variant minus nearest-feasible on its team [95 % CI]": [interval(*v, "+.3f") for v in zip(
             table["minus_nearest"], table["minus_nearest_low"], table["minus_nearest_high"])]})
     instances = int(table["pairs"].max() // max(int(table["seeds"].max()), 1))
-    return ["## Ablations (docs/ablations.md)", "",
-            (f"The MRTA co-design retrained with one setting changed, {int(table['seeds'].min())} training seed(s) "
-             f"per variant, every variant on the same {instances} evaluation instances "
+    title = "## Ablations (docs/ablations.md)" if case == "mrta" else f"## Ablations of the {case.upper()} co-design"
+    return [title, "",
+            (f"The {case.upper()} co-design retrained with one setting changed, "
+             f"{int(table['seeds'].min())} training seed(s) per variant, every variant on the same {instances} "
+             "evaluation instances "
              f"({int(table['cells'].iloc[0])} scales). IQM and mean over seeds and scales with stratified-bootstrap "
              "intervals over seeds; *default minus variant* and *minus nearest-feasible* (the greedy rule flying "
              "the variant's own learned talents) are paired by training seed and instance (bootstrap over "
@@ -924,8 +931,8 @@ def write_report(run: RunResults, seed: int = 0) -> dict[str, Path]:
             check_table(history, "training_history", folder / "training_history.parquet")
     if run.nested is not None:
         check_table(run.nested, "nested", run.folder / "nested" / "nested.parquet")
-    if run.ablations is not None:
-        check_table(run.ablations, "ablations", run.folder / "ablations" / "ablations.parquet")
+    for case, ablations in run.ablations.items():
+        check_table(ablations, "ablations", ablation_folder(run.folder, case) / "ablations.parquet")
     figures = write_figures(run)
     text = report_markdown(run, figures, seed)
     atomic_write_text(run.folder / "report.md", text)
