@@ -74,6 +74,8 @@ class BoundsConfig(_Strict):
 
 CAPACITY_DEGREE_HELP = "degree of the capacity surface f_S(range, speed); 2 = the paper's quadratic"
 CAPACITY_QUANTILE_HELP = "fit f_S to this quantile of capacity instead of least squares (null = the paper)"
+CAPACITY_MODEL_HELP = ("how decoded capacity is read: surface = f_S floored (the paper); front_envelope = the most "
+                       "packages of a Pareto design with no less range and speed (exact on the front; docs/pareto.md)")
 
 
 class MrtaCaseConfig(_Strict):
@@ -82,6 +84,7 @@ class MrtaCaseConfig(_Strict):
     bounds: BoundsConfig | None = None
     capacity_degree: int = Field(2, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
     capacity_quantile: float | None = Field(None, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
+    capacity_model: Literal["surface", "front_envelope"] = Field("surface", description=CAPACITY_MODEL_HELP)
 
 
 class SrtaCaseConfig(_Strict):
@@ -94,6 +97,7 @@ class SrtaCaseConfig(_Strict):
     # front. A quartic fitted to the lower quartile keeps them achievable (docs/pareto.md).
     capacity_degree: int = Field(4, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
     capacity_quantile: float | None = Field(0.25, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
+    capacity_model: Literal["surface", "front_envelope"] = Field("surface", description=CAPACITY_MODEL_HELP)
     training: dict[str, Any] = Field(default_factory=dict, description=(
         "settings of the training section that differ for the single robot's trainings (its n_uavs is 1 "
         "regardless), e.g. more self-improvement rounds; checked as the training section is"))

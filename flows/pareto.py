@@ -30,7 +30,8 @@ def talent_pareto(cfg: RunConfig, case: str, out_dir: str) -> dict[str, str]:
     ]
     pareto = merge_pareto([future.result() for future in futures])
     case_cfg = getattr(cfg, case)
-    surface = {"capacity_degree": case_cfg.capacity_degree, "capacity_quantile": case_cfg.capacity_quantile}
+    surface = {"capacity_degree": case_cfg.capacity_degree, "capacity_quantile": case_cfg.capacity_quantile,
+               "capacity_model": case_cfg.capacity_model}
     boundary = fit_talent_boundary(pareto, cfg.boundary.model_dump(mode="json"), surface, cfg.case_seed(case), case)
     paths = write_pareto_outputs(pareto, boundary, out_dir, case)
     print(

@@ -45,7 +45,7 @@ def merge_pareto(populations: list[pd.DataFrame]) -> pd.DataFrame:
 def fit_talent_boundary(pareto: pd.DataFrame, boundary: dict, surface: dict, seed: int, case: str) -> dict:
     """Fit range bounds, speed quantile band and capacity surface; returns the JSON-ready dict.
 
-    ``surface`` holds the case's ``capacity_degree`` and ``capacity_quantile``.
+    ``surface`` holds the case's ``capacity_degree``, ``capacity_quantile`` and ``capacity_model``.
     """
     fitted = fit_boundary(
         pareto,
@@ -53,6 +53,7 @@ def fit_talent_boundary(pareto: pd.DataFrame, boundary: dict, surface: dict, see
         speed_degree=boundary["speed_degree"],
         capacity_degree=surface["capacity_degree"],
         capacity_quantile=surface["capacity_quantile"],
+        capacity_model=surface.get("capacity_model", "surface"),
         beyond_front_samples=boundary["beyond_front_samples"],
         seed=seed,
         case=case,

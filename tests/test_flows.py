@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import yaml
 
 from codesign_core.io import read_table
@@ -31,6 +33,18 @@ def test_pareto_command_writes_outputs_and_resolved_config(prefect_api, tmp_path
     assert main(["pareto", "--preset", "smoke", "--out", str(again), "--runs", "3", "--seed", "4"]) == 0
     assert read_table(again / "pareto.parquet", table="pareto").equals(pareto)
     assert (again / "boundary.json").read_text() == (out / "boundary.json").read_text()
+    assert "capacity_envelope" not in json.loads((out / "boundary.json").read_text())  # the paper's surface
+    # the front-envelope decoder: the same front, its points in the boundary, every one decoded exactly
+    envelope_yaml = tmp_path / "envelope.yaml"
+    envelope_yaml.write_text("mrta: {capacity_model: front_envelope}\n")
+    envelope = tmp_path / "envelope"
+    assert main(["pareto", "--preset", "smoke", "--out", str(envelope), "--runs", "3", "--seed", "4",
+                 "--config", str(envelope_yaml)]) == 0
+    assert read_table(envelope / "pareto.parquet", table="pareto").equals(pareto)
+    boundary = TalentBoundary.load(envelope / "boundary.json")
+    assert len(boundary.capacity_envelope) == len(pareto)
+    assert (boundary.decoded_capacity(pareto["range_km"].to_numpy(), pareto["speed_kmh"].to_numpy())
+            == pareto["capacity"].to_numpy()).all()
 
 
 def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, monkeypatch, capsys):

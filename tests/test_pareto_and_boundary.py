@@ -117,6 +117,36 @@ def test_mrta_decoded_talents_stay_on_the_front(paper_budget_fronts):
     assert 0.8 <= inside <= 0.95  # a 5-95 % band holds ~90 % of the points
 
 
+def test_the_front_envelope_decodes_every_pareto_point_exactly_and_only_achievable_capacity(
+        paper_budget_fronts, tmp_path):
+    from codesign_core.talents.pareto import beyond_front_mask
+
+    front = paper_budget_fronts["mrta"]
+    surface = fit_boundary(front, beyond_front_samples=2000)
+    envelope = fit_boundary(front, beyond_front_samples=2000, capacity_model="front_envelope")
+    assert (surface.capacity_model, envelope.capacity_model) == ("surface", "front_envelope")
+    r, v, c = (front[k].to_numpy() for k in ("range_km", "speed_kmh", "capacity"))
+    assert (envelope.decoded_capacity(r, v) == c).all()  # the floored surface misses a package on many
+    assert (surface.decoded_capacity(r, v) < c).mean() > 0.2
+    # wherever a Pareto design covers (R, v), the decoded talents are no better than that design's
+    y = np.random.default_rng(1).uniform(size=(3000, 2))
+    talents = envelope.decode(y)
+    points = np.column_stack([talents["range_km"], talents["speed_kmh"], talents["capacity"]])
+    covered = ((r[None] >= points[:, :1]) & (v[None] >= points[:, 1:2])).any(axis=1)
+    assert covered.mean() > 0.5 and not beyond_front_mask(points[covered], front[["range_km", "speed_kmh",
+                                                                                  "capacity"]].to_numpy()).any()
+    # the points travel in boundary.json, and a broken one is refused on reading
+    envelope.save(tmp_path / "boundary.json")
+    assert TalentBoundary.load(tmp_path / "boundary.json") == envelope
+    data = json.loads((tmp_path / "boundary.json").read_text())
+    data["capacity_envelope"]["points"][0][2] = 2.5
+    (tmp_path / "broken.json").write_text(json.dumps(data))
+    with pytest.raises(CorruptFileError, match="capacity_envelope"):
+        TalentBoundary.load(tmp_path / "broken.json")
+    with pytest.raises(ValueError, match="capacity model"):
+        fit_boundary(front, capacity_model="convex-hull")
+
+
 def test_srta_boundary_with_its_lower_quartile_quartic_surface(paper_budget_fronts):
     from codesign_core.config import SrtaCaseConfig
 

@@ -17,6 +17,17 @@ Decoder (paper eq. 7-8), for network outputs ``y = (y1, y2)`` in [0, 1]^2::
     C = clip(floor(f_S(R, v)), C_min, C_max)
 
 Capacity is rounded *down* so a decoded design never carries more packages than the surface promises.
+
+The floor costs capacity wherever the front lies above the surface: on a least-squares fit about half of
+the Pareto points carry one package more than the decoder gives at their own (R, v). The optional
+**front envelope** (``capacity_model="front_envelope"``, not the paper's) decodes instead the most packages
+any Pareto design offers at no less range and speed::
+
+    C = max { C_i : R_i >= R and v_i >= v }     (the surface's C where no Pareto point qualifies)
+
+which is exact at every Pareto point (a larger C_i there would dominate it) and achievable everywhere a
+Pareto point qualifies (that design carries C at range >= R and speed >= v). The file then stores the
+Pareto points' talents.
 """
 
 from __future__ import annotations
@@ -46,6 +57,8 @@ from codesign_core.limits import MAX_CAPACITY, MAX_RANGE_KM, MAX_SPEED_KMH, is_w
 from codesign_core.talents.pareto import beyond_front_mask
 from codesign_core.vocabulary import TALENT_COLUMNS, talent_array
 
+#: how decoded capacity is read: the surface floored (the paper), or the front's envelope (see above)
+CAPACITY_MODELS: tuple[str, ...] = ("surface", "front_envelope")
 #: relative depths at which the beyond-front share is also reported (see :func:`measure_beyond_front`)
 BEYOND_DEPTHS: tuple[float, ...] = (0.01, 0.05)
 
@@ -100,6 +113,8 @@ class TalentBoundary:
     beyond_front_samples: int = 0
     n_pareto_points: int = 0
     case: str = "mrta"
+    # the front envelope's points (range km, speed km/h, capacity); empty: the surface decodes capacity
+    capacity_envelope: tuple[tuple[float, float, int], ...] = ()
 
     # ------------------------------------------------------------------ model
     def speed_band(self, range_km: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -111,6 +126,23 @@ class TalentBoundary:
     def capacity_surface(self, range_km: np.ndarray, speed_kmh: np.ndarray) -> np.ndarray:
         """f_S(R, v): the continuous capacity predicted by the quadratic surface."""
         return capacity_features(range_km, speed_kmh, self.capacity_degree) @ np.asarray(self.capacity_coef)
+
+    @property
+    def capacity_model(self) -> str:
+        """``front_envelope`` when the boundary holds envelope points, else ``surface`` (the paper)."""
+        return "front_envelope" if self.capacity_envelope else "surface"
+
+    def decoded_capacity(self, range_km: np.ndarray, speed_kmh: np.ndarray) -> np.ndarray:
+        """Whole packages (int64) at ``range_km`` x ``speed_kmh`` (same shape, (n,)): the surface floored
+        (paper eq. 8), or with the front envelope the most any Pareto design offers at no less range and
+        speed (the floored surface where none does); clipped to [capacity_min, capacity_max]."""
+        capacity = np.floor(self.capacity_surface(range_km, speed_kmh))
+        if self.capacity_envelope:
+            front = np.asarray(self.capacity_envelope, dtype=float)  # (m, 3)
+            covers = (front[None, :, 0] >= range_km[:, None]) & (front[None, :, 1] >= speed_kmh[:, None])
+            offered = np.where(covers, front[None, :, 2], -np.inf).max(axis=1)
+            capacity = np.where(np.isfinite(offered), offered, capacity)
+        return np.clip(capacity, self.capacity_min, self.capacity_max).astype(np.int64)
 
     def decode(self, y: np.ndarray) -> dict[str, np.ndarray]:
         """Paper eq. 7-8: ``y`` of shape (n, 2) in [0, 1]^2 -> talents.
@@ -128,9 +160,7 @@ class TalentBoundary:
         range_km = y[:, 0] * (self.range_max_km - self.range_min_km) + self.range_min_km
         lower, upper = self.speed_band(range_km)
         speed_kmh = y[:, 1] * (upper - lower) + lower
-        capacity = np.floor(self.capacity_surface(range_km, speed_kmh))
-        capacity = np.clip(capacity, self.capacity_min, self.capacity_max).astype(np.int64)
-        return {"range_km": range_km, "speed_kmh": speed_kmh, "capacity": capacity}
+        return {"range_km": range_km, "speed_kmh": speed_kmh, "capacity": self.decoded_capacity(range_km, speed_kmh)}
 
     def within(self, talents: np.ndarray) -> np.ndarray:
         """Whether talent vectors (n, 3) lie in the region the decoder can produce: range within the
@@ -138,13 +168,17 @@ class TalentBoundary:
         talents = np.atleast_2d(np.asarray(talents, dtype=float))
         r, v, c = talents[:, 0], talents[:, 1], talents[:, 2]
         lower, upper = self.speed_band(r)
-        decoded = np.clip(np.floor(self.capacity_surface(r, v)), self.capacity_min, self.capacity_max)
+        decoded = self.decoded_capacity(r, v)
         return (r >= self.range_min_km) & (r <= self.range_max_km) & (v >= lower) & (v <= upper) & (c <= decoded)
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:
-        """The layout of ``boundary.json`` (:class:`BoundaryFile`), written as it is, unchecked."""
-        return BoundaryFile.from_boundary(self).model_dump()
+        """The layout of ``boundary.json`` (:class:`BoundaryFile`), written as it is, unchecked; the
+        ``capacity_envelope`` section only with the front-envelope decoder."""
+        data = BoundaryFile.from_boundary(self).model_dump()
+        if data["capacity_envelope"] is None:
+            del data["capacity_envelope"]
+        return data
 
     def save(self, path: str | Path) -> None:
         """Write the boundary as JSON, atomically."""
@@ -227,6 +261,19 @@ class CapacitySection(_Section):
     decode: str  # descriptive: written, not read
 
 
+class EnvelopeSection(_Section):
+    """``capacity_envelope``: the Pareto points' talents the front-envelope decoder reads, one
+    ``[range km, speed km/h, capacity]`` per point (docs/pareto.md)."""
+
+    definition: str  # descriptive: written, not read
+    points: Annotated[list[tuple[RangeKm, Annotated[float, Field(gt=0.0, le=MAX_SPEED_KMH)],
+                                 Annotated[Whole, Field(ge=1, le=MAX_CAPACITY)]]], Field(min_length=1)]
+
+
+ENVELOPE_DEFINITION = ("decoded capacity at (R, v): the most packages of a Pareto point with range >= R and "
+                       "speed >= v (the floored surface where none has)")
+
+
 class BeyondFrontSection(_Section):
     """``beyond_front``: the shares measured by :func:`measure_beyond_front` (NaN: not measured)."""
 
@@ -254,6 +301,7 @@ class BoundaryFile(_Section):
     range_km: RangeSection
     speed_band: SpeedBandSection
     capacity_surface: CapacitySection
+    capacity_envelope: EnvelopeSection | None = None  # the front-envelope decoder; absent: the surface's
     beyond_front: BeyondFrontSection
 
     @model_validator(mode="before")
@@ -325,6 +373,8 @@ class BoundaryFile(_Section):
             beyond_front_samples=beyond.samples,
             n_pareto_points=self.n_pareto_points,
             case=self.case,
+            capacity_envelope=() if self.capacity_envelope is None else tuple(
+                (float(r), float(v), int(c)) for r, v, c in self.capacity_envelope.points),
         )
 
     @classmethod
@@ -354,8 +404,11 @@ class BoundaryFile(_Section):
                 r2=b.capacity_r2,
                 min=b.capacity_min,
                 max=b.capacity_max,
-                decode="floor, clipped to [min, max]",
+                decode="floor, clipped to [min, max]" if not b.capacity_envelope else
+                "where no Pareto point has range >= R and speed >= v: floor, clipped to [min, max]",
             ),
+            capacity_envelope=None if not b.capacity_envelope else EnvelopeSection.model_construct(
+                definition=ENVELOPE_DEFINITION, points=[tuple(point) for point in b.capacity_envelope]),
             beyond_front=BeyondFrontSection.model_construct(
                 definition=BEYOND_FRONT_DEFINITION,
                 samples=b.beyond_front_samples,
@@ -375,11 +428,14 @@ def fit_boundary(
     beyond_front_samples: int = 10_000,
     seed: int = 0,
     case: str = "mrta",
+    capacity_model: str = "surface",
 ) -> TalentBoundary:
     """Fit the boundary model to Pareto points (columns ``range_km``, ``speed_kmh``, ``capacity``).
 
-    The beyond-front shares are measured on ``beyond_front_samples`` uniform draws of ``y`` in [0, 1]^2
-    (seeded), see :func:`measure_beyond_front`.
+    ``capacity_model``: ``surface`` (the paper) or ``front_envelope`` (the boundary keeps the points'
+    talents and decodes capacity from them; the surface is still fitted, for points no Pareto point
+    covers). The beyond-front shares are measured on ``beyond_front_samples`` uniform draws of ``y`` in
+    [0, 1]^2 (seeded), see :func:`measure_beyond_front`.
     """
     from sklearn.linear_model import LinearRegression, QuantileRegressor
     from sklearn.metrics import r2_score
@@ -393,6 +449,8 @@ def fit_boundary(
         raise ValueError(f"capacity quantile must lie in (0, 1), got {capacity_quantile}")
     if not 1 <= capacity_degree <= 6:
         raise ValueError(f"capacity surface degree must lie in 1..6, got {capacity_degree}")
+    if capacity_model not in CAPACITY_MODELS:
+        raise ValueError(f"capacity model must be one of {', '.join(CAPACITY_MODELS)}, got {capacity_model!r}")
     if len(pareto) < 2 * (speed_degree + 1) or len(pareto) < len(capacity_exponents(capacity_degree)) + 1:
         raise ValueError(f"too few Pareto points ({len(pareto)}) to fit the boundary model")
     r = pareto["range_km"].to_numpy(float)
@@ -430,6 +488,8 @@ def fit_boundary(
         capacity_quantile=None if capacity_quantile is None else float(capacity_quantile),
         n_pareto_points=len(pareto),
         case=case,
+        capacity_envelope=() if capacity_model == "surface" else tuple(
+            (float(a), float(b), int(c)) for a, b, c in zip(r, v, cap)),
     )
     shares = measure_beyond_front(boundary, pareto, beyond_front_samples, seed)
     return dataclasses.replace(boundary, beyond_front_fraction=shares[0], beyond_front_deep=tuple(shares[1:]),
