@@ -19,7 +19,7 @@ deployments:
     work_pool: { name: codesign }
 
   - name: quick-on-demand
-    description: Shows the paper's effect in about 3 hours on 2 cores.
+    description: Shows the paper's effect in about 4 hours on 2 cores.
     entrypoint: flows/reproduce.py:reproduce_preset
     parameters: { preset: quick, out_dir: runs/quick-on-demand }
     concurrency_limit: 1

@@ -16,7 +16,7 @@ FLOW_NAME = "reproduce-preset"
 PAPER_CRON = "0 2 * * 0"  # Sundays 02:00 UTC
 DEPLOYMENTS = {
     "smoke-on-demand": ("smoke", None, "Every stage at tiny budgets (a few minutes): checks the set-up."),
-    "quick-on-demand": ("quick", None, "Shows the paper's effect in about 3 hours on 2 cores."),
+    "quick-on-demand": ("quick", None, "Shows the paper's effect in about 4 hours on 2 cores."),
     "paper-weekly": ("paper", PAPER_CRON, "The paper's budgets, every Sunday 02:00 UTC."),
 }
 

@@ -1,5 +1,5 @@
-# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 3 hours
-# on 2 CPU cores (estimated from its measured parts; not yet timed end to end). The Pareto stage is cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x
+# quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 4 hours
+# on 2 CPU cores (estimated from the stages of its first run; not yet timed end to end). The Pareto stage is cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x
 # 40 generations). Every learned policy (2 co-designs, 3 baselines) is trained with 3 seeds: 15 trainings of
 # 204,800 decisions (100 PPO updates; the paper: about 20M), two at a time; claims are made over seeds.
 # Evaluation: 100 unseen instances per scale (the paper: 250), the same for every policy and seed; OR-Tools,
