@@ -25,11 +25,31 @@ from codesign_core.learning.ablation import (
     variant_settings,
 )
 from codesign_core.reporting.report import ReportInputError, load_run, self_improvement_records
+from codesign_core.talents.boundary import TalentBoundary
 from flows.evaluate import evaluate_policies
 from flows.executors import on_evaluation_executor
+from tasks.pareto import fit_talent_boundary
 from tasks.report import report
 from tasks.reproduce import learned_talents
 from tasks.train import train_policy
+
+
+def variant_boundary(cfg: RunConfig, run: Path, case: str, variant: str) -> str:
+    """The boundary file ``variant`` co-designs against: the run's own, or for a variant with its own
+    ``capacity_model`` the run's front refitted with it (the case's other boundary settings unchanged) into
+    ``<ablation folder>/<variant>/boundary.json``, once."""
+    capacity_model = VARIANTS[variant].capacity_model
+    if capacity_model is None:
+        return str(run / case / "boundary.json")
+    path = ablation_folder(run, case) / variant / "boundary.json"
+    if not path.is_file():
+        case_cfg = getattr(cfg, case)
+        surface = {"capacity_degree": case_cfg.capacity_degree, "capacity_quantile": case_cfg.capacity_quantile,
+                   "capacity_model": capacity_model}
+        fitted = fit_talent_boundary(read_table(run / case / "pareto.parquet", "pareto"),
+                                     cfg.boundary.model_dump(mode="json"), surface, cfg.case_seed(case), case)
+        TalentBoundary.from_dict(fitted).save(path)
+    return str(path)
 
 
 @flow(name="ablate", log_prints=True)
@@ -45,12 +65,13 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
     run, out = Path(run_dir), ablation_folder(run_dir, case)
     plan = training_plan(run, variants, seeds, run_seeds, same_budget, case)
     settings = cfg.training.model_dump(mode="json")
-    boundary = str(run / case / "boundary.json")
+    boundaries = {name: variant_boundary(cfg, run, case, name) for name in dict.fromkeys(i.variant for i in plan)}
 
     def train_all(items: list) -> None:
         futures = [train_policy.with_options(
             task_run_name=f"train-ablation-{case}-{item.variant}-seed{item.seed}").submit(
-            variant_settings(settings, item.variant), str(item.folder), boundary, None, item.seed) for item in items]
+            variant_settings(settings, item.variant), str(item.folder), boundaries[item.variant], None, item.seed)
+            for item in items]
         for future in futures:
             future.result()
 

@@ -141,7 +141,7 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
     if not (run_dir / case / "boundary.json").is_file():
         raise UsageError(f"--run {run_dir} has no {case.upper()} boundary yet; finish `codesign run` first")
     run_training = previous.for_case(case).training.model_dump(mode="json")
-    same = unchanged_variants(run_training, names)
+    same = unchanged_variants(run_training, names, getattr(previous, case).capacity_model)
     if same and variants is None:  # all variants: those the run's own settings already hold are its default
         names = [name for name in names if name not in same]
     elif same:

@@ -45,6 +45,9 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
                                                              "imitation-ortools-no-kl", "self-improvement-k64-long",
                                                              "imitation-ortools-k64-long"]
     assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
+    # the front-envelope variant changes the boundary, not the training settings
+    assert unchanged_variants(training, ["front-envelope"]) == []
+    assert unchanged_variants(training, ["front-envelope"], capacity_model="front_envelope") == ["front-envelope"]
 
 
 def test_a_continuing_variant_changes_only_what_acts_after_the_ppo_it_continues_and_is_planned_after_it(tmp_path):
@@ -247,6 +250,18 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     assert (run / "ablations" / "ablations.parquet").stat().st_mtime_ns == before
     report = (run / "report.md").read_text()
     assert "## Ablations (docs/ablations.md)" in report and "## Ablations of the SRTA co-design" in report
+    # a variant with a boundary of its own: the run's front refitted with the front-envelope decoder
+    from codesign_core.learning.trained_policy import TrainedPolicy
+    from codesign_core.talents.boundary import TalentBoundary
+
+    variants = "gae-0.95,paper-network,self-improvement,front-envelope"
+    assert main(["ablate", "--run", str(run), "--variants", variants]) == 0
+    refitted = TalentBoundary.load(run / "ablations" / "front-envelope" / "boundary.json")
+    assert refitted.capacity_model == "front_envelope"
+    assert refitted.capacity_coef == TalentBoundary.load(run / "mrta" / "boundary.json").capacity_coef
+    trained = TrainedPolicy(run / "ablations" / "front-envelope" / "seed-0" / "front-envelope")
+    assert trained.boundary == refitted
+    assert "front-envelope" in set(read_table(run / "ablations" / "ablations.parquet", "ablations")["policy"])
 
 
 def _fake_run(folder, case: str = "mrta", **training):

@@ -64,6 +64,9 @@ class Variant:
     #: when its own overrides act only after PPO (``self_improvement_*``), so the two differ in that stage
     #: alone: the default for the self-improvement variants; None: trained from scratch
     continues: str | None = None
+    #: the boundary's capacity decoder the variant co-designs against (``codesign_core.talents.boundary``,
+    #: refitted on the run's front into the variant's folder); None: the run's own boundary
+    capacity_model: str | None = None
 
 
 _IMITATION_WARM_START = {"imitation_decisions": 65536, "imitation_epochs": 8}
@@ -140,6 +143,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "imitation-ortools-k64 with 16 rounds instead of 8", continues="imitation-ortools"),
     Variant("self-improvement-k64-e12", {**_SELF_IMPROVEMENT_K64, "self_improvement_epochs": 12},
             "self-improvement-k64 with 12 cloning epochs per round instead of 4", continues=DEFAULT),
+    Variant("front-envelope", {},
+            "the run's training against a boundary that decodes capacity from the front's envelope (the most "
+            "packages of a Pareto design with no less range and speed) instead of the floored surface "
+            "(docs/pareto.md)", capacity_model="front_envelope"),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
@@ -165,9 +172,11 @@ def variant_settings(training: dict[str, Any], name: str) -> dict[str, Any]:
     return {**training, **VARIANTS[name].overrides}
 
 
-def unchanged_variants(training: dict[str, Any], names: list[str]) -> list[str]:
-    """The variants among ``names`` whose settings equal the run's (they would only repeat the default)."""
-    return [name for name in names if variant_settings(training, name) == training]
+def unchanged_variants(training: dict[str, Any], names: list[str], capacity_model: str = "surface") -> list[str]:
+    """The variants among ``names`` whose settings equal the run's, training settings and the boundary's
+    ``capacity_model`` both (they would only repeat the default)."""
+    return [name for name in names if variant_settings(training, name) == training
+            and VARIANTS[name].capacity_model in (None, capacity_model)]
 
 
 def ablation_seeds(run_seed: int, run_seeds: int, seeds: int | None = None) -> list[int]:
