@@ -67,3 +67,18 @@ def test_self_improvement_round_benchmark_prints_both_phases():
                "--uavs", "2")
     assert out["episodes_played"] == 32 and out["kept_decisions"] > 0
     assert out["collect_s"] > 0 and out["clone_s"] > 0 and 0 <= out["greedy_completion"] <= out["best_completion"]
+
+
+def test_team_swap_flies_every_policy_on_every_team(tmp_path):
+    from benchmarks.team_swap import team_swap
+    from codesign_core.config import resolve_config
+    from codesign_core.learning.training import train
+
+    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 512})
+    train(settings, tmp_path / "a", pinned_talents=(9.4, 33.0, 3), seed=1)
+    train(settings, tmp_path / "b", pinned_talents=(8.0, 35.0, 5), seed=2)
+    rows = team_swap([str(tmp_path / "a"), str(tmp_path / "b")], "12x2", episodes=4)
+    assert len(rows) == 4 and {(r["policy"][-1], r["team"][-1]) for r in rows} == {
+        ("a", "a"), ("a", "b"), ("b", "a"), ("b", "b")}
+    assert [r["talents"] for r in rows if r["team"].endswith("b")][0] == [8.0, 35.0, 5.0]
+    assert all(0.0 <= r["completion"] <= 1.0 and r["episodes"] == 4 for r in rows)
