@@ -279,6 +279,14 @@ class TrainingConfig(_Strict):
         "split each instance's rollouts over its images under this many symmetries of the square, each "
         "image's first rollout arg-max (POMO's augmentation); 1 = the instance alone; must divide the rollouts"))
     self_improvement_epochs: int = Field(4, ge=1, le=100, description="passes over each round's kept rollouts")
+    self_improvement_talent_candidates: int = Field(0, ge=0, le=256, description=(
+        "co-design only: at the start of each round, the policy flies this many talent candidates greedily on "
+        "the round's instances (its current talents and draws around them in y), and the talent network's "
+        "mean moves to the best one (codesign_core/learning/self_improvement.py: talent_search); 0 = the "
+        "rounds keep the talents PPO learned"))
+    self_improvement_talent_spread: float = Field(0.1, gt=0.0, le=1.0, description=(
+        "the standard deviation in y (the unit square of the boundary) of the talent candidates around the "
+        "current mean, or the talent network's own std where larger"))
     self_improvement_learning_rate: float | None = Field(None, gt=0.0, le=1.0, description=(
         "the cloning's Adam learning rate; null = learning_rate"))
     checkpoint_every: int = Field(1, ge=1, le=10**6, description="updates between checkpoints")
@@ -295,6 +303,8 @@ class TrainingConfig(_Strict):
         if self.self_improvement_rollouts % self.self_improvement_symmetries:
             raise ValueError(f"self_improvement_symmetries {self.self_improvement_symmetries} must divide "
                              f"self_improvement_rollouts {self.self_improvement_rollouts}")
+        if self.self_improvement_talent_candidates == 1:
+            raise ValueError("self_improvement_talent_candidates 1 is the current team alone: use 0 (off) or >= 2")
         return self
 
     @property
@@ -312,7 +322,10 @@ class TrainingConfig(_Strict):
             inert.append("imitation_ortools_solutions")
         if self.self_improvement_rounds == 0:
             inert += ["self_improvement_instances", "self_improvement_rollouts", "self_improvement_symmetries",
-                      "self_improvement_epochs", "self_improvement_learning_rate"]
+                      "self_improvement_epochs", "self_improvement_learning_rate",
+                      "self_improvement_talent_candidates", "self_improvement_talent_spread"]
+        elif self.self_improvement_talent_candidates == 0:
+            inert.append("self_improvement_talent_spread")
         return tuple(inert)
 
 

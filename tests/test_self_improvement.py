@@ -228,3 +228,55 @@ def test_the_single_robot_may_train_with_settings_of_its_own_and_the_report_says
     assert (srta.self_improvement_rounds, srta.n_uavs) == (3, 1) and mrta.self_improvement_rounds == 0
     assert "`self_improvement_rounds: 3`" in _single_robot_training(cfg.model_dump(mode="json"))
     assert _single_robot_training(resolve_config("smoke").model_dump(mode="json")) == ""
+
+
+def test_the_talent_mean_can_be_set_exactly_and_nothing_else_moves():
+    from codesign_core.policy.talent_net import TalentNetwork
+
+    torch.manual_seed(0)
+    net = TalentNetwork()
+    before = {name: p.clone() for name, p in net.named_parameters()}
+    net.set_mean([0.25, 0.9])
+    assert torch.allclose(net.mean(), torch.tensor([0.25, 0.9]), atol=1e-6)
+    assert all(torch.equal(before[name], p) for name, p in net.named_parameters() if name != "output.bias")
+
+
+def test_a_talent_search_flies_the_candidates_and_keeps_the_best_team(tmp_path):
+    from codesign_core.config import resolve_config
+    from codesign_core.learning.self_improvement import talent_search
+    from codesign_core.learning.training import train
+
+    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 512})
+    train(settings, tmp_path / "codesign", boundary=BOUNDARY, seed=1)
+    spec, seeds = EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs)), np.arange(6)
+
+    def search():
+        policy = TrainedPolicy(tmp_path / "codesign")
+        return policy, talent_search(policy.net, spec, BOUNDARY, seeds, 6, 0.3, seed=3)
+
+    policy, found = search()
+    assert found == search()[1]  # deterministic
+    assert found["talent_greedy_best"] >= found["talent_greedy_before"]
+    assert np.allclose(policy.net.talents.mean().detach().numpy(), found["talent_y"], atol=1e-5)
+    greedy = best_rollouts(policy.net, spec, np.asarray(found["talents"]), seeds, 1, 0)
+    assert np.isclose(greedy.n_success.mean() / spec.instance.n_tasks, found["talent_greedy_best"])
+    with pytest.raises(ValueError, match="at least 2"):
+        talent_search(policy.net, spec, BOUNDARY, seeds, 1, 0.3, seed=3)
+
+
+def test_rounds_with_a_talent_search_leave_the_policy_on_the_team_they_found(tmp_path):
+    from codesign_core.config import TrainingConfig, resolve_config
+    from codesign_core.learning.training import train
+
+    settings = resolve_config("smoke").training.model_copy(update={
+        "total_decisions": 512, "self_improvement_rounds": 2, "self_improvement_instances": 6,
+        "self_improvement_rollouts": 2, "self_improvement_epochs": 1, "self_improvement_talent_candidates": 4,
+        "self_improvement_talent_spread": 0.3})
+    train(settings, tmp_path / "codesign", boundary=BOUNDARY, seed=1)
+    records = json.loads((tmp_path / "codesign" / "self_improvement.json").read_text())
+    assert [r["talent_candidates"] for r in records] == [4, 4]
+    # each round starts where the last one ended (to float32's rounding of the talent network's mean)
+    assert np.allclose(records[1]["talents_before"], records[0]["talents"], atol=1e-3)
+    assert np.allclose(TrainedPolicy(tmp_path / "codesign").talents, records[-1]["talents"], atol=1e-3)
+    with pytest.raises(ValueError, match="current team alone"):
+        TrainingConfig(self_improvement_talent_candidates=1)

@@ -13,7 +13,14 @@ optimization (Pirnay and Grimm 2024; Luo et al. 2023) and expert iteration (Anth
 2. :func:`replay_demonstrations` replays the kept sequences in the training environment (the episodes are
    deterministic given the instance, the talents and the decisions) to record the observations PPO sees.
 3. :func:`~codesign_core.learning.imitation.clone_behaviour` fits the task policy to the kept decisions and the
-   critic to their returns. The talent network is not trained: the team stays the one PPO learned.
+   critic to their returns. The talent network is not trained by the cloning.
+
+Optionally (``self_improvement_talent_candidates`` M, co-design only) a round opens with
+:func:`talent_search`, the same idea applied to the design decision: the current policy flies M teams
+greedily on the round's instances (its current talents and M - 1 draws around them in the boundary's
+unit square) and the talent network's mean moves to the best one, which the round then flies. The
+policy chooses its own team, not nearest-feasible; over the rounds this is a (1 + lambda) evolution
+strategy on the talents, with the task policy adapting to each new team in between.
 
 Deterministic for a seed and a round: instance seeds and sampling come from generators seeded from them.
 """
@@ -31,6 +38,8 @@ from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import SQUARE_SYMMETRIES, rollout_symmetries
 from codesign_core.learning.imitation import Demonstrations, clone_behaviour
 from codesign_core.learning.trained_policy import TrainedPolicy
+from codesign_core.policy.talent_net import MEAN_EDGE
+from codesign_core.vocabulary import talent_array
 
 
 @dataclass
@@ -159,16 +168,53 @@ def round_seeds(seed: int, round_index: int, instances: int) -> tuple[np.ndarray
     return rng.integers(0, 2**62, size=instances), int(state.generate_state(1)[0])
 
 
+def talent_search(net, spec: EnvSpec, boundary, seeds: np.ndarray, candidates: int, spread: float,
+                  seed: int) -> dict:
+    """Move the talent network's mean to the best of ``candidates`` (M >= 2) teams for ``net`` (an
+    ``ActorCritic``), in place; returns what it found.
+
+    The candidates in the boundary's unit square are the current mean y (2,) and M - 1 draws from a normal
+    around it, of std ``max(spread, the talent network's own std)``, clipped to [0, 1] (up to
+    :data:`~codesign_core.policy.talent_net.MEAN_EDGE`); each is decoded by
+    ``boundary`` and flown greedily on the instances of ``seeds`` (n,). The best mean completion wins, the
+    current mean on ties, so the team only moves for a measured gain on these instances. Returns
+    ``{"talent_candidates", "talents_before", "talents", "talent_y", "talent_greedy_before",
+    "talent_greedy_best"}`` (teams as [R km, v km/h, C], completions in [0, 1])."""
+    if candidates < 2:
+        raise ValueError(f"a talent search needs at least 2 candidates, got {candidates}")
+    mean = net.talents.mean().detach().cpu().numpy().astype(float)
+    std = np.maximum(net.talents.log_std.exp().detach().cpu().numpy().astype(float), spread)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A1E]))
+    ys = np.vstack([mean[None], mean + std * rng.standard_normal((candidates - 1, 2))])
+    ys = np.clip(ys, MEAN_EDGE, 1.0 - MEAN_EDGE)  # where the talent network's mean can be put
+    teams = talent_array(boundary.decode(ys))
+    with torch.no_grad():
+        completion = np.array([best_rollouts(net, spec, team, seeds, 1, seed).n_success.mean()
+                               for team in teams]) / spec.instance.n_tasks
+    best = int(np.argmax(completion))  # the first maximum: the current mean wins ties
+    net.talents.set_mean(ys[best])
+    return {"talent_candidates": int(candidates), "talents_before": teams[0].tolist(),
+            "talents": teams[best].tolist(), "talent_y": ys[best].tolist(),
+            "talent_greedy_before": float(completion[0]), "talent_greedy_best": float(completion[best])}
+
+
 def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_index: int, *, instances: int,
                            rollouts: int, epochs: int, batch_size: int, learning_rate: float,
-                           seed: int = 0, symmetries: int = 1) -> dict:
+                           seed: int = 0, symmetries: int = 1, boundary=None, talent_candidates: int = 0,
+                           talent_spread: float = 0.1) -> dict:
     """One round on ``policy`` (a :class:`~codesign_core.policy.sb3_policy.TalentInfusedPolicy`, trained in
     place) flying ``talents`` (3,); returns its record (a row of ``self_improvement.json``): the greedy and the
     kept rollouts' mean completion on the round's instances (before the round's cloning), the cloning's fit,
-    and wall seconds."""
+    and wall seconds. With ``talent_candidates`` (and the co-design's ``boundary``) the round first moves the
+    team (:func:`talent_search`, on the round's instances) and flies the new one; the record then holds the
+    search's findings too."""
     start = time.perf_counter()
     seeds, sampling_seed = round_seeds(seed, round_index, instances)
     policy.set_training_mode(False)
+    search = {}
+    if talent_candidates and boundary is not None:
+        search = talent_search(policy.net, spec, boundary, seeds, talent_candidates, talent_spread, sampling_seed)
+        talents = np.asarray(search["talents"], dtype=float)
     with torch.no_grad():
         best = best_rollouts(policy.net, spec, talents, seeds, rollouts, sampling_seed, symmetries)
     demonstrations = replay_demonstrations(spec, talents, best)
@@ -181,5 +227,5 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
             "best_completion": float(np.mean(best.n_success / n_tasks)),
             "improved_instances": int(np.sum(best.n_success > best.greedy_success)),
             "decisions": len(demonstrations), "epochs": int(epochs), "learning_rate": float(learning_rate),
-            **{key: float(value) for key, value in fit.items()},
+            **{key: float(value) for key, value in fit.items()}, **search,
             "collect_s": collected - start, "wall_s": time.perf_counter() - start}

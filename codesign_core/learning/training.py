@@ -285,7 +285,10 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
             rollouts=settings.self_improvement_rollouts, epochs=settings.self_improvement_epochs,
             batch_size=settings.batch_size,
             learning_rate=settings.self_improvement_learning_rate or settings.learning_rate, seed=seed,
-            symmetries=settings.self_improvement_symmetries))
+            symmetries=settings.self_improvement_symmetries, boundary=boundary,
+            talent_candidates=settings.self_improvement_talent_candidates,
+            talent_spread=settings.self_improvement_talent_spread))
+        talents = flown_talents(model, boundary, pinned_talents)  # a talent search may have moved the team
         save_checkpoint(checkpoint_path(out_dir, updates), model, updates, settings,
                         {**talents_meta, "self_improvement": records})
         atomic_write_text(out_dir / SELF_IMPROVEMENT_RECORD, json.dumps(records, indent=2) + "\n")

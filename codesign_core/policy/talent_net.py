@@ -9,6 +9,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+#: how close to 0 or 1 :meth:`TalentNetwork.set_mean` may put the mean (a sigmoid reaches neither)
+MEAN_EDGE = 1e-4
+
 
 class TalentNetwork(nn.Module):
     def __init__(self, hidden: int = 16, outputs: int = 2, initial_log_std: float = -1.0):
@@ -20,6 +23,14 @@ class TalentNetwork(nn.Module):
     def mean(self) -> torch.Tensor:
         """Gaussian mean of the normalized talents, (outputs,), in [0, 1]."""
         return torch.sigmoid(self.output(self.hidden_bias))
+
+    def set_mean(self, y) -> None:
+        """Move the Gaussian mean to ``y`` (outputs,) in [0, 1] (kept :data:`MEAN_EDGE` inside, for the logit)
+        by shifting the output biases; the std and every other parameter are unchanged."""
+        with torch.no_grad():
+            target = torch.as_tensor(y, dtype=self.output.bias.dtype, device=self.output.bias.device)
+            target = target.clamp(MEAN_EDGE, 1.0 - MEAN_EDGE)
+            self.output.bias += torch.logit(target) - self.output(self.hidden_bias)
 
     def distribution(self, batch: int) -> torch.distributions.Normal:
         mean = self.mean().expand(batch, -1)

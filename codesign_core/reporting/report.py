@@ -424,10 +424,19 @@ def _self_improvement_text(records: list[dict]) -> str:
     if not records:
         return ""
     first, last = records[0], records[-1]
-    return (f" Self-improvement: {len(records)} rounds; on each round's fresh training instances the greedy "
+    text = (f" Self-improvement: {len(records)} rounds; on each round's fresh training instances the greedy "
             f"completion went from {first['greedy_completion']:.3f} to {last['greedy_completion']:.3f} (best of "
             f"{last.get('rollouts', '?')}: {first['best_completion']:.3f} to {last['best_completion']:.3f}), "
             f"{sum(r['wall_s'] for r in records):.0f} s.")
+    if "talents" in last and "talents_before" in first:
+        moved = sum(r["talents"] != r["talents_before"] for r in records)
+
+        def team(talents: list) -> str:
+            return f"({talents[0]:.2f} km, {talents[1]:.1f} km/h, {int(talents[2])})"
+
+        text += (f" Its talent search ({last['talent_candidates']} candidates a round) moved the team in {moved} "
+                 f"of them, from {team(first['talents_before'])} to {team(last['talents'])}.")
+    return text
 
 
 def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], pd.DataFrame]],
