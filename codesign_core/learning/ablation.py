@@ -143,6 +143,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "imitation-ortools-k64 with 16 rounds instead of 8", continues="imitation-ortools"),
     Variant("self-improvement-k64-e12", {**_SELF_IMPROVEMENT_K64, "self_improvement_epochs": 12},
             "self-improvement-k64 with 12 cloning epochs per round instead of 4", continues=DEFAULT),
+    Variant("talent-search", {"self_improvement_talent_candidates": 16},
+            "the default's PPO, then its self-improvement rounds each opening with a talent search: the policy "
+            "flies 16 teams around its talents (y std 0.1) greedily on the round's instances and keeps the best "
+            "(for a run whose preset self-improves)", continues=DEFAULT),
     Variant("front-envelope", {},
             "the run's training against a boundary that decodes capacity from the front's envelope (the most "
             "packages of a Pareto design with no less range and speed) instead of the floored surface "
