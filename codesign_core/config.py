@@ -191,8 +191,8 @@ class EvaluationConfig(_Strict):
     @classmethod
     def _best_of_rollouts(cls, value: int, info) -> int:
         if value == 1:
-            what = "one point is no grid" if info.field_name == "landscape_points" else "1 is the policy itself"
-            raise ValueError(f"{info.field_name}: {what}: use 0 (off) or >= 2")
+            what = "1: one point is no grid" if info.field_name == "landscape_points" else "1 is the policy itself"
+            raise ValueError(f"{info.field_name} {what}: use 0 (off) or >= 2")
         return value
 
     @field_validator("generalization_scales")

@@ -307,7 +307,7 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "evaluate: unknown executor in the config": ([*ev[:-2], "--policy", "edf", *team, "--config",
                                                       str(bad_executor)], "evaluation.executor"),
         "run: a landscape grid of one point": (["run", "--out", out, "--config", str(one_point_grid)],
-                                               "one point is no grid"),
+                                               "landscape_points 1: one point is no grid"),
         "pareto: auto is an evaluation's executor": (["pareto", "--out", out, "--executor", "auto"], "--executor"),
         "evaluate: talents without prefix": ([*ev, "--policy", "edf", "--talents", "9.4,33,3"], "9.4,33,3"),
         "evaluate: talents not numbers": ([*ev, "--policy", "edf", "--talents", "fixed:far,fast,3"], "far"),
