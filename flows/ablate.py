@@ -18,7 +18,9 @@ from codesign_core.learning.ablation import (
     ablation_comparison,
     ablation_folder,
     ablation_summary,
+    baseline_comparison,
     continue_training,
+    finished_baselines,
     label_nearest,
     label_variants,
     training_plan,
@@ -89,7 +91,9 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
     tables = []
     for seed in seeds:
         folders = [item.folder for item in plan if item.seed == seed]  # the default first
-        paths = evaluate([str(f) for f in folders], learned_talents(str(folders[0])),
+        # the run's own baselines of this seed, finished at the same settings, flying their talents
+        baselines = finished_baselines(run, case, seed, settings) if same_budget else []
+        paths = evaluate([str(f) for f in [*folders, *baselines]], learned_talents(str(folders[0])),
                          out / "evaluation" / f"seed-{seed}")
         table = label_variants(read_table(Path(paths["evaluation"]), "evaluation"))
         table.insert(0, "training_seed", seed)
@@ -109,13 +113,19 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
         wall.setdefault(item.variant, {})[item.seed] = float(history["wall_s"].iloc[-1]) + sum(
             r["wall_s"] for r in rounds)
     comparison = ablation_comparison(evaluation)  # the report's bootstrap seed (0): the same intervals
+    against = baseline_comparison(evaluation)
     summary = ablation_summary(comparison, wall, cfg.training.total_decisions)
+    summary["against_baselines"] = ablation_summary(against)["variants"]
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     for row in comparison.itertuples():
         if row.variant != "default":
             print(f"ablation {row.variant}: IQM {row.iqm:.3f} (default minus it {row.default_minus_variant:+.3f} "
                   f"[{row.difference_low:+.3f}, {row.difference_high:+.3f}], P(default better) "
                   f"{row.p_default_better:.2f}; minus nearest-feasible on its team {row.minus_nearest:+.3f})")
+    for row in against.itertuples():
+        print(f"ablation {row.variant} against {row.baseline}: {row.variant_minus_baseline:+.3f} "
+              f"[{row.difference_low:+.3f}, {row.difference_high:+.3f}] over {row.seeds} seed(s), P(better) "
+              f"{row.p_variant_better:.2f}")
     try:
         load_run(run)  # only a finished run has a report to rebuild
     except ReportInputError as exc:

@@ -208,6 +208,10 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     assert main(["run", "--preset", "smoke", "--out", str(run)]) == 0
     assert main(["ablate", "--run", str(run), "--variants", "gae-0.95"]) == 0
     table = read_table(run / "ablations" / "ablations.parquet", "ablations")
+    # the run's own baselines join on the seed the run trained them for (seed 0), flying their talents
+    baselines = {p for p in set(table["policy"]) if p.startswith("baseline-")}
+    assert len(baselines) == 2 and set(table.loc[table["policy"].isin(baselines), "training_seed"]) == {0}
+    table = table[~table["policy"].isin(baselines)]
     assert set(table["policy"]) == {DEFAULT, "gae-0.95", "nearest"} and set(table["training_seed"]) == {0, 1}
     # every variant and seed on the same instances, and nearest-feasible on each variant's team there too
     assert table.groupby(["policy", "talents_of", "training_seed"])["episode_seed"].apply(tuple).nunique() == 1
@@ -221,6 +225,7 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     assert not (run / "ablations" / "default" / "seed-0").exists()  # the run's own co-design, reused
     summary = json.loads((run / "ablations" / "summary.json").read_text())
     assert [v["variant"] for v in summary["variants"]] == [DEFAULT, "gae-0.95"]
+    assert {(v["variant"], v["seeds"]) for v in summary["against_baselines"]} == {(DEFAULT, 1), ("gae-0.95", 1)}
     assert all(v["minus_nearest"] is not None for v in summary["variants"])
     assert "## Ablations" in (run / "report.md").read_text()
     # a rerun with other variants is refused without --force; one that adds variants extends the ablation
@@ -228,7 +233,7 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     trained = (run / "ablations" / "gae-0.95" / "seed-0" / "gae-0.95" / "training_history.parquet").stat().st_mtime_ns
     assert main(["ablate", "--run", str(run), "--variants", "gae-0.95,paper-network"]) == 0
     table = read_table(run / "ablations" / "ablations.parquet", "ablations")
-    assert set(table["policy"]) == {DEFAULT, "gae-0.95", "paper-network", "nearest"}
+    assert set(table["policy"]) - baselines == {DEFAULT, "gae-0.95", "paper-network", "nearest"}
     assert (run / "ablations" / "gae-0.95" / "seed-0" / "gae-0.95" / "training_history.parquet").stat().st_mtime_ns \
         == trained  # reused, not retrained
     assert main(["ablate", "--run", str(run), "--variants", "gae-0.95"]) == 2  # dropping one is not extending
@@ -241,12 +246,13 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
         assert read_table(folder / "training_history.parquet", "training_history").equals(
             read_table(default / "training_history.parquet", "training_history"))
     table = read_table(run / "ablations" / "ablations.parquet", "ablations")
-    assert set(table["policy"]) == {DEFAULT, "gae-0.95", "paper-network", "self-improvement", "nearest"}
+    assert set(table["policy"]) - baselines == {DEFAULT, "gae-0.95", "paper-network", "self-improvement", "nearest"}
     # the single robot's co-design: its own folder, its boundary, one UAV, the MRTA ablation left alone
     before = (run / "ablations" / "ablations.parquet").stat().st_mtime_ns
     assert main(["ablate", "--run", str(run), "--case", "srta", "--variants", "gae-0.95", "--seeds", "2"]) == 0
     single = read_table(run / "ablations-srta" / "ablations.parquet", "ablations")
-    assert set(single["policy"]) == {DEFAULT, "gae-0.95", "nearest"} and set(single["n_uavs"]) == {1}
+    assert set(single["policy"]) == {DEFAULT, "gae-0.95", "nearest", "baseline-more-capacity"}
+    assert set(single["n_uavs"]) == {1}
     assert (run / "ablations-srta" / "gae-0.95" / "seed-1" / "gae-0.95").is_dir()
     assert (run / "ablations" / "ablations.parquet").stat().st_mtime_ns == before
     report = (run / "report.md").read_text()
@@ -334,3 +340,40 @@ def test_every_variant_is_compared_with_nearest_feasible_flying_its_own_talents(
     assert comparison.loc[DEFAULT, "mean"] == pytest.approx(0.75)  # the nearest rows leave the variants alone
     # without nearest rows (an older table) the columns are empty
     assert np.isnan(ablation_comparison(table, n_resamples=100).set_index("variant").loc[DEFAULT, "minus_nearest"])
+
+
+def test_every_variant_is_compared_with_the_runs_baselines_on_the_seeds_they_have():
+    from codesign_core.learning.ablation import baseline_comparison
+
+    table = _table({
+        DEFAULT: {0: [0.8, 0.6, 0.7, 0.9], 1: [0.6, 0.8, 0.9, 0.7]},
+        "gae-0.95": {0: [0.7, 0.5, 0.6, 0.8], 1: [0.5, 0.7, 0.8, 0.6]},
+        "baseline-more-capacity": {0: [0.75, 0.55, 0.65, 0.85]},  # the run finished seed 0's only
+    })
+    comparison = ablation_comparison(table, n_resamples=200)
+    assert list(comparison["variant"]) == [DEFAULT, "gae-0.95"]  # a baseline is no variant
+    against = baseline_comparison(table, n_resamples=200).set_index("variant")
+    assert list(against.index) == [DEFAULT, "gae-0.95"] and set(against["baseline"]) == {"baseline-more-capacity"}
+    assert (against["seeds"] == 1).all() and (against["pairs"] == 4).all()  # seed 0 only
+    assert against.loc[DEFAULT, "variant_minus_baseline"] == pytest.approx(0.05)
+    assert against.loc["gae-0.95", "variant_minus_baseline"] == pytest.approx(-0.05)
+    assert against.loc[DEFAULT, "p_variant_better"] == pytest.approx(1.0)
+    assert baseline_comparison(table[table["policy"] != "baseline-more-capacity"]).empty
+
+
+def test_only_finished_baselines_of_the_run_are_compared(tmp_path):
+    from codesign_core.config import resolve_config
+    from codesign_core.learning.ablation import finished_baselines
+    from codesign_core.learning.training import train
+
+    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 1024})  # 2 updates
+    seed_dir = tmp_path / "mrta" / "seed-0"
+    train(settings, seed_dir / "baseline-more-capacity", pinned_talents=(8.0, 35.0, 5), seed=0)
+    train(settings.model_copy(update={"total_decisions": 512}), seed_dir / "baseline-less-capacity",
+          pinned_talents=(9.4, 33.0, 2), seed=0)  # half of the budget: an interrupted training
+    (seed_dir / "baseline-empty").mkdir()
+    assert finished_baselines(tmp_path, "mrta", 0, settings.model_dump(mode="json")) == [
+        seed_dir / "baseline-more-capacity"]
+    more_rounds = settings.model_copy(update={"self_improvement_rounds": 2}).model_dump(mode="json")
+    assert finished_baselines(tmp_path, "mrta", 0, more_rounds) == []
+    assert finished_baselines(tmp_path, "mrta", 1, settings.model_dump(mode="json")) == []

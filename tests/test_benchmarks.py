@@ -80,5 +80,5 @@ def test_team_swap_flies_every_policy_on_every_team(tmp_path):
     rows = team_swap([str(tmp_path / "a"), str(tmp_path / "b")], "12x2", episodes=4)
     assert len(rows) == 4 and {(r["policy"][-1], r["team"][-1]) for r in rows} == {
         ("a", "a"), ("a", "b"), ("b", "a"), ("b", "b")}
-    assert [r["talents"] for r in rows if r["team"].endswith("b")][0] == [8.0, 35.0, 5.0]
+    assert next(r["talents"] for r in rows if r["team"].endswith("b")) == [8.0, 35.0, 5.0]
     assert all(0.0 <= r["completion"] <= 1.0 and r["episodes"] == 4 for r in rows)

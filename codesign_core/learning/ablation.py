@@ -44,6 +44,13 @@ EVALUATION_COLUMNS: tuple[str, ...] = ("policy", "training_seed", "n_tasks", "n_
 TASK_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs")
 #: the greedy rule each variant is also compared with, flying that variant's learned talents
 NEAREST = "nearest"
+#: the label prefix of the run's fixed-talent baselines, which an ablation also evaluates where trained
+BASELINE_PREFIX = "baseline-"
+#: columns of :func:`baseline_comparison`'s table
+BASELINE_COLUMNS: tuple[str, ...] = (
+    "variant", "baseline", "seeds", "pairs", "variant_minus_baseline", "difference_low", "difference_high",
+    "p_variant_better", "p_variant_better_low", "p_variant_better_high",
+)
 #: columns of :func:`ablation_comparison`'s table
 COMPARISON_COLUMNS: tuple[str, ...] = (
     "variant", "description", "overrides", "seeds", "cells", "iqm", "iqm_low", "iqm_high", "mean", "mean_low",
@@ -232,6 +239,25 @@ def training_plan(run_dir: Path, variants: list[str], seeds: list[int], run_trai
     return plan
 
 
+def finished_baselines(run_dir: Path, case: str, seed: int, training: dict[str, Any]) -> list[Path]:
+    """The run's fixed-talent baseline trainings of ``case`` and ``seed`` that are finished at the
+    ``training`` settings (a ``TrainingConfig`` dump: every PPO update and every self-improvement round
+    done), sorted; an interrupted run's unfinished baselines are left out."""
+    from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
+
+    updates = int(training["total_decisions"]) // (int(training["n_envs"]) * int(training["n_steps"]))
+    found = []
+    for folder in sorted(seed_folder(Path(run_dir) / case, seed).glob(f"{BASELINE_PREFIX}*")):
+        checkpoint = latest_checkpoint(folder)
+        if checkpoint is None:
+            continue
+        state = load_checkpoint(checkpoint)
+        if int(state["updates"]) >= updates and \
+                len(state.get("self_improvement", [])) >= int(training["self_improvement_rounds"]):
+            found.append(folder)
+    return found
+
+
 #: what a continued variant takes over from the training folder it continues
 CONTINUED_FILES: tuple[str, ...] = ("training_history.parquet", IMITATION_RECORD)
 
@@ -300,7 +326,7 @@ def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confi
 
     _check_evaluation(evaluation)
     greedy = evaluation[evaluation["policy"] == NEAREST]
-    evaluation = evaluation[evaluation["policy"] != NEAREST]
+    evaluation = evaluation[(evaluation["policy"] != NEAREST) & ~evaluation["policy"].str.startswith(BASELINE_PREFIX)]
     keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": TASK_COLUMNS,
             "score_col": "completion_rate", "n_resamples": n_resamples, "confidence": confidence, "seed": seed}
     aggregates = aggregate_table(evaluation, **keys).set_index("policy")
@@ -328,6 +354,37 @@ def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confi
                     "p_default_better_high": float(better["poi_high"])}
         rows.append(row)
     return pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
+
+
+def baseline_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confidence: float = 0.95,
+                        seed: int = 0) -> pd.DataFrame:
+    """Every variant against each of the run's fixed-talent baselines in the ablation table (rows whose
+    ``policy`` starts with ``baseline-``: the run's trained baselines of the same training seeds, each
+    flying its own talents), on the training seeds and instances both have. One row per (variant,
+    baseline): the paired mean difference variant minus baseline (:func:`paired_seed_difference`) and
+    P(variant > baseline) over seeds with its interval (rliable). No rows without baseline rows. Columns
+    :data:`BASELINE_COLUMNS`."""
+    from codesign_core.evaluation.statistics import improvement_table
+
+    _check_evaluation(evaluation)
+    baselines = sorted(p for p in set(evaluation["policy"]) if p.startswith(BASELINE_PREFIX))
+    names = [name for name in VARIANTS if name in set(evaluation["policy"])]
+    keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": TASK_COLUMNS,
+            "score_col": "completion_rate", "n_resamples": n_resamples, "confidence": confidence, "seed": seed}
+    rows = []
+    for baseline in baselines:
+        seeds = set(evaluation.loc[evaluation["policy"] == baseline, "training_seed"])
+        for name in names:
+            pair = evaluation[evaluation["policy"].isin([name, baseline]) & evaluation["training_seed"].isin(seeds)]
+            difference = paired_seed_difference(pair, name, baseline, n_resamples, confidence, seed)
+            better = improvement_table(pair, name, **keys).iloc[0]
+            rows.append({"variant": name, "baseline": baseline, "seeds": len(seeds), "pairs": difference["pairs"],
+                         "variant_minus_baseline": difference["mean_difference"],
+                         "difference_low": difference["ci_low"], "difference_high": difference["ci_high"],
+                         "p_variant_better": float(better["probability_of_improvement"]),
+                         "p_variant_better_low": float(better["poi_low"]),
+                         "p_variant_better_high": float(better["poi_high"])})
+    return pd.DataFrame(rows, columns=list(BASELINE_COLUMNS))
 
 
 def _against_nearest(evaluation: pd.DataFrame, greedy: pd.DataFrame, name: str, n_resamples: int,

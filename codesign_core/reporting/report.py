@@ -29,7 +29,7 @@ from codesign_core.evaluation.landscape import landscape_over_scales, share_of_g
 from codesign_core.evaluation.policies import LEARNED_KINDS
 from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
 from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
-from codesign_core.learning.ablation import ablation_folder
+from codesign_core.learning.ablation import ablation_folder, baseline_comparison
 from codesign_core.learning.checkpoint import SELF_IMPROVEMENT_RECORD
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
@@ -714,6 +714,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         lines += _nested_markdown(run.nested, run.nested_summary)
     for case, comparison in run.ablation_comparison.items():
         lines += _ablation_markdown(comparison, case)
+        lines += _baseline_ablation_markdown(baseline_comparison(run.ablations[case]))
     lines += ["## Compute cost (paper section 4.G)", "",
               ("Wall time of each stage on this machine, as the flow measured it; stages that train both "
               "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti."),
@@ -861,6 +862,22 @@ def _ablation_markdown(table: pd.DataFrame, case: str = "mrta") -> list[str]:
              "instances, then seeds); P(default > variant) is the probability of improvement over seeds "
              "(rliable)."), "",
             _markdown_table(shown), ""]
+
+
+def _baseline_ablation_markdown(table: pd.DataFrame) -> list[str]:
+    """Each variant against the run's fixed-talent baselines
+    (:func:`codesign_core.learning.ablation.baseline_comparison`)."""
+    if table.empty:
+        return []
+    shown = pd.DataFrame({
+        "variant": table["variant"], "baseline": table["baseline"], "seeds": table["seeds"],
+        "variant minus baseline [95 % CI]": [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" for m, lo, hi in zip(
+            table["variant_minus_baseline"], table["difference_low"], table["difference_high"])],
+        "P(variant > baseline) [95 % CI]": [f"{p:.2f} [{lo:.2f}, {hi:.2f}]" for p, lo, hi in zip(
+            table["p_variant_better"], table["p_variant_better_low"], table["p_variant_better_high"])]})
+    return [("Every variant against the run's own fixed-talent baselines, each flying its talents, on the "
+             "training seeds the run finished them for and the same instances (paired by seed and instance; "
+             "P over seeds, rliable)."), "", _markdown_table(shown), ""]
 
 
 def _best_of_note(evaluation: pd.DataFrame, case: str) -> list[str]:
