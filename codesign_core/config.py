@@ -103,6 +103,13 @@ class SrtaCaseConfig(_Strict):
         "regardless), e.g. more self-improvement rounds; checked as the training section is"))
 
 
+def capacity_surface_settings(case: MrtaCaseConfig | SrtaCaseConfig) -> dict[str, Any]:
+    """The capacity-surface settings of a case section, as the boundary fit takes them
+    (``tasks.pareto.fit_talent_boundary``'s ``surface``)."""
+    return {"capacity_degree": case.capacity_degree, "capacity_quantile": case.capacity_quantile,
+            "capacity_model": case.capacity_model}
+
+
 class ParetoConfig(_Strict):
     """NSGA-II budget of the talent Pareto stage (paper: 6 runs x population 120 x 40 generations)."""
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 from prefect import flow
 
-from codesign_core.config import RunConfig
+from codesign_core.config import RunConfig, capacity_surface_settings
 from codesign_core.io import atomic_write_text, read_table, write_table
 from codesign_core.learning.ablation import (
     NEAREST,
@@ -45,9 +45,7 @@ def variant_boundary(cfg: RunConfig, run: Path, case: str, variant: str) -> str:
         return str(run / case / "boundary.json")
     path = ablation_folder(run, case) / variant / "boundary.json"
     if not path.is_file():
-        case_cfg = getattr(cfg, case)
-        surface = {"capacity_degree": case_cfg.capacity_degree, "capacity_quantile": case_cfg.capacity_quantile,
-                   "capacity_model": capacity_model}
+        surface = {**capacity_surface_settings(getattr(cfg, case)), "capacity_model": capacity_model}
         fitted = fit_talent_boundary(read_table(run / case / "pareto.parquet", "pareto"),
                                      cfg.boundary.model_dump(mode="json"), surface, cfg.case_seed(case), case)
         TalentBoundary.from_dict(fitted).save(path)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from prefect import flow
 
-from codesign_core.config import RunConfig
+from codesign_core.config import RunConfig, capacity_surface_settings
 from codesign_core.talents.pareto import derive_run_seeds
 from tasks.pareto import fit_talent_boundary, merge_pareto, nsga2_run, write_pareto_outputs
 
@@ -30,8 +30,7 @@ def talent_pareto(cfg: RunConfig, case: str, out_dir: str) -> dict[str, str]:
     ]
     pareto = merge_pareto([future.result() for future in futures])
     case_cfg = getattr(cfg, case)
-    surface = {"capacity_degree": case_cfg.capacity_degree, "capacity_quantile": case_cfg.capacity_quantile,
-               "capacity_model": case_cfg.capacity_model}
+    surface = capacity_surface_settings(case_cfg)
     boundary = fit_talent_boundary(pareto, cfg.boundary.model_dump(mode="json"), surface, cfg.case_seed(case), case)
     paths = write_pareto_outputs(pareto, boundary, out_dir, case)
     print(
