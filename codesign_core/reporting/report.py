@@ -754,7 +754,8 @@ def _trained_teams(run: RunResults, case: str) -> dict[str, np.ndarray]:
     """Label -> the talents (n, 3) every training seed's co-design and each baseline flew in the evaluation."""
     rows = run.evaluation[run.evaluation["case"] == case]
     teams = {CODESIGN: rows.loc[rows["policy"] == CODESIGN, ["training_seed", *TALENT_COLUMNS]]}
-    for name in sorted(p for p in set(rows["policy"]) if policy_kinds(rows).get(p) == "fixed-talent"):
+    kinds = policy_kinds(rows)
+    for name in sorted(p for p, kind in kinds.items() if kind == "fixed-talent"):
         teams[name] = rows.loc[rows["policy"] == name, ["training_seed", *TALENT_COLUMNS]]
     return {name: frame.drop_duplicates("training_seed")[list(TALENT_COLUMNS)].to_numpy(dtype=float)
             for name, frame in teams.items() if len(frame)}

@@ -20,9 +20,10 @@ import numpy as np
 import pandas as pd
 
 from codesign_core.evaluation.statistics import paired_seed_difference
+from codesign_core.learning.ablation import NEAREST
 
 #: the greedy rule that flies every team
-TEAM_HEURISTIC = "nearest"
+TEAM_HEURISTIC = NEAREST
 #: columns of :func:`team_comparison`
 TEAM_COLUMNS: tuple[str, ...] = (
     "team", "seeds", "pairs", "nearest", "learned", "lift", "lift_low", "lift_high",
