@@ -154,6 +154,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "the default's PPO, then its self-improvement rounds each opening with a talent search: the policy "
             "flies 16 teams around its talents (y std 0.1) greedily on the round's instances and keeps the best "
             "(for a run whose preset self-improves)", continues=DEFAULT),
+    Variant("no-talent-search", {"self_improvement_talent_candidates": 0},
+            "the default's PPO, then its self-improvement rounds keeping the talents PPO learned (for a run whose "
+            "rounds search them, as the quick preset's do)", continues=DEFAULT),
     Variant("front-envelope", {},
             "the run's training against a boundary that decodes capacity from the front's envelope (the most "
             "packages of a Pareto design with no less range and speed) instead of the floored surface "

@@ -5,7 +5,8 @@
 # Evaluation: 100 unseen instances per scale (the paper: 250), the same for every policy and seed; OR-Tools,
 # the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
 # The co-design also plays as a planner (best of 64 rollouts), and at three scales up to 20x the training one.
-# Every learned policy warm-starts from a teacher before PPO and self-improves after it (docs/training.md).
+# Every learned policy warm-starts from a teacher before PPO and self-improves after it (docs/training.md); the
+# co-designs' rounds also search their talents.
 seed: 0
 pareto:
   runs: 6
@@ -18,6 +19,9 @@ evaluation:
   ortools_time_limit_s: 30.0
   best_of_rollouts: 64  # codesign@best-of-64 and feas-rnd@best-of-64 beside the policies (docs/ablations.md)
   augmented_symmetries: 8  # codesign@aug-8: its greedy plan on the 8 images of each instance under the square's symmetries
+  # the talent landscape: nearest-feasible on a 21 x 21 grid of the boundary (11 x 11 misses the thin band of
+  # 4-package designs; about 85 s a case, docs/pareto.md)
+  landscape_points: 21
   ortools_episodes: 20
   # far beyond the training scale, as in the paper preset: the co-design and nearest-feasible on 25 instances
   # of each, OR-Tools on the first 5 (each search capped at 30 s and flagged when capped)
@@ -47,6 +51,9 @@ training:
   self_improvement_rounds: 16
   self_improvement_instances: 256
   self_improvement_rollouts: 64
+  # the co-design's rounds also search its talents: each round it flies 16 teams around its own greedily on the
+  # round's instances and keeps the best (docs/ablations.md, `talent-search`; the baselines keep theirs)
+  self_improvement_talent_candidates: 16
   seeds: 3
 srta:
   # the single robot: a warm start cloning nearest-feasible, PPO without the early stop, 24 rounds
