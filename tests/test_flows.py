@@ -134,6 +134,9 @@ def _check_teams(teams, evaluation, report):
             assert (flown[["range_km", "speed_kmh", "capacity"]].to_numpy()
                     == learned[["range_km", "speed_kmh", "capacity"]].to_numpy()).all()
     assert report.count("### Talents or policy") == 2 and report.count("### Talent landscape") == 2
+    # the headline pairs each case's co-design with the greedy rule and with every fixed-talent baseline
+    headline = report.split("## Headline", 1)[1].split("\n## ", 1)[0]
+    assert "co-design minus nearest" in headline and headline.count("| baseline-") == 3
 
 
 def _check_report_published_as_artifacts():

@@ -105,3 +105,37 @@ def test_team_comparison_splits_the_lead_over_a_baseline_into_talents_and_policy
         assert other[f"{column}_low"] <= other[column] <= other[f"{column}_high"]
     assert np.isnan(own["team_difference"])
     assert team_comparison(evaluation, teams.iloc[:0], "srta").empty
+
+
+def test_headline_pairs_the_codesign_with_the_greedy_rule_the_solver_and_each_baseline():
+    from codesign_core.reporting.headline import against_baselines, greedy_and_ceiling
+    from codesign_core.reporting.report import ceiling_table
+
+    def rows(policy, seed, rates):
+        return _rows("mrta", policy, 5, seed, rates).assign(reachability_bound=50)
+
+    table = pd.concat([
+        rows("codesign", 0, [0.9, 0.9, 0.8]), rows("codesign", 1, [0.9, 0.8, 0.8]),
+        rows("nearest", 0, [0.8, 0.8, 0.8]), rows("nearest", 1, [0.8, 0.8, 0.7]),
+        rows("ortools", 0, [1.0]), rows("ortools", 1, [1.0]),
+        rows("baseline-a", 0, [0.7, 0.7, 0.7]), rows("baseline-a", 1, [0.8, 0.8, 0.8]),
+        rows("baseline-b", 0, [0.9, 0.9, 0.9]),  # one seed only: paired with the co-design's seed 0
+        rows("baseline-c", 2, [0.9, 0.9, 0.9]),  # no seed in common: left out
+    ], ignore_index=True)
+    greedy = greedy_and_ceiling(table, ceiling_table(table, "mrta"), "mrta")
+    row = greedy.iloc[0]
+    assert (row["seeds"], row["pairs"]) == (2, 6)
+    # the mean of the six paired differences: 0.1 0.1 0 / 0.1 0 0.1
+    assert np.isclose(row["minus_nearest"], 0.4 / 6)
+    assert row["minus_nearest_low"] <= row["minus_nearest"] <= row["minus_nearest_high"]
+    # OR-Tools played instance 0 only: nearest 0.8, co-design 0.9, OR-Tools 1.0 in both seeds
+    assert np.isclose(row["gap_closed"], 0.5) and row["ceiling_instances"] == 2
+    against = against_baselines(table, "mrta", ["baseline-a", "baseline-b", "baseline-c"])
+    assert against["baseline"].tolist() == ["baseline-a", "baseline-b"]
+    assert against["seeds"].tolist() == [2, 1] and against["pairs"].tolist() == [6, 3]
+    assert np.isclose(against["minus_baseline"].iloc[1], (0.0 + 0.0 - 0.1) / 3)
+    # seed scores: co-design 0.867, 0.833; baseline-a 0.7, 0.8: every co-design seed beats every baseline one
+    assert np.isclose(against["minus_baseline"].iloc[0], (0.2 + 0.2 + 0.1 + 0.1 + 0.0 + 0.0) / 6)
+    assert np.isclose(against["p_better"].iloc[0], 1.0)
+    # without nearest-feasible rows there is nothing to pair
+    assert greedy_and_ceiling(table[table["policy"] != "nearest"], pd.DataFrame(), "mrta").empty

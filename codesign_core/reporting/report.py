@@ -38,6 +38,7 @@ from codesign_core.reporting.figures import (
     plot_training_comparison,
     plot_training_history,
 )
+from codesign_core.reporting.headline import against_baselines, greedy_and_ceiling
 from codesign_core.reporting.teams import team_comparison
 from codesign_core.talents.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS
@@ -643,6 +644,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         "instances."),
         "",
     ]
+    lines += _headline_markdown(run, seed)
     for case in run.cases:
         title = CASE_TITLES[case]
         lines += [f"## {title}", "", "### Talent Pareto front", "",
@@ -791,6 +793,52 @@ def _landscape_markdown(run: RunResults, case: str, figures: dict[str, Path]) ->
     if f"landscape_{case}" in figures:
         lines += [f"![{case} talent landscape](figures/{figures[f'landscape_{case}'].name})", ""]
     return lines
+
+
+def _headline_markdown(run: RunResults, seed: int = 0) -> list[str]:
+    """The headline (:mod:`codesign_core.reporting.headline`): per case, the co-design against the greedy
+    rule on its own talents and against the solver per scale, then against each fixed-talent baseline."""
+    lines = []
+    for case in run.cases:
+        rows = run.evaluation[run.evaluation["case"] == case]
+        greedy = greedy_and_ceiling(run.evaluation, ceiling_table(run.evaluation, case), case, CODESIGN, seed)
+        baselines = [p for p, kind in policy_kinds(rows).items() if kind == "fixed-talent"]
+        against = against_baselines(run.evaluation, case, baselines, CODESIGN, seed)
+        if greedy.empty and against.empty:
+            continue
+        lines += [f"**{CASE_TITLES[case]}.**", ""]
+        if len(greedy):
+            shown = pd.DataFrame({
+                "scale": [f"{t}/{u}" for t, u in zip(greedy["n_tasks"], greedy["n_uavs"])],
+                "seeds": greedy["seeds"], "pairs": greedy["pairs"], "co-design": greedy["codesign"],
+                "nearest-feasible on its talents": greedy["nearest"],
+                "co-design minus nearest [95 % CI]": _intervals(greedy, "minus_nearest"),
+                "nearest-to-OR-Tools gap closed": [
+                    f"{share:+.0%} ({n} instances)" if np.isfinite(share) else "n/a"
+                    for share, n in zip(greedy["gap_closed"], greedy["ceiling_instances"])]})
+            lines += [_markdown_table(shown, {"co-design": ".3f", "nearest-feasible on its talents": ".3f"}), ""]
+        if len(against):
+            shown = pd.DataFrame({
+                "co-design against": against["baseline"], "seeds": against["seeds"], "pairs": against["pairs"],
+                "co-design minus it [95 % CI]": _intervals(against, "minus_baseline"),
+                "P(co-design better) [95 % CI]": _intervals(against, "p_better", ".2f")})
+            lines += [_markdown_table(shown), ""]
+    if not lines:
+        return []
+    return ["## Headline", "",
+            ("Does the learned allocation beat the greedy rule, how much of the way to the solver does it go, "
+             "and does co-designing the talents beat fixing them? The co-design minus nearest-feasible flying "
+             "the co-design's own talents, per scale, paired by training seed and instance (two-stage "
+             "bootstrap: instances, then seeds); the share of the nearest-to-OR-Tools gap it closes on the "
+             "instances OR-Tools played; the co-design minus each fixed-talent baseline (scales pooled) and "
+             "the probability that a co-design training seed beats a baseline's (training seeds resampled, "
+             "scales as strata). The sections below have the details."), "", *lines]
+
+
+def _intervals(table: pd.DataFrame, prefix: str, form: str = "+.3f") -> list[str]:
+    """``prefix`` with its ``_low`` / ``_high`` interval, one cell per row of ``table``."""
+    return [f"{m:{form}} [{lo:{form}}, {hi:{form}}]" for m, lo, hi in
+            zip(table[prefix], table[f"{prefix}_low"], table[f"{prefix}_high"])]
 
 
 def _team_markdown(table: pd.DataFrame) -> list[str]:

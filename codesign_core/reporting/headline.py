@@ -1,0 +1,88 @@
+"""The report's headline: the three questions a reader of a co-design run asks first, one table per case.
+
+1. *Does the learned allocation beat the greedy rule?* The co-design minus nearest-feasible flying the
+   co-design's own talents, per scale, paired on the same (training seed, instance) pairs, with the
+   two-stage bootstrap interval of :func:`~codesign_core.evaluation.statistics.paired_seed_difference`.
+2. *How close is it to the solver?* The share of the nearest-to-OR-Tools gap it closes, on the instances
+   OR-Tools played (:func:`~codesign_core.reporting.report.ceiling_table`: 0 = the greedy rule, 1 = the
+   solver's search).
+3. *Does co-design beat fixing the talents?* The co-design minus each fixed-talent baseline (paired as in
+   1, scales pooled) and the probability that a co-design training seed beats a baseline one
+   (:func:`~codesign_core.evaluation.statistics.improvement_table`, the rliable method).
+
+Every number comes from the run's evaluation table; nothing here is stored or cached.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from codesign_core.evaluation.statistics import improvement_table, paired_seed_difference
+from codesign_core.learning.ablation import NEAREST
+
+#: columns of :func:`greedy_and_ceiling`
+GREEDY_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs", "seeds", "pairs", "codesign", "nearest", "minus_nearest",
+                                   "minus_nearest_low", "minus_nearest_high", "gap_closed", "ceiling_instances")
+#: columns of :func:`against_baselines`
+BASELINE_COLUMNS: tuple[str, ...] = ("baseline", "seeds", "pairs", "minus_baseline", "minus_baseline_low",
+                                     "minus_baseline_high", "p_better", "p_better_low", "p_better_high")
+
+
+def _with_seed_column(rows: pd.DataFrame) -> pd.DataFrame:
+    return rows if "training_seed" in rows else rows.assign(training_seed=0)
+
+
+def greedy_and_ceiling(evaluation: pd.DataFrame, ceiling: pd.DataFrame, case: str, codesign: str = "codesign",
+                       seed: int = 0) -> pd.DataFrame:
+    """Per scale of ``case``: the co-design's and nearest-feasible's mean completion, the co-design minus
+    nearest-feasible with its 95 % interval, and the share of the gap to OR-Tools it closes (from
+    ``ceiling``, the report's ceiling table; NaN where OR-Tools did not play or is not above nearest).
+    Columns :data:`GREEDY_COLUMNS`; empty without co-design or nearest-feasible rows."""
+    rows = _with_seed_column(evaluation[evaluation["case"] == case])
+    if not {codesign, NEAREST} <= set(rows["policy"]):
+        return pd.DataFrame(columns=list(GREEDY_COLUMNS))
+    out = []
+    for (n_tasks, n_uavs), group in rows.groupby(["n_tasks", "n_uavs"], sort=True):
+        pair = group[group["policy"].isin([codesign, NEAREST])]
+        if set(pair["policy"]) != {codesign, NEAREST}:
+            continue
+        difference = paired_seed_difference(pair, codesign, NEAREST, seed=seed)
+        solver = ceiling[(ceiling["n_tasks"] == n_tasks) & (ceiling["n_uavs"] == n_uavs)
+                         & (ceiling["policy"] == codesign)] if len(ceiling) else ceiling
+        means = pair.groupby("policy")["completion_rate"].mean()
+        out.append({"n_tasks": int(n_tasks), "n_uavs": int(n_uavs), "seeds": int(pair["training_seed"].nunique()),
+                    "pairs": int(difference["pairs"]), "codesign": float(means[codesign]),
+                    "nearest": float(means[NEAREST]), "minus_nearest": difference["mean_difference"],
+                    "minus_nearest_low": difference["ci_low"], "minus_nearest_high": difference["ci_high"],
+                    "gap_closed": float(solver["gap_closed"].iloc[0]) if len(solver) else np.nan,
+                    "ceiling_instances": int(solver["instances"].iloc[0]) if len(solver) else 0})
+    return pd.DataFrame(out, columns=list(GREEDY_COLUMNS))
+
+
+def against_baselines(evaluation: pd.DataFrame, case: str, baselines: list[str], codesign: str = "codesign",
+                      seed: int = 0) -> pd.DataFrame:
+    """One row per fixed-talent ``baselines`` label of ``case``: the co-design minus it (paired on the
+    (training seed, instance) pairs both played, scales pooled, 95 % interval) and P(a co-design seed beats
+    a baseline seed) over training seeds with scales as strata, with its interval; both over the training
+    seeds both have (a baseline the front could not offer for some seed has fewer). A baseline sharing no
+    seed, or not the co-design's instances, is left out. Columns :data:`BASELINE_COLUMNS`."""
+    rows = _with_seed_column(evaluation[evaluation["case"] == case])
+    out = []
+    for baseline in baselines:
+        seeds = set(rows.loc[rows["policy"] == codesign, "training_seed"]) & \
+            set(rows.loc[rows["policy"] == baseline, "training_seed"])
+        if not seeds:
+            continue
+        pair = rows[rows["policy"].isin([codesign, baseline]) & rows["training_seed"].isin(seeds)]
+        try:
+            difference = paired_seed_difference(pair, codesign, baseline, seed=seed)
+        except (KeyError, ValueError):
+            continue
+        improvement = improvement_table(pair, codesign, run_col="training_seed", seed=seed).iloc[0]
+        out.append({"baseline": baseline, "seeds": int(pair["training_seed"].nunique()),
+                    "pairs": int(difference["pairs"]), "minus_baseline": difference["mean_difference"],
+                    "minus_baseline_low": difference["ci_low"], "minus_baseline_high": difference["ci_high"],
+                    "p_better": float(improvement["probability_of_improvement"]),
+                    "p_better_low": float(improvement["poi_low"]), "p_better_high": float(improvement["poi_high"])})
+    return pd.DataFrame(out, columns=list(BASELINE_COLUMNS))
