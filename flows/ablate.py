@@ -62,7 +62,8 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
     run's report. ``cfg``: the run's configuration as the case reads it (``RunConfig.for_case``);
     ``run_seeds``: the training seeds the run itself trained; ``same_budget``: whether ``cfg``'s training
     settings are the run's (else the default is retrained)."""
-    run, out = Path(run_dir), ablation_folder(run_dir, case)
+    run = Path(run_dir).absolute()  # the trainings may run on Ray workers in other working directories
+    out = ablation_folder(run, case)
     plan = training_plan(run, variants, seeds, run_seeds, same_budget, case)
     settings = cfg.training.model_dump(mode="json")
     boundaries = {name: variant_boundary(cfg, run, case, name) for name in dict.fromkeys(i.variant for i in plan)}

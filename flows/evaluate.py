@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
 from prefect import flow
 from prefect.futures import as_completed
@@ -11,7 +13,12 @@ from rich.progress import Progress
 from codesign_core.config import RunConfig
 from codesign_core.env.instance import episode_seeds
 from codesign_core.evaluation.harness import EVALUATION_COLUMNS, chunk_seeds, policy_seed
-from codesign_core.evaluation.policies import check_policy_labels, plays_planner_instances, resolve_policy
+from codesign_core.evaluation.policies import (
+    check_policy_labels,
+    plays_planner_instances,
+    resolve_policy,
+    rollout_suffix,
+)
 from codesign_core.vocabulary import parse_scales
 from tasks.evaluate import evaluate_episodes, write_evaluation_outputs
 
@@ -59,9 +66,18 @@ def _evaluate(jobs: list[EvaluationJob]) -> list[dict[str, str]]:
     return [_write_tables(job, spec, job_futures) for job, spec, job_futures in zip(jobs, specs, futures)]
 
 
+def playable_policy(policy: str, spec) -> str:
+    """``policy`` as a worker plays it: a word as it is, a checkpoint path made absolute (with its ``@``
+    suffix), because a Ray worker runs in its own node's working directory, not in the driver's."""
+    if not spec.learned:
+        return policy
+    return str(Path(spec.name).absolute()) + rollout_suffix(spec.rollouts, spec.symmetries)
+
+
 def _submit_chunks(job: EvaluationJob, specs: dict) -> list:
     """Submit every chunk of ``job`` (scale x chunk x policy) to the flow's task runner; the futures."""
     ev, futures = job.cfg.evaluation, []
+    playable = {policy: playable_policy(policy, spec) for policy, spec in specs.items()}
     for scale in parse_scales(",".join(ev.scales)):
         seeds = episode_seeds(job.cfg.seed, scale.n_tasks, ev.episodes)
         for k, chunk in enumerate(chunk_seeds(seeds, ev.chunk_size)):
@@ -73,7 +89,7 @@ def _submit_chunks(job: EvaluationJob, specs: dict) -> list:
                 if played.size == 0:
                     continue
                 futures.append(evaluate_episodes.with_options(task_run_name=f"{policy}-{scale.label}-chunk{k}").submit(
-                    policy, scale.n_tasks, scale.n_uavs, list(job.talents), played.tolist(),
+                    playable[policy], spec.label, scale.n_tasks, scale.n_uavs, list(job.talents), played.tolist(),
                     policy_seed(job.cfg.seed, scale, k), ev.allow_late_arrivals,
                     ev.ortools_solution_limit, ev.ortools_time_limit_s,
                     specs[policy].fingerprint, EVALUATION_COLUMNS, ev.device))

@@ -25,7 +25,8 @@ def nested_codesign(cfg: RunConfig, run_dir: str, candidates: int) -> dict[str, 
     """Train ``candidates`` fixed-talent policies on Pareto designs spread over the MRTA front of
     ``run_dir`` (in parallel, on this flow's task runner), evaluate them and the run's co-design at the
     training scale, write ``run_dir/nested/{nested.parquet, summary.json}`` and rebuild the run's report."""
-    run, out = Path(run_dir), Path(run_dir) / "nested"
+    run = Path(run_dir).absolute()  # the trainings may run on Ray workers in other working directories
+    out = run / "nested"
     front = read_table(run / "mrta" / "pareto.parquet", "pareto")
     designs = spread_designs(front, candidates)
     settings = cfg.training.model_dump(mode="json")

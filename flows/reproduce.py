@@ -125,7 +125,7 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     policies are then evaluated with the heuristics and OR-Tools flying that seed's learned talents, on
     the same instances for every seed and policy (rows carry ``training_seed``).
     """
-    out = Path(out_dir)
+    out = Path(out_dir).absolute()  # the trainings and chunks may run on Ray workers in other working directories
     costs, designs = [], []
     tables: dict[str, list[pd.DataFrame]] = {"evaluation": [], "teams": [], "generalization": []}
     case_cfgs = {case: cfg.for_case(case) for case in CASES}

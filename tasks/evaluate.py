@@ -14,19 +14,23 @@ from codesign_core.evaluation.ortools_planner import PlannerConfig
 from codesign_core.io import write_table
 from codesign_core.reporting.figures import plot_completion_boxes
 from codesign_core.vocabulary import Scale
-from tasks.results import CACHED
+from tasks.results import CACHED, cached_without
 
 
-@task(name="evaluate-chunk", retries=2, **CACHED)
-def evaluate_episodes(policy: str, n_tasks: int, n_uavs: int, talents: list[float], seeds: list[int],
-                      seed: int, allow_late_arrivals: bool, ortools_solution_limit: int, ortools_time_limit_s: float,
-                      policy_fingerprint: str = "", columns: tuple[str, ...] = EVALUATION_COLUMNS,
-                      device: str = "cpu") -> pd.DataFrame:
+@task(name="evaluate-chunk", retries=2, **cached_without("policy"))
+def evaluate_episodes(policy: str, policy_label: str, n_tasks: int, n_uavs: int, talents: list[float],
+                      seeds: list[int], seed: int, allow_late_arrivals: bool, ortools_solution_limit: int,
+                      ortools_time_limit_s: float, policy_fingerprint: str,
+                      columns: tuple[str, ...] = EVALUATION_COLUMNS, device: str = "cpu") -> pd.DataFrame:
     """Play one chunk of episodes with one policy (cached: a rerun skips finished chunks).
 
-    ``policy_fingerprint`` (a checkpoint's SHA-256) and ``columns`` (the evaluation table's layout, which
-    callers pass explicitly) are part of the cache key, so a retrained checkpoint at the same path, or a
-    table layout of another version of codesign, is evaluated anew.
+    ``policy``: the word or the checkpoint path to play (an absolute path, so that a worker on another
+    node finds it); it is not part of the cache key. What identifies the work is ``policy_label`` (the
+    evaluation table's label: the word, or the training folder's name, with its ``@`` suffix) and
+    ``policy_fingerprint`` (a checkpoint's SHA-256, empty for a word): a retrained checkpoint is evaluated
+    anew, the same checkpoint reached through another path is not. ``columns`` (the table's layout, which
+    callers pass explicitly) is part of the key too, so a table of another version of codesign is
+    evaluated anew.
     """
     import os
 

@@ -86,3 +86,13 @@ def set_aside_foreign_records(folder: Path) -> list[Path]:
 
 #: task options of every cached stage: key = inputs + task source, results persisted as JSON/Parquet
 CACHED = {"cache_policy": INPUTS + TASK_SOURCE, "persist_result": True, "result_serializer": TableSerializer()}
+
+
+def cached_without(*parameters: str) -> dict[str, Any]:
+    """:data:`CACHED` with ``parameters`` left out of the cache key: for an input that only says where to
+    find something whose content is keyed by another input (a checkpoint's path beside its digest), so
+    that the same work found through another path (absolute or relative, a moved run folder) is reused."""
+    policy = INPUTS + TASK_SOURCE
+    for name in parameters:
+        policy = policy - name
+    return {**CACHED, "cache_policy": policy}

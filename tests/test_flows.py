@@ -159,18 +159,23 @@ def _forbid(monkeypatch, target: str):
 
 
 def _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypatch):
-    """The same command again (here in-process, on threads) reuses every finished stage."""
-    checkpoints = {p: p.stat().st_mtime_ns for p in out.rglob("checkpoints/*.pt")}
+    """The same command again (here in-process, on threads) reuses every finished stage, even with the run
+    folder moved and named by a relative path: no cache key holds where the folder is."""
+    moved = tmp_path / "moved-run"
+    out.rename(moved)
+    checkpoints = {p.relative_to(moved): p.stat().st_mtime_ns for p in moved.rglob("checkpoints/*.pt")}
     for target in ("tasks.pareto.run_nsga2", "tasks.evaluate.evaluate_chunk", "tasks.reproduce.finalize_morphology",
                    "codesign_core.evaluation.landscape.evaluate_chunk",
                    "stable_baselines3.PPO.train", "stable_baselines3.PPO.collect_rollouts"):
         _forbid(monkeypatch, target)
     in_process = tmp_path / "threads.yaml"  # where work runs may change between the runs; results may not
     in_process.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n")
-    assert main(["run", "--preset", "smoke", "--out", str(out), "--config", str(in_process)]) == 0
-    assert read_table(out / "evaluation.parquet", "evaluation").equals(evaluation)
-    assert {p: p.stat().st_mtime_ns for p in out.rglob("checkpoints/*.pt")} == checkpoints
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "--preset", "smoke", "--out", moved.name, "--config", str(in_process)]) == 0
+    assert read_table(moved / "evaluation.parquet", "evaluation").equals(evaluation)
+    assert {p.relative_to(moved): p.stat().st_mtime_ns for p in moved.rglob("checkpoints/*.pt")} == checkpoints
     monkeypatch.undo()
+    moved.rename(out)
 
 
 def _check_report_rebuilds_from_tables(out):
