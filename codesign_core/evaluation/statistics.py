@@ -46,7 +46,6 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 __all__ = [
     "AGGREGATE_COLUMNS",
@@ -122,6 +121,7 @@ def interquartile_mean(scores) -> float:
     than the median.
     """
     array = _as_scores(scores)
+    from scipy import stats  # here, not at the top: scipy.stats takes 0.5 s to import
     return float(stats.trim_mean(array, 0.25, axis=None))
 
 
@@ -134,6 +134,7 @@ def mean_score(scores) -> float:
 
 def _batched_iqm(batch: np.ndarray) -> np.ndarray:
     """IQM of each (n_runs, n_tasks) matrix of a (B, n_runs, n_tasks) batch -> shape (B,)."""
+    from scipy import stats  # here, not at the top: scipy.stats takes 0.5 s to import
     return stats.trim_mean(batch.reshape(batch.shape[0], -1), 0.25, axis=1)
 
 
@@ -149,6 +150,7 @@ def _poi_per_task(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     counts the pairs with x > y plus half the ties; dividing by n_x n_y gives the probability.
     """
     n_x, n_y = x.shape[-2], y.shape[-2]
+    from scipy import stats  # here, not at the top: scipy.stats takes 0.5 s to import
     ranks = stats.rankdata(np.concatenate([x, y], axis=-2), method="average", axis=-2)
     u_x = ranks[..., :n_x, :].sum(axis=-2) - n_x * (n_x + 1) / 2.0
     return u_x / (n_x * n_y)
@@ -197,6 +199,7 @@ def _percentile_bootstrap(samples: Sequence[np.ndarray], statistic: Callable[...
     (linear interpolation, as ``np.quantile``) of the statistic over the resamples. Every sample must hold
     two or more values (scipy refuses fewer; callers hold single values fixed instead).
     """
+    from scipy import stats  # here, not at the top: scipy.stats takes 0.5 s to import
     result = stats.bootstrap(tuple(samples), statistic, n_resamples=n_resamples, batch=batch, vectorized=True,
                              paired=False, axis=-1, confidence_level=float(confidence), method="percentile",
                              rng=rng)
