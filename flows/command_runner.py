@@ -181,8 +181,12 @@ def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
     flow = recorded(reproduce)
 
     def reproduction() -> None:
+        from codesign_core.reporting.report import headline_lines, headline_tables, load_run
+
         with task_results_in(out / TASK_RESULTS):
             flow(cfg, str(out))
+        for line in headline_lines(headline_tables(load_run(out))):  # the report's headline, in the console
+            typer.echo(line)
 
     return reproduction
 

@@ -795,17 +795,45 @@ def _landscape_markdown(run: RunResults, case: str, figures: dict[str, Path]) ->
     return lines
 
 
-def _headline_markdown(run: RunResults, seed: int = 0) -> list[str]:
-    """The headline (:mod:`codesign_core.reporting.headline`): per case, the co-design against the greedy
-    rule on its own talents and against the solver per scale, then against each fixed-talent baseline."""
-    lines = []
+def headline_tables(run: RunResults, seed: int = 0) -> dict[str, tuple[pd.DataFrame, pd.DataFrame]]:
+    """Per case with anything to show: (:func:`~codesign_core.reporting.headline.greedy_and_ceiling`,
+    :func:`~codesign_core.reporting.headline.against_baselines` over the run's fixed-talent baselines)."""
+    tables = {}
     for case in run.cases:
         rows = run.evaluation[run.evaluation["case"] == case]
         greedy = greedy_and_ceiling(run.evaluation, ceiling_table(run.evaluation, case), case, CODESIGN, seed)
         baselines = [p for p, kind in policy_kinds(rows).items() if kind == "fixed-talent"]
         against = against_baselines(run.evaluation, case, baselines, CODESIGN, seed)
-        if greedy.empty and against.empty:
-            continue
+        if len(greedy) or len(against):
+            tables[case] = (greedy, against)
+    return tables
+
+
+def headline_lines(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> list[str]:
+    """The headline as plain lines (what ``codesign run`` prints at its end), from :func:`headline_tables`."""
+    lines = []
+    for case, (greedy, against) in tables.items():
+        if len(greedy):
+            per_scale = "; ".join(
+                f"{row.n_tasks}/{row.n_uavs} {row.minus_nearest:+.3f} [{row.minus_nearest_low:+.3f}, "
+                f"{row.minus_nearest_high:+.3f}]"
+                + (f", closing {row.gap_closed:+.0%} of the nearest-to-OR-Tools gap" if np.isfinite(row.gap_closed)
+                   else "")
+                for row in greedy.itertuples())
+            lines.append(f"{case.upper()} co-design minus nearest-feasible on its talents: {per_scale}")
+        for row in against.itertuples():
+            lines.append(f"{case.upper()} co-design minus {row.baseline}: {row.minus_baseline:+.3f} "
+                         f"[{row.minus_baseline_low:+.3f}, {row.minus_baseline_high:+.3f}], P(co-design better) "
+                         f"{row.p_better:.2f} [{row.p_better_low:.2f}, {row.p_better_high:.2f}] over {row.seeds} "
+                         "training seed(s)")
+    return lines
+
+
+def _headline_markdown(run: RunResults, seed: int = 0) -> list[str]:
+    """The headline (:mod:`codesign_core.reporting.headline`): per case, the co-design against the greedy
+    rule on its own talents and against the solver per scale, then against each fixed-talent baseline."""
+    lines = []
+    for case, (greedy, against) in headline_tables(run, seed).items():
         lines += [f"**{CASE_TITLES[case]}.**", ""]
         if len(greedy):
             shown = pd.DataFrame({
