@@ -130,3 +130,19 @@ def test_the_same_task_count_plays_the_same_instances_at_every_team_size():
     assert multi["instance_digest"].nunique() == 6
     other = generate_instances(seeds, InstanceSpec(100, 5))
     assert instance_digest(other[0]) != multi["instance_digest"].iloc[0]
+
+
+def test_a_worker_plays_checkpoints_by_absolute_path_and_words_as_they_are(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from codesign_core.evaluation.policies import PolicySpec
+    from flows.evaluate import playable_policy
+
+    monkeypatch.chdir(tmp_path)  # a Ray worker elsewhere would not find "runs/x/codesign"
+    learned = PolicySpec("codesign", "runs/x/codesign", "codesign@best-of-64", "digest", rollouts=64)
+    played = playable_policy("runs/x/codesign@best-of-64", learned)
+    assert played == f"{Path.cwd() / 'runs' / 'x' / 'codesign'}@best-of-64" and Path(played.split("@")[0]).is_absolute()
+    augmented = PolicySpec("codesign", "runs/x/codesign", "codesign@aug-8", "digest", rollouts=8, symmetries=8)
+    assert playable_policy("runs/x/codesign@aug-8", augmented).endswith("/runs/x/codesign@aug-8")
+    assert playable_policy("feas-rnd@best-of-64", PolicySpec("heuristic", "feas-rnd", "feas-rnd@best-of-64",
+                                                             rollouts=64)) == "feas-rnd@best-of-64"
