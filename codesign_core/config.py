@@ -296,6 +296,12 @@ class TrainingConfig(_Strict):
         "current mean, or the talent network's own std where larger"))
     self_improvement_learning_rate: float | None = Field(None, gt=0.0, le=1.0, description=(
         "the cloning's Adam learning rate; null = learning_rate"))
+    self_improvement_planner_instances: int = Field(0, ge=0, le=10**6, description=(
+        "the OR-Tools planner also plans this many of each round's instances on the round's team, and its plan "
+        "is cloned where it serves more tasks than the policy's best rollout "
+        "(codesign_core/learning/self_improvement.py: keep_planner_plans); 0 = the policy's own rollouts only"))
+    self_improvement_planner_solutions: int = Field(300, ge=1, le=100_000, description=(
+        "the rounds' planner's search budget per instance (deterministic)"))
     checkpoint_every: int = Field(1, ge=1, le=10**6, description="updates between checkpoints")
     keep_checkpoints: int = Field(3, ge=1, le=1000, description="most recent checkpoints kept on disk")
     seeds: int = Field(1, ge=1, le=32, description="independent training seeds of every learned policy "
@@ -312,6 +318,9 @@ class TrainingConfig(_Strict):
                              f"self_improvement_rollouts {self.self_improvement_rollouts}")
         if self.self_improvement_talent_candidates == 1:
             raise ValueError("self_improvement_talent_candidates 1 is the current team alone: use 0 (off) or >= 2")
+        if self.self_improvement_planner_instances > self.self_improvement_instances:
+            raise ValueError(f"self_improvement_planner_instances {self.self_improvement_planner_instances} must "
+                             f"not exceed self_improvement_instances {self.self_improvement_instances}")
         return self
 
     @property
@@ -330,9 +339,13 @@ class TrainingConfig(_Strict):
         if self.self_improvement_rounds == 0:
             inert += ["self_improvement_instances", "self_improvement_rollouts", "self_improvement_symmetries",
                       "self_improvement_epochs", "self_improvement_learning_rate",
-                      "self_improvement_talent_candidates", "self_improvement_talent_spread"]
-        elif self.self_improvement_talent_candidates == 0:
-            inert.append("self_improvement_talent_spread")
+                      "self_improvement_talent_candidates", "self_improvement_talent_spread",
+                      "self_improvement_planner_instances", "self_improvement_planner_solutions"]
+        else:
+            if self.self_improvement_talent_candidates == 0:
+                inert.append("self_improvement_talent_spread")
+            if self.self_improvement_planner_instances == 0:
+                inert.append("self_improvement_planner_solutions")
         return tuple(inert)
 
 

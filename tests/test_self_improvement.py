@@ -12,7 +12,8 @@ import torch
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.learning.imitation import clone_behaviour
-from codesign_core.learning.self_improvement import best_rollouts, replay_demonstrations, self_improvement_round
+from codesign_core.learning.self_improvement import (best_rollouts, keep_planner_plans, planner_rollouts,
+                                                      replay_demonstrations, self_improvement_round)
 from codesign_core.learning.trained_policy import TrainedPolicy
 from tests.test_talent_ppo import BOUNDARY, make_model
 
@@ -280,3 +281,47 @@ def test_rounds_with_a_talent_search_leave_the_policy_on_the_team_they_found(tmp
     assert np.allclose(TrainedPolicy(tmp_path / "codesign").talents, records[-1]["talents"], atol=1e-3)
     with pytest.raises(ValueError, match="current team alone"):
         TrainingConfig(self_improvement_talent_candidates=1)
+
+
+def test_the_planners_plans_replace_the_kept_rollouts_they_beat_and_replay_exactly(played):
+    model, best = played
+    decisions, planned = planner_rollouts(SPEC, TALENTS, SEEDS[:8], solutions=20)
+    # each plan, replayed in the core, serves what the planner's own replay counts
+    for i in (0, 5):
+        core = BatchedMRTAFlood(SPEC, 1)
+        core.reset(SEEDS[i:i + 1], TALENTS)
+        for action in decisions[i]:
+            core.step(np.array([action]))
+        assert core.done.all() and core.n_success[0] == planned[i]
+    mixed = keep_planner_plans(best, decisions, planned)
+    beaten = planned > best.n_success[:8]
+    assert beaten.any(), "an untrained policy's best of 6 should lose to the solver somewhere"
+    assert np.array_equal(mixed.n_success[:8], np.maximum(best.n_success[:8], planned))
+    assert np.array_equal(mixed.n_success[8:], best.n_success[8:])  # the instances it did not plan
+    assert all(np.array_equal(mixed.decisions[i], decisions[i] if beaten[i] else best.decisions[i])
+               for i in range(8))
+    assert (mixed.symmetries[:8][beaten] == 0).all()
+    demos = replay_demonstrations(SPEC, TALENTS, mixed)  # raises if a plan does not replay to its successes
+    assert demos.episodes == SEEDS.size
+
+
+def test_a_round_with_the_planner_records_what_it_kept():
+    torch.manual_seed(0)
+    model = make_model(codesign=False)
+    record = self_improvement_round(model.policy, SPEC, TALENTS, 0, instances=8, rollouts=4, epochs=1,
+                                    batch_size=64, learning_rate=1e-4, seed=1, planner_instances=4,
+                                    planner_solutions=20)
+    assert record["planner_instances"] == 4 and 0 <= record["planner_kept"] <= 4
+    assert record["planner_completion"] >= 0 and record["planner_s"] >= 0
+    assert record["best_completion"] >= record["greedy_completion"]
+
+
+def test_the_rounds_planner_cannot_plan_more_instances_than_a_round_has():
+    from pydantic import ValidationError
+
+    from codesign_core.config import TrainingConfig
+
+    with pytest.raises(ValidationError, match="must not exceed self_improvement_instances"):
+        TrainingConfig(self_improvement_rounds=2, self_improvement_instances=8, self_improvement_planner_instances=9)
+    inert = TrainingConfig(self_improvement_rounds=2).inert_settings()
+    assert "self_improvement_planner_solutions" in inert and "self_improvement_planner_instances" not in inert

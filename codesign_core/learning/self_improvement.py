@@ -15,6 +15,12 @@ optimization (Pirnay and Grimm 2024; Luo et al. 2023) and expert iteration (Anth
 3. :func:`~codesign_core.learning.imitation.clone_behaviour` fits the task policy to the kept decisions and the
    critic to their returns. The talent network is not trained by the cloning.
 
+Optionally (``self_improvement_planner_instances`` P) the OR-Tools planner is a second expert: it plans the
+first P of the round's instances on the round's team (:func:`planner_rollouts`), and where its plan serves more
+tasks than the kept rollout, the plan is cloned instead (:func:`keep_planner_plans`). The target is then the
+better of the policy's own best rollout and the solver's plan, as in expert iteration with a search-based
+expert (Anthony et al. 2017).
+
 Optionally (``self_improvement_talent_candidates`` M, co-design only) a round opens with
 :func:`talent_search`, the same idea applied to the design decision: the current policy flies M teams
 greedily on the round's instances (its current talents and M - 1 draws around them in the boundary's
@@ -28,7 +34,7 @@ Deterministic for a seed and a round: instance seeds and sampling come from gene
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -36,6 +42,7 @@ import torch
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import SQUARE_SYMMETRIES, rollout_symmetries
+from codesign_core.evaluation.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
 from codesign_core.learning.imitation import Demonstrations, clone_behaviour
 from codesign_core.learning.trained_policy import TrainedPolicy
 from codesign_core.policy.talent_net import MEAN_EDGE
@@ -87,19 +94,53 @@ def _best_of_batch(net, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray, r
     core = BatchedMRTAFlood(spec, seeds.size * k)
     images = rollout_symmetries(seeds.size, k, symmetries)
     core.reset(np.repeat(seeds, k), np.asarray(talents, dtype=float), symmetries=images)
-    taken: list[np.ndarray] = []  # each step's actions (B,), -1 where the episode had ended
-    while not core.done.all():
-        running = ~core.done
-        actions = actor(core)
-        taken.append(np.where(running, actions, -1))
-        core.step(actions)
-    steps = np.stack(taken)  # (T, B)
+    steps = _play_recorded(core, actor)
     success = core.n_success.reshape(seeds.size, k)
     best = success.argmax(axis=1)
     kept = np.arange(seeds.size) * k + best
     decisions = [steps[steps[:, b] >= 0, b].astype(np.int64) for b in kept]
     return BestRollouts(seeds, decisions, core.n_success[kept].astype(np.int64), success[:, 0].astype(np.int64),
                         (best // per_image).astype(np.int64))
+
+
+def _play_recorded(core: BatchedMRTAFlood, actor) -> np.ndarray:
+    """Play ``core``'s episodes to their end with ``actor`` (core -> actions (B,)); every step's actions
+    (T, B), -1 where an episode had already ended. Episode b's decisions are ``steps[steps[:, b] >= 0, b]``."""
+    taken: list[np.ndarray] = []
+    while not core.done.all():
+        running = ~core.done
+        actions = actor(core)
+        taken.append(np.where(running, actions, -1))
+        core.step(actions)
+    return np.stack(taken)
+
+
+def planner_rollouts(spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray,
+                     solutions: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """The OR-Tools planner's plan of every instance of ``seeds`` (n,) on the team ``talents`` (3,), searched
+    with ``solutions`` solutions (deterministic) and replayed in the batched core: each instance's decision
+    sequence (a (D_i,) int array, in the order :func:`best_rollouts` keeps them) and its successes (n,)."""
+    seeds = np.asarray(seeds, dtype=np.int64)
+    talents = np.asarray(talents, dtype=float)
+    core = BatchedMRTAFlood(spec, seeds.size)
+    core.reset(seeds, talents)
+    config = PlannerConfig(solution_limit=int(solutions))
+    replay = PlanPolicy([plan_instance(core.instances[b], spec, talents, config).routes for b in range(seeds.size)])
+    steps = _play_recorded(core, replay)
+    decisions = [steps[steps[:, b] >= 0, b].astype(np.int64) for b in range(seeds.size)]
+    return decisions, core.n_success.astype(np.int64)
+
+
+def keep_planner_plans(best: BestRollouts, decisions: list[np.ndarray], n_success: np.ndarray) -> BestRollouts:
+    """``best`` with the first ``len(decisions)`` instances' kept rollouts replaced by the planner's plans
+    (:func:`planner_rollouts`) where a plan serves more tasks (a tie keeps the policy's own rollout). A plan
+    plays the instance itself (symmetry 0)."""
+    n = len(decisions)
+    better = np.flatnonzero(np.asarray(n_success[:n]) > best.n_success[:n])
+    kept, successes, symmetries = list(best.decisions), best.n_success.copy(), best.symmetries.copy()
+    for i in better:
+        kept[i], successes[i], symmetries[i] = decisions[i], n_success[i], 0
+    return replace(best, decisions=kept, n_success=successes, symmetries=symmetries)
 
 
 class _ScriptedInstances(TalentVecEnv):
@@ -201,13 +242,16 @@ def talent_search(net, spec: EnvSpec, boundary, seeds: np.ndarray, candidates: i
 def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_index: int, *, instances: int,
                            rollouts: int, epochs: int, batch_size: int, learning_rate: float,
                            seed: int = 0, symmetries: int = 1, boundary=None, talent_candidates: int = 0,
-                           talent_spread: float = 0.1) -> dict:
+                           talent_spread: float = 0.1, planner_instances: int = 0,
+                           planner_solutions: int = 300) -> dict:
     """One round on ``policy`` (a :class:`~codesign_core.policy.sb3_policy.TalentInfusedPolicy`, trained in
     place) flying ``talents`` (3,); returns its record (a row of ``self_improvement.json``): the greedy and the
     kept rollouts' mean completion on the round's instances (before the round's cloning), the cloning's fit,
     and wall seconds. With ``talent_candidates`` (and the co-design's ``boundary``) the round first moves the
     team (:func:`talent_search`, on the round's instances) and flies the new one; the record then holds the
-    search's findings too."""
+    search's findings too. With ``planner_instances`` P, the OR-Tools planner (``planner_solutions`` per
+    instance) also plans the round's first P instances on its team, and its plans replace the kept rollouts
+    they beat (:func:`keep_planner_plans`); the record counts them (``planner_kept``)."""
     start = time.perf_counter()
     seeds, sampling_seed = round_seeds(seed, round_index, instances)
     policy.set_training_mode(False)
@@ -217,6 +261,17 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
         talents = np.asarray(search["talents"], dtype=float)
     with torch.no_grad():
         best = best_rollouts(policy.net, spec, talents, seeds, rollouts, sampling_seed, symmetries)
+    planner = {}
+    if planner_instances:
+        own = best.n_success[:planner_instances].copy()
+        planned = time.perf_counter()
+        decisions, planned_success = planner_rollouts(spec, talents, seeds[:planner_instances], planner_solutions)
+        best = keep_planner_plans(best, decisions, planned_success)
+        planner = {"planner_instances": int(planner_instances), "planner_solutions": int(planner_solutions),
+                   "planner_kept": int(np.sum(planned_success > own)),
+                   "planner_completion": float(np.mean(planned_success / spec.instance.n_tasks)),
+                   "own_best_completion": float(np.mean(own / spec.instance.n_tasks)),
+                   "planner_s": time.perf_counter() - planned}
     demonstrations = replay_demonstrations(spec, talents, best)
     collected = time.perf_counter()
     fit = clone_behaviour(policy, demonstrations, epochs, batch_size, learning_rate, seed=sampling_seed)
@@ -227,5 +282,5 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
             "best_completion": float(np.mean(best.n_success / n_tasks)),
             "improved_instances": int(np.sum(best.n_success > best.greedy_success)),
             "decisions": len(demonstrations), "epochs": int(epochs), "learning_rate": float(learning_rate),
-            **{key: float(value) for key, value in fit.items()}, **search,
+            **{key: float(value) for key, value in fit.items()}, **search, **planner,
             "collect_s": collected - start, "wall_s": time.perf_counter() - start}

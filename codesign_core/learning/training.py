@@ -287,7 +287,9 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
             learning_rate=settings.self_improvement_learning_rate or settings.learning_rate, seed=seed,
             symmetries=settings.self_improvement_symmetries, boundary=boundary,
             talent_candidates=settings.self_improvement_talent_candidates,
-            talent_spread=settings.self_improvement_talent_spread))
+            talent_spread=settings.self_improvement_talent_spread,
+            planner_instances=settings.self_improvement_planner_instances,
+            planner_solutions=settings.self_improvement_planner_solutions))
         talents = flown_talents(model, boundary, pinned_talents)  # a talent search may have moved the team
         save_checkpoint(checkpoint_path(out_dir, updates), model, updates, settings,
                         {**talents_meta, "self_improvement": records})
