@@ -25,7 +25,7 @@ TASK_RESULTS = ".task-results"
 #: what a reproduction writes into its folder (and all that ``discard_run_outputs`` removes)
 RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.parquet", "teams.parquet",
                                 "morphology.parquet", "costs.parquet", "generalization.parquet", "report.md",
-                                "report.html", "config.yaml")
+                                "report.html", "headline.json", "config.yaml")
 #: settings that say where work runs, not what is computed
 PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"),
                                                ("training", "device"), ("evaluation", "device"))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from codesign_core.reporting.report import over_training_seeds, single_vs_multi_robot
 
@@ -139,3 +140,25 @@ def test_headline_pairs_the_codesign_with_the_greedy_rule_the_solver_and_each_ba
     assert np.isclose(against["p_better"].iloc[0], 1.0)
     # without nearest-feasible rows there is nothing to pair
     assert greedy_and_ceiling(table[table["policy"] != "nearest"], pd.DataFrame(), "mrta").empty
+
+
+def test_the_stored_headline_reads_back_as_its_tables_and_a_bad_one_is_refused(tmp_path):
+    import json
+
+    from codesign_core.reporting.headline import BASELINE_COLUMNS, GREEDY_COLUMNS, headline_record
+    from codesign_core.reporting.report import HEADLINE_FILE, ReportInputError, read_headline
+
+    greedy = pd.DataFrame([[50, 5, 2, 200, 0.9, 0.88, 0.02, 0.01, 0.03, float("nan"), 0],
+                           [100, 10, 2, 200, 0.9, 0.89, 0.01, 0.0, 0.02, 0.4, 40]], columns=list(GREEDY_COLUMNS))
+    against = pd.DataFrame([["baseline-a", 2, 600, 0.01, 0.0, 0.02, 0.75, 0.5, 1.0]], columns=list(BASELINE_COLUMNS))
+    text = json.dumps(headline_record({"mrta": (greedy, against)}))  # strict JSON: the NaN share as null
+    assert "NaN" not in text and json.loads(text)["cases"]["mrta"]["against_nearest"][0]["gap_closed"] is None
+    (tmp_path / HEADLINE_FILE).write_text(text)
+    back_greedy, back_against = read_headline(tmp_path)["mrta"]
+    pd.testing.assert_frame_equal(back_greedy, greedy, check_dtype=False)
+    pd.testing.assert_frame_equal(back_against, against, check_dtype=False)
+    for bad in ('{"version": 2, "cases": {}}', '{"version": 1, "cases": {"mrta": {"against_nearest": [{"x": 1}], '
+                '"against_baselines": []}}}', "[1, 2"):
+        (tmp_path / HEADLINE_FILE).write_text(bad)
+        with pytest.raises(ReportInputError, match="headline"):
+            read_headline(tmp_path)

@@ -10,7 +10,9 @@
    1, scales pooled) and the probability that a co-design training seed beats a baseline one
    (:func:`~codesign_core.evaluation.statistics.improvement_table`, the rliable method).
 
-Every number comes from the run's evaluation table; nothing here is stored or cached.
+Every number comes from the run's evaluation table. The report stores the tables beside ``report.md`` as
+``headline.json`` (:func:`headline_record`, read back by :func:`headline_from_record`), for the console's
+summary at the end of ``codesign run`` and for scripts that check a run's result.
 """
 
 from __future__ import annotations
@@ -86,3 +88,39 @@ def against_baselines(evaluation: pd.DataFrame, case: str, baselines: list[str],
                     "p_better": float(improvement["probability_of_improvement"]),
                     "p_better_low": float(improvement["poi_low"]), "p_better_high": float(improvement["poi_high"])})
     return pd.DataFrame(out, columns=list(BASELINE_COLUMNS))
+
+
+#: ``headline.json``'s format version
+HEADLINE_VERSION = 1
+
+
+def headline_record(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> dict:
+    """``headline.json``'s content: per case, the rows of :func:`greedy_and_ceiling` (``against_nearest``)
+    and of :func:`against_baselines` (``against_baselines``) as lists of records; NaN (no OR-Tools share) is
+    written as null, which strict JSON readers accept."""
+    def records(table: pd.DataFrame) -> list[dict]:
+        return [{key: (None if isinstance(value, float) and not np.isfinite(value) else value)
+                 for key, value in row.items()} for row in table.astype(object).to_dict("records")]
+
+    return {"version": HEADLINE_VERSION,
+            "cases": {case: {"against_nearest": records(greedy), "against_baselines": records(against)}
+                      for case, (greedy, against) in tables.items()}}
+
+
+def headline_from_record(data: dict) -> dict[str, tuple[pd.DataFrame, pd.DataFrame]]:
+    """The tables of :func:`headline_record`'s ``data`` again (null as NaN); ``ValueError`` if ``data`` is not
+    such a record (a missing column, another version)."""
+    if not isinstance(data, dict) or data.get("version") != HEADLINE_VERSION or not isinstance(data.get("cases"), dict):
+        raise ValueError(f"not a version-{HEADLINE_VERSION} headline record")
+    tables = {}
+    for case, parts in data["cases"].items():
+        try:
+            greedy = pd.DataFrame(parts["against_nearest"], columns=list(GREEDY_COLUMNS))
+            against = pd.DataFrame(parts["against_baselines"], columns=list(BASELINE_COLUMNS))
+            if any(set(row) != set(GREEDY_COLUMNS) for row in parts["against_nearest"]) or any(
+                    set(row) != set(BASELINE_COLUMNS) for row in parts["against_baselines"]):
+                raise ValueError
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f"the headline record of case {case!r} lacks its tables' columns") from None
+        tables[case] = (greedy.astype({"gap_closed": float}), against)
+    return tables

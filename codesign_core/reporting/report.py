@@ -38,7 +38,8 @@ from codesign_core.reporting.figures import (
     plot_training_comparison,
     plot_training_history,
 )
-from codesign_core.reporting.headline import against_baselines, greedy_and_ceiling
+from codesign_core.reporting.headline import (against_baselines, greedy_and_ceiling, headline_from_record,
+                                              headline_record)
 from codesign_core.reporting.teams import team_comparison
 from codesign_core.talents.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS
@@ -619,7 +620,8 @@ def _single_robot_training(cfg: dict) -> str:
     return f" The single robot's trainings differ in {shown}."
 
 
-def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) -> str:
+def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
+                    headline: dict[str, tuple[pd.DataFrame, pd.DataFrame]] | None = None) -> str:
     """The report as Markdown; figures are linked relative to the run folder."""
     cfg = run.config
     training, evaluation = cfg.get("training", {}), cfg.get("evaluation", {})
@@ -644,7 +646,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0) ->
         "instances."),
         "",
     ]
-    lines += _headline_markdown(run, seed)
+    lines += _headline_markdown(headline_tables(run, seed) if headline is None else headline)
     for case in run.cases:
         title = CASE_TITLES[case]
         lines += [f"## {title}", "", "### Talent Pareto front", "",
@@ -795,6 +797,21 @@ def _landscape_markdown(run: RunResults, case: str, figures: dict[str, Path]) ->
     return lines
 
 
+#: the headline's tables beside ``report.md`` (:func:`write_report`, :func:`read_headline`)
+HEADLINE_FILE = "headline.json"
+
+
+def read_headline(folder: Path) -> dict[str, tuple[pd.DataFrame, pd.DataFrame]]:
+    """The headline tables a report stored in run folder ``folder`` (:data:`HEADLINE_FILE`);
+    :class:`ReportInputError` naming the file if it is missing or not a headline record."""
+    path = Path(folder) / HEADLINE_FILE
+    data = read_json_file(path, "headline", error=ReportInputError)
+    try:
+        return headline_from_record(data)
+    except ValueError as exc:
+        raise ReportInputError(f"{path} is not a codesign headline: {exc}") from None
+
+
 def headline_tables(run: RunResults, seed: int = 0) -> dict[str, tuple[pd.DataFrame, pd.DataFrame]]:
     """Per case with anything to show: (:func:`~codesign_core.reporting.headline.greedy_and_ceiling`,
     :func:`~codesign_core.reporting.headline.against_baselines` over the run's fixed-talent baselines)."""
@@ -829,11 +846,12 @@ def headline_lines(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> list
     return lines
 
 
-def _headline_markdown(run: RunResults, seed: int = 0) -> list[str]:
-    """The headline (:mod:`codesign_core.reporting.headline`): per case, the co-design against the greedy
-    rule on its own talents and against the solver per scale, then against each fixed-talent baseline."""
+def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> list[str]:
+    """The headline (:mod:`codesign_core.reporting.headline`, :func:`headline_tables`): per case, the co-design
+    against the greedy rule on its own talents and against the solver per scale, then against each
+    fixed-talent baseline."""
     lines = []
-    for case, (greedy, against) in headline_tables(run, seed).items():
+    for case, (greedy, against) in tables.items():
         lines += [f"**{CASE_TITLES[case]}.**", ""]
         if len(greedy):
             shown = pd.DataFrame({
@@ -1019,7 +1037,8 @@ def build_report(folder: Path, seed: int = 0) -> dict[str, Path]:
 
 
 def write_report(run: RunResults, seed: int = 0) -> dict[str, Path]:
-    """Figures, ``report.md`` and ``report.html`` of a loaded run; returns their paths.
+    """Figures, ``report.md``, ``report.html`` and ``headline.json`` (the headline's tables,
+    :func:`~codesign_core.reporting.headline.headline_record`) of a loaded run; returns their paths.
 
     Every input table is checked first (:func:`check_table`: at least one row, every column the report
     reads), so a bad table raises :class:`ReportInputError` before any figure or file is written.
@@ -1037,7 +1056,10 @@ def write_report(run: RunResults, seed: int = 0) -> dict[str, Path]:
     for case, ablations in run.ablations.items():
         check_table(ablations, "ablations", ablation_folder(run.folder, case) / "ablations.parquet")
     figures = write_figures(run)
-    text = report_markdown(run, figures, seed)
+    headline = headline_tables(run, seed)
+    text = report_markdown(run, figures, seed, headline)
+    atomic_write_text(run.folder / HEADLINE_FILE, json.dumps(headline_record(headline), indent=2) + "\n")
     atomic_write_text(run.folder / "report.md", text)
     atomic_write_text(run.folder / "report.html", markdown_to_html(text, "Co-design reproduction report"))
-    return {"report_md": run.folder / "report.md", "report_html": run.folder / "report.html", **figures}
+    return {"report_md": run.folder / "report.md", "report_html": run.folder / "report.html",
+            "headline": run.folder / HEADLINE_FILE, **figures}
