@@ -157,8 +157,8 @@ def test_the_stored_headline_reads_back_as_its_tables_and_a_bad_one_is_refused(t
     back_greedy, back_against = read_headline(tmp_path)["mrta"]
     pd.testing.assert_frame_equal(back_greedy, greedy, check_dtype=False)
     pd.testing.assert_frame_equal(back_against, against, check_dtype=False)
-    for bad in ('{"version": 2, "cases": {}}', '{"version": 1, "cases": {"mrta": {"against_nearest": [{"x": 1}], '
-                '"against_baselines": []}}}', "[1, 2"):
+    wrong_columns = '{"version": 1, "cases": {"mrta": {"against_nearest": [{"x": 1}], "against_baselines": []}}}'
+    for bad in ('{"version": 2, "cases": {}}', wrong_columns, "[1, 2"):
         (tmp_path / HEADLINE_FILE).write_text(bad)
         with pytest.raises(ReportInputError, match="headline"):
             read_headline(tmp_path)

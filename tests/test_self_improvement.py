@@ -12,8 +12,13 @@ import torch
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.learning.imitation import clone_behaviour
-from codesign_core.learning.self_improvement import (best_rollouts, keep_planner_plans, planner_rollouts,
-                                                      replay_demonstrations, self_improvement_round)
+from codesign_core.learning.self_improvement import (
+    best_rollouts,
+    keep_planner_plans,
+    planner_rollouts,
+    replay_demonstrations,
+    self_improvement_round,
+)
 from codesign_core.learning.trained_policy import TrainedPolicy
 from tests.test_talent_ppo import BOUNDARY, make_model
 
@@ -284,7 +289,7 @@ def test_rounds_with_a_talent_search_leave_the_policy_on_the_team_they_found(tmp
 
 
 def test_the_planners_plans_replace_the_kept_rollouts_they_beat_and_replay_exactly(played):
-    model, best = played
+    _, best = played
     decisions, planned = planner_rollouts(SPEC, TALENTS, SEEDS[:8], solutions=20)
     # each plan, replayed in the core, serves what the planner's own replay counts
     for i in (0, 5):

@@ -38,8 +38,12 @@ from codesign_core.reporting.figures import (
     plot_training_comparison,
     plot_training_history,
 )
-from codesign_core.reporting.headline import (against_baselines, greedy_and_ceiling, headline_from_record,
-                                              headline_record)
+from codesign_core.reporting.headline import (
+    against_baselines,
+    greedy_and_ceiling,
+    headline_from_record,
+    headline_record,
+)
 from codesign_core.reporting.teams import team_comparison
 from codesign_core.talents.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS
@@ -377,9 +381,7 @@ def _generalization_markdown(table: pd.DataFrame) -> list[str]:
         "scale": [f"{t}/{u}" for t, u in zip(table["n_tasks"], table["n_uavs"])],
         "episodes (all seeds)": table["episodes"], "co-design": table["codesign"].map(number),
         "nearest-feasible": table["nearest"].map(number),
-        "co-design minus nearest [95 % CI]": [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" if np.isfinite(m) else "n/a"
-                                              for m, lo, hi in zip(table["difference"], table["difference_low"],
-                                                                   table["difference_high"])],
+        "co-design minus nearest [95 % CI]": _intervals(table, "difference", missing="n/a"),
         "OR-Tools (its instances)": [
             f"{number(o)} vs co-design {number(c)} on {n}" + (f", {k} time-capped" if k else "") if n else "not played"
             for o, c, n, k in zip(table["ortools"], table["codesign_on_ortools_instances"], table["ortools_instances"],
@@ -527,8 +529,7 @@ def _completion_markdown(summary: pd.DataFrame) -> str:
         "scale": [f"{t}/{u}" for t, u in zip(summary["n_tasks"], summary["n_uavs"])],
         "policy": summary["policy"],
         "episodes": summary["episodes"],
-        "mean [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
-                           zip(summary["mean"], summary["ci_low"], summary["ci_high"])],
+        "mean [95 % CI]": _intervals(summary, "mean", ".3f", "ci_low", "ci_high"),
         "median": summary["median"].map(lambda x: f"{x:.3f}"),
         "bound": summary["reachability_bound"].map(lambda x: f"{x:.3f}"),
         "paper median": summary["paper_median"],
@@ -540,8 +541,7 @@ def _advantage_markdown(advantage: pd.DataFrame) -> str:
     shown = pd.DataFrame({
         "scale": [f"{t}/{u}" for t, u in zip(advantage["n_tasks"], advantage["n_uavs"])],
         "co-design minus": advantage["reference"],
-        "mean difference [95 % CI]": [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" for m, lo, hi in
-                                      zip(advantage["mean_difference"], advantage["ci_low"], advantage["ci_high"])],
+        "mean difference [95 % CI]": _intervals(advantage, "mean_difference", low="ci_low", high="ci_high"),
         "wins / ties / losses": [f"{w} / {t} / {loss}" for w, t, loss in
                                  zip(advantage["wins"], advantage["ties"], advantage["losses"])],
     })
@@ -707,8 +707,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
             "tasks": single_multi["n_tasks"], "team": single_multi["n_uavs"].map(lambda n: f"{n} UAVs"),
             "pairs": single_multi["pairs"], "team completion": single_multi["multi"].map("{:.3f}".format),
             "single robot": single_multi["single"].map("{:.3f}".format),
-            "team minus single [95 % CI]": [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" for m, lo, hi in zip(
-                single_multi["mean_difference"], single_multi["ci_low"], single_multi["ci_high"])]})
+            "team minus single [95 % CI]": _intervals(single_multi, "mean_difference", low="ci_low",
+                                                      high="ci_high")})
         lines += ["## Single robot against the team (paper section 4.D)", "",
                   ("Both co-designs on the same instances (same task count, same depot, tasks and deadlines; "
                    "paired by instance digest and training seed)."), "", _markdown_table(shown), ""]
@@ -740,16 +740,14 @@ def _seed_markdown(aggregates: pd.DataFrame, improvements: pd.DataFrame) -> list
                       "they support no claim about training.**")
     shown = pd.DataFrame({
         "policy": aggregates["policy"], "seeds": aggregates["n_runs"], "scales": aggregates["n_tasks"],
-        "IQM [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
-                          zip(aggregates["iqm"], aggregates["iqm_low"], aggregates["iqm_high"])],
-        "mean [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
-                           zip(aggregates["mean"], aggregates["mean_low"], aggregates["mean_high"])]})
+        "IQM [95 % CI]": _intervals(aggregates, "iqm", ".3f"),
+        "mean [95 % CI]": _intervals(aggregates, "mean", ".3f")})
     lines += ["", _markdown_table(shown), ""]
     if len(improvements):
         better = pd.DataFrame({
             "co-design better than": improvements["policy"],
-            "P(improvement) [95 % CI]": [f"{p:.2f} [{lo:.2f}, {hi:.2f}]" for p, lo, hi in zip(
-                improvements["probability_of_improvement"], improvements["poi_low"], improvements["poi_high"])]})
+            "P(improvement) [95 % CI]": _intervals(improvements, "probability_of_improvement", ".2f", "poi_low",
+                                                   "poi_high")})
         lines += [_markdown_table(better), ""]
     return lines
 
@@ -881,10 +879,13 @@ def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> 
              "scales as strata). The sections below have the details."), "", *lines]
 
 
-def _intervals(table: pd.DataFrame, prefix: str, form: str = "+.3f") -> list[str]:
-    """``prefix`` with its ``_low`` / ``_high`` interval, one cell per row of ``table``."""
-    return [f"{m:{form}} [{lo:{form}}, {hi:{form}}]" for m, lo, hi in
-            zip(table[prefix], table[f"{prefix}_low"], table[f"{prefix}_high"])]
+def _intervals(table: pd.DataFrame, column: str, form: str = "+.3f", low: str | None = None,
+               high: str | None = None, missing: str | None = None) -> list[str]:
+    """``column`` with its interval (columns ``low`` and ``high``, by default ``<column>_low`` and
+    ``<column>_high``), one cell per row of ``table``; ``missing`` (if given) where the value is not finite."""
+    lows, highs = table[low or f"{column}_low"], table[high or f"{column}_high"]
+    return [missing if missing is not None and not np.isfinite(m) else f"{m:{form}} [{lo:{form}}, {hi:{form}}]"
+            for m, lo, hi in zip(table[column], lows, highs)]
 
 
 def _team_markdown(table: pd.DataFrame) -> list[str]:
@@ -892,17 +893,13 @@ def _team_markdown(table: pd.DataFrame) -> list[str]:
     if table.empty:
         return []
 
-    def interval(prefix: str) -> list[str]:
-        return [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" if np.isfinite(m) else "" for m, lo, hi in
-                zip(table[prefix], table[f"{prefix}_low"], table[f"{prefix}_high"])]
-
     shown = pd.DataFrame({
         "team": table["team"], "seeds": table["seeds"], "pairs": table["pairs"],
         "nearest on it": table["nearest"].map("{:.3f}".format),
         "its policy": table["learned"].map("{:.3f}".format),
-        "its policy minus nearest [95 % CI]": interval("lift"),
-        "co-design's team minus it, nearest flying both [95 % CI]": interval("team_difference"),
-        "co-design minus its policy [95 % CI]": interval("policy_difference")})
+        "its policy minus nearest [95 % CI]": _intervals(table, "lift", missing=""),
+        "co-design's team minus it, nearest flying both [95 % CI]": _intervals(table, "team_difference", missing=""),
+        "co-design minus its policy [95 % CI]": _intervals(table, "policy_difference", missing="")})
     return ["### Talents or policy", "",
             ("Nearest-feasible flies every learned policy's team on the same instances, for every training "
              "seed. The co-design's lead over a baseline (last column) is the lead its talents give the "
@@ -916,8 +913,7 @@ def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
         "policy": table["policy"], "kind": table["kind"],
         "talents": [f"{r:.2f} km, {v:.1f} km/h, {c:.0f}" for r, v, c in
                     zip(table["range_km"], table["speed_kmh"], table["capacity"])],
-        "completion [95 % CI]": [f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
-                                 zip(table["mean"], table["ci_low"], table["ci_high"])],
+        "completion [95 % CI]": _intervals(table, "mean", ".3f", "ci_low", "ci_high"),
         "training": table["training_wall_s"].map(_duration),
     })
     low, high = summary["codesign_minus_best_candidate_ci"]
@@ -932,19 +928,14 @@ def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
 
 
 def _ablation_markdown(table: pd.DataFrame, case: str = "mrta") -> list[str]:
-    def interval(m: float, lo: float, hi: float, form: str) -> str:
-        return "" if not np.isfinite(m) else f"{m:{form}} [{lo:{form}}, {hi:{form}}]"
-
     shown = pd.DataFrame({
         "variant": table["variant"], "what it changes": table["description"], "seeds": table["seeds"],
-        "IQM [95 % CI]": [interval(*v, ".3f") for v in zip(table["iqm"], table["iqm_low"], table["iqm_high"])],
-        "mean [95 % CI]": [interval(*v, ".3f") for v in zip(table["mean"], table["mean_low"], table["mean_high"])],
-        "default minus variant [95 % CI]": [interval(*v, "+.3f") for v in zip(
-            table["default_minus_variant"], table["difference_low"], table["difference_high"])],
-        "P(default > variant) [95 % CI]": [interval(*v, ".2f") for v in zip(
-            table["p_default_better"], table["p_default_better_low"], table["p_default_better_high"])],
-        "variant minus nearest-feasible on its team [95 % CI]": [interval(*v, "+.3f") for v in zip(
-            table["minus_nearest"], table["minus_nearest_low"], table["minus_nearest_high"])]})
+        "IQM [95 % CI]": _intervals(table, "iqm", ".3f", missing=""),
+        "mean [95 % CI]": _intervals(table, "mean", ".3f", missing=""),
+        "default minus variant [95 % CI]": _intervals(table, "default_minus_variant", low="difference_low",
+                                                      high="difference_high", missing=""),
+        "P(default > variant) [95 % CI]": _intervals(table, "p_default_better", ".2f", missing=""),
+        "variant minus nearest-feasible on its team [95 % CI]": _intervals(table, "minus_nearest", missing="")})
     instances = int(table["pairs"].max() // max(int(table["seeds"].max()), 1))
     title = "## Ablations (docs/ablations.md)" if case == "mrta" else f"## Ablations of the {case.upper()} co-design"
     return [title, "",
@@ -966,10 +957,9 @@ def _baseline_ablation_markdown(table: pd.DataFrame) -> list[str]:
         return []
     shown = pd.DataFrame({
         "variant": table["variant"], "baseline": table["baseline"], "seeds": table["seeds"],
-        "variant minus baseline [95 % CI]": [f"{m:+.3f} [{lo:+.3f}, {hi:+.3f}]" for m, lo, hi in zip(
-            table["variant_minus_baseline"], table["difference_low"], table["difference_high"])],
-        "P(variant > baseline) [95 % CI]": [f"{p:.2f} [{lo:.2f}, {hi:.2f}]" for p, lo, hi in zip(
-            table["p_variant_better"], table["p_variant_better_low"], table["p_variant_better_high"])]})
+        "variant minus baseline [95 % CI]": _intervals(table, "variant_minus_baseline", low="difference_low",
+                                                       high="difference_high"),
+        "P(variant > baseline) [95 % CI]": _intervals(table, "p_variant_better", ".2f")})
     return [("Every variant against the run's own fixed-talent baselines, each flying its talents, on the "
              "training seeds the run finished them for and the same instances (paired by seed and instance; "
              "P over seeds, rliable)."), "", _markdown_table(shown), ""]
