@@ -296,6 +296,9 @@ class TrainingConfig(_Strict):
         "current mean, or the talent network's own std where larger"))
     self_improvement_learning_rate: float | None = Field(None, gt=0.0, le=1.0, description=(
         "the cloning's Adam learning rate; null = learning_rate"))
+    self_improvement_window: int = Field(1, ge=1, le=64, description=(
+        "each round clones its kept rollouts together with those of this many - 1 rounds before it (stored in "
+        "the training folder's kept_rollouts/); 1 = the round's own alone"))
     self_improvement_planner_instances: int = Field(0, ge=0, le=10**6, description=(
         "the OR-Tools planner also plans this many of each round's instances on the round's team, and its plan "
         "is cloned where it serves more tasks than the policy's best rollout "
@@ -340,7 +343,8 @@ class TrainingConfig(_Strict):
             inert += ["self_improvement_instances", "self_improvement_rollouts", "self_improvement_symmetries",
                       "self_improvement_epochs", "self_improvement_learning_rate",
                       "self_improvement_talent_candidates", "self_improvement_talent_spread",
-                      "self_improvement_planner_instances", "self_improvement_planner_solutions"]
+                      "self_improvement_planner_instances", "self_improvement_planner_solutions",
+                      "self_improvement_window"]
         else:
             if self.self_improvement_talent_candidates == 0:
                 inert.append("self_improvement_talent_spread")

@@ -52,7 +52,7 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
     "run": (*RUN_OUTPUTS, f"{TASK_RESULTS}-refused", "nested", "ablations", "ablations-*"),
     "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", "config.yaml"),
     "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
-              IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, "config.yaml"),
+              IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, "kept_rollouts", "config.yaml"),
     "evaluate": ("evaluation.parquet", "evaluation_timing.parquet", "evaluation_summary.parquet",
                  "completion_*.png", "config.yaml"),
     "nested": ("candidate-*", "evaluation", "nested.parquet", "summary.json", "config.yaml"),

@@ -104,16 +104,17 @@ def test_a_round_records_the_greedy_and_the_kept_completion():
     assert not any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.policy.net.talents.parameters())
 
 
-@pytest.mark.parametrize("codesign", [True, False])
-def test_training_with_self_improvement_records_each_round_and_resumes_after_the_last(tmp_path, codesign):
-    """Two rounds in one go, or one round and then a rerun asking for two: the same weights."""
+@pytest.mark.parametrize(("codesign", "window"), [(True, 1), (False, 1), (True, 2)])
+def test_training_with_self_improvement_records_each_round_and_resumes_after_the_last(tmp_path, codesign, window):
+    """Two rounds in one go, or one round and then a rerun asking for two: the same weights (with a window of
+    two rounds, the second round clones the first's stored rollouts too, in both)."""
     from codesign_core.config import resolve_config
     from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
     from codesign_core.learning.training import train
 
     settings = resolve_config("smoke").training.model_copy(update={
         "total_decisions": 512, "self_improvement_instances": 8, "self_improvement_rollouts": 4,
-        "self_improvement_epochs": 1})
+        "self_improvement_epochs": 1, "self_improvement_window": window})
     talents = {"boundary": BOUNDARY} if codesign else {"pinned_talents": (9.4, 33.0, 3)}
     whole, split = tmp_path / "whole", tmp_path / "split"
     train(settings.model_copy(update={"self_improvement_rounds": 2}), whole, seed=1, **talents)
@@ -123,6 +124,11 @@ def test_training_with_self_improvement_records_each_round_and_resumes_after_the
     assert history["update"].tolist() == [1]  # no PPO update was added by the rounds
     records = json.loads((whole / "self_improvement.json").read_text())
     assert [r["round"] for r in records] == [1, 2]
+    assert [r["window_rounds"] for r in records] == [1, min(window, 2)]
+    if window == 2:  # the second round cloned both rounds' kept rollouts; only its own file is still needed
+        assert records[1]["decisions"] > records[0]["decisions"]
+        for folder in (whole, split):
+            assert sorted(p.name for p in (folder / "kept_rollouts").iterdir()) == ["round_0002.npz"]
     assert records == [{**r, "collect_s": records[i]["collect_s"], "wall_s": records[i]["wall_s"]}
                        for i, r in enumerate(json.loads((split / "self_improvement.json").read_text()))]
     a, b = (load_checkpoint(latest_checkpoint(folder)) for folder in (whole, split))
@@ -330,3 +336,33 @@ def test_the_rounds_planner_cannot_plan_more_instances_than_a_round_has():
         TrainingConfig(self_improvement_rounds=2, self_improvement_instances=8, self_improvement_planner_instances=9)
     inert = TrainingConfig(self_improvement_rounds=2).inert_settings()
     assert "self_improvement_planner_solutions" in inert and "self_improvement_planner_instances" not in inert
+
+
+def test_a_rounds_kept_rollouts_are_stored_read_back_and_a_corrupt_file_is_named(played, tmp_path):
+    from codesign_core.io import CorruptFileError
+    from codesign_core.learning.imitation import concatenate_demonstrations
+    from codesign_core.learning.self_improvement import kept_rollouts_path, load_kept_rollouts, save_kept_rollouts
+
+    _, best = played
+    path = kept_rollouts_path(tmp_path, 3)
+    save_kept_rollouts(path, best, TALENTS)
+    back, team = load_kept_rollouts(path, SPEC.instance.n_tasks)
+    assert np.array_equal(team, TALENTS) and np.array_equal(back.n_success, best.n_success)
+    assert all(np.array_equal(a, b) for a, b in zip(back.decisions, best.decisions))
+    one = replay_demonstrations(SPEC, TALENTS, back)
+    both = concatenate_demonstrations([one, one])  # two rounds' data: the second's episodes get ids of their own
+    ids = both.observations["episode_id"][:, 0]
+    assert len(both) == 2 * len(one) and both.episodes == 2 * SEEDS.size
+    assert np.array_equal(np.unique(ids), np.arange(2 * SEEDS.size))
+    with pytest.raises(CorruptFileError, match="is missing"):
+        load_kept_rollouts(kept_rollouts_path(tmp_path, 4), SPEC.instance.n_tasks)
+    decisions = np.concatenate(best.decisions)
+    decisions[0] = SPEC.instance.n_tasks + 5  # an action no instance has
+    np.savez(path, seeds=best.seeds, n_success=best.n_success, greedy_success=best.greedy_success,
+             symmetries=best.symmetries, lengths=[d.size for d in best.decisions], decisions=decisions,
+             talents=TALENTS)
+    with pytest.raises(CorruptFileError, match="not a round's kept rollouts"):
+        load_kept_rollouts(path, SPEC.instance.n_tasks)
+    path.write_bytes(b"not a zip")
+    with pytest.raises(CorruptFileError, match="not a round's kept rollouts"):
+        load_kept_rollouts(path, SPEC.instance.n_tasks)

@@ -91,6 +91,25 @@ class Demonstrations:
         return int(self.actions.shape[0])
 
 
+def concatenate_demonstrations(parts: list[Demonstrations]) -> Demonstrations:
+    """The decisions of ``parts`` (each with episode ids 0..episodes-1) as one set, each part's episode ids
+    shifted past the previous parts' (rows of one episode keep sharing an id); the expert completion is the
+    episode-weighted mean."""
+    if len(parts) == 1:
+        return parts[0]
+    observations: dict[str, list[np.ndarray]] = {key: [] for key in parts[0].observations}
+    offset = 0
+    for part in parts:
+        for key, value in part.observations.items():
+            observations[key].append(value + offset if key == "episode_id" else value)
+        offset += part.episodes
+    episodes = sum(part.episodes for part in parts)
+    return Demonstrations({key: np.concatenate(values) for key, values in observations.items()},
+                          np.concatenate([part.actions for part in parts]),
+                          np.concatenate([part.returns for part in parts]), episodes,
+                          float(sum(part.expert_completion * part.episodes for part in parts) / episodes))
+
+
 def collect_demonstrations(env: TalentVecEnv, decisions: int, seed: int = 0, teacher=None) -> Demonstrations:
     """Play ``teacher`` (default nearest-feasible; see :func:`make_teacher`) on ``env`` until ``decisions``
     steps (design steps included) are recorded; only complete episodes are kept. In co-design the design

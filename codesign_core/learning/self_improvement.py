@@ -21,6 +21,11 @@ tasks than the kept rollout, the plan is cloned instead (:func:`keep_planner_pla
 better of the policy's own best rollout and the solver's plan, as in expert iteration with a search-based
 expert (Anthony et al. 2017).
 
+Optionally (``self_improvement_window`` W > 1) a round clones its own kept rollouts together with those of
+the W - 1 rounds before it (stored per round in ``FOLDER/kept_rollouts/``, replayed on the team
+each flew), a sliding window of expert data as in AlphaZero's replay window, rather than the last round's
+alone.
+
 Optionally (``self_improvement_talent_candidates`` M, co-design only) a round opens with
 :func:`talent_search`, the same idea applied to the design decision: the current policy flies M teams
 greedily on the round's instances (its current talents and M - 1 draws around them in the boundary's
@@ -33,8 +38,10 @@ Deterministic for a seed and a round: instance seeds and sampling come from gene
 
 from __future__ import annotations
 
+import io
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -43,7 +50,8 @@ from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import SQUARE_SYMMETRIES, rollout_symmetries
 from codesign_core.evaluation.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
-from codesign_core.learning.imitation import Demonstrations, clone_behaviour
+from codesign_core.io import CorruptFileError, atomic_write_bytes
+from codesign_core.learning.imitation import Demonstrations, clone_behaviour, concatenate_demonstrations
 from codesign_core.learning.trained_policy import TrainedPolicy
 from codesign_core.policy.talent_net import MEAN_EDGE
 from codesign_core.vocabulary import talent_array
@@ -141,6 +149,49 @@ def keep_planner_plans(best: BestRollouts, decisions: list[np.ndarray], n_succes
     for i in better:
         kept[i], successes[i], symmetries[i] = decisions[i], n_success[i], 0
     return replace(best, decisions=kept, n_success=successes, symmetries=symmetries)
+
+
+#: where a training folder keeps each round's kept rollouts while a window of rounds needs them
+ROLLOUTS_FOLDER = "kept_rollouts"
+
+
+def kept_rollouts_path(folder: Path, round_number: int) -> Path:
+    """The file of round ``round_number``'s (1-based) kept rollouts in training folder ``folder``."""
+    return Path(folder) / ROLLOUTS_FOLDER / f"round_{round_number:04d}.npz"
+
+
+def save_kept_rollouts(path: Path, best: BestRollouts, talents: np.ndarray) -> None:
+    """Write a round's kept rollouts and the team (3,) they flew to ``path`` (``.npz`` of plain arrays, atomic)."""
+    buffer = io.BytesIO()
+    np.savez(buffer, seeds=best.seeds, n_success=best.n_success, greedy_success=best.greedy_success,
+             symmetries=best.symmetries, lengths=np.array([d.size for d in best.decisions], dtype=np.int64),
+             decisions=np.concatenate(best.decisions).astype(np.int64), talents=np.asarray(talents, dtype=float))
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_kept_rollouts(path: Path, n_tasks: int) -> tuple[BestRollouts, np.ndarray]:
+    """The kept rollouts and team of :func:`save_kept_rollouts`' file ``path`` (read without pickle);
+    :class:`~codesign_core.io.CorruptFileError` naming the file if it is missing or not such a file (actions
+    outside 0..``n_tasks``, lengths that do not add up)."""
+    path = Path(path)
+    try:
+        with np.load(io.BytesIO(path.read_bytes()), allow_pickle=False) as data:
+            arrays = {key: data[key] for key in ("seeds", "n_success", "greedy_success", "symmetries", "lengths",
+                                                 "decisions", "talents")}
+        n = arrays["seeds"].shape[0]
+        lengths, decisions = arrays["lengths"].astype(np.int64), arrays["decisions"].astype(np.int64)
+        if (any(arrays[key].shape != (n,) for key in ("n_success", "greedy_success", "symmetries", "lengths"))
+                or arrays["talents"].shape != (3,) or (lengths < 1).any() or lengths.sum() != decisions.size
+                or (decisions < 0).any() or (decisions > n_tasks).any()):
+            raise ValueError("inconsistent arrays")
+    except FileNotFoundError:
+        raise CorruptFileError(f"{path} is missing: a round's window of earlier rollouts cannot be rebuilt") from None
+    except (OSError, ValueError, KeyError) as exc:
+        raise CorruptFileError(f"{path} is not a round's kept rollouts: {exc}") from None
+    best = BestRollouts(arrays["seeds"].astype(np.int64), np.split(decisions, np.cumsum(lengths)[:-1]),
+                        arrays["n_success"].astype(np.int64), arrays["greedy_success"].astype(np.int64),
+                        arrays["symmetries"].astype(np.int64))
+    return best, arrays["talents"].astype(float)
 
 
 class _ScriptedInstances(TalentVecEnv):
@@ -243,7 +294,7 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
                            rollouts: int, epochs: int, batch_size: int, learning_rate: float,
                            seed: int = 0, symmetries: int = 1, boundary=None, talent_candidates: int = 0,
                            talent_spread: float = 0.1, planner_instances: int = 0,
-                           planner_solutions: int = 300) -> dict:
+                           planner_solutions: int = 300, window: int = 1, folder: Path | None = None) -> dict:
     """One round on ``policy`` (a :class:`~codesign_core.policy.sb3_policy.TalentInfusedPolicy`, trained in
     place) flying ``talents`` (3,); returns its record (a row of ``self_improvement.json``): the greedy and the
     kept rollouts' mean completion on the round's instances (before the round's cloning), the cloning's fit,
@@ -251,7 +302,10 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
     team (:func:`talent_search`, on the round's instances) and flies the new one; the record then holds the
     search's findings too. With ``planner_instances`` P, the OR-Tools planner (``planner_solutions`` per
     instance) also plans the round's first P instances on its team, and its plans replace the kept rollouts
-    they beat (:func:`keep_planner_plans`); the record counts them (``planner_kept``)."""
+    they beat (:func:`keep_planner_plans`); the record counts them (``planner_kept``). With ``window`` W > 1
+    the round stores its kept rollouts in training folder ``folder`` (:func:`kept_rollouts_path`) and clones
+    them together with those of the W - 1 rounds before it, each replayed on its own team; files no later
+    round needs are removed."""
     start = time.perf_counter()
     seeds, sampling_seed = round_seeds(seed, round_index, instances)
     policy.set_training_mode(False)
@@ -273,11 +327,22 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
                    "own_best_completion": float(np.mean(own / spec.instance.n_tasks)),
                    "planner_s": time.perf_counter() - planned}
     demonstrations = replay_demonstrations(spec, talents, best)
+    if window > 1:
+        if folder is None:
+            raise ValueError("a window of rounds needs the training folder to keep them in")
+        save_kept_rollouts(kept_rollouts_path(folder, round_index + 1), best, talents)
+        earlier = [load_kept_rollouts(kept_rollouts_path(folder, number), spec.instance.n_tasks)
+                   for number in range(max(1, round_index + 2 - window), round_index + 1)]
+        demonstrations = concatenate_demonstrations(
+            [*(replay_demonstrations(spec, team, kept) for kept, team in earlier), demonstrations])
+        for number in range(1, round_index + 3 - window):  # no later round's window reaches back this far
+            kept_rollouts_path(folder, number).unlink(missing_ok=True)
     collected = time.perf_counter()
     fit = clone_behaviour(policy, demonstrations, epochs, batch_size, learning_rate, seed=sampling_seed)
     n_tasks = spec.instance.n_tasks
     return {"round": round_index + 1, "instances": int(instances), "rollouts": int(rollouts),
             "symmetries": int(symmetries), "kept_under_symmetry": int(np.sum(best.symmetries > 0)),
+            "window_rounds": int(min(window, round_index + 1)),
             "greedy_completion": float(np.mean(best.greedy_success / n_tasks)),
             "best_completion": float(np.mean(best.n_success / n_tasks)),
             "improved_instances": int(np.sum(best.n_success > best.greedy_success)),

@@ -289,7 +289,8 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
             talent_candidates=settings.self_improvement_talent_candidates,
             talent_spread=settings.self_improvement_talent_spread,
             planner_instances=settings.self_improvement_planner_instances,
-            planner_solutions=settings.self_improvement_planner_solutions))
+            planner_solutions=settings.self_improvement_planner_solutions,
+            window=settings.self_improvement_window, folder=out_dir))
         talents = flown_talents(model, boundary, pinned_talents)  # a talent search may have moved the team
         save_checkpoint(checkpoint_path(out_dir, updates), model, updates, settings,
                         {**talents_meta, "self_improvement": records})
