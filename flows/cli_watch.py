@@ -79,6 +79,19 @@ def register(app: typer.Typer) -> None:
             written = render_side_by_side(policy, versus, talents, scale, seed, out, fps=fps, n_frames=frames)
         typer.echo(f"animation in {written}")
 
-    for command in (ui, serve, render):
+    def progress(run_dir: Annotated[Path, typer.Argument(
+            help="A run folder (from `codesign run`), finished or not.", show_default=False)]) -> None:
+        """How far a run has got, from its files alone (it may be running): per case, training seed and policy,
+        its PPO updates and self-improvement rounds against the budget, the team it flies, its wall time and
+        its last round's completion; the baselines not yet picked; whether the evaluation and the report are
+        written. Reads nothing but the run's files and writes nothing."""
+        from codesign_core.run_progress import progress_lines, run_progress
+
+        if not run_dir.is_dir():
+            raise UsageError(f"{run_dir} is not a folder")
+        for line in progress_lines(run_progress(run_dir)):
+            typer.echo(line)
+
+    for command in (ui, serve, render, progress):
         app.command()(command)
     app.command("config")(show_config)

@@ -14,6 +14,10 @@ import pandas as pd
 
 from codesign_core.vocabulary import TALENT_COLUMNS
 
+#: the fixed-talent baselines of each case, by name (``baseline-<name>`` in a run folder)
+BASELINE_KINDS: dict[str, tuple[str, ...]] = {"mrta": ("more-capacity-more-speed", "less-capacity-more-range"),
+                                              "srta": ("more-capacity",)}
+
 
 def _nearest(candidates: pd.DataFrame, talents: np.ndarray, front: pd.DataFrame) -> pd.Series:
     span = (front[["range_km", "speed_kmh"]].max() - front[["range_km", "speed_kmh"]].min()).to_numpy()
@@ -35,6 +39,7 @@ def select_baselines(front: pd.DataFrame, codesign_talents, case: str = "mrta",
         kinds = {"more-capacity": front["capacity"] > c}
     else:
         raise ValueError(f"unknown case '{case}'")
+    assert tuple(kinds) == BASELINE_KINDS[case]  # the names a run folder's progress counts on
     chosen = {}
     for name, mask in kinds.items():
         if not mask.any():

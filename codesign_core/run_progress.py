@@ -1,0 +1,165 @@
+"""How far a reproduction has got: every training a run folder plans, read from its files (nothing is locked,
+loaded with torch, or written), for ``codesign progress``.
+
+A training is at PPO update N when its newest checkpoint is ``checkpoints/update_N.pt``
+(:func:`~codesign_core.learning.checkpoint.latest_checkpoint`: the file name is enough), and past PPO at
+round K when its ``self_improvement.json`` holds K rounds; it is finished when both reach its settings'
+budget. The run plans per case and training seed one co-design and, once that has finished, one training per
+fixed-talent baseline kind (:data:`~codesign_core.talents.baselines.BASELINE_KINDS`); the baselines not yet
+picked are counted, not named. The evaluation is done when the run's ``evaluation.parquet`` exists, and the
+report when ``report.md`` does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from codesign_core.config import CASES, TrainingConfig
+from codesign_core.io import read_json_file, read_table
+from codesign_core.learning.checkpoint import CHECKPOINT_PATTERN, SELF_IMPROVEMENT_RECORD, latest_checkpoint
+from codesign_core.run_folder import RunFolderError, saved_config, seed_folder
+from codesign_core.talents.baselines import BASELINE_KINDS
+
+#: the talent columns of a training history (km, km/h, packages)
+_HISTORY_TALENTS = ("talent_range_km", "talent_speed_kmh", "talent_capacity")
+
+
+@dataclass(frozen=True)
+class TrainingProgress:
+    """One planned training of a run: where it stands. ``talents`` (R km, v km/h, C) is the team it flew
+    last (its history's last update, or its last round's team after a talent search); ``wall_s`` the
+    seconds its PPO updates and rounds took so far; ``greedy`` and ``best`` its last round's greedy and kept
+    completion on that round's instances (None before any round)."""
+
+    case: str
+    training_seed: int
+    policy: str
+    updates: int
+    total_updates: int
+    rounds: int
+    total_rounds: int
+    talents: tuple[float, float, float] | None
+    wall_s: float
+    greedy: float | None = None
+    best: float | None = None
+
+    @property
+    def finished(self) -> bool:
+        return self.updates >= self.total_updates and self.rounds >= self.total_rounds
+
+    @property
+    def state(self) -> str:
+        if self.finished:
+            return "finished"
+        if self.updates == 0:
+            return "not started"
+        return "PPO" if self.updates < self.total_updates else "rounds"
+
+
+@dataclass(frozen=True)
+class RunProgress:
+    """A run folder's trainings (those with a folder, in case, seed, policy order), the baselines still to
+    be picked (they are picked when their seed's co-design finishes), and whether the evaluation and the
+    report are written."""
+
+    folder: Path
+    preset: str | None
+    trainings: list[TrainingProgress]
+    unpicked_baselines: int
+    evaluated: bool
+    reported: bool
+
+    @property
+    def planned(self) -> int:
+        return len(self.trainings) + self.unpicked_baselines
+
+    @property
+    def finished(self) -> int:
+        return sum(t.finished for t in self.trainings)
+
+
+def total_updates(settings: TrainingConfig) -> int:
+    """PPO updates of a training with ``settings``: its decision budget in whole updates."""
+    return math.ceil(settings.total_decisions / settings.decisions_per_update)
+
+
+def training_progress(folder: Path, settings: TrainingConfig, case: str, training_seed: int) -> TrainingProgress:
+    """Where the training in ``folder`` stands against ``settings``' budget (a folder not yet made: not
+    started). :class:`~codesign_core.io.CorruptFileError` naming the file if its history or its rounds'
+    record is unreadable."""
+    folder = Path(folder)
+    checkpoint = latest_checkpoint(folder)
+    updates = int(CHECKPOINT_PATTERN.search(checkpoint.name)[1]) if checkpoint is not None else 0
+    talents, wall_s = None, 0.0
+    history_path = folder / "training_history.parquet"
+    if updates and history_path.is_file():
+        history = read_table(history_path, "training_history")
+        history = history[history["update"] <= updates]
+        if len(history):
+            wall_s = float(history["wall_s"].iloc[-1])
+            if set(_HISTORY_TALENTS) <= set(history.columns):
+                talents = tuple(float(history[c].iloc[-1]) for c in _HISTORY_TALENTS)
+    rounds: list = []
+    record_path = folder / SELF_IMPROVEMENT_RECORD
+    if updates >= total_updates(settings) and record_path.is_file():
+        rounds = read_json_file(record_path, "self-improvement record")
+        if not isinstance(rounds, list) or not all(isinstance(r, dict) for r in rounds):
+            raise RunFolderError(f"{record_path} is not a self-improvement record (a list of rounds)")
+    last = rounds[-1] if rounds else {}
+    if isinstance(last.get("talents"), list) and len(last["talents"]) == 3:
+        talents = tuple(float(v) for v in last["talents"])
+    return TrainingProgress(
+        case, training_seed, folder.name, updates, total_updates(settings), len(rounds),
+        settings.self_improvement_rounds, talents,
+        wall_s + sum(float(r.get("wall_s", 0.0)) for r in rounds),
+        float(last["greedy_completion"]) if "greedy_completion" in last else None,
+        float(last["best_completion"]) if "best_completion" in last else None)
+
+
+def run_progress(folder: Path) -> RunProgress:
+    """Every training run folder ``folder`` plans, with where it stands; :class:`RunFolderError` if the
+    folder holds no run configuration."""
+    folder = Path(folder)
+    cfg = saved_config(folder)
+    if cfg is None:
+        raise RunFolderError(f"{folder} holds no config.yaml: not a run folder (from `codesign run`)")
+    trainings, unpicked = [], 0
+    for case in CASES:
+        settings = cfg.for_case(case).training
+        for training_seed in cfg.training_seeds():
+            seed_dir = seed_folder(folder / case, training_seed)
+            trainings.append(training_progress(seed_dir / "codesign", settings, case, training_seed))
+            picked = sorted(p for p in seed_dir.glob("baseline-*") if p.is_dir()) if seed_dir.is_dir() else []
+            trainings += [training_progress(p, settings, case, training_seed) for p in picked]
+            unpicked += max(len(BASELINE_KINDS[case]) - len(picked), 0)
+    return RunProgress(folder, cfg.preset, trainings, unpicked, (folder / "evaluation.parquet").is_file(),
+                       (folder / "report.md").is_file())
+
+
+def _duration(seconds: float) -> str:
+    minutes = round(seconds / 60)
+    return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{minutes} min"
+
+
+def progress_lines(progress: RunProgress) -> list[str]:
+    """``codesign progress``'s text: a line per training, then the run's totals."""
+    lines = [(f"{progress.folder} ({progress.preset} preset): {progress.finished} of {progress.planned} "
+              "trainings finished")]
+    for t in progress.trainings:
+        if t.updates == 0:
+            lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: not started")
+            continue
+        team = (f"{t.talents[0]:.2f} km, {t.talents[1]:.1f} km/h, {t.talents[2]:.0f}" if t.talents else "-")
+        rounds = f", rounds {t.rounds}/{t.total_rounds}" if t.total_rounds else ""
+        last = (f", last round greedy {t.greedy:.3f} / best {t.best:.3f}" if t.greedy is not None and not t.finished
+                else "")
+        lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state} (PPO {t.updates}/{t.total_updates}"
+                     f"{rounds}; team {team}; {_duration(t.wall_s)}{last})")
+    if progress.unpicked_baselines:
+        lines.append(f"  {progress.unpicked_baselines} baseline training(s) not yet started: each is picked from "
+                     "the front once its seed's co-design has finished")
+    lines.append("  evaluation: " + ("written (evaluation.parquet)" if progress.evaluated else "not yet written")
+                 + "; report: " + ("written (report.md)" if progress.reported else "not yet written"))
+    return lines

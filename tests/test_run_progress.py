@@ -1,0 +1,69 @@
+"""``codesign progress`` (codesign_core/run_progress.py): where each training of a run folder stands, read
+from its files alone."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from codesign_core.config import resolve_config
+from flows.cli import main
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    """A smoke run folder whose MRTA seed-0 co-design has finished and nothing else has started."""
+    from codesign_core.learning.training import train
+    from tests.test_talent_ppo import BOUNDARY
+
+    cfg = resolve_config("smoke")
+    run = tmp_path_factory.mktemp("progress") / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text(cfg.to_yaml())
+    settings = cfg.for_case("mrta").training.model_copy(update={
+        "self_improvement_rounds": 1, "self_improvement_instances": 4, "self_improvement_rollouts": 2})
+    train(settings, run / "mrta" / "seed-0" / "codesign", boundary=BOUNDARY, seed=0)
+    return run
+
+
+def test_progress_reads_each_planned_training_and_counts_the_baselines_not_yet_picked(run_folder, tmp_path):
+    from codesign_core.run_progress import run_progress
+
+    run = run_folder
+    progress = run_progress(run)  # the run's config plans no rounds: the finished rounds count, not the budget
+    codesign, srta = progress.trainings
+    assert (codesign.case, codesign.training_seed, codesign.policy) == ("mrta", 0, "codesign")
+    assert codesign.updates == codesign.total_updates == 2 and codesign.rounds == 1
+    assert codesign.finished and codesign.state == "finished" and codesign.wall_s > 0
+    assert codesign.talents is not None and codesign.greedy is not None
+    assert (srta.case, srta.updates, srta.state) == ("srta", 0, "not started")
+    assert progress.unpicked_baselines == 3 and progress.planned == 5 and progress.finished == 1
+    assert not progress.evaluated and not progress.reported
+
+    partial = tmp_path / "run"
+    shutil.copytree(run, partial)
+    folder = partial / "mrta" / "seed-0" / "codesign"
+    shutil.copytree(folder, partial / "mrta" / "seed-0" / "baseline-more-capacity-more-speed")
+    (folder / "checkpoints" / "update_000002.pt").unlink()  # back at its first PPO update
+    progress = run_progress(partial)
+    assert [(t.policy, t.state, t.updates) for t in progress.trainings[:2]] == [
+        ("codesign", "PPO", 1), ("baseline-more-capacity-more-speed", "finished", 2)]
+    assert progress.unpicked_baselines == 2
+
+
+def test_the_progress_command_prints_a_line_per_training_and_refuses_what_is_not_a_run(run_folder, tmp_path,
+                                                                                          capsys):
+    run = run_folder
+    assert main(["progress", str(run)]) == 0
+    printed = capsys.readouterr().out
+    assert "1 of 5 trainings finished" in printed and "mrta seed 0 codesign: finished (PPO 2/2" in printed
+    assert "srta seed 0 codesign: not started" in printed and "3 baseline training(s) not yet started" in printed
+    assert main(["progress", str(tmp_path)]) == 2
+    assert "not a run folder" in capsys.readouterr().err
+    broken = tmp_path / "broken"
+    shutil.copytree(run, broken)
+    (broken / "mrta" / "seed-0" / "codesign" / "self_improvement.json").write_text(json.dumps({"round": 1}))
+    assert main(["progress", str(broken)]) == 2
+    assert "is not a self-improvement record" in capsys.readouterr().err
