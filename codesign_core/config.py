@@ -262,6 +262,9 @@ class TrainingConfig(_Strict):
     hops: int = Field(3, ge=0, le=6)
     encoder_layers: int = Field(2, ge=1, le=8)
     decision_features: bool = Field(True, description="distance/slack/range-margin features in the pointer")
+    peer_arrival_feature: bool = Field(False, description=(
+        "with decision_features: a fourth pointer feature, per task the deciding UAV's lead over the first "
+        "active peer with a package to get there (codesign_core/policy/network.py: peer_lead)"))
     reward_timing: Literal["episode_end", "per_success"] = Field("episode_end", description=(
         "when the reward 10 x completion is paid: all at the episode's end (the paper) or 10/N_T at each "
         "success (the same return at gamma 1, earlier credit)"))

@@ -99,6 +99,28 @@ def test_grouped_decoding_equals_per_decision_decoding():
     assert per_row[0].shape == grouped[0].shape
 
 
+def test_the_peer_lead_is_the_first_competing_peers_arrival_minus_the_deciding_uavs():
+    net = ActorCritic(PolicyConfig(width=16, heads=2, peer_arrival_feature=True))
+    obs = observations(n_tasks=12, n_uavs=3, batch=4, steps=5)
+    features = net.decision_features(obs)
+    assert features.shape == (4, 13, 4)
+    o = {key: value.double().numpy() for key, value in obs.items()}
+    speed = o["talents"][:, 1] * 80.0 / 5.0 * 2.0  # area sides per horizon
+    for b in range(4):
+        nodes = np.vstack([o["depot"][b], o["task_features"][b, :, :2]])
+        mine = o["time"][b, 0] + np.linalg.norm(nodes - o["uav"][b, :2], axis=1) / speed[b]
+        peers = [p for p in o["peers"][b] if p[5] * p[6] > 0 and p[3] > 0]
+        first = np.min([p[4] + np.linalg.norm(nodes - p[:2], axis=1) / speed[b] for p in peers], axis=0) \
+            if peers else np.full(13, np.inf)
+        expected = np.clip(first - mine, -1.0, 1.0)
+        expected[0] = 0.0
+        np.testing.assert_allclose(features[b, :, 3].numpy(), expected, atol=1e-5)
+    single = observations(n_tasks=12, n_uavs=1, batch=2, steps=3)  # a single robot races no one
+    torch.testing.assert_close(net.decision_features(single)[:, 1:, 3], torch.ones(2, 12))
+    logits, value = net(obs)
+    assert torch.isfinite(value).all() and logits.shape == (4, 13)
+
+
 def test_decision_features_are_distance_slack_and_range_margin():
     net = ActorCritic(PolicyConfig(width=16, heads=2))
     obs = observations(n_tasks=10, n_uavs=2, batch=3, steps=0)

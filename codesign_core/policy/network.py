@@ -37,6 +37,11 @@ class PolicyConfig:
     # scores. They are functions of the observation; the area and horizon that turn normalized units
     # back into km and hours are the environment's defaults.
     decision_features: bool = True
+    # A fourth decision feature (with decision_features): per task, how much sooner the deciding UAV gets
+    # there than the first active peer that still carries a package (in horizons, clipped to [-1, 1]; 1
+    # with no such peer). The context only sees the peers pooled; this puts the race for each task into
+    # its pointer score.
+    peer_arrival_feature: bool = False
     area_km: float = 5.0
     horizon_h: float = 2.0
 
@@ -46,7 +51,11 @@ class PolicyConfig:
         layers, the talent Gaussian's initial log-std, decision features); the rest keeps its defaults."""
         return cls(width=settings.width, moments=settings.moments, hops=settings.hops,
                    encoder_layers=settings.encoder_layers, talent_initial_log_std=settings.talent_initial_log_std,
-                   decision_features=settings.decision_features)
+                   decision_features=settings.decision_features, peer_arrival_feature=settings.peer_arrival_feature)
+
+    @property
+    def n_decision_features(self) -> int:
+        return DECISION_FEATURES + int(self.peer_arrival_feature)
 
 
 @dataclass
@@ -71,12 +80,14 @@ class ActorCritic(nn.Module):
         self.decoder = AttentionDecoder(d, config.heads, config.clip)
         self.critic = nn.Sequential(nn.Linear(2 * d, d), nn.Tanh(), nn.Linear(d, 1))
         self.talents = TalentNetwork(config.talent_hidden, 2, config.talent_initial_log_std)
-        self.decision_mlp = (nn.Sequential(nn.Linear(DECISION_FEATURES, 32), nn.ReLU(), nn.Linear(32, 1))
+        self.decision_mlp = (nn.Sequential(nn.Linear(config.n_decision_features, 32), nn.ReLU(), nn.Linear(32, 1))
                              if config.decision_features else None)
 
     def decision_features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """(B, N+1, 3): distance (in area sides), deadline slack on arrival and range margin (fractions of
-        the horizon and of R) of every node, depot first, for the deciding UAV."""
+        """(B, N+1, F): distance (in area sides), deadline slack on arrival and range margin (fractions of
+        the horizon and of R) of every node, depot first, for the deciding UAV; with ``peer_arrival_feature``
+        (F = 4) also its lead in horizons over the first active peer with a package to reach the node
+        (:meth:`peer_lead`)."""
         from codesign_core.env.observation import TALENT_SCALE
 
         cfg = self.config
@@ -91,7 +102,26 @@ class ActorCritic(nn.Module):
         deadline = torch.cat([torch.ones_like(obs["time"]), obs["task_features"][..., 2]], dim=1)
         slack = deadline - obs["time"] - travel
         margin = obs["uav"][:, 2:3] - (distance + back) * cfg.area_km / range_km.clamp_min(1e-6)
-        return torch.stack([distance, slack, margin], dim=-1)
+        features = [distance, slack, margin]
+        if cfg.peer_arrival_feature:
+            features.append(self.peer_lead(obs, nodes_xy, travel, speed_kmh))
+        return torch.stack(features, dim=-1)
+
+    def peer_lead(self, obs: dict[str, torch.Tensor], nodes_xy: torch.Tensor, travel: torch.Tensor,
+                  speed_kmh: torch.Tensor) -> torch.Tensor:
+        """(B, N+1): per node, the first competing peer's arrival time minus the deciding UAV's, in horizons,
+        clipped to [-1, 1] (0 at the depot). A competing peer is active, not the deciding UAV, and carries a
+        package; it arrives when its current move ends (``peers[..., 4]``) plus the flight from its
+        destination. 1 where no peer competes (a single robot)."""
+        cfg = self.config
+        peers = obs["peers"]  # (B, R, 7)
+        competing = (peers[..., 5] * peers[..., 6] > 0) & (peers[..., 3] > 0)  # (B, R)
+        to_node = torch.linalg.vector_norm(nodes_xy[:, None, :, :] - peers[:, :, None, 0:2], dim=-1)  # (B, R, N+1)
+        arrival = peers[..., 4:5] + to_node * cfg.area_km / speed_kmh[:, :, None].clamp_min(1e-6) / cfg.horizon_h
+        first = arrival.masked_fill(~competing[..., None], float("inf")).amin(dim=1)  # (B, N+1)
+        lead = (first - (obs["time"] + travel)).clamp(-1.0, 1.0)
+        lead[:, 0] = 0.0
+        return lead
 
     def encode(self, obs: dict[str, torch.Tensor]) -> Encoding:
         """Encode the static part of the observation: tasks (GCAPCN) and the depot."""
