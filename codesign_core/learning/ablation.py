@@ -157,6 +157,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("no-talent-search", {"self_improvement_talent_candidates": 0},
             "the default's PPO, then its self-improvement rounds keeping the talents PPO learned (for a run whose "
             "rounds search them, as the quick preset's do)", continues=DEFAULT),
+    Variant("peer-lead", {"peer_arrival_feature": True},
+            "the network with a fourth pointer feature: per task, the deciding UAV's lead over the first "
+            "competing peer to get there (trained from scratch with the run's settings)"),
     Variant("front-envelope", {},
             "the run's training against a boundary that decodes capacity from the front's envelope (the most "
             "packages of a Pareto design with no less range and speed) instead of the floored surface "
