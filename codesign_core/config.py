@@ -324,6 +324,8 @@ class TrainingConfig(_Strict):
                              f"self_improvement_rollouts {self.self_improvement_rollouts}")
         if self.self_improvement_talent_candidates == 1:
             raise ValueError("self_improvement_talent_candidates 1 is the current team alone: use 0 (off) or >= 2")
+        if self.peer_arrival_feature and not self.decision_features:
+            raise ValueError("peer_arrival_feature is a decision feature: it needs decision_features true")
         if self.self_improvement_planner_instances > self.self_improvement_instances:
             raise ValueError(f"self_improvement_planner_instances {self.self_improvement_planner_instances} must "
                              f"not exceed self_improvement_instances {self.self_improvement_instances}")

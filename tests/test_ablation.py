@@ -34,17 +34,18 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
         settings = TrainingConfig.model_validate(variant_settings(training, name))  # refuses unknown keys
         for key, value in variant.overrides.items():
             assert getattr(settings, key) == value
-    assert VARIANTS["paper-network"].overrides == {"decision_features": False}
+    assert VARIANTS["paper-network"].overrides == {"decision_features": False, "peer_arrival_feature": False}
     assert VARIANTS["talent-logprob-every-decision"].overrides == {"talent_log_prob_every_decision": True}
     assert VARIANTS["gae-0.95"].overrides == {"gae_lambda": 0.95}
     assert VARIANTS["reward-per-success"].overrides == {"reward_timing": "per_success"}
     assert VARIANTS["imitation-warm-start"].overrides["imitation_decisions"] > 0
-    # the quick preset's defaults are what the ablations change, but the warm start, the KL early stop and the
-    # rounds (with their talent search) it already takes; `no-warm-start`, `no-self-improvement` and
-    # `no-talent-search` take them away
+    # the quick preset's defaults are what the ablations change, but the warm start, the KL early stop, the
+    # rounds (with their talent search) and the peer lead it already takes; `no-warm-start`,
+    # `no-self-improvement`, `no-talent-search` and `no-peer-lead` take them away
     assert unchanged_variants(training, list(ABLATIONS)) == ["target-kl-0.02", "imitation-ortools",
                                                              "imitation-ortools-no-kl", "self-improvement-k64-long",
-                                                             "imitation-ortools-k64-long", "talent-search"]
+                                                             "imitation-ortools-k64-long", "talent-search",
+                                                             "peer-lead"]
     assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
     # the front-envelope variant changes the boundary, not the training settings
     assert unchanged_variants(training, ["front-envelope"]) == []

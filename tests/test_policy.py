@@ -131,3 +131,16 @@ def test_decision_features_are_distance_slack_and_range_margin():
     torch.testing.assert_close(features[:, 0, 2], torch.ones(3))
     allowed = obs["mask"][:, 1:].bool()
     assert (features[:, 1:, 2][allowed] >= -1e-5).all() and (features[:, 1:, 1][allowed] >= -1e-5).all()
+
+
+def test_the_peer_lead_needs_the_decision_features_and_the_quick_team_takes_it():
+    from pydantic import ValidationError
+
+    from codesign_core.config import TrainingConfig, resolve_config
+
+    with pytest.raises(ValidationError, match="needs decision_features"):
+        TrainingConfig(decision_features=False, peer_arrival_feature=True)
+    quick = resolve_config("quick")
+    assert quick.for_case("mrta").training.peer_arrival_feature
+    assert not quick.for_case("srta").training.peer_arrival_feature  # a single robot races no peer
+    assert not resolve_config("paper").training.peer_arrival_feature  # the paper's network

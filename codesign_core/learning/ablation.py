@@ -86,7 +86,7 @@ _SELF_IMPROVEMENT_K64 = {"self_improvement_rounds": 8, "self_improvement_instanc
 VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant(DEFAULT, {}, "the run's own co-design (this project's defaults: decision-feature MLP in the pointer, "
                          "talent log-prob at the design step only, GAE lambda 1.0)"),
-    Variant("paper-network", {"decision_features": False},
+    Variant("paper-network", {"decision_features": False, "peer_arrival_feature": False},
             "the paper's network: GCAPCN encoder and attention decoder only, without the decision-feature MLP "
             "(distance, deadline slack, range margin)"),
     Variant("talent-logprob-every-decision", {"talent_log_prob_every_decision": True},
@@ -160,6 +160,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("peer-lead", {"peer_arrival_feature": True},
             "the network with a fourth pointer feature: per task, the deciding UAV's lead over the first "
             "competing peer to get there (trained from scratch with the run's settings)"),
+    Variant("no-peer-lead", {"peer_arrival_feature": False},
+            "the network without the peer-lead pointer feature (for a run that has it, as the quick preset's "
+            "team does; trained from scratch)"),
     Variant("front-envelope", {},
             "the run's training against a boundary that decodes capacity from the front's envelope (the most "
             "packages of a Pareto design with no less range and speed) instead of the floored surface "

@@ -54,6 +54,10 @@ training:
   # the co-design's rounds also search its talents: each round it flies 16 teams around its own greedily on the
   # round's instances and keeps the best (docs/ablations.md, `talent-search`; the baselines keep theirs)
   self_improvement_talent_candidates: 16
+  # the pointer's fourth decision feature: per task, the deciding UAV's lead over the first competing peer
+  # (docs/ablations.md, `peer-lead`: +0.004 [+0.002, +0.006] over the run without it, 2 seeds; co-designs and
+  # baselines alike)
+  peer_arrival_feature: true
   seeds: 3
 srta:
   # the single robot: a warm start cloning nearest-feasible, PPO without the early stop, 24 rounds
@@ -64,3 +68,4 @@ srta:
     imitation_teacher: nearest
     target_kl: null
     self_improvement_rounds: 24
+    peer_arrival_feature: false  # a single robot races no peer
