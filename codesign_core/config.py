@@ -417,6 +417,7 @@ class RunConfig(_Strict):
         """Dotted keys that change no result of this configuration (:meth:`TrainingConfig.inert_settings`;
         the generalization budgets when it plays no generalization scale)."""
         inert = [f"training.{key}" for key in self.training.inert_settings()]
+        inert += [f"srta.training.{key}" for key in self.case_training("srta").inert_settings()]
         if not self.evaluation.generalization_scales:
             inert += ["evaluation.generalization_episodes", "evaluation.generalization_ortools_episodes"]
         return tuple(inert)

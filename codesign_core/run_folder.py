@@ -41,9 +41,14 @@ class RunFolderError(ValueError):
     """The folder holds a run of another configuration, or an unreadable one (one-line message)."""
 
 
-def _without_placement(config: dict[str, Any]) -> dict[str, Any]:
-    data = {key: dict(value) if isinstance(value, dict) else value for key, value in config.items()}
-    for path in PLACEMENT_KEYS:
+def _comparable(config: RunConfig) -> dict[str, Any]:
+    """``config`` as a rerun is compared with it: its dump with the single robot's training as the settings
+    it trains with (``srta.training`` holds only overrides, so an override equal to the inherited value
+    changes nothing), without the placement settings (:data:`PLACEMENT_KEYS`, in both training sections)."""
+    dump = config.model_dump(mode="json")
+    data = {key: dict(value) if isinstance(value, dict) else value for key, value in dump.items()}
+    data["srta"]["training"] = config.case_training("srta").model_dump(mode="json")
+    for path in (*PLACEMENT_KEYS, *(("srta", *path) for path in PLACEMENT_KEYS if path[0] == "training")):
         holder = data
         for key in path[:-1]:
             holder = holder.get(key, {})
@@ -80,10 +85,16 @@ def check_run_folder(folder: Path, config: RunConfig, allowed: tuple[str, ...] =
     previous = saved_config(folder)
     if previous is None:
         return
-    changed = _differences(_without_placement(previous.model_dump(mode="json")),
-                           _without_placement(config.model_dump(mode="json")))
+    changed = _differences(_comparable(previous), _comparable(config))
     tolerated = (*allowed, *previous.inert_settings())
-    changed = [key for key in changed if not any(key == t or key.startswith(f"{t}.") for t in tolerated)]
+
+    def is_tolerated(key: str) -> bool:  # the single robot's training inherits what the training section allows
+        names = (key, key.removeprefix("srta.")) if key.startswith("srta.training.") else (key,)
+        return any(name == t or name.startswith(f"{t}.") for name in names for t in tolerated)
+
+    # a change of the training section shows in the single robot's training too: name it once
+    changed = [key for key in changed if not is_tolerated(key)
+               and not (key.startswith("srta.training.") and key.removeprefix("srta.") in changed)]
     if changed:
         shown = ", ".join(changed[:4]) + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
         raise RunFolderError(f"{folder} holds a run made with another configuration ({shown} differ); "

@@ -26,6 +26,17 @@ def test_other_configuration_is_refused_by_name(tmp_path, overrides, named):
         check_run_folder(tmp_path, resolve_config("smoke", overrides=overrides))
 
 
+def test_the_single_robots_training_is_compared_as_it_trains(tmp_path):
+    """An ``srta.training`` override equal to what the section inherits changes nothing; one that changes
+    the single robot's training is named."""
+    (tmp_path / "config.yaml").write_text(resolve_config("smoke").to_yaml())
+    same = resolve_config("smoke", overrides={"srta": {"training": {"gae_lambda": 1.0}}})
+    assert same.srta.training == {"gae_lambda": 1.0}
+    check_run_folder(tmp_path, same)
+    with pytest.raises(RunFolderError, match=r"another configuration \(srta.training.gae_lambda differ\)"):
+        check_run_folder(tmp_path, resolve_config("smoke", overrides={"srta": {"training": {"gae_lambda": 0.9}}}))
+
+
 def test_unreadable_saved_configuration_is_refused(tmp_path):
     (tmp_path / "config.yaml").write_text("pareto: [runs: 3\n")
     with pytest.raises(RunFolderError, match="unreadable"):
