@@ -158,8 +158,8 @@ def progress_lines(progress: RunProgress) -> list[str]:
         lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state} (PPO {t.updates}/{t.total_updates}"
                      f"{rounds}; team {team}; {_duration(t.wall_s)}{last})")
     if progress.unpicked_baselines:
-        lines.append(f"  {progress.unpicked_baselines} baseline training(s) not yet started: each is picked from "
-                     "the front once its seed's co-design has finished")
+        lines.append(f"  {progress.unpicked_baselines} baseline training(s) not yet picked: a baseline is picked "
+                     "from the front once its seed's co-design has finished")
     lines.append("  evaluation: " + ("written (evaluation.parquet)" if progress.evaluated else "not yet written")
                  + "; report: " + ("written (report.md)" if progress.reported else "not yet written"))
     return lines
