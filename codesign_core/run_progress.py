@@ -155,7 +155,7 @@ def progress_lines(progress: RunProgress) -> list[str]:
         rounds = f", rounds {t.rounds}/{t.total_rounds}" if t.total_rounds else ""
         last = (f", last round greedy {t.greedy:.3f} / best {t.best:.3f}" if t.greedy is not None and not t.finished
                 else "")
-        lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state}, PPO update {t.updates}/"
+        lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state}, PPO {t.updates}/"
                      f"{t.total_updates}{rounds}; team {team}; {_duration(t.wall_s)}{last}")
     if progress.unpicked_baselines:
         lines.append(f"  {progress.unpicked_baselines} baseline training(s) not yet picked: a baseline is picked "

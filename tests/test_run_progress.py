@@ -58,7 +58,7 @@ def test_the_progress_command_prints_a_line_per_training_and_refuses_what_is_not
     run = run_folder
     assert main(["progress", str(run)]) == 0
     printed = capsys.readouterr().out
-    assert "1 of 5 trainings finished" in printed and "mrta seed 0 codesign: finished, PPO update 2/2; team" in printed
+    assert "1 of 5 trainings finished" in printed and "mrta seed 0 codesign: finished, PPO 2/2; team" in printed
     assert "srta seed 0 codesign: not started" in printed and "3 baseline training(s) not yet picked" in printed
     assert main(["progress", str(tmp_path)]) == 2
     assert "not a run folder" in capsys.readouterr().err
