@@ -265,6 +265,9 @@ class TrainingConfig(_Strict):
     peer_arrival_feature: bool = Field(False, description=(
         "with decision_features: a fourth pointer feature, per task the deciding UAV's lead over the first "
         "active peer with a package to get there (codesign_core/policy/network.py: peer_lead)"))
+    task_density_feature: bool = Field(False, description=(
+        "with decision_features: another pointer feature, per task the tasks the deciding UAV may still take "
+        "within 0.15 area sides of it (codesign_core/policy/network.py: task_density)"))
     reward_timing: Literal["episode_end", "per_success"] = Field("episode_end", description=(
         "when the reward 10 x completion is paid: all at the episode's end (the paper) or 10/N_T at each "
         "success (the same return at gamma 1, earlier credit)"))
@@ -324,8 +327,9 @@ class TrainingConfig(_Strict):
                              f"self_improvement_rollouts {self.self_improvement_rollouts}")
         if self.self_improvement_talent_candidates == 1:
             raise ValueError("self_improvement_talent_candidates 1 is the current team alone: use 0 (off) or >= 2")
-        if self.peer_arrival_feature and not self.decision_features:
-            raise ValueError("peer_arrival_feature is a decision feature: it needs decision_features true")
+        for name in ("peer_arrival_feature", "task_density_feature"):
+            if getattr(self, name) and not self.decision_features:
+                raise ValueError(f"{name} is a decision feature: it needs decision_features true")
         if self.self_improvement_planner_instances > self.self_improvement_instances:
             raise ValueError(f"self_improvement_planner_instances {self.self_improvement_planner_instances} must "
                              f"not exceed self_improvement_instances {self.self_improvement_instances}")

@@ -144,3 +144,21 @@ def test_the_peer_lead_needs_the_decision_features_and_the_quick_team_takes_it()
     assert quick.for_case("mrta").training.peer_arrival_feature
     assert not quick.for_case("srta").training.peer_arrival_feature  # a single robot races no peer
     assert not resolve_config("paper").training.peer_arrival_feature  # the paper's network
+
+
+def test_the_task_density_counts_the_tasks_the_decider_may_take_near_each_node():
+    from codesign_core.policy.network import DENSITY_RADIUS, DENSITY_SCALE
+
+    net = ActorCritic(PolicyConfig(width=16, heads=2, peer_arrival_feature=True, task_density_feature=True))
+    obs = observations(n_tasks=30, n_uavs=3, batch=3, steps=6)
+    features = net.decision_features(obs)
+    assert features.shape == (3, 31, 5)
+    o = {key: value.double().numpy() for key, value in obs.items()}
+    for b in range(3):
+        tasks = o["task_features"][b, :, :2]
+        allowed = o["mask"][b, 1:] > 0
+        for j in range(30):
+            near = np.linalg.norm(tasks - tasks[j], axis=1) <= DENSITY_RADIUS
+            near[j] = False
+            assert np.isclose(features[b, j + 1, 4].item(), min(np.sum(near & allowed) / DENSITY_SCALE, 1.0), atol=1e-6)
+    torch.testing.assert_close(features[:, 0, 4], torch.zeros(3))

@@ -86,7 +86,8 @@ _SELF_IMPROVEMENT_K64 = {"self_improvement_rounds": 8, "self_improvement_instanc
 VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant(DEFAULT, {}, "the run's own co-design (this project's defaults: decision-feature MLP in the pointer, "
                          "talent log-prob at the design step only, GAE lambda 1.0)"),
-    Variant("paper-network", {"decision_features": False, "peer_arrival_feature": False},
+    Variant("paper-network", {"decision_features": False, "peer_arrival_feature": False,
+                              "task_density_feature": False},
             "the paper's network: GCAPCN encoder and attention decoder only, without the decision-feature MLP "
             "(distance, deadline slack, range margin)"),
     Variant("talent-logprob-every-decision", {"talent_log_prob_every_decision": True},
@@ -160,6 +161,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("peer-lead", {"peer_arrival_feature": True},
             "the network with a fourth pointer feature: per task, the deciding UAV's lead over the first "
             "competing peer to get there (trained from scratch with the run's settings)"),
+    Variant("task-density", {"peer_arrival_feature": True, "task_density_feature": True},
+            "peer-lead's network with a fifth pointer feature: per task, the tasks the deciding UAV may still "
+            "take within 0.15 area sides of it (trained from scratch with the run's settings)"),
     Variant("no-peer-lead", {"peer_arrival_feature": False},
             "the network without the peer-lead pointer feature (for a run that has it, as the quick preset's "
             "team does; trained from scratch)"),

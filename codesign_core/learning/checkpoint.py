@@ -28,7 +28,7 @@ CHECKPOINT_KIND = "codesign_checkpoint"
 CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
 #: training settings a resumed run must share with its checkpoint (the network and the problem it learns)
 RESUME_FIXED_SETTINGS: tuple[str, ...] = ("n_tasks", "n_uavs", "width", "moments", "hops", "encoder_layers",
-                                          "decision_features", "peer_arrival_feature")
+                                          "decision_features", "peer_arrival_feature", "task_density_feature")
 #: columns a training history must have for a resume (it is cut back to the checkpoint's update)
 HISTORY_COLUMNS: tuple[str, ...] = ("update", "decisions", "wall_s")
 

@@ -20,6 +20,8 @@ from codesign_core.policy.talent_net import TalentNetwork
 PEER_FEATURES = 7
 UAV_FEATURES, CLOCK_FEATURES, TALENT_FEATURES, COUNT_FEATURES = 4, 1, 3, 4
 DECISION_FEATURES = 3
+#: the task density feature: allowed tasks within this many area sides of a node, / DENSITY_SCALE
+DENSITY_RADIUS, DENSITY_SCALE = 0.15, 5.0
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,10 @@ class PolicyConfig:
     # with no such peer). The context only sees the peers pooled; this puts the race for each task into
     # its pointer score.
     peer_arrival_feature: bool = False
+    # Another (with decision_features): per task, how many tasks the deciding UAV may still take lie within
+    # DENSITY_RADIUS area sides of it (/ DENSITY_SCALE, clipped to 1): the pointer sees where work clusters
+    # now, which the encoder (static task features) cannot.
+    task_density_feature: bool = False
     area_km: float = 5.0
     horizon_h: float = 2.0
 
@@ -51,11 +57,12 @@ class PolicyConfig:
         layers, the talent Gaussian's initial log-std, decision features); the rest keeps its defaults."""
         return cls(width=settings.width, moments=settings.moments, hops=settings.hops,
                    encoder_layers=settings.encoder_layers, talent_initial_log_std=settings.talent_initial_log_std,
-                   decision_features=settings.decision_features, peer_arrival_feature=settings.peer_arrival_feature)
+                   decision_features=settings.decision_features, peer_arrival_feature=settings.peer_arrival_feature,
+                   task_density_feature=settings.task_density_feature)
 
     @property
     def n_decision_features(self) -> int:
-        return DECISION_FEATURES + int(self.peer_arrival_feature)
+        return DECISION_FEATURES + int(self.peer_arrival_feature) + int(self.task_density_feature)
 
 
 @dataclass
@@ -105,7 +112,22 @@ class ActorCritic(nn.Module):
         features = [distance, slack, margin]
         if cfg.peer_arrival_feature:
             features.append(self.peer_lead(obs, nodes_xy, travel, speed_kmh))
+        if cfg.task_density_feature:
+            features.append(self.task_density(obs, nodes_xy))
         return torch.stack(features, dim=-1)
+
+    @staticmethod
+    def task_density(obs: dict[str, torch.Tensor], nodes_xy: torch.Tensor) -> torch.Tensor:
+        """(B, N+1): per node, the tasks the deciding UAV may take (its mask, the node itself excluded) within
+        :data:`DENSITY_RADIUS` area sides, / :data:`DENSITY_SCALE`, clipped to 1 (0 at the depot)."""
+        tasks_xy = nodes_xy[:, 1:, :]
+        near = torch.cdist(nodes_xy, tasks_xy) <= DENSITY_RADIUS  # (B, N+1, N)
+        allowed = obs["mask"][:, 1:] > 0  # (B, N)
+        count = (near & allowed[:, None, :]).sum(dim=-1).float()
+        count[:, 1:] -= allowed.float()  # not the task itself
+        density = (count / DENSITY_SCALE).clamp(0.0, 1.0)
+        density[:, 0] = 0.0
+        return density
 
     def peer_lead(self, obs: dict[str, torch.Tensor], nodes_xy: torch.Tensor, travel: torch.Tensor,
                   speed_kmh: torch.Tensor) -> torch.Tensor:
