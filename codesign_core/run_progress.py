@@ -21,6 +21,7 @@ from codesign_core.io import read_json_file, read_table
 from codesign_core.learning.checkpoint import CHECKPOINT_PATTERN, SELF_IMPROVEMENT_RECORD, latest_checkpoint
 from codesign_core.run_folder import RunFolderError, saved_config, seed_folder
 from codesign_core.talents.baselines import BASELINE_KINDS
+from codesign_core.vocabulary import format_duration
 
 #: the talent columns of a training history (km, km/h, packages)
 _HISTORY_TALENTS = ("talent_range_km", "talent_speed_kmh", "talent_capacity")
@@ -138,11 +139,6 @@ def run_progress(folder: Path) -> RunProgress:
                        (folder / "report.md").is_file())
 
 
-def _duration(seconds: float) -> str:
-    minutes = round(seconds / 60)
-    return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{minutes} min"
-
-
 def progress_lines(progress: RunProgress) -> list[str]:
     """``codesign progress``'s text: a line per training, then the run's totals."""
     lines = [(f"{progress.folder} ({progress.preset} preset): {progress.finished} of {progress.planned} "
@@ -156,7 +152,7 @@ def progress_lines(progress: RunProgress) -> list[str]:
         last = (f", last round greedy {t.greedy:.3f} / best {t.best:.3f}" if t.greedy is not None and not t.finished
                 else "")
         lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state}, PPO {t.updates}/"
-                     f"{t.total_updates}{rounds}; team {team}; {_duration(t.wall_s)}{last}")
+                     f"{t.total_updates}{rounds}; team {team}; {format_duration(t.wall_s)}{last}")
     if progress.unpicked_baselines:
         lines.append(f"  {progress.unpicked_baselines} baseline training(s) not yet picked: a baseline is picked "
                      "from the front once its seed's co-design has finished")

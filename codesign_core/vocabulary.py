@@ -86,3 +86,12 @@ def talent_array(talents: Mapping[str, np.ndarray]) -> np.ndarray:
     columns = [np.atleast_1d(np.asarray(talents[name], dtype=float)) for name in TALENT_COLUMNS]
     return np.stack(columns, axis=1)
 
+
+def format_duration(seconds: float) -> str:
+    """Wall seconds as a reader wants them: ``12.3 s`` below 2 minutes, ``42.5 min`` below 2 hours, else
+    ``3 h 5 min`` (the report's cost tables, ``codesign progress``)."""
+    if seconds < 120:
+        return f"{seconds:.1f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.1f} min"
+    return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60)} min"

@@ -92,9 +92,9 @@ class ActorCritic(nn.Module):
 
     def decision_features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """(B, N+1, F): distance (in area sides), deadline slack on arrival and range margin (fractions of
-        the horizon and of R) of every node, depot first, for the deciding UAV; with ``peer_arrival_feature``
-        (F = 4) also its lead in horizons over the first active peer with a package to reach the node
-        (:meth:`peer_lead`)."""
+        the horizon and of R) of every node, depot first, for the deciding UAV (F = 3); then, with
+        ``peer_arrival_feature``, its lead over the first competing peer to reach the node (:meth:`peer_lead`)
+        and, with ``task_density_feature``, the tasks it may still take near the node (:meth:`task_density`)."""
         from codesign_core.env.observation import TALENT_SCALE
 
         cfg = self.config

@@ -47,7 +47,7 @@ from codesign_core.reporting.headline import (
 from codesign_core.reporting.teams import team_comparison
 from codesign_core.talents.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS
-from codesign_core.vocabulary import TALENT_COLUMNS
+from codesign_core.vocabulary import TALENT_COLUMNS, format_duration
 
 CASE_TITLES = {"mrta": "Multi-robot task allocation (MRTA)", "srta": "Single-robot task allocation (SRTA)"}
 CODESIGN = "codesign"
@@ -914,7 +914,7 @@ def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:
         "talents": [f"{r:.2f} km, {v:.1f} km/h, {c:.0f}" for r, v, c in
                     zip(table["range_km"], table["speed_kmh"], table["capacity"])],
         "completion [95 % CI]": _intervals(table, "mean", ".3f", "ci_low", "ci_high"),
-        "training": table["training_wall_s"].map(_duration),
+        "training": table["training_wall_s"].map(format_duration),
     })
     low, high = summary["codesign_minus_best_candidate_ci"]
     return ["## Nested co-design (docs/design.md §8)", "",
@@ -985,17 +985,11 @@ def _best_of_note(evaluation: pd.DataFrame, case: str) -> list[str]:
 
 
 def _cost_markdown(costs: pd.DataFrame) -> str:
-    shown = pd.DataFrame({"stage": costs["stage"], "wall time": costs["wall_s"].map(_duration),
+    shown = pd.DataFrame({"stage": costs["stage"], "wall time": costs["wall_s"].map(format_duration),
                           "detail": costs["detail"], "paper": costs["paper"]})
     return _markdown_table(shown)
 
 
-def _duration(seconds: float) -> str:
-    if seconds < 120:
-        return f"{seconds:.1f} s"
-    if seconds < 7200:
-        return f"{seconds / 60:.1f} min"
-    return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60)} min"
 
 
 HTML_PAGE = """<!DOCTYPE html>
