@@ -268,6 +268,10 @@ class TrainingConfig(_Strict):
     task_density_feature: bool = Field(False, description=(
         "with decision_features: another pointer feature, per task the tasks the deciding UAV may still take "
         "within 0.15 area sides of it (codesign_core/policy/network.py: task_density)"))
+    peer_race_summary: bool = Field(False, description=(
+        "with decision_features: a learned summary of every competing peer's race to each task (its lead, "
+        "packages, range margin and time until free, embedded and pooled over the peers) joins the pointer's "
+        "features (codesign_core/policy/network.py: peer_race_summary)"))
     reward_timing: Literal["episode_end", "per_success"] = Field("episode_end", description=(
         "when the reward 10 x completion is paid: all at the episode's end (the paper) or 10/N_T at each "
         "success (the same return at gamma 1, earlier credit)"))
@@ -327,7 +331,7 @@ class TrainingConfig(_Strict):
                              f"self_improvement_rollouts {self.self_improvement_rollouts}")
         if self.self_improvement_talent_candidates == 1:
             raise ValueError("self_improvement_talent_candidates 1 is the current team alone: use 0 (off) or >= 2")
-        for name in ("peer_arrival_feature", "task_density_feature"):
+        for name in ("peer_arrival_feature", "task_density_feature", "peer_race_summary"):
             if getattr(self, name) and not self.decision_features:
                 raise ValueError(f"{name} is a decision feature: it needs decision_features true")
         if self.self_improvement_planner_instances > self.self_improvement_instances:

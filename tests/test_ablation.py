@@ -35,7 +35,7 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
         for key, value in variant.overrides.items():
             assert getattr(settings, key) == value
     assert VARIANTS["paper-network"].overrides == {"decision_features": False, "peer_arrival_feature": False,
-                                                    "task_density_feature": False}
+                                                    "task_density_feature": False, "peer_race_summary": False}
     assert VARIANTS["talent-logprob-every-decision"].overrides == {"talent_log_prob_every_decision": True}
     assert VARIANTS["gae-0.95"].overrides == {"gae_lambda": 0.95}
     assert VARIANTS["reward-per-success"].overrides == {"reward_timing": "per_success"}

@@ -162,3 +162,45 @@ def test_the_task_density_counts_the_tasks_the_decider_may_take_near_each_node()
             near[j] = False
             assert np.isclose(features[b, j + 1, 4].item(), min(np.sum(near & allowed) / DENSITY_SCALE, 1.0), atol=1e-6)
     torch.testing.assert_close(features[:, 0, 4], torch.zeros(3))
+
+
+def test_the_peer_race_summary_pools_every_competing_peers_race_to_each_task():
+    from codesign_core.policy.network import PEER_RACE_WIDTH
+
+    torch.manual_seed(0)
+    net = ActorCritic(PolicyConfig(width=16, heads=2, peer_arrival_feature=True, peer_race_summary=True))
+    obs = observations(n_tasks=12, n_uavs=4, batch=3, steps=7)
+    geometry = net.node_geometry(obs)
+    inputs = net.peer_race_inputs(obs, geometry)
+    assert inputs.shape == (3, 4, 13, 4)
+    summary = net.peer_race_summary(obs, geometry)
+    assert summary.shape == (3, 13, 2 * PEER_RACE_WIDTH)
+    o = {key: value.double().numpy() for key, value in obs.items()}
+    speed = o["talents"][:, 1] * 80.0 / 5.0 * 2.0  # area sides per horizon
+    range_sides = o["talents"][:, 0] * 40.0 / 5.0  # area sides per full range
+    for b in range(3):
+        nodes = np.vstack([o["depot"][b], o["task_features"][b, :, :2]])
+        mine = o["time"][b, 0] + np.linalg.norm(nodes - o["uav"][b, :2], axis=1) / speed[b]
+        back = np.linalg.norm(nodes - o["depot"][b], axis=1)
+        rows = []
+        for u, p in enumerate(o["peers"][b]):
+            to_node = np.linalg.norm(nodes - p[:2], axis=1)
+            lead = np.clip(p[4] + to_node / speed[b] - mine, -1, 1)
+            margin = np.clip(p[2] - (to_node + back) / range_sides[b], -1, 1)
+            expected = np.stack([lead, np.full(13, p[3]), margin, np.full(13, max(p[4] - o["time"][b, 0], 0))], -1)
+            np.testing.assert_allclose(inputs[b, u].double().numpy(), expected, atol=1e-5)
+            if p[5] * p[6] > 0 and p[3] > 0:
+                rows.append(net.peer_race(inputs[b, u]).detach())
+        if rows:  # the mean and max of the competing peers' embeddings, zeros at the depot
+            stacked = torch.stack(rows)
+            torch.testing.assert_close(summary[b, 1:], torch.cat([stacked.mean(0), stacked.amax(0)], -1)[1:])
+        else:
+            torch.testing.assert_close(summary[b], torch.zeros_like(summary[b]))
+        torch.testing.assert_close(summary[b, 0], torch.zeros(2 * PEER_RACE_WIDTH))
+    single = observations(n_tasks=12, n_uavs=1, batch=2, steps=3)  # no peer: no race, zeros
+    torch.testing.assert_close(net.peer_race_summary(single, net.node_geometry(single)),
+                               torch.zeros(2, 13, 2 * PEER_RACE_WIDTH))
+    logits, value = net(obs)
+    assert torch.isfinite(logits[obs["mask"].bool()]).all() and torch.isfinite(value).all()
+    logits[obs["mask"].bool()].sum().backward()  # the summary's MLP learns through the pointer
+    assert net.peer_race[0].weight.grad is not None and net.peer_race[0].weight.grad.abs().sum() > 0

@@ -252,3 +252,16 @@ def test_checkpoint_without_a_fitting_rollout_state_still_resumes(tmp_path, chan
     assert history["update"].tolist() == list(range(1, len(history) + 1)) and len(history) >= 3
     assert history["decisions"].iloc[-1] >= 3 * 512 and history["episodes"].iloc[-1] > 0
     assert any("rollout state" in str(w.message) for w in caught)
+
+
+def test_a_checkpoint_older_than_a_network_setting_resumes_with_its_default_only(tmp_path, monkeypatch):
+    from codesign_core.config import TrainingConfig
+    from codesign_core.learning import checkpoint
+
+    saved = TrainingConfig().model_dump(mode="json")
+    del saved["peer_race_summary"]  # written before the setting existed
+    monkeypatch.setattr(checkpoint, "latest_checkpoint", lambda folder: tmp_path / "update_000001.pt")
+    monkeypatch.setattr(checkpoint, "load_checkpoint", lambda path: {"codesign": True, "settings": saved})
+    checkpoint.check_resumable(tmp_path, True, None, TrainingConfig())
+    with pytest.raises(ValueError, match="other peer_race_summary"):
+        checkpoint.check_resumable(tmp_path, True, None, TrainingConfig(peer_race_summary=True))

@@ -87,7 +87,7 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant(DEFAULT, {}, "the run's own co-design (this project's defaults: decision-feature MLP in the pointer, "
                          "talent log-prob at the design step only, GAE lambda 1.0)"),
     Variant("paper-network", {"decision_features": False, "peer_arrival_feature": False,
-                              "task_density_feature": False},
+                              "task_density_feature": False, "peer_race_summary": False},
             "the paper's network: GCAPCN encoder and attention decoder only, without the decision-feature MLP "
             "(distance, deadline slack, range margin)"),
     Variant("talent-logprob-every-decision", {"talent_log_prob_every_decision": True},
@@ -164,6 +164,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("task-density", {"peer_arrival_feature": True, "task_density_feature": True},
             "peer-lead's network with a fifth pointer feature: per task, the tasks the deciding UAV may still "
             "take within 0.15 area sides of it (trained from scratch with the run's settings)"),
+    Variant("peer-race", {"peer_arrival_feature": True, "peer_race_summary": True},
+            "peer-lead's network with a learned race summary per task: every competing peer's lead, packages, "
+            "range margin and time until free, embedded and pooled over the peers by mean and max (trained from "
+            "scratch with the run's settings)"),
     Variant("no-peer-lead", {"peer_arrival_feature": False},
             "the network without the peer-lead pointer feature (for a run that has it, as the quick preset's "
             "team does; trained from scratch)"),

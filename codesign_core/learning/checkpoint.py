@@ -28,7 +28,8 @@ CHECKPOINT_KIND = "codesign_checkpoint"
 CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
 #: training settings a resumed run must share with its checkpoint (the network and the problem it learns)
 RESUME_FIXED_SETTINGS: tuple[str, ...] = ("n_tasks", "n_uavs", "width", "moments", "hops", "encoder_layers",
-                                          "decision_features", "peer_arrival_feature", "task_density_feature")
+                                          "decision_features", "peer_arrival_feature", "task_density_feature",
+                                          "peer_race_summary")
 #: columns a training history must have for a resume (it is cut back to the checkpoint's update)
 HISTORY_COLUMNS: tuple[str, ...] = ("update", "decisions", "wall_s")
 
@@ -297,6 +298,9 @@ def check_resumable(folder: Path, codesign: bool, pinned_talents, settings) -> N
                                                                                for x in pinned_talents]:
         raise ValueError(f"{folder} was trained with talents {state.get('pinned_talents')}; use another --out")
     saved = state.get("settings", {})
-    changed = [key for key in RESUME_FIXED_SETTINGS if saved.get(key) != getattr(settings, key)]
+    # a checkpoint older than a setting trained with its default (the setting did not exist, so was off)
+    defaults = type(settings).model_fields
+    changed = [key for key in RESUME_FIXED_SETTINGS
+               if saved.get(key, defaults[key].default) != getattr(settings, key)]
     if changed:
         raise ValueError(f"{folder} was trained with other {', '.join(changed)}; use another --out to change them")
