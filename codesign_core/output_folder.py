@@ -165,6 +165,28 @@ def folder_lock(folder: Path, command_line: str | None = None) -> Iterator[None]
         os.close(fd)  # closing the descriptor releases the lock
 
 
+def active_writer(folder: Path) -> str | None:
+    """Who writes ``folder`` now, read from its lock file without taking the lock (a reader must never make a
+    starting writer fail): the holder's pid, host, start and command when that process still lives on this
+    host, or when it ran on another host (its liveness cannot be checked from here); None when no codesign
+    command ever wrote the folder or the one that did has ended."""
+    try:
+        data = json.loads((Path(folder) / LOCK).read_text() or "{}")
+        pid, host = int(data["pid"]), str(data["host"])
+        since, command = str(data["since"]), str(data["command"])[:120]
+    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+        return None
+    if host == socket.gethostname():
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return None
+        except PermissionError:  # alive, another user's
+            pass
+        return f"pid {pid} since {since}: {command}"
+    return f"pid {pid} on {host} since {since} (another host: not checked): {command}"
+
+
 def _holder(fd: int) -> str:
     try:
         data = json.loads(os.pread(fd, 4096, 0).decode() or "{}")

@@ -7,7 +7,9 @@ round K when its ``self_improvement.json`` holds K rounds; it is finished when b
 budget. The run plans per case and training seed one co-design and, once that has finished, one training per
 fixed-talent baseline kind (:data:`~codesign_core.talents.baselines.BASELINE_KINDS`); the baselines not yet
 picked are counted, not named. The evaluation is done when the run's ``evaluation.parquet`` exists, and the
-report when ``report.md`` does.
+report when ``report.md`` does. Whether a command is writing the run now comes from the holder its lock file
+names (:func:`~codesign_core.output_folder.active_writer`): a training "in PPO" of a run nobody writes is
+paused, and resumes when the run's command is given again.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 from codesign_core.config import CASES, TrainingConfig
 from codesign_core.io import read_json_file, read_table
 from codesign_core.learning.checkpoint import CHECKPOINT_PATTERN, SELF_IMPROVEMENT_RECORD, latest_checkpoint
+from codesign_core.output_folder import active_writer
 from codesign_core.run_folder import RunFolderError, saved_config, seed_folder
 from codesign_core.talents.baselines import BASELINE_KINDS
 from codesign_core.vocabulary import format_duration
@@ -62,8 +65,8 @@ class TrainingProgress:
 @dataclass(frozen=True)
 class RunProgress:
     """A run folder's trainings (those with a folder, in case, seed, policy order), the baselines still to
-    be picked (they are picked when their seed's co-design finishes), and whether the evaluation and the
-    report are written."""
+    be picked (they are picked when their seed's co-design finishes), whether the evaluation and the
+    report are written, and the command writing the run now (None: no command is, so nothing moves)."""
 
     folder: Path
     preset: str | None
@@ -71,6 +74,7 @@ class RunProgress:
     unpicked_baselines: int
     evaluated: bool
     reported: bool
+    writer: str | None = None
 
     @property
     def planned(self) -> int:
@@ -136,7 +140,7 @@ def run_progress(folder: Path) -> RunProgress:
             trainings += [training_progress(p, settings, case, training_seed) for p in picked]
             unpicked += max(len(BASELINE_KINDS[case]) - len(picked), 0)
     return RunProgress(folder, cfg.preset, trainings, unpicked, (folder / "evaluation.parquet").is_file(),
-                       (folder / "report.md").is_file())
+                       (folder / "report.md").is_file(), active_writer(folder))
 
 
 def progress_lines(progress: RunProgress) -> list[str]:
@@ -158,4 +162,9 @@ def progress_lines(progress: RunProgress) -> list[str]:
                      "from the front once its seed's co-design has finished")
     lines.append("  evaluation: " + ("written (evaluation.parquet)" if progress.evaluated else "not yet written")
                  + "; report: " + ("written (report.md)" if progress.reported else "not yet written"))
+    if progress.writer is not None:
+        lines.append(f"  running: {progress.writer}")
+    elif not progress.reported:
+        lines.append("  not running: no command writes this run now; give the run's `codesign run` command again "
+                     "to resume it (finished work is kept)")
     return lines

@@ -67,3 +67,33 @@ def test_the_progress_command_prints_a_line_per_training_and_refuses_what_is_not
     (broken / "mrta" / "seed-0" / "codesign" / "self_improvement.json").write_text(json.dumps({"round": 1}))
     assert main(["progress", str(broken)]) == 2
     assert "is not a self-improvement record" in capsys.readouterr().err
+
+
+def test_progress_says_whether_a_command_writes_the_run_now(run_folder, tmp_path, capsys):
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    from codesign_core.output_folder import LOCK, active_writer, folder_lock
+
+    run = tmp_path / "run"
+    shutil.copytree(run_folder, run)
+    assert active_writer(run) is None  # never locked
+    assert main(["progress", str(run)]) == 0
+    assert "not running: no command writes this run now" in capsys.readouterr().out
+    with folder_lock(run, "codesign run --preset smoke --out run"):  # as a running command holds it
+        assert active_writer(run).startswith(f"pid {os.getpid()} since ")
+        assert main(["progress", str(run)]) == 0
+        printed = capsys.readouterr().out
+        assert f"running: pid {os.getpid()}" in printed and "codesign run --preset smoke" in printed
+    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True,
+                           check=True)
+    holder = {"pid": int(ended.stdout), "host": socket.gethostname(), "since": "2026-01-01 00:00:00",
+              "command": "codesign run"}
+    (run / LOCK).write_text(json.dumps(holder))  # the lock file a command that has ended leaves behind
+    assert active_writer(run) is None
+    (run / LOCK).write_text(json.dumps({**holder, "host": "elsewhere"}))
+    assert "another host" in active_writer(run)
+    (run / LOCK).write_text("{not json")
+    assert active_writer(run) is None
