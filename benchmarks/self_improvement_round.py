@@ -25,7 +25,7 @@ import torch
 from codesign_core.config import TrainingConfig
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.learning.self_improvement import self_improvement_round
+from codesign_core.learning.self_improvement import RoundSettings, self_improvement_round
 from codesign_core.learning.training import make_model
 
 TALENTS = np.array([9.0, 32.0, 4.0])
@@ -44,9 +44,9 @@ def main() -> None:
     settings = TrainingConfig(n_tasks=args.tasks, n_uavs=args.uavs, device="cpu")
     model = make_model(settings, None, TALENTS, env_seed=0, seed=0)
     spec = EnvSpec(InstanceSpec(args.tasks, args.uavs))
-    record = self_improvement_round(model.policy, spec, TALENTS, 0, instances=args.instances,
-                                    rollouts=args.rollouts, epochs=args.epochs, batch_size=settings.batch_size,
-                                    learning_rate=settings.learning_rate, seed=0)
+    rounds = RoundSettings(instances=args.instances, rollouts=args.rollouts, epochs=args.epochs,
+                           batch_size=settings.batch_size, learning_rate=settings.learning_rate)
+    record = self_improvement_round(model.policy, spec, TALENTS, 0, rounds, seed=0)
     clone_s = record["wall_s"] - record["collect_s"]
     episodes = args.instances * args.rollouts
     print(json.dumps({

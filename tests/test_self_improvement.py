@@ -13,6 +13,7 @@ from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.learning.imitation import clone_behaviour
 from codesign_core.learning.self_improvement import (
+    RoundSettings,
     best_rollouts,
     keep_planner_plans,
     planner_rollouts,
@@ -96,8 +97,8 @@ def test_cloning_the_kept_rollouts_makes_them_more_likely(played):
 def test_a_round_records_the_greedy_and_the_kept_completion():
     torch.manual_seed(0)
     model = make_model(codesign=True)
-    record = self_improvement_round(model.policy, SPEC, TALENTS, 0, instances=16, rollouts=4, epochs=1,
-                                    batch_size=128, learning_rate=1e-3, seed=2)
+    rounds = RoundSettings(instances=16, rollouts=4, epochs=1, batch_size=128, learning_rate=1e-3)
+    record = self_improvement_round(model.policy, SPEC, TALENTS, 0, rounds, seed=2)
     assert record["round"] == 1 and record["instances"] == 16 and record["rollouts"] == 4
     assert 0 <= record["greedy_completion"] <= record["best_completion"] <= 1
     assert record["decisions"] > 0 and 0 <= record["task_accuracy"] <= 1
@@ -319,9 +320,9 @@ def test_the_planners_plans_replace_the_kept_rollouts_they_beat_and_replay_exact
 def test_a_round_with_the_planner_records_what_it_kept():
     torch.manual_seed(0)
     model = make_model(codesign=False)
-    record = self_improvement_round(model.policy, SPEC, TALENTS, 0, instances=8, rollouts=4, epochs=1,
-                                    batch_size=64, learning_rate=1e-4, seed=1, planner_instances=4,
-                                    planner_solutions=20)
+    rounds = RoundSettings(instances=8, rollouts=4, epochs=1, batch_size=64, learning_rate=1e-4,
+                           planner_instances=4, planner_solutions=20)
+    record = self_improvement_round(model.policy, SPEC, TALENTS, 0, rounds, seed=1)
     assert record["planner_instances"] == 4 and 0 <= record["planner_kept"] <= 4
     assert record["planner_completion"] >= 0 and record["planner_s"] >= 0
     assert record["best_completion"] >= record["greedy_completion"]

@@ -290,28 +290,64 @@ def talent_search(net, spec: EnvSpec, boundary, seeds: np.ndarray, candidates: i
             "talent_greedy_before": float(completion[0]), "talent_greedy_best": float(completion[best])}
 
 
-def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_index: int, *, instances: int,
-                           rollouts: int, epochs: int, batch_size: int, learning_rate: float,
-                           seed: int = 0, symmetries: int = 1, boundary=None, talent_candidates: int = 0,
-                           talent_spread: float = 0.1, planner_instances: int = 0,
-                           planner_solutions: int = 300, window: int = 1, folder: Path | None = None) -> dict:
-    """One round on ``policy`` (a :class:`~codesign_core.policy.sb3_policy.TalentInfusedPolicy`, trained in
-    place) flying ``talents`` (3,); returns its record (a row of ``self_improvement.json``): the greedy and the
-    kept rollouts' mean completion on the round's instances (before the round's cloning), the cloning's fit,
-    and wall seconds. With ``talent_candidates`` (and the co-design's ``boundary``) the round first moves the
-    team (:func:`talent_search`, on the round's instances) and flies the new one; the record then holds the
-    search's findings too. With ``planner_instances`` P, the OR-Tools planner (``planner_solutions`` per
-    instance) also plans the round's first P instances on its team, and its plans replace the kept rollouts
-    they beat (:func:`keep_planner_plans`); the record counts them (``planner_kept``). With ``window`` W > 1
-    the round stores its kept rollouts in training folder ``folder`` (:func:`kept_rollouts_path`) and clones
-    them together with those of the W - 1 rounds before it, each replayed on its own team; files no later
-    round needs are removed."""
+@dataclass(frozen=True)
+class RoundSettings:
+    """What each self-improvement round does: ``instances`` training instances, ``rollouts`` per instance
+    (split over ``symmetries`` images of each), the best one cloned for ``epochs`` passes (Adam,
+    ``learning_rate``, ``batch_size``); ``talent_candidates`` teams searched first (y std
+    ``talent_spread``); the OR-Tools planner on the first ``planner_instances`` (``planner_solutions``
+    each); the kept rollouts of the last ``window`` rounds cloned together. :meth:`from_training` reads them
+    from a :class:`~codesign_core.config.TrainingConfig`."""
+
+    instances: int
+    rollouts: int
+    epochs: int
+    batch_size: int
+    learning_rate: float
+    symmetries: int = 1
+    talent_candidates: int = 0
+    talent_spread: float = 0.1
+    planner_instances: int = 0
+    planner_solutions: int = 300
+    window: int = 1
+
+    @classmethod
+    def from_training(cls, settings) -> RoundSettings:
+        """The rounds a ``TrainingConfig`` asks for (its ``self_improvement_*`` settings; the cloning's
+        learning rate falls back to PPO's)."""
+        return cls(instances=settings.self_improvement_instances, rollouts=settings.self_improvement_rollouts,
+                   epochs=settings.self_improvement_epochs, batch_size=settings.batch_size,
+                   learning_rate=settings.self_improvement_learning_rate or settings.learning_rate,
+                   symmetries=settings.self_improvement_symmetries,
+                   talent_candidates=settings.self_improvement_talent_candidates,
+                   talent_spread=settings.self_improvement_talent_spread,
+                   planner_instances=settings.self_improvement_planner_instances,
+                   planner_solutions=settings.self_improvement_planner_solutions,
+                   window=settings.self_improvement_window)
+
+
+def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_index: int, rounds: RoundSettings, *,
+                           seed: int = 0, boundary=None, folder: Path | None = None) -> dict:
+    """One round (``rounds``: :class:`RoundSettings`) on ``policy`` (a
+    :class:`~codesign_core.policy.sb3_policy.TalentInfusedPolicy`, trained in place) flying ``talents`` (3,);
+    returns its record (a row of ``self_improvement.json``): the greedy and the kept rollouts' mean completion
+    on the round's instances (before the round's cloning), the cloning's fit, and wall seconds. With talent
+    candidates (and the co-design's ``boundary``) the round first moves the team (:func:`talent_search`, on
+    the round's instances) and flies the new one; the record then holds the search's findings too. With P
+    planner instances, the OR-Tools planner also plans the round's first P instances on its team, and its
+    plans replace the kept rollouts they beat (:func:`keep_planner_plans`); the record counts them
+    (``planner_kept``). With a window W > 1 the round stores its kept rollouts in training folder ``folder``
+    (:func:`kept_rollouts_path`) and clones them together with those of the W - 1 rounds before it, each
+    replayed on its own team; files no later round needs are removed."""
+    instances, rollouts, epochs, symmetries = rounds.instances, rounds.rollouts, rounds.epochs, rounds.symmetries
+    planner_instances, window = rounds.planner_instances, rounds.window
     start = time.perf_counter()
     seeds, sampling_seed = round_seeds(seed, round_index, instances)
     policy.set_training_mode(False)
     search = {}
-    if talent_candidates and boundary is not None:
-        search = talent_search(policy.net, spec, boundary, seeds, talent_candidates, talent_spread, sampling_seed)
+    if rounds.talent_candidates and boundary is not None:
+        search = talent_search(policy.net, spec, boundary, seeds, rounds.talent_candidates, rounds.talent_spread,
+                               sampling_seed)
         talents = np.asarray(search["talents"], dtype=float)
     with torch.no_grad():
         best = best_rollouts(policy.net, spec, talents, seeds, rollouts, sampling_seed, symmetries)
@@ -319,9 +355,10 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
     if planner_instances:
         own = best.n_success[:planner_instances].copy()
         planned = time.perf_counter()
-        decisions, planned_success = planner_rollouts(spec, talents, seeds[:planner_instances], planner_solutions)
+        decisions, planned_success = planner_rollouts(spec, talents, seeds[:planner_instances],
+                                                      rounds.planner_solutions)
         best = keep_planner_plans(best, decisions, planned_success)
-        planner = {"planner_instances": int(planner_instances), "planner_solutions": int(planner_solutions),
+        planner = {"planner_instances": int(planner_instances), "planner_solutions": int(rounds.planner_solutions),
                    "planner_kept": int(np.sum(planned_success > own)),
                    "planner_completion": float(np.mean(planned_success / spec.instance.n_tasks)),
                    "own_best_completion": float(np.mean(own / spec.instance.n_tasks)),
@@ -338,7 +375,8 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
         for number in range(1, round_index + 3 - window):  # no later round's window reaches back this far
             kept_rollouts_path(folder, number).unlink(missing_ok=True)
     collected = time.perf_counter()
-    fit = clone_behaviour(policy, demonstrations, epochs, batch_size, learning_rate, seed=sampling_seed)
+    fit = clone_behaviour(policy, demonstrations, epochs, rounds.batch_size, rounds.learning_rate,
+                          seed=sampling_seed)
     n_tasks = spec.instance.n_tasks
     return {"round": round_index + 1, "instances": int(instances), "rollouts": int(rollouts),
             "symmetries": int(symmetries), "kept_under_symmetry": int(np.sum(best.symmetries > 0)),
@@ -346,6 +384,6 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
             "greedy_completion": float(np.mean(best.greedy_success / n_tasks)),
             "best_completion": float(np.mean(best.n_success / n_tasks)),
             "improved_instances": int(np.sum(best.n_success > best.greedy_success)),
-            "decisions": len(demonstrations), "epochs": int(epochs), "learning_rate": float(learning_rate),
+            "decisions": len(demonstrations), "epochs": int(epochs), "learning_rate": float(rounds.learning_rate),
             **{key: float(value) for key, value in fit.items()}, **search, **planner,
             "collect_s": collected - start, "wall_s": time.perf_counter() - start}

@@ -268,7 +268,7 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
     after the last finished round, and a finished one does nothing. Before the first round, the PPO
     checkpoint is copied to ``checkpoints/before_self_improvement.pt`` (never resumed from: an ablation
     continues it)."""
-    from codesign_core.learning.self_improvement import self_improvement_round
+    from codesign_core.learning.self_improvement import RoundSettings, self_improvement_round
 
     records = list(state.get("self_improvement", [])) if state is not None and updates == int(state["updates"]) \
         else []
@@ -279,18 +279,10 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
     final = checkpoint_path(out_dir, updates)
     if not records and final.is_file():  # keep PPO's own result: ablations continue it (continue_training)
         atomic_write_bytes(final.parent / PPO_CHECKPOINT, final.read_bytes())
+    rounds = RoundSettings.from_training(settings)
     for round_index in range(len(records), settings.self_improvement_rounds):
-        records.append(self_improvement_round(
-            model.policy, spec, talents, round_index, instances=settings.self_improvement_instances,
-            rollouts=settings.self_improvement_rollouts, epochs=settings.self_improvement_epochs,
-            batch_size=settings.batch_size,
-            learning_rate=settings.self_improvement_learning_rate or settings.learning_rate, seed=seed,
-            symmetries=settings.self_improvement_symmetries, boundary=boundary,
-            talent_candidates=settings.self_improvement_talent_candidates,
-            talent_spread=settings.self_improvement_talent_spread,
-            planner_instances=settings.self_improvement_planner_instances,
-            planner_solutions=settings.self_improvement_planner_solutions,
-            window=settings.self_improvement_window, folder=out_dir))
+        records.append(self_improvement_round(model.policy, spec, talents, round_index, rounds, seed=seed,
+                                              boundary=boundary, folder=out_dir))
         talents = flown_talents(model, boundary, pinned_talents)  # a talent search may have moved the team
         save_checkpoint(checkpoint_path(out_dir, updates), model, updates, settings,
                         {**talents_meta, "self_improvement": records})
