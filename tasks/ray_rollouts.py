@@ -69,8 +69,8 @@ class RayTalentVecEnv(VecEnv):
         self.per = per
         self.spec, self.boundary, self.pinned_talents = spec, boundary, pinned_talents
         probe = TalentVecEnv(spec, 1, boundary=boundary, pinned_talents=pinned_talents, seed=0)
+        self.render_mode = None  # before VecEnv.__init__, which reads it (else SB3 warns that it is missing)
         super().__init__(num_envs, probe.observation_space, probe.action_space)
-        self.render_mode = None
         self._actions = None
 
     @staticmethod
