@@ -171,7 +171,7 @@ def test_the_peer_race_summary_pools_every_competing_peers_race_to_each_task():
     net = ActorCritic(PolicyConfig(width=16, heads=2, peer_arrival_feature=True, peer_race_summary=True))
     obs = observations(n_tasks=12, n_uavs=4, batch=3, steps=7)
     geometry = net.node_geometry(obs)
-    inputs = net.peer_race_inputs(obs, geometry)
+    inputs, _ = net.peer_race_inputs(obs, geometry)
     assert inputs.shape == (3, 4, 13, 4)
     summary = net.peer_race_summary(obs, geometry)
     assert summary.shape == (3, 13, 2 * PEER_RACE_WIDTH)

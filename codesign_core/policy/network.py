@@ -166,48 +166,51 @@ class ActorCritic(nn.Module):
         density[:, 0] = 0.0
         return density
 
-    def peer_arrivals(self, obs: dict[str, torch.Tensor], geometry: NodeGeometry) -> tuple[torch.Tensor, torch.Tensor]:
-        """Every peer's arrival time at every node, (B, R, N+1) in horizons, and which peers compete, (B, R)
-        bool. A competing peer is active, not the deciding UAV, and carries a package; it arrives when its
-        current move ends (``peers[..., 4]``) plus the flight from its destination at the team's speed."""
+    def peer_arrivals(self, obs: dict[str, torch.Tensor],
+                      geometry: NodeGeometry) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Every peer's arrival time at every node, (B, R, N+1) in horizons; which peers compete, (B, R) bool;
+        and every peer's distance to every node from its destination, (B, R, N+1) in area sides. A competing
+        peer is active, not the deciding UAV, and carries a package; it arrives when its current move ends
+        (``peers[..., 4]``) plus the flight from its destination at the team's speed."""
         cfg = self.config
         peers = obs["peers"]  # (B, R, 7)
         competing = (peers[..., 5] * peers[..., 6] > 0) & (peers[..., 3] > 0)
         to_node = torch.linalg.vector_norm(geometry.nodes_xy[:, None, :, :] - peers[:, :, None, 0:2], dim=-1)
         speed = geometry.speed_kmh[:, :, None].clamp_min(1e-6)
-        return peers[..., 4:5] + to_node * cfg.area_km / speed / cfg.horizon_h, competing
+        return peers[..., 4:5] + to_node * cfg.area_km / speed / cfg.horizon_h, competing, to_node
 
     def peer_lead(self, obs: dict[str, torch.Tensor], geometry: NodeGeometry) -> torch.Tensor:
         """(B, N+1): per node, the first competing peer's arrival time (:meth:`peer_arrivals`) minus the
         deciding UAV's, in horizons, clipped to [-1, 1] (0 at the depot; 1 where no peer competes, as for a
         single robot)."""
-        arrival, competing = self.peer_arrivals(obs, geometry)
+        arrival, competing, _ = self.peer_arrivals(obs, geometry)
         first = arrival.masked_fill(~competing[..., None], float("inf")).amin(dim=1)  # (B, N+1)
         lead = (first - (obs["time"] + geometry.travel)).clamp(-1.0, 1.0)
         lead[:, 0] = 0.0
         return lead
 
-    def peer_race_inputs(self, obs: dict[str, torch.Tensor], geometry: NodeGeometry) -> torch.Tensor:
+    def peer_race_inputs(self, obs: dict[str, torch.Tensor],
+                         geometry: NodeGeometry) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, R, N+1, 4) per peer and node: the peer's lead over the deciding UAV (its arrival minus the
         deciding UAV's, in horizons, clipped to [-1, 1]), its packages (/ C), its range margin for flying
-        there and back to the depot (/ R, clipped to [-1, 1]) and the time until its move ends (horizons)."""
+        there and back to the depot (/ R, clipped to [-1, 1]) and the time until its move ends (horizons);
+        and which peers compete, (B, R) bool (:meth:`peer_arrivals`)."""
         cfg = self.config
         peers = obs["peers"]
-        arrival, _ = self.peer_arrivals(obs, geometry)
+        arrival, competing, to_node = self.peer_arrivals(obs, geometry)
         lead = (arrival - (obs["time"] + geometry.travel)[:, None, :]).clamp(-1.0, 1.0)
-        to_node = torch.linalg.vector_norm(geometry.nodes_xy[:, None, :, :] - peers[:, :, None, 0:2], dim=-1)
         flight = (to_node + geometry.back[:, None, :]) * cfg.area_km / geometry.range_km[:, :, None].clamp_min(1e-6)
         margin = (peers[..., 2:3] - flight).clamp(-1.0, 1.0)
         packages = peers[..., 3:4].expand_as(lead)
         busy = (peers[..., 4:5] - obs["time"][:, :, None]).clamp_min(0.0).expand_as(lead)
-        return torch.stack([lead, packages, margin, busy], dim=-1)
+        return torch.stack([lead, packages, margin, busy], dim=-1), competing
 
     def peer_race_summary(self, obs: dict[str, torch.Tensor], geometry: NodeGeometry) -> torch.Tensor:
         """(B, N+1, 2 W): per node, the mean and the max over competing peers of each peer's embedded race
         (:meth:`peer_race_inputs` through a small MLP, W = :data:`PEER_RACE_WIDTH`); zeros where no peer
         competes and at the depot."""
-        _, competing = self.peer_arrivals(obs, geometry)
-        embedded = self.peer_race(self.peer_race_inputs(obs, geometry))  # (B, R, N+1, W)
+        inputs, competing = self.peer_race_inputs(obs, geometry)
+        embedded = self.peer_race(inputs)  # (B, R, N+1, W)
         weight = competing[:, :, None, None].to(embedded.dtype)
         count = weight.sum(dim=1)  # (B, 1, 1)
         mean = (embedded * weight).sum(dim=1) / count.clamp_min(1.0)
