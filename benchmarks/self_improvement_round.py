@@ -6,6 +6,7 @@ them and clones them, as a round after PPO does. Prints the round's record with 
 phases (collect: the rollouts and the replay; clone: the cloning) and the decisions per second of each.
 
     python benchmarks/self_improvement_round.py [--instances 256 --rollouts 32 --epochs 4 --tasks 50 --uavs 5]
+                                                [--network decision|peer-lead|peer-race]
 
 The quick preset's rounds (256 x 32 at 50/5) took 22-25 s each, two trainings side by side
 (docs/ablations.md).
@@ -29,6 +30,9 @@ from codesign_core.learning.self_improvement import RoundSettings, self_improvem
 from codesign_core.learning.training import make_model
 
 TALENTS = np.array([9.0, 32.0, 4.0])
+#: --network: the network options each name sets (docs/training.md)
+NETWORKS = {"decision": {}, "peer-lead": {"peer_arrival_feature": True},
+            "peer-race": {"peer_arrival_feature": True, "peer_race_summary": True}}
 
 
 def main() -> None:
@@ -38,10 +42,13 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=4)
     parser.add_argument("--tasks", type=int, default=50)
     parser.add_argument("--uavs", type=int, default=5)
+    parser.add_argument("--network", choices=sorted(NETWORKS), default="decision",
+                        help="the pointer's features: the decision features alone, with the peer lead (the quick "
+                             "preset's team), or with the peer lead and the peer race summary")
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    settings = TrainingConfig(n_tasks=args.tasks, n_uavs=args.uavs, device="cpu")
+    settings = TrainingConfig(n_tasks=args.tasks, n_uavs=args.uavs, device="cpu", **NETWORKS[args.network])
     model = make_model(settings, None, TALENTS, env_seed=0, seed=0)
     spec = EnvSpec(InstanceSpec(args.tasks, args.uavs))
     rounds = RoundSettings(instances=args.instances, rollouts=args.rollouts, epochs=args.epochs,
@@ -50,7 +57,8 @@ def main() -> None:
     clone_s = record["wall_s"] - record["collect_s"]
     episodes = args.instances * args.rollouts
     print(json.dumps({
-        "benchmark": "self_improvement_round", "scale": f"{args.tasks}x{args.uavs}", "instances": args.instances,
+        "benchmark": "self_improvement_round", "scale": f"{args.tasks}x{args.uavs}", "network": args.network,
+        "instances": args.instances,
         "rollouts": args.rollouts, "epochs": args.epochs, "episodes_played": episodes,
         "kept_decisions": record["decisions"], "collect_s": round(record["collect_s"], 2),
         "clone_s": round(clone_s, 2), "wall_s": round(record["wall_s"], 2),
