@@ -82,7 +82,8 @@ class NodeGeometry:
 
     nodes_xy (B, N+1, 2) in area sides; distance and back (B, N+1): from the deciding UAV and to the depot,
     in area sides; travel (B, N+1): the deciding UAV's flight there, in horizons; speed_kmh and range_km
-    (B, 1): the team's talents."""
+    (B, 1): the team's talents; peers: :meth:`ActorCritic.peer_arrivals`, computed once per decision when a
+    peer feature reads it."""
 
     nodes_xy: torch.Tensor
     distance: torch.Tensor
@@ -90,6 +91,7 @@ class NodeGeometry:
     travel: torch.Tensor
     speed_kmh: torch.Tensor
     range_km: torch.Tensor
+    peers: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
 
 @dataclass
@@ -133,7 +135,10 @@ class ActorCritic(nn.Module):
         speed_kmh = obs["talents"][:, 1:2] * float(TALENT_SCALE[1])
         range_km = obs["talents"][:, 0:1] * float(TALENT_SCALE[0])
         travel = distance * cfg.area_km / speed_kmh.clamp_min(1e-6) / cfg.horizon_h
-        return NodeGeometry(nodes_xy, distance, back, travel, speed_kmh, range_km)
+        geometry = NodeGeometry(nodes_xy, distance, back, travel, speed_kmh, range_km)
+        if cfg.peer_arrival_feature or cfg.peer_race_summary:  # both read the peers' arrivals
+            geometry.peers = self.peer_arrivals(obs, geometry)
+        return geometry
 
     def decision_features(self, obs: dict[str, torch.Tensor], geometry: NodeGeometry | None = None) -> torch.Tensor:
         """(B, N+1, F): distance (in area sides), deadline slack on arrival and range margin (fractions of
@@ -171,7 +176,10 @@ class ActorCritic(nn.Module):
         """Every peer's arrival time at every node, (B, R, N+1) in horizons; which peers compete, (B, R) bool;
         and every peer's distance to every node from its destination, (B, R, N+1) in area sides. A competing
         peer is active, not the deciding UAV, and carries a package; it arrives when its current move ends
-        (``peers[..., 4]``) plus the flight from its destination at the team's speed."""
+        (``peers[..., 4]``) plus the flight from its destination at the team's speed. Those of ``geometry``
+        where :meth:`node_geometry` computed them."""
+        if geometry.peers is not None:
+            return geometry.peers
         cfg = self.config
         peers = obs["peers"]  # (B, R, 7)
         competing = (peers[..., 5] * peers[..., 6] > 0) & (peers[..., 3] > 0)
