@@ -371,6 +371,9 @@ class RunConfig(_Strict):
 
     preset: str = "custom"
     seed: int = Field(0, ge=0, le=2**32 - 1)
+    cases: tuple[Literal["mrta", "srta"], ...] = Field(CASES, description=(
+        "the cases the run reproduces: mrta (the team), srta (the single robot), or both (the default); "
+        "a case's results do not depend on whether the other one runs beside it"))
     uav: dict[str, float] = Field(default_factory=dict, description="overrides of UAVConstants (finite, >= 0)")
     mrta: MrtaCaseConfig = MrtaCaseConfig()
     srta: SrtaCaseConfig = SrtaCaseConfig()
@@ -391,6 +394,15 @@ class RunConfig(_Strict):
         if negative:  # finiteness is checked by the model (allow_inf_nan=False)
             raise ValueError(f"UAV constant(s) must be >= 0: {', '.join(negative)}")
         return value
+
+    @field_validator("cases")
+    @classmethod
+    def _cases_in_order(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        if not value:
+            raise ValueError("name at least one case (mrta, srta)")
+        if len(set(value)) < len(value):
+            raise ValueError(f"a case is named twice: {', '.join(value)}")
+        return tuple(case for case in CASES if case in value)  # the report and the costs list them in this order
 
     @model_validator(mode="after")
     def _srta_training(self) -> RunConfig:

@@ -70,7 +70,7 @@ BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, ".*.tmp", ".codesign-probe-*")
 EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions", "training.self_improvement_rounds")}
 #: configuration sections a command does not read, so they may differ on resume (a preset's evaluation
 #: settings changed after a training started do not refuse the training's folder)
-UNREAD: dict[str, tuple[str, ...]] = {"train": ("evaluation",), "pareto": ("evaluation", "training")}
+UNREAD: dict[str, tuple[str, ...]] = {"train": ("evaluation", "cases"), "pareto": ("evaluation", "training", "cases")}
 #: list arguments a command may extend on a rerun (the old entries kept): ``ablate --variants`` adds
 #: variants to an ablation, reusing the trainings it has
 EXTENSIBLE_ARGUMENTS: dict[str, tuple[str, ...]] = {"ablate": ("variants",)}

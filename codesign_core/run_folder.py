@@ -80,7 +80,8 @@ def check_run_folder(folder: Path, config: RunConfig, allowed: tuple[str, ...] =
 
     Placement settings (:data:`PLACEMENT_KEYS`), the dotted keys in ``allowed`` (a section's name allows
     every key in it) and the settings that changed nothing in the previous run
-    (:meth:`RunConfig.inert_settings`: a changed default of a stage it left off) may differ.
+    (:meth:`RunConfig.inert_settings`: a changed default of a stage it left off) may differ, and ``cases``
+    may gain a case (``codesign run --case srta`` first, both cases later, in the same folder).
     """
     previous = saved_config(folder)
     if previous is None:
@@ -89,6 +90,8 @@ def check_run_folder(folder: Path, config: RunConfig, allowed: tuple[str, ...] =
     tolerated = (*allowed, *previous.inert_settings())
 
     def is_tolerated(key: str) -> bool:  # the single robot's training inherits what the training section allows
+        if key == "cases":  # a rerun may add a case: a case's results do not depend on the other's
+            return set(previous.cases) <= set(config.cases) or "cases" in tolerated
         names = (key, key.removeprefix("srta.")) if key.startswith("srta.training.") else (key,)
         return any(name == t or name.startswith(f"{t}.") for name in names for t in tolerated)
 

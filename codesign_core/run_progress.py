@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from codesign_core.config import CASES, TrainingConfig
+from codesign_core.config import TrainingConfig
 from codesign_core.io import read_json_file, read_table
 from codesign_core.learning.checkpoint import CHECKPOINT_PATTERN, SELF_IMPROVEMENT_RECORD, latest_checkpoint
 from codesign_core.output_folder import active_writer
@@ -131,7 +131,7 @@ def run_progress(folder: Path) -> RunProgress:
     if cfg is None:
         raise RunFolderError(f"{folder} holds no config.yaml: not a run folder (from `codesign run`)")
     trainings, unpicked = [], 0
-    for case in CASES:
+    for case in cfg.cases:
         settings = cfg.for_case(case).training
         for training_seed in cfg.training_seeds():
             seed_dir = seed_folder(folder / case, training_seed)

@@ -75,10 +75,15 @@ def run(
     ray_address: Annotated[str | None, typer.Option(
         help="An existing Ray cluster for every Ray stage (default: RAY_ADDRESS, else a local one).")] = None,
     device: opt.DeviceOpt = None,
+    case: Annotated[list[opt.Case] | None, typer.Option(
+        help="Reproduce only this case: mrta (the team) or srta (the single robot); repeat for both (the default, "
+             "or the config's `cases`). A case's results are the same with or without the other beside it.")
+    ] = None,
     force: opt.ForceOpt = False,
 ) -> None:
-    """The paper's reproduction for both cases (MRTA, SRTA): talent Pareto, co-design training, baselines
-    from the front, their training, evaluation on the same instances, PSO morphology finalization.
+    """The paper's reproduction for both cases (MRTA, SRTA) or the one --case names: talent Pareto, co-design
+    training, baselines from the front, their training, evaluation on the same instances, PSO morphology
+    finalization.
 
     Writes OUT/config.yaml, OUT/<case>/ (front, boundary, training folders, evaluation), the run's
     tables OUT/evaluation.parquet, OUT/morphology.parquet, OUT/costs.parquet, and the report
@@ -87,7 +92,8 @@ def run(
     made with another configuration is refused unless --force.
     """
     overrides = {"seed": seed, "execution": runner.execution_overrides(executor, workers, ray_address),
-                 "training": {"device": opt.choice(device)}, "evaluation": {"device": opt.choice(device)}}
+                 "training": {"device": opt.choice(device)}, "evaluation": {"device": opt.choice(device)},
+                 "cases": [c.value for c in case] if case else None}
     cfg = inputs.check_devices(resolve_config(preset.value, config, overrides))
     runner.run_in_folder(cfg, out, "run", runner.reproduction_flow(cfg, out), force=force,
                          executor=runner.reproduction_executor(cfg))

@@ -102,6 +102,13 @@ def rollout_spec(rollout: Rollout, workers: int, ray_address: str | None, n_envs
     return None
 
 
+def require_case(run: RunConfig, run_dir: Path, case: str, purpose: str) -> None:
+    """Refuse (:class:`UsageError`) a run whose configuration leaves ``case`` out (``codesign run --case``)."""
+    if case not in run.cases:
+        raise UsageError(f"--run {run_dir} reproduced {' and '.join(run.cases)} only: it has no {case} co-design "
+                         f"{purpose} (`codesign run --case {case}` reproduces it)")
+
+
 def nested_config(run_dir: Path, total_decisions: int | None) -> RunConfig:
     """The configuration of ``nested`` beside the finished run in ``run_dir`` (its own, with another
     training budget if given); refuses a run without its MRTA front and co-design training."""
@@ -109,6 +116,7 @@ def nested_config(run_dir: Path, total_decisions: int | None) -> RunConfig:
     from codesign_core.run_folder import seed_folder
 
     previous, cfg = finished_run_config(run_dir, total_decisions)
+    require_case(previous, run_dir, "mrta", "to nest")
     codesign_dir = seed_folder(run_dir / "mrta", previous.seed) / "codesign"
     if not (run_dir / "mrta" / "pareto.parquet").is_file() or latest_checkpoint(codesign_dir) is None:
         raise UsageError(f"--run {run_dir} has no MRTA front and co-design training yet; finish `codesign run` first")
@@ -138,6 +146,7 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
 
     names = parse_variants(variants)  # before anything is read or written
     previous, cfg = finished_run_config(run_dir, total_decisions)
+    require_case(previous, run_dir, case, "to ablate")
     if not (run_dir / case / "boundary.json").is_file():
         raise UsageError(f"--run {run_dir} has no {case.upper()} boundary yet; finish `codesign run` first")
     run_training = previous.for_case(case).training.model_dump(mode="json")

@@ -18,7 +18,7 @@ import pandas as pd
 from prefect import flow
 from prefect.futures import as_completed
 
-from codesign_core.config import CASES, RunConfig, resolve_config
+from codesign_core.config import RunConfig, resolve_config
 from codesign_core.io import read_table
 from codesign_core.output_folder import prepared_folder
 from codesign_core.reporting.teams import TEAM_HEURISTIC
@@ -33,8 +33,6 @@ from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run
 from tasks.train import train_policy
 
 HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
-#: the ``case`` of a cost row whose stage ran both cases side by side
-BOTH_CASES = "+".join(CASES)
 
 
 @flow(name="train-policies", log_prints=True)
@@ -95,8 +93,8 @@ def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
             job = EvaluationJob(cfg=case_cfgs[case], policies=[TEAM_HEURISTIC], talents=list(pinned),
                                 out_dir=str(folder / "teams" / f"baseline-{name}"))
             jobs.append(("teams", {**record, "talents_of": f"baseline-{name}"}, job))
-    ev = case_cfgs["mrta"].evaluation
-    if ev.generalization_scales:
+    ev = case_cfgs["mrta"].evaluation if "mrta" in case_cfgs else None
+    if ev is not None and ev.generalization_scales:
         cfg = case_cfgs["mrta"].model_copy(update={"evaluation": ev.generalization()})
         for record in (r for r in trained if r["case"] == "mrta"):
             folder = seed_folder(out / "mrta", record["training_seed"])
@@ -117,7 +115,8 @@ def best_of_rollouts(codesign: Path, evaluation) -> list[str]:
 
 @flow(name="reproduce", log_prints=True)
 def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
-    """Every stage for both cases into ``out_dir``; returns the paths of the run's tables.
+    """Every stage for each of the run's cases (``cfg.cases``: both by default) into ``out_dir``; returns the
+    paths of the run's tables.
 
     Every learned policy (co-design and baselines) is trained once per training seed
     (``training.seeds``), in ``<case>/seed-<s>/``; all trainings run side by side on the runner that
@@ -128,7 +127,8 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     out = Path(out_dir).absolute()  # the trainings and chunks may run on Ray workers in other working directories
     costs, designs = [], []
     tables: dict[str, list[pd.DataFrame]] = {"evaluation": [], "teams": [], "generalization": []}
-    case_cfgs = {case: cfg.for_case(case) for case in CASES}
+    case_cfgs = {case: cfg.for_case(case) for case in cfg.cases}
+    side_by_side = "+".join(cfg.cases)  # the case of a cost row whose stage ran the cases side by side
     training = with_executor(train_policies, cfg.execution, cfg.training.executor)
     seeds = cfg.training_seeds()
 
@@ -140,17 +140,17 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
                       "started_unix_s": finished - wall_s, "finished_unix_s": finished})
 
     pareto_flow = with_executor(talent_pareto, cfg.execution)
-    for case in CASES:
+    for case in cfg.cases:
         start = time.perf_counter()
         pareto_flow(cfg, case, str(out / case))
         timed(case, "talent-pareto", start)
 
     start = time.perf_counter()
     trained = training({case: {"settings": case_cfgs[case].training.model_dump(mode="json"), "folder": str(out / case),
-                               "seeds": seeds} for case in CASES})
-    timed(BOTH_CASES, "train", start)
+                               "seeds": seeds} for case in cfg.cases})
+    timed(side_by_side, "train", start)
 
-    # every seed of both cases (and the generalization scales) as one pool of chunks
+    # every seed of every case (and the generalization scales) as one pool of chunks
     start = time.perf_counter()
     jobs = evaluation_jobs(case_cfgs, out, trained)
     evaluate = with_executor(evaluate_jobs, cfg.execution, evaluation_jobs_executor([job for *_, job in jobs]))
@@ -161,17 +161,17 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
         if table_name == "teams":
             table.insert(2, "talents_of", record["talents_of"])
         tables[table_name].append(table)
-    timed(BOTH_CASES, "evaluate", start)
+    timed(side_by_side, "evaluate", start)
 
     landscapes = {}
-    for case in CASES if cfg.evaluation.landscape_points else ():
+    for case in cfg.cases if cfg.evaluation.landscape_points else ():
         start, ev = time.perf_counter(), case_cfgs[case].evaluation
         boundary = TalentBoundary.load(out / case / "boundary.json").to_dict()
         landscapes[case] = talent_landscape_task(boundary, list(ev.scales), ev.episodes, cfg.seed,
                                                  ev.landscape_points, ev.allow_late_arrivals)
         timed(case, "talent-landscape", start)
 
-    for case in CASES:
+    for case in cfg.cases:
         start = time.perf_counter()
         bounds = cfg.case_bounds(case)
         bounds_arg = {"lower": list(bounds.lower), "upper": list(bounds.upper)}
@@ -184,7 +184,7 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
         timed(case, "finalize-morphology", start)
 
     if cfg.evaluation.animation_frames:  # one animation per case for the report (docs/render.md)
-        for case in CASES:
+        for case in cfg.cases:
             training = case_cfgs[case].training
             render_case_episode(str(seed_folder(out / case, seeds[0]) / "codesign"),
                                 f"{training.n_tasks}x{training.n_uavs}", cfg.seed,

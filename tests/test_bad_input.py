@@ -213,6 +213,9 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     foreign_table = _run_folder(tmp, "foreign_table")
     write_table(pd.DataFrame({"stage": ["x"], "wall_s": [1.0]}), foreign_table / "evaluation.parquet", "costs")
     unfinished = _run_folder(tmp, "unfinished")
+    srta_only = _run_folder(tmp, "srta_only")
+    (srta_only / "config.yaml").write_text(resolve_config("smoke", overrides={"cases": ["srta"]}).to_yaml())
+    no_case = _write(tmp / "no_case.yaml", "cases: []\n")
     team = ["--talents", "fixed:9.4,33,3"]
     ev = ["evaluate", "--preset", "smoke", "--out", out, "--executor", "threads"]
     tr = ["train", "--preset", "smoke"]
@@ -338,6 +341,12 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
                                     "choose from paper-network, talent-logprob-every-decision, gae-0.95"),
         "ablate: one seed": (["ablate", "--run", str(unfinished), "--seeds", "1"], "--seeds"),
         "ablate: run without a boundary": (["ablate", "--run", str(unfinished)], "no MRTA boundary"),
+        "ablate: a case the run left out": (["ablate", "--run", str(srta_only)], "reproduced srta only"),
+        "nested: a run without the team": (["nested", "--run", str(srta_only)], "no mrta co-design to nest"),
+        # cases
+        "run: unknown case": (["run", "--out", out, "--case", "vtol"], "--case"),
+        "run: a case twice": (["run", "--out", out, "--case", "srta", "--case", "srta"], "named twice"),
+        "run: no case in the config": (["run", "--out", out, "--config", str(no_case)], "at least one case"),
         # numbers: talents, UAV constants, PPO coefficients, bounds and scales within their limits
         "evaluate: capacity of 2**63 packages": ([*ev, "--policy", "edf", "--talents", f"fixed:9.4,33,{2**63}"],
                                                  "capacity must be a whole number of packages in [1, 1000]"),

@@ -201,6 +201,27 @@ def _check_other_configuration_is_refused(out, tmp_path, capsys):
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
 
 
+def test_run_of_one_case_reproduces_that_case_alone(prefect_api, tmp_path, capsys):
+    """``codesign run --case srta``: the single robot's stages only, a report of it alone, progress that counts
+    its trainings only, and the commands that need the team's co-design refusing the folder."""
+    from codesign_core.io import read_table as read
+
+    out = tmp_path / "srta-only"
+    assert main(["run", "--preset", "smoke", "--case", "srta", "--out", str(out)]) == 0
+    assert (out / "srta" / "seed-0" / "codesign").is_dir() and not (out / "mrta").exists()
+    assert set(read(out / "evaluation.parquet", "evaluation")["case"]) == {"srta"}
+    assert set(read(out / "costs.parquet", "costs")["case"]) == {"srta"}
+    report = (out / "report.md").read_text()
+    assert "## Single-robot task allocation (SRTA)" in report and "Multi-robot task allocation" not in report
+    assert "the run reproduces SRTA only" in report
+    capsys.readouterr()
+    assert main(["progress", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "2 of 2 trainings finished" in printed and "mrta" not in printed
+    assert main(["ablate", "--run", str(out), "--case", "mrta"]) == 2
+    assert "reproduced srta only: it has no mrta co-design to ablate" in capsys.readouterr().err
+
+
 def test_ortools_may_play_only_the_first_instances_of_each_scale(prefect_api, tmp_path):
     from codesign_core.config import resolve_config
     from flows.evaluate import evaluate_policies

@@ -51,6 +51,10 @@ def test_ceiling_table_gives_the_share_of_the_gap_each_learned_policy_closes():
     ceiling = ceiling_table(table, "mrta")  # on the two instances OR-Tools played: gap 0.1, co-design +0.05
     assert ceiling["policy"].tolist() == ["codesign"] and ceiling["instances"].tolist() == [2]
     assert np.isclose(ceiling["gap_closed"].iloc[0], 0.5) and np.isclose(ceiling["bound"].iloc[0], 1.0)
+    # OR-Tools 0.25 tasks per instance above nearest-feasible: a share of that gap would divide by noise
+    close = pd.concat([rows("nearest", [0.8, 0.8]), rows("codesign", [0.7, 0.8]), rows("ortools", [0.81, 0.80])],
+                      ignore_index=True)
+    assert ceiling_table(close, "mrta")["gap_closed"].isna().all()
 
 
 def test_improvement_over_a_policy_that_played_fewer_instances_pairs_on_those():

@@ -37,6 +37,23 @@ def test_the_single_robots_training_is_compared_as_it_trains(tmp_path):
         check_run_folder(tmp_path, resolve_config("smoke", overrides={"srta": {"training": {"gae_lambda": 0.9}}}))
 
 
+def test_a_run_of_one_case_may_gain_the_other_but_not_lose_one(tmp_path):
+    """``cases`` (``codesign run --case``): a case's results do not depend on the other's, so a rerun may add a
+    case to the folder; leaving one out would rewrite the run's tables without it, and is refused."""
+    single = resolve_config("smoke", overrides={"cases": ["srta"]})
+    assert single.cases == ("srta",) and resolve_config("smoke").cases == ("mrta", "srta")
+    assert resolve_config("smoke", overrides={"cases": ["srta", "mrta"]}).cases == ("mrta", "srta")  # CASES order
+    (tmp_path / "config.yaml").write_text(single.to_yaml())
+    check_run_folder(tmp_path, resolve_config("smoke"))
+    (tmp_path / "config.yaml").write_text(resolve_config("smoke").to_yaml())
+    with pytest.raises(RunFolderError, match=r"another configuration \(cases differ\)"):
+        check_run_folder(tmp_path, single)
+    # a case's seeds and settings are the same whether the other case runs or not
+    both = resolve_config("smoke")
+    assert single.case_seed("srta") == both.case_seed("srta")
+    assert single.for_case("srta").training == both.for_case("srta").training
+
+
 def test_unreadable_saved_configuration_is_refused(tmp_path):
     (tmp_path / "config.yaml").write_text("pareto: [runs: 3\n")
     with pytest.raises(RunFolderError, match="unreadable"):

@@ -266,11 +266,18 @@ def codesign_advantage(evaluation: pd.DataFrame, case: str, seed: int = 0) -> pd
     return pd.concat(frames, ignore_index=True).sort_values(["n_tasks", "n_uavs"], kind="stable").reset_index(drop=True)
 
 
+#: the smallest nearest-to-OR-Tools gap, in tasks per instance, of which the report gives the share a policy
+#: closes: below it the share divides by noise (a smoke run's OR-Tools, 0.3 tasks above nearest-feasible,
+#: gave "-8900 %")
+MIN_CEILING_GAP_TASKS = 0.5
+
+
 def ceiling_table(evaluation: pd.DataFrame, case: str) -> pd.DataFrame:
     """Per scale, on the instances OR-Tools played (with every training seed's talents): mean completion of
     nearest-feasible, of each learned policy, of OR-Tools and the reachability bound, and the share of the
     nearest-to-OR-Tools gap each learned policy closes ((policy - nearest) / (OR-Tools - nearest); below 0:
-    worse than nearest, 1: level with OR-Tools). Empty without OR-Tools or nearest rows."""
+    worse than nearest, 1: level with OR-Tools; NaN where OR-Tools is less than
+    :data:`MIN_CEILING_GAP_TASKS` tasks per instance above nearest). Empty without OR-Tools or nearest rows."""
     rows = evaluation[evaluation["case"] == case]
     if not {"ortools", "nearest"} <= set(rows["policy"]):
         return pd.DataFrame()
@@ -290,7 +297,8 @@ def ceiling_table(evaluation: pd.DataFrame, case: str) -> pd.DataFrame:
                 out.append({"n_tasks": n_tasks, "n_uavs": n_uavs, "policy": policy, "instances": len(solver),
                             "nearest": nearest, "completion": means[policy], "ortools": ortools,
                             "bound": float((solver["reachability_bound"] / solver["n_tasks"]).mean()),
-                            "gap_closed": (means[policy] - nearest) / gap if gap > 0 else np.nan})
+                            "gap_closed": ((means[policy] - nearest) / gap if gap * n_tasks >= MIN_CEILING_GAP_TASKS
+                                               else np.nan)})
     return pd.DataFrame(out)
 
 
@@ -583,6 +591,13 @@ def _learned_talents(history: pd.DataFrame) -> str:
     return text
 
 
+def _teams_trained(cases: list[str], training: dict) -> str:
+    """The trainings' scale per case the run reproduced (a run of one case says so: ``cases``)."""
+    teams = {"mrta": f"{training.get('n_uavs')} UAVs for MRTA", "srta": "1 UAV for SRTA"}
+    shown = f"{training.get('n_tasks')} tasks, " + ", ".join(teams[case] for case in cases)
+    return shown if len(cases) > 1 else f"{shown}; the run reproduces {cases[0].upper()} only"
+
+
 def _ortools_budget(evaluation: dict) -> str:
     if "ortools_solution_limit" in evaluation:
         return (f"{evaluation['ortools_solution_limit']} solutions "
@@ -633,7 +648,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
         (f"Run folder `{run.folder}`, report generated {generated}. Budgets: NSGA-II {pareto.get('runs')} runs x "
         f"population {pareto.get('pop_size')} x {pareto.get('generations')} generations; "
         f"{int(training.get('total_decisions', 0)):,} training decisions per policy "
-        f"({training.get('n_tasks')} tasks, {training.get('n_uavs')} UAVs for MRTA, 1 UAV for SRTA); "
+        f"({_teams_trained(run.cases, training)}); "
         f"{evaluation.get('episodes')} unseen evaluation episodes per scale, the same instances for every policy; "
         f"OR-Tools {_ortools_budget(evaluation)} per instance. The paper: 6 x 120 x 40, about 20M "
         "decisions, 250 episodes."),
@@ -676,7 +691,8 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
                     "{:.3f}".format), "OR-Tools": ceiling["ortools"].map("{:.3f}".format),
                 "bound": ceiling["bound"].map("{:.3f}".format),
                 "share of the nearest-to-OR-Tools gap closed": ceiling["gap_closed"].map(
-                    lambda share: f"{share:+.0%}" if np.isfinite(share) else "n/a (OR-Tools not above nearest)")})
+                    lambda share: f"{share:+.0%}" if np.isfinite(share)
+                    else f"n/a (OR-Tools < {MIN_CEILING_GAP_TASKS:g} task above nearest)")})
             lines += [("From the greedy rule to the solver ceiling, on the instances OR-Tools played (every "
                        "training seed's talents): nearest-feasible, the learned policy, OR-Tools, the "
                        "reachability bound."), "", _markdown_table(shown), ""]
