@@ -1,15 +1,17 @@
-"""How far a reproduction has got: every training a run folder plans, read from its files (nothing is locked,
-loaded with torch, or written), for ``codesign progress``.
+"""How far a reproduction has got: every training a run folder plans, read from its files (nothing is locked, loaded
+with torch, or written), for ``codesign progress``.
 
 A training is at PPO update N when its newest checkpoint is ``checkpoints/update_N.pt``
-(:func:`~codesign_core.learning.checkpoint.latest_checkpoint`: the file name is enough), and past PPO at
-round K when its ``self_improvement.json`` holds K rounds; it is finished when both reach its settings'
-budget. The run plans per case and training seed one co-design and, once that has finished, one training per
-fixed-talent baseline kind (:data:`~codesign_core.talents.baselines.BASELINE_KINDS`); the baselines not yet
-picked are counted, not named. The evaluation is done when the run's ``evaluation.parquet`` exists, and the
-report when ``report.md`` does. Whether a command is writing the run now comes from the holder its lock file
-names (:func:`~codesign_core.output_folder.active_writer`): a training "in PPO" of a run nobody writes is
-paused, and resumes when the run's command is given again.
+(:func:`~codesign_core.learning.checkpoint.latest_checkpoint`: the file name is enough), and past PPO at round K
+when its ``self_improvement.json`` holds K rounds; it is finished when both reach its settings' budget. A training
+whose folder exists without a checkpoint is in its warm start until ``imitation.json`` is written (the seconds of
+each phase come from those records and the training history, and the time left in the current phase is that phase's
+pace so far). The run plans per case and training seed one co-design and, once that has finished, one training per
+fixed-talent baseline kind (:data:`~codesign_core.talents.baselines.BASELINE_KINDS`); the baselines not yet picked
+are counted, not named. The evaluation is done when the run's ``evaluation.parquet`` exists, and the report when
+``report.md`` does. Whether a command is writing the run now comes from the holder its lock file names
+(:func:`~codesign_core.output_folder.active_writer`): a training "in PPO" of a run nobody writes is paused, and
+resumes when the run's command is given again.
 """
 
 from __future__ import annotations
@@ -20,7 +22,12 @@ from pathlib import Path
 
 from codesign_core.config import TrainingConfig
 from codesign_core.io import read_json_file, read_table
-from codesign_core.learning.checkpoint import CHECKPOINT_PATTERN, SELF_IMPROVEMENT_RECORD, latest_checkpoint
+from codesign_core.learning.checkpoint import (
+    CHECKPOINT_PATTERN,
+    IMITATION_RECORD,
+    SELF_IMPROVEMENT_RECORD,
+    latest_checkpoint,
+)
 from codesign_core.output_folder import active_writer
 from codesign_core.run_folder import RunFolderError, saved_config, seed_folder
 from codesign_core.talents.baselines import BASELINE_KINDS
@@ -33,9 +40,11 @@ _HISTORY_TALENTS = ("talent_range_km", "talent_speed_kmh", "talent_capacity")
 @dataclass(frozen=True)
 class TrainingProgress:
     """One planned training of a run: where it stands. ``talents`` (R km, v km/h, C) is the team it flew
-    last (its history's last update, or its last round's team after a talent search); ``wall_s`` the
-    seconds its PPO updates and rounds took so far; ``greedy`` and ``best`` its last round's greedy and kept
-    completion on that round's instances (None before any round)."""
+    last (its history's last update, or its last round's team after a talent search); ``warm_start_s``,
+    ``ppo_s`` and ``rounds_s`` the seconds its warm start, its PPO updates and its rounds took so far
+    (``wall_s``: their sum); ``greedy`` and ``best`` its last round's greedy and kept completion on that
+    round's instances (None before any round). ``started``: its folder exists; ``warm_start`` its settings'
+    teacher (None: no warm start) and ``warmed`` whether that warm start has finished."""
 
     case: str
     training_seed: int
@@ -45,9 +54,18 @@ class TrainingProgress:
     rounds: int
     total_rounds: int
     talents: tuple[float, float, float] | None
-    wall_s: float
+    ppo_s: float = 0.0
+    rounds_s: float = 0.0
     greedy: float | None = None
     best: float | None = None
+    started: bool = False
+    warm_start: str | None = None
+    warmed: bool = False
+    warm_start_s: float = 0.0
+
+    @property
+    def wall_s(self) -> float:
+        return self.warm_start_s + self.ppo_s + self.rounds_s
 
     @property
     def finished(self) -> bool:
@@ -58,8 +76,21 @@ class TrainingProgress:
         if self.finished:
             return "finished"
         if self.updates == 0:
-            return "not started"
+            if not self.started:
+                return "not started"
+            return "in its warm start" if self.warm_start is not None and not self.warmed else "in PPO"
         return "in PPO" if self.updates < self.total_updates else "self-improving"
+
+    @property
+    def phase_left_s(self) -> float | None:
+        """Seconds left in its current phase at that phase's pace so far: PPO's remaining updates at its mean
+        seconds per update, or the remaining rounds at their mean seconds per round; None when finished, not
+        started, in its warm start or before the phase's first update or round."""
+        if self.finished or self.updates == 0:
+            return None
+        if self.updates < self.total_updates:
+            return self.ppo_s / self.updates * (self.total_updates - self.updates)
+        return self.rounds_s / self.rounds * (self.total_rounds - self.rounds) if self.rounds else None
 
 
 @dataclass(frozen=True)
@@ -115,12 +146,17 @@ def training_progress(folder: Path, settings: TrainingConfig, case: str, trainin
     last = rounds[-1] if rounds else {}
     if isinstance(last.get("talents"), list) and len(last["talents"]) == 3:
         talents = tuple(float(v) for v in last["talents"])
+    warm = read_json_file(folder / IMITATION_RECORD, "warm-start record") if (folder / IMITATION_RECORD).is_file() \
+        else None
+    if warm is not None and not isinstance(warm, dict):
+        raise RunFolderError(f"{folder / IMITATION_RECORD} is not a warm-start record (a JSON object)")
     return TrainingProgress(
         case, training_seed, folder.name, updates, total_updates(settings), len(rounds),
-        settings.self_improvement_rounds, talents,
-        wall_s + sum(float(r.get("wall_s", 0.0)) for r in rounds),
+        settings.self_improvement_rounds, talents, wall_s, sum(float(r.get("wall_s", 0.0)) for r in rounds),
         float(last["greedy_completion"]) if "greedy_completion" in last else None,
-        float(last["best_completion"]) if "best_completion" in last else None)
+        float(last["best_completion"]) if "best_completion" in last else None,
+        started=folder.is_dir(), warm_start=settings.imitation_teacher if settings.imitation_decisions else None,
+        warmed=warm is not None, warm_start_s=float(warm.get("wall_s", 0.0)) if warm else 0.0)
 
 
 def run_progress(folder: Path) -> RunProgress:
@@ -143,20 +179,29 @@ def run_progress(folder: Path) -> RunProgress:
                        (folder / "report.md").is_file(), active_writer(folder))
 
 
+def _left(training: TrainingProgress) -> str:
+    left = training.phase_left_s
+    if left is None:
+        return ""
+    return f", about {format_duration(left)} " + ("more of PPO" if training.state == "in PPO" else "left")
+
+
 def progress_lines(progress: RunProgress) -> list[str]:
     """``codesign progress``'s text: a line per training, then the run's totals."""
     lines = [(f"{progress.folder} ({progress.preset} preset): {progress.finished} of {progress.planned} "
               "trainings finished")]
     for t in progress.trainings:
         if t.updates == 0:
-            lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: not started")
+            cloning = (f" (cloning its teacher, {t.warm_start}; an interrupted warm start starts again)"
+                       if t.state == "in its warm start" else "")
+            lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state}{cloning}")
             continue
         team = (f"{t.talents[0]:.2f} km, {t.talents[1]:.1f} km/h, {t.talents[2]:.0f}" if t.talents else "-")
         rounds = f", rounds {t.rounds}/{t.total_rounds}" if t.total_rounds else ""
         last = (f", last round greedy {t.greedy:.3f} / best {t.best:.3f}" if t.greedy is not None and not t.finished
                 else "")
         lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state}, PPO {t.updates}/"
-                     f"{t.total_updates}{rounds}; team {team}; {format_duration(t.wall_s)}{last}")
+                     f"{t.total_updates}{rounds}; team {team}; {format_duration(t.wall_s)}{_left(t)}{last}")
     if progress.unpicked_baselines:
         lines.append(f"  {progress.unpicked_baselines} baseline training(s) not yet picked: a baseline is picked "
                      "from the front once its seed's co-design has finished")

@@ -37,6 +37,7 @@ def test_progress_reads_each_planned_training_and_counts_the_baselines_not_yet_p
     assert (codesign.case, codesign.training_seed, codesign.policy) == ("mrta", 0, "codesign")
     assert codesign.updates == codesign.total_updates == 2 and codesign.rounds == 1
     assert codesign.finished and codesign.state == "finished" and codesign.wall_s > 0
+    assert codesign.wall_s == codesign.ppo_s + codesign.rounds_s and codesign.phase_left_s is None  # no warm start
     assert codesign.talents is not None and codesign.greedy is not None
     assert (srta.case, srta.updates, srta.state) == ("srta", 0, "not started")
     assert progress.unpicked_baselines == 3 and progress.planned == 5 and progress.finished == 1
@@ -51,6 +52,36 @@ def test_progress_reads_each_planned_training_and_counts_the_baselines_not_yet_p
     assert [(t.policy, t.state, t.updates) for t in progress.trainings[:2]] == [
         ("codesign", "in PPO", 1), ("baseline-more-capacity-more-speed", "finished", 2)]
     assert progress.unpicked_baselines == 2
+    back = progress.trainings[0]  # one of two updates done: one more at the pace of the first
+    assert back.ppo_s > 0 and back.phase_left_s == pytest.approx(back.ppo_s)
+
+
+def test_a_training_in_its_warm_start_or_its_rounds_says_so_and_how_long_its_phase_has_left(tmp_path):
+    import math
+
+    from codesign_core.run_folder import RunFolderError
+    from codesign_core.run_progress import training_progress
+
+    settings = resolve_config("quick").training  # warm-starts from OR-Tools, 16 rounds
+    folder = tmp_path / "codesign"
+    assert training_progress(folder, settings, "mrta", 0).state == "not started"
+    folder.mkdir()
+    warming = training_progress(folder, settings, "mrta", 0)
+    assert (warming.state, warming.warm_start, warming.phase_left_s) == ("in its warm start", "ortools", None)
+    (folder / "imitation.json").write_text(json.dumps({"decisions": 10, "wall_s": 30.0}))
+    warmed = training_progress(folder, settings, "mrta", 0)
+    assert warmed.state == "in PPO" and warmed.warm_start_s == warmed.wall_s == 30.0
+    (folder / "imitation.json").write_text("[1, 2]")
+    with pytest.raises(RunFolderError, match="not a warm-start record"):
+        training_progress(folder, settings, "mrta", 0)
+    # past PPO, 4 of 16 rounds at 10 s each: 12 rounds, 120 s, left
+    rounds = tmp_path / "rounding"
+    (rounds / "checkpoints").mkdir(parents=True)
+    last = math.ceil(settings.total_decisions / settings.decisions_per_update)
+    (rounds / "checkpoints" / f"update_{last:06d}.pt").write_bytes(b"")
+    (rounds / "self_improvement.json").write_text(json.dumps([{"round": k, "wall_s": 10.0} for k in range(1, 5)]))
+    improving = training_progress(rounds, settings, "mrta", 0)
+    assert (improving.state, improving.rounds, improving.phase_left_s) == ("self-improving", 4, 120.0)
 
 
 def test_the_progress_command_prints_a_line_per_training_and_refuses_what_is_not_a_run(run_folder, tmp_path,
