@@ -51,8 +51,10 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     from codesign_core.io import read_table as read
 
     out = tmp_path / "run"
+    single = _check_a_run_of_one_case(out, capsys)  # the single robot alone first; the run below adds the team
     assert main(["run", "--preset", "smoke", "--out", str(out)]) == 0
     printed = capsys.readouterr().out  # the report's headline, in the console too
+    assert {p: p.stat().st_mtime_ns for p in (out / "srta").rglob("checkpoints/*.pt")} == single  # not retrained
     assert "MRTA co-design minus nearest-feasible on its talents: 50/5" in printed
     assert printed.count("co-design minus baseline-") == 3 and "P(co-design better)" in printed
     from codesign_core.reporting.report import headline_lines, read_headline  # printed from the stored headline
@@ -122,6 +124,27 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypatch)
     _check_report_rebuilds_from_tables(out)
     _check_other_configuration_is_refused(out, tmp_path, capsys)
+
+
+def _check_a_run_of_one_case(out, capsys):
+    """``codesign run --case srta``: the single robot's stages only, a report of it alone, progress that counts
+    its trainings only, and ``ablate`` refusing the case it left out. The same folder may then gain the team
+    (the caller's run of both cases: what it checks holds for a folder that grew). Returns the single robot's
+    checkpoints' modification times."""
+    assert main(["run", "--preset", "smoke", "--case", "srta", "--out", str(out)]) == 0
+    assert (out / "srta" / "seed-0" / "codesign").is_dir() and not (out / "mrta").exists()
+    assert set(read_table(out / "evaluation.parquet", "evaluation")["case"]) == {"srta"}
+    assert set(read_table(out / "costs.parquet", "costs")["case"]) == {"srta"}
+    report = (out / "report.md").read_text()
+    assert "## Single-robot task allocation (SRTA)" in report and "Multi-robot task allocation" not in report
+    assert "the run reproduces SRTA only" in report
+    capsys.readouterr()
+    assert main(["progress", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "2 of 2 trainings finished" in printed and "mrta" not in printed
+    assert main(["ablate", "--run", str(out), "--case", "mrta"]) == 2
+    assert "reproduced srta only: it has no mrta co-design to ablate" in capsys.readouterr().err
+    return {p: p.stat().st_mtime_ns for p in (out / "srta").rglob("checkpoints/*.pt")}
 
 
 def _check_teams(teams, evaluation, report):
@@ -199,27 +222,6 @@ def _check_other_configuration_is_refused(out, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "another configuration (seed differ)" in err and "--force" in err and "\n" not in err.strip()
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
-
-
-def test_run_of_one_case_reproduces_that_case_alone(prefect_api, tmp_path, capsys):
-    """``codesign run --case srta``: the single robot's stages only, a report of it alone, progress that counts
-    its trainings only, and the commands that need the team's co-design refusing the folder."""
-    from codesign_core.io import read_table as read
-
-    out = tmp_path / "srta-only"
-    assert main(["run", "--preset", "smoke", "--case", "srta", "--out", str(out)]) == 0
-    assert (out / "srta" / "seed-0" / "codesign").is_dir() and not (out / "mrta").exists()
-    assert set(read(out / "evaluation.parquet", "evaluation")["case"]) == {"srta"}
-    assert set(read(out / "costs.parquet", "costs")["case"]) == {"srta"}
-    report = (out / "report.md").read_text()
-    assert "## Single-robot task allocation (SRTA)" in report and "Multi-robot task allocation" not in report
-    assert "the run reproduces SRTA only" in report
-    capsys.readouterr()
-    assert main(["progress", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "2 of 2 trainings finished" in printed and "mrta" not in printed
-    assert main(["ablate", "--run", str(out), "--case", "mrta"]) == 2
-    assert "reproduced srta only: it has no mrta co-design to ablate" in capsys.readouterr().err
 
 
 def test_ortools_may_play_only_the_first_instances_of_each_scale(prefect_api, tmp_path):
