@@ -82,6 +82,29 @@ def test_interrupted_first_training_keeps_its_checkpoints_stops_its_children_and
     assert history["decisions"].iloc[-1] >= 8192
 
 
+def test_sigterm_during_an_ortools_search_stops_the_command(tmp_path, monkeypatch):
+    """An interrupt that arrives while OR-Tools searches runs its handler inside the search's Python callback,
+    where OR-Tools swallows the exception: the planner must still stop (here in a warm start cloning OR-Tools
+    plans, which spends most of its time in the search)."""
+    config = tmp_path / "teacher.yaml"
+    config.write_text("training:\n  imitation_decisions: 100000\n  imitation_teacher: ortools\n"
+                      "  imitation_ortools_solutions: 500\n")
+    out = tmp_path / "train"
+    monkeypatch.setenv("PYTHONUNBUFFERED", "1")  # its log tells when the warm start begins
+    monkeypatch.setenv("PREFECT_LOGGING_LEVEL", "INFO")
+    process, tag = _start([*TRAIN, "--config", str(config), "--out", str(out)], tmp_path, "teacher.log")
+    _wait_for(lambda: "warm start, cloning" in (tmp_path / "teacher.log").read_text(), 180, process, "the warm start")
+    time.sleep(3)  # well inside the planning of the teacher's plans
+    process.send_signal(signal.SIGTERM)
+    try:
+        code = process.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        pytest.fail("SIGTERM during the OR-Tools search did not stop the command within 60 s")
+    assert code == 143, (tmp_path / "teacher.log").read_text()[-2000:]
+    _assert_no_survivors(tag)
+
+
 def _free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))

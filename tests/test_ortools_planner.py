@@ -78,9 +78,10 @@ def test_search_stops_at_the_reachability_bound_and_flags_the_time_cap():
     bound = core.reachability_bound()
     plans = [plan_instance(core.instances[b], spec, TALENTS, PlannerConfig(solution_limit=100))
              for b in range(len(SEEDS))]
+    assert any(plan.bound_reached for plan in plans), "no search stopped at the bound (its callback failed?)"
     for b, plan in enumerate(plans):
         if plan.bound_reached:  # stopped early: nothing is left to gain, whatever the budget
-            assert plan.planned_tasks == bound[b] and plan.solutions <= 100 and not plan.time_capped
+            assert plan.planned_tasks == bound[b] and plan.solutions < 100 and not plan.time_capped
     open_ = [b for b, plan in enumerate(plans) if not plan.bound_reached]
     assert open_, "every fixed instance reached its bound: pick harder instances for the time-cap check"
     capped = plan_instance(core.instances[open_[0]], spec, TALENTS,
@@ -130,3 +131,25 @@ def test_plans_free_their_routing_models():
     first = plan_chunk()
     last = [plan_chunk() for _ in range(6)][-1]
     assert last - first < 40 * 2**20, f"resident memory grew by {(last - first) / 2**20:.0f} MiB over 6 chunks"
+
+
+def test_ctrl_c_during_the_search_stops_it_and_is_raised_after_it():
+    """OR-Tools swallows the KeyboardInterrupt that Ctrl-C's handler raises in the search's callback; the planner
+    records it (codesign_core.interruption), stops the search at its next solution and raises it afterwards."""
+    import os
+    import signal
+    import threading
+    import time
+
+    spec, core = _instances(150, 15, SEEDS[:1])
+    config = PlannerConfig(solution_limit=100_000, time_limit_s=60.0)
+    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
+    start = time.perf_counter()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        plan_instance(core.instances[0], spec, TALENTS, config)
+    timer.join()
+    assert time.perf_counter() - start < 15.0, "the search ran on after Ctrl-C"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler it wrapped, back in place
+    # and a search after it is not interrupted
+    assert plan_instance(core.instances[0], spec, TALENTS, PlannerConfig(solution_limit=5)).solutions >= 1

@@ -56,6 +56,7 @@ import numpy as np
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import Instance
+from codesign_core.interruption import recording_interrupts, stop_requested
 
 MM_PER_KM = 1e6
 MS_PER_HOUR = 3.6e6
@@ -312,16 +313,22 @@ def plan_instance(instance: Instance, spec: EnvSpec, talents, config: PlannerCon
     bound_reached = []
     # The callback must not hold `routing`: the model keeps the callback alive, so a callback holding the
     # model is a cycle through C++ that Python never collects, and every plan's model would leak (about
-    # 6 MB per 50-task instance, without bound in a long-lived evaluation worker).
-    cost_var, solver = routing.CostVar(), routing.solver()
+    # 6 MB per 50-task instance, without bound in a long-lived evaluation worker). The cost variable exists
+    # only once the model is closed (before that CostVar() is None), so it is filled in just before the search.
+    cost_var, solver = [], routing.solver()
 
     def at_solution() -> None:
-        if cost_var.Value() // drop_penalty <= most_drops_optimal:
+        # OR-Tools swallows an exception raised here: nothing below may raise, and an interrupt's exception
+        # (raised here by its handler) is recorded and stops the search (codesign_core.interruption)
+        if stop_requested():
+            solver.FinishCurrentSearch()
+        elif cost_var[0].Value() // drop_penalty <= most_drops_optimal:
             bound_reached.append(True)
             solver.FinishCurrentSearch()
 
     routing.AddAtSolutionCallback(at_solution)
     start = time.perf_counter()
+    initial = None
     if seed_routes is not None:
         copy = iter(range(first_reload + first_seed_copy, n_nodes))
         initial_routes = []
@@ -332,13 +339,16 @@ def plan_instance(instance: Instance, spec: EnvSpec, talents, config: PlannerCon
                 if k < len(trips) - 1:
                     nodes.append(next(copy))
             initial_routes.append([manager.NodeToIndex(n) for n in nodes])
+        # closes the model; None cannot happen after the repair (the search would start from a first solution)
         initial = routing.ReadAssignmentFromRoutes(initial_routes, True)
-        if initial is None:  # cannot happen after the repair; fall back to a first-solution heuristic
+    else:
+        routing.CloseModelWithParameters(params)  # what the search would do first
+    cost_var.append(routing.CostVar())
+    with recording_interrupts():  # Ctrl-C or SIGTERM during the search: raised once it has stopped
+        if initial is None:
             solution = routing.SolveWithParameters(params)
         else:
             solution = routing.SolveFromAssignmentWithParameters(initial, params)
-    else:
-        solution = routing.SolveWithParameters(params)
     search_s = time.perf_counter() - start
     solutions = int(routing.solver().Solutions())
     # the status says SUCCESS whichever limit stopped the search; guided local search never ends by itself
