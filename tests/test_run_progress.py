@@ -38,6 +38,7 @@ def test_progress_reads_each_planned_training_and_counts_the_baselines_not_yet_p
     assert codesign.updates == codesign.total_updates == 2 and codesign.rounds == 1
     assert codesign.finished and codesign.state == "finished" and codesign.wall_s > 0
     assert codesign.wall_s == codesign.ppo_s + codesign.rounds_s and codesign.phase_left_s is None  # no warm start
+    assert codesign.started and not (run / "srta" / "seed-0" / "codesign").exists()  # made when it starts
     assert codesign.talents is not None and codesign.greedy is not None
     assert (srta.case, srta.updates, srta.state) == ("srta", 0, "not started")
     assert progress.unpicked_baselines == 3 and progress.planned == 5 and progress.finished == 1
@@ -128,3 +129,23 @@ def test_progress_says_whether_a_command_writes_the_run_now(run_folder, tmp_path
     assert "another host" in active_writer(run)
     (run / LOCK).write_text("{not json")
     assert active_writer(run) is None
+
+
+def test_a_run_training_in_its_warm_start_has_its_folder_so_progress_sees_it(tmp_path, monkeypatch):
+    """A run's training folder holds nothing until its warm start ends; ``train`` makes it at the start, so
+    ``codesign progress`` shows the training in its warm start instead of a baseline not yet picked."""
+    from codesign_core.learning import training
+    from codesign_core.run_progress import training_progress
+    from tests.test_talent_ppo import BOUNDARY
+
+    seen = []
+
+    def warm_start_cut_short(model, settings, boundary, pinned, seed, out_dir):
+        seen.append(training_progress(out_dir, settings, "mrta", 0).state)
+        raise RuntimeError("stopped in the warm start")
+
+    monkeypatch.setattr(training, "imitation_warm_start", warm_start_cut_short)
+    settings = resolve_config("smoke").training.model_copy(update={"imitation_decisions": 64})
+    with pytest.raises(RuntimeError, match="warm start"):
+        training.train(settings, tmp_path / "run" / "mrta" / "seed-0" / "codesign", boundary=BOUNDARY, seed=0)
+    assert seen == ["in its warm start"]

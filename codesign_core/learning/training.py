@@ -228,6 +228,7 @@ def train(
         raise ValueError("give exactly one of boundary (co-design) or pinned_talents (fixed talents)")
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)  # from the start: `codesign progress` sees a training in its warm start
     checkpoint = latest_checkpoint(out_dir)
     history, updates, state = pd.DataFrame(), 0, None
     if checkpoint is not None:
