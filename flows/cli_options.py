@@ -63,7 +63,7 @@ def choice(option: Enum | None) -> str | None:
 
 
 PresetOpt = Annotated[Preset, typer.Option(
-    help="Budget preset: smoke (every stage, tiny), quick (the paper's effect, about 4 h on 2 cores), paper.")]
+    help="Budget preset: smoke (every stage, tiny), quick (the paper's effect, about 6 h on 2 cores), paper.")]
 ConfigOpt = Annotated[
     Path | None, typer.Option("--config", help="YAML file overriding the preset (see `codesign config`).")
 ]
