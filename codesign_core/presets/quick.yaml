@@ -1,8 +1,9 @@
 # quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 6 hours
-# on 2 CPU cores (estimated, not timed end to end: an MRTA training took 46-58 min and an SRTA one about 30 min,
+# on 2 CPU cores (estimated, not timed end to end: an MRTA training took 41-58 min and an SRTA one about 30 min,
 # two at a time, plus the evaluation; `codesign run --case mrta` runs the team alone). The Pareto stage is
-# cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x 40 generations). Every learned policy (2 co-designs, 3 baselines) is trained with 3 seeds: 15 trainings of
-# 204,800 decisions (100 PPO updates; the paper: about 20M), two at a time; claims are made over seeds.
+# cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x 40 generations). Every learned
+# policy (2 co-designs, 3 baselines) is trained with 3 seeds: 15 trainings of 204,800 decisions (100 PPO
+# updates; the paper: about 20M), two at a time; claims are made over seeds.
 # Evaluation: 100 unseen instances per scale (the paper: 250), the same for every policy and seed; OR-Tools,
 # the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
 # The co-design also plays as a planner (best of 64 rollouts), and at three scales up to 20x the training one.
