@@ -215,6 +215,31 @@ def test_the_report_reads_a_trainings_rounds_and_refuses_a_corrupt_record(tmp_pa
             self_improvement_records(folder)
 
 
+def test_the_cost_table_counts_a_training_from_its_own_records_warm_start_included(tmp_path):
+    """A training's cost row is its warm start plus PPO plus its rounds, from its folder (a resumed run's train
+    stage times only its own reloading); a corrupt warm-start record is a report input error."""
+    import pandas as pd
+
+    from codesign_core.reporting.report import ReportInputError, cost_table, training_folder
+
+    folder = training_folder(tmp_path, "mrta", 0, "codesign")
+    folder.mkdir(parents=True)
+    history = pd.DataFrame({"decisions": [1024, 2048], "wall_s": [5.0, 10.0]})
+    costs = pd.DataFrame({"case": ["mrta"], "stage": ["train"], "wall_s": [3.0]})
+    (folder / "self_improvement.json").write_text(json.dumps(
+        [{"round": 1, "greedy_completion": 0.8, "best_completion": 0.9, "wall_s": 20.0}]))
+    (folder / "imitation.json").write_text(json.dumps({"teacher": "ortools", "decisions": 512, "wall_s": 30.0}))
+    rows = cost_table(costs, {"mrta": {(0, "codesign"): history}}, tmp_path).set_index("stage")
+    assert rows.loc["train", "wall_s"] == 3.0
+    training = rows.loc["  training mrta/seed-0/codesign"]
+    assert training["wall_s"] == 60.0  # 30 s warm start + 10 s PPO + 20 s of rounds
+    assert training["detail"] == ("warm start cloning ortools in 30 s, then PPO: 2,048 decisions, 205 decisions/s, "
+                                  "then 1 self-improvement round in 20 s")
+    (folder / "imitation.json").write_text("[1]")
+    with pytest.raises(ReportInputError, match="imitation.json"):
+        cost_table(costs, {"mrta": {(0, "codesign"): history}}, tmp_path)
+
+
 def test_codesign_train_adds_rounds_to_a_finished_training_with_a_warm_start(prefect_api, tmp_path):
     """The train command owns the records a warm start and the rounds write, so a rerun with more rounds
     continues the folder instead of refusing it."""

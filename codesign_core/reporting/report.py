@@ -30,7 +30,7 @@ from codesign_core.evaluation.policies import LEARNED_KINDS
 from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
 from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
 from codesign_core.learning.ablation import ablation_folder, baseline_comparison
-from codesign_core.learning.checkpoint import SELF_IMPROVEMENT_RECORD
+from codesign_core.learning.checkpoint import IMITATION_RECORD, SELF_IMPROVEMENT_RECORD
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
     plot_talent_front,
@@ -451,9 +451,26 @@ def _self_improvement_text(records: list[dict]) -> str:
     return text
 
 
+def warm_start_record(folder: Path) -> dict | None:
+    """A training's ``imitation.json`` (its warm start: teacher, decisions, wall seconds), None without one;
+    ``ReportInputError`` if it is not such a record."""
+    path = Path(folder) / IMITATION_RECORD
+    if not path.is_file():
+        return None
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ReportInputError(f"{path} is unreadable ({type(exc).__name__}: {exc})") from None
+    if not isinstance(record, dict) or not isinstance(record.get("wall_s"), (int, float)):
+        raise ReportInputError(f"{path} is not a warm-start record (a JSON object with wall_s)")
+    return record
+
+
 def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], pd.DataFrame]],
                run_folder: Path | None = None) -> pd.DataFrame:
-    """Wall time per stage (as measured by the flow), the training time of each policy, and the paper's."""
+    """Wall time per stage (as measured by the flow in the invocation that wrote ``costs``), the training time
+    of each policy from its own records (warm start, PPO, self-improvement rounds: the same whichever
+    invocation trained it), and the paper's."""
     rows = []
     for stage, group in costs.groupby("stage", sort=False):
         per_case = ", ".join(f"{case} {wall:.0f} s" for case, wall in zip(group["case"], group["wall_s"]))
@@ -464,13 +481,19 @@ def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], p
         for (training_seed, policy), history in policies.items():
             if len(history):
                 name = f"{case}/seed-{training_seed}/{policy}" if training_seed >= 0 else f"{case}/{policy}"
-                rounds = self_improvement_records(training_folder(run_folder, case, training_seed, policy)) \
-                    if run_folder is not None else []
-                extra = sum(r["wall_s"] for r in rounds)
+                folder = training_folder(run_folder, case, training_seed, policy) if run_folder is not None else None
+                rounds = self_improvement_records(folder) if folder is not None else []
+                warm = warm_start_record(folder) if folder is not None else None
+                extra = sum(r["wall_s"] for r in rounds) + (float(warm["wall_s"]) if warm else 0.0)
                 detail = (f"{int(history['decisions'].iloc[-1]):,} decisions, "
                           f"{history['decisions'].iloc[-1] / history['wall_s'].iloc[-1]:.0f} decisions/s")
+                if warm:
+                    detail = (f"warm start cloning {warm.get('teacher', 'its teacher')} in {warm['wall_s']:.0f} s, "
+                              f"then PPO: {detail}")
                 if rounds:
-                    detail += f", then {len(rounds)} self-improvement rounds in {extra:.0f} s"
+                    plural = "s" if len(rounds) != 1 else ""
+                    detail += (f", then {len(rounds)} self-improvement round{plural} in "
+                               f"{sum(r['wall_s'] for r in rounds):.0f} s")
                 rows.append({"stage": f"  training {name}", "wall_s": float(history["wall_s"].iloc[-1]) + extra,
                              "detail": detail, "paper": "9 h 57 min" if policy == CODESIGN else "6 h 49 min"})
     return pd.DataFrame(rows)
@@ -736,8 +759,11 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
         lines += _ablation_markdown(comparison, case)
         lines += _baseline_ablation_markdown(baseline_comparison(run.ablations[case]))
     lines += ["## Compute cost (paper section 4.G)", "",
-              ("Wall time of each stage on this machine, as the flow measured it; stages that train both "
-              "cases side by side are counted once. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti."),
+              ("Wall time of each stage on this machine, as the flow measured it in the invocation that wrote "
+               "these tables (a resumed run's train stage counts only what that invocation trained; it reloads "
+               "finished trainings); stages that train both cases side by side are counted once. Each training's "
+               "own time, below, comes from its records (warm start, PPO, self-improvement rounds), whichever "
+               "invocation trained it. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti."),
               "", _cost_markdown(cost_table(run.costs, run.histories, run.folder)), ""]
     return "\n".join(lines)
 
