@@ -7,8 +7,8 @@ A command reports to the first of:
    ``PREFECT_HOME/codesign-ui.json`` (:func:`announced_ui`) and is used when its API answers ``GET /health``
    within :data:`UI_PROBE_TIMEOUT_S` (:func:`running_ui`);
 3. a temporary server that stops with the command: started here, in the driver, when tasks run in other
-   processes (a process pool, Ray), so that all workers share it; otherwise the one Prefect starts itself
-   for an in-process flow.
+   processes (a process pool, Ray), so that all workers share it; otherwise the one Prefect starts for an
+   in-process flow, started here too so that it stops even when the command is killed outright.
 
 A temporary server writes into the same database (``PREFECT_HOME/prefect.db``) as ``codesign ui``, so the runs
 stay visible there: :func:`run_link_line` prints the command that shows them and the link that then works.
@@ -174,7 +174,8 @@ def command_server(executor: str) -> Iterator[PrefectServer]:
         with reporting_to_lasting(server):
             yield server
         return
-    if executor == "threads":  # in process: the flow starts Prefect's temporary server itself
+    if executor == "threads":  # in process: Prefect's own temporary server, shared with the process's later flows
+        _start_prefects_own_server()
         yield PrefectServer(None)
         return
     temporary = _server_of_its_own()
@@ -196,9 +197,6 @@ def _server_of_its_own():
     as crashed on a server that is gone. Out of the group, only the command stops it (``stop()``), after
     those records; and the parent-death signal (Linux) stops it even when the command is killed outright.
     """
-    import functools
-    import subprocess
-    import types
     import typing
 
     from prefect.server.api import server as prefect_server
@@ -207,14 +205,45 @@ def _server_of_its_own():
         _instances: typing.ClassVar[dict] = {}  # not shared with the servers Prefect starts itself
 
         def _run_uvicorn_command(self):
-            popen = functools.partial(subprocess.Popen, start_new_session=True, preexec_fn=_stop_with_parent)
-            prefect_server.subprocess = types.SimpleNamespace(**{**vars(subprocess), "Popen": popen})
-            try:
+            with _server_processes_started(start_new_session=True, preexec_fn=_stop_with_parent):
                 return super()._run_uvicorn_command()
-            finally:
-                prefect_server.subprocess = subprocess
 
     return OwnSessionServer()
+
+
+def _start_prefects_own_server() -> None:
+    """Start the temporary server Prefect starts for an in-process flow (its singleton, which the process's
+    later flows reuse) now, with the parent-death signal, so that a command killed outright (SIGKILL) leaves
+    no server behind. Left to Prefect off the main thread (the signal follows the thread that started the
+    child, and a worker thread may end before the command) or when Prefect may not start one."""
+    import threading
+
+    from prefect.server.api import server as prefect_server
+    from prefect.settings import PREFECT_SERVER_EPHEMERAL_ENABLED
+
+    if threading.current_thread() is not threading.main_thread() or not PREFECT_SERVER_EPHEMERAL_ENABLED.value():
+        return
+    server = prefect_server.SubprocessASGIServer()
+    if not server.running:
+        with _server_processes_started(preexec_fn=_stop_with_parent):
+            server.start()
+
+
+@contextlib.contextmanager
+def _server_processes_started(**popen_options) -> Iterator[None]:
+    """While the block runs, Prefect's server module starts its uvicorn process with ``popen_options``."""
+    import functools
+    import subprocess
+    import types
+
+    from prefect.server.api import server as prefect_server
+
+    popen = functools.partial(subprocess.Popen, **popen_options)
+    prefect_server.subprocess = types.SimpleNamespace(**{**vars(subprocess), "Popen": popen})
+    try:
+        yield
+    finally:
+        prefect_server.subprocess = subprocess
 
 
 def _stop_with_parent() -> None:

@@ -165,6 +165,18 @@ def test_the_temporary_server_of_a_command_is_out_of_its_process_group():
     assert server.server_process is None
 
 
+def test_a_command_on_threads_killed_outright_leaves_no_temporary_server(tmp_path):
+    """SIGKILL runs no handler and no atexit: Prefect's own temporary server (an in-process flow's) must stop
+    with the command through the parent-death signal, not run on."""
+    out = tmp_path / "train"
+    process, tag = _start([*TRAIN, "--out", str(out)], tmp_path, "train.log")
+    _wait_for(lambda: _checkpoints(out), 180, process, "a checkpoint")
+    assert len(tagged_processes(TAG, tag)) >= 2, "the command and its server"
+    process.kill()
+    assert process.wait(timeout=30) == -signal.SIGKILL
+    _assert_no_survivors(tag)
+
+
 @pytest.mark.slow
 def test_ctrl_c_to_the_whole_group_during_training_on_ray_exits_promptly(tmp_path):
     """SIGINT to every process of the command's group, as a terminal's Ctrl-C: the command exits 130 within
