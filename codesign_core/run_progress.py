@@ -191,7 +191,7 @@ def progress_lines(progress: RunProgress) -> list[str]:
     lines = [(f"{progress.folder} ({progress.preset} preset): {progress.finished} of {progress.planned} "
               "trainings finished")]
     for t in progress.trainings:
-        if t.updates == 0:
+        if t.state in ("not started", "in its warm start"):
             cloning = (f" (cloning its teacher, {t.warm_start}; an interrupted warm start starts again)"
                        if t.state == "in its warm start" else "")
             lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state}{cloning}")

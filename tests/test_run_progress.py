@@ -72,6 +72,10 @@ def test_a_training_in_its_warm_start_or_its_rounds_says_so_and_how_long_its_pha
     (folder / "imitation.json").write_text(json.dumps({"decisions": 10, "wall_s": 30.0}))
     warmed = training_progress(folder, settings, "mrta", 0)
     assert warmed.state == "in PPO" and warmed.warm_start_s == warmed.wall_s == 30.0
+    from codesign_core.run_progress import RunProgress, progress_lines
+
+    line = progress_lines(RunProgress(tmp_path, "quick", [warmed], 0, False, False, None))[1]
+    assert line == "  mrta seed 0 codesign: in PPO, PPO 0/100, rounds 0/16; team -; 30.0 s"
     (folder / "imitation.json").write_text("[1, 2]")
     with pytest.raises(RunFolderError, match="not a warm-start record"):
         training_progress(folder, settings, "mrta", 0)
