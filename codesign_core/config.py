@@ -76,6 +76,9 @@ CAPACITY_DEGREE_HELP = "degree of the capacity surface f_S(range, speed); 2 = th
 CAPACITY_QUANTILE_HELP = "fit f_S to this quantile of capacity instead of least squares (null = the paper)"
 CAPACITY_MODEL_HELP = ("how decoded capacity is read: surface = f_S floored (the paper); front_envelope = the most "
                        "packages of a Pareto design with no less range and speed (exact on the front; docs/pareto.md)")
+SAME_TALENTS_HELP = ("also train a fixed-talent baseline at each co-design's own learned talents "
+                     "(baseline-same-talents, trained as the other baselines are): the control for learning the "
+                     "talents and the allocation together; it costs one more training per seed (docs/ablations.md)")
 
 
 class MrtaCaseConfig(_Strict):
@@ -85,6 +88,7 @@ class MrtaCaseConfig(_Strict):
     capacity_degree: int = Field(2, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
     capacity_quantile: float | None = Field(None, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
     capacity_model: Literal["surface", "front_envelope"] = Field("surface", description=CAPACITY_MODEL_HELP)
+    same_talents_baseline: bool = Field(False, description=SAME_TALENTS_HELP)
 
 
 class SrtaCaseConfig(_Strict):
@@ -98,6 +102,7 @@ class SrtaCaseConfig(_Strict):
     capacity_degree: int = Field(4, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
     capacity_quantile: float | None = Field(0.25, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
     capacity_model: Literal["surface", "front_envelope"] = Field("surface", description=CAPACITY_MODEL_HELP)
+    same_talents_baseline: bool = Field(False, description=SAME_TALENTS_HELP)
     training: dict[str, Any] = Field(default_factory=dict, description=(
         "settings of the training section that differ for the single robot's trainings (its n_uavs is 1 "
         "regardless), e.g. more self-improvement rounds; checked as the training section is"))

@@ -7,7 +7,7 @@ when its ``self_improvement.json`` holds K rounds; it is finished when both reac
 whose folder exists without a checkpoint is in its warm start until ``imitation.json`` is written (the seconds of
 each phase come from those records and the training history, and the time left in the current phase is that phase's
 pace so far). The run plans per case and training seed one co-design and, once that has finished, one training per
-fixed-talent baseline kind (:data:`~codesign_core.talents.baselines.BASELINE_KINDS`); the baselines not yet picked
+fixed-talent baseline kind (:func:`~codesign_core.talents.baselines.baseline_kinds`); the baselines not yet picked
 are counted, not named. The evaluation is done when the run's ``evaluation.parquet`` exists, and the report when
 ``report.md`` does. Whether a command is writing the run now comes from the holder its lock file names
 (:func:`~codesign_core.output_folder.active_writer`): a training "in PPO" of a run nobody writes is paused, and
@@ -30,7 +30,7 @@ from codesign_core.learning.checkpoint import (
 )
 from codesign_core.output_folder import active_writer
 from codesign_core.run_folder import RunFolderError, saved_config, seed_folder
-from codesign_core.talents.baselines import BASELINE_KINDS
+from codesign_core.talents.baselines import baseline_kinds
 from codesign_core.vocabulary import format_duration
 
 #: the talent columns of a training history (km, km/h, packages)
@@ -174,7 +174,7 @@ def run_progress(folder: Path) -> RunProgress:
             trainings.append(training_progress(seed_dir / "codesign", settings, case, training_seed))
             picked = sorted(p for p in seed_dir.glob("baseline-*") if p.is_dir()) if seed_dir.is_dir() else []
             trainings += [training_progress(p, settings, case, training_seed) for p in picked]
-            unpicked += max(len(BASELINE_KINDS[case]) - len(picked), 0)
+            unpicked += max(len(baseline_kinds(case, getattr(cfg, case).same_talents_baseline)) - len(picked), 0)
     return RunProgress(folder, cfg.preset, trainings, unpicked, (folder / "evaluation.parquet").is_file(),
                        (folder / "report.md").is_file(), active_writer(folder))
 

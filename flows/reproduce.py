@@ -43,7 +43,8 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
 
     Args:
         cases: case -> {"settings": training settings, "folder": the case folder (with pareto.parquet
-            and boundary.json), "seeds": the training seeds}.
+            and boundary.json), "seeds": the training seeds, and optionally "same_talents": also train the
+            baseline at the co-design's own talents}.
 
     Returns:
         one record per case and seed: {"case", "training_seed", "talents": learned talents,
@@ -62,7 +63,7 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
         case, seed = codesign[future]
         spec, folder = cases[case], seed_folder(cases[case]["folder"], seed)
         talents = learned_talents(f"{folder}/codesign")
-        baselines = pick_baselines(f"{spec['folder']}/pareto.parquet", talents, case)
+        baselines = pick_baselines(f"{spec['folder']}/pareto.parquet", talents, case, spec.get("same_talents", False))
         results[case, seed] = {"case": case, "training_seed": seed, "talents": talents, "baselines": baselines}
         for name, pinned in baselines.items():
             baseline_futures.append(train_policy.with_options(
@@ -147,7 +148,8 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
 
     start = time.perf_counter()
     trained = training({case: {"settings": case_cfgs[case].training.model_dump(mode="json"), "folder": str(out / case),
-                               "seeds": seeds} for case in cfg.cases})
+                               "seeds": seeds, "same_talents": getattr(cfg, case).same_talents_baseline}
+                        for case in cfg.cases})
     timed(side_by_side, "train", start)
 
     # every seed of every case (and the generalization scales) as one pool of chunks

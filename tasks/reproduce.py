@@ -24,10 +24,12 @@ def learned_talents(training_dir: str) -> list[float]:
 
 
 @task(name="pick-baselines", cache_policy=NO_CACHE)
-def pick_baselines(pareto_path: str, talents: list[float], case: str) -> dict[str, list[float]]:
-    """Baseline talents from the front (paper 4.C); a kind the front cannot offer is left out."""
+def pick_baselines(pareto_path: str, talents: list[float], case: str,
+                   same_talents: bool = False) -> dict[str, list[float]]:
+    """Baseline talents from the front (paper 4.C), and the co-design's own with ``same_talents``; a kind the
+    front cannot offer is left out."""
     front = read_table(Path(pareto_path), "pareto")
-    chosen = select_baselines(front, np.asarray(talents), case, strict=False)
+    chosen = select_baselines(front, np.asarray(talents), case, strict=False, same_talents=same_talents)
     return {name: t.tolist() for name, t in chosen.items()}
 
 

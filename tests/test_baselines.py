@@ -28,3 +28,17 @@ def test_srta_has_one_higher_payload_baseline(paper_budget_fronts):
 def test_no_candidate_raises(paper_budget_fronts):
     with pytest.raises(ValueError, match="no design"):
         select_baselines(paper_budget_fronts["mrta"], np.array([9.0, 30.0, 7.0]))
+
+
+def test_the_same_talents_control_is_the_codesigns_own_team_after_the_papers_baselines(paper_budget_fronts):
+    from codesign_core.talents.baselines import SAME_TALENTS, baseline_kinds
+
+    codesign = np.array([9.13, 31.7, 4.0])
+    chosen = select_baselines(paper_budget_fronts["mrta"], codesign, same_talents=True)
+    assert tuple(chosen) == baseline_kinds("mrta", same_talents=True) == (
+        "more-capacity-more-speed", "less-capacity-more-range", SAME_TALENTS)
+    assert chosen[SAME_TALENTS].tolist() == codesign.tolist() and chosen[SAME_TALENTS] is not codesign
+    assert tuple(select_baselines(paper_budget_fronts["mrta"], codesign)) == baseline_kinds("mrta")
+    # offered even where the front has no baseline of the paper's kinds
+    lone = select_baselines(paper_budget_fronts["mrta"], np.array([9.0, 30.0, 7.0]), strict=False, same_talents=True)
+    assert list(lone) == ["less-capacity-more-range", SAME_TALENTS]  # no design carries more than 7 packages

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import yaml
 
 from codesign_core.io import read_table
@@ -51,12 +52,13 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     from codesign_core.io import read_table as read
 
     out = tmp_path / "run"
-    single = _check_a_run_of_one_case(out, capsys)  # the single robot alone first; the run below adds the team
-    assert main(["run", "--preset", "smoke", "--out", str(out)]) == 0
+    control = _control_config(tmp_path)
+    single = _check_a_run_of_one_case(out, capsys, control)  # the single robot alone first; the run below adds the team
+    assert main(["run", "--preset", "smoke", "--out", str(out), "--config", str(control)]) == 0
     printed = capsys.readouterr().out  # the report's headline, in the console too
     assert {p: p.stat().st_mtime_ns for p in (out / "srta").rglob("checkpoints/*.pt")} == single  # not retrained
     assert "MRTA co-design minus nearest-feasible on its talents: 50/5" in printed
-    assert printed.count("co-design minus baseline-") == 3 and "P(co-design better)" in printed
+    assert printed.count("co-design minus baseline-") == 4 and "P(co-design better)" in printed
     from codesign_core.reporting.report import headline_lines, read_headline  # printed from the stored headline
     assert all(line in printed for line in headline_lines(read_headline(out)))
     mrta = _check_case_folder(out / "mrta", expected_runs=6)
@@ -70,6 +72,7 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     kinds = evaluation.drop_duplicates("policy").set_index("policy")["policy_kind"]
     assert kinds["codesign"] == "codesign" and kinds["ortools"] == "planner" and kinds["nearest"] == "heuristic"
     assert (kinds[[p for p in kinds.index if p.startswith("baseline-")]] == "fixed-talent").all()
+    _check_the_same_talents_control(evaluation, (out / "report.md").read_text())
     # one animation per case, embedded in the report: co-design and nearest-feasible side by side
     from PIL import Image
 
@@ -123,15 +126,35 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     _check_report_published_as_artifacts()
     _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypatch)
     _check_report_rebuilds_from_tables(out)
-    _check_other_configuration_is_refused(out, tmp_path, capsys)
+    _check_other_configuration_is_refused(out, tmp_path, capsys, control)
 
 
-def _check_a_run_of_one_case(out, capsys):
+def _control_config(tmp_path):
+    """The end-to-end run's configuration: the single robot also trains the control at its co-design's talents."""
+    path = tmp_path / "control.yaml"
+    path.write_text("srta: {same_talents_baseline: true}\n")
+    return path
+
+
+def _check_the_same_talents_control(evaluation, report):
+    """``srta.same_talents_baseline``: the single robot's baselines include one flying the co-design's own
+    learned talents, evaluated and reported as a baseline is, and explained in the headline; the team has none."""
+    for case, expected in (("srta", True), ("mrta", False)):
+        rows = evaluation[evaluation["case"] == case]
+        assert ("baseline-same-talents" in set(rows["policy"])) is expected
+    rows = evaluation[evaluation["case"] == "srta"].drop_duplicates("policy").set_index("policy")
+    talents = ["range_km", "speed_kmh", "capacity"]
+    flown = rows.loc["baseline-same-talents", talents].to_numpy(dtype=float)
+    assert flown == pytest.approx(rows.loc["codesign", talents].to_numpy(dtype=float))
+    assert "`baseline-same-talents` (the run's control, not in the paper)" in report
+
+
+def _check_a_run_of_one_case(out, capsys, config):
     """``codesign run --case srta``: the single robot's stages only, a report of it alone, progress that counts
     its trainings only, and ``ablate`` refusing the case it left out. The same folder may then gain the team
     (the caller's run of both cases: what it checks holds for a folder that grew). Returns the single robot's
     checkpoints' modification times."""
-    assert main(["run", "--preset", "smoke", "--case", "srta", "--out", str(out)]) == 0
+    assert main(["run", "--preset", "smoke", "--case", "srta", "--out", str(out), "--config", str(config)]) == 0
     assert (out / "srta" / "seed-0" / "codesign").is_dir() and not (out / "mrta").exists()
     assert set(read_table(out / "evaluation.parquet", "evaluation")["case"]) == {"srta"}
     assert set(read_table(out / "costs.parquet", "costs")["case"]) == {"srta"}
@@ -141,7 +164,7 @@ def _check_a_run_of_one_case(out, capsys):
     capsys.readouterr()
     assert main(["progress", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "2 of 2 trainings finished" in printed and "mrta" not in printed
+    assert "3 of 3 trainings finished" in printed and "mrta" not in printed
     assert main(["ablate", "--run", str(out), "--case", "mrta"]) == 2
     assert "reproduced srta only: it has no mrta co-design to ablate" in capsys.readouterr().err
     return {p: p.stat().st_mtime_ns for p in (out / "srta").rglob("checkpoints/*.pt")}
@@ -164,7 +187,7 @@ def _check_teams(teams, evaluation, report):
     assert report.count("### Talents or policy") == 2 and report.count("### Talent landscape") == 2
     # the headline pairs each case's co-design with the greedy rule and with every fixed-talent baseline
     headline = report.split("## Headline", 1)[1].split("\n## ", 1)[0]
-    assert "co-design minus nearest" in headline and headline.count("| baseline-") == 3
+    assert "co-design minus nearest" in headline and headline.count("| baseline-") == 4
 
 
 def _check_report_published_as_artifacts():
@@ -197,7 +220,8 @@ def _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypa
                    "stable_baselines3.PPO.train", "stable_baselines3.PPO.collect_rollouts"):
         _forbid(monkeypatch, target)
     in_process = tmp_path / "threads.yaml"  # where work runs may change between the runs; results may not
-    in_process.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n")
+    in_process.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n"
+                          "srta: {same_talents_baseline: true}\n")
     monkeypatch.chdir(tmp_path)
     assert main(["run", "--preset", "smoke", "--out", moved.name, "--config", str(in_process)]) == 0
     assert read_table(moved / "evaluation.parquet", "evaluation").equals(evaluation)
@@ -215,10 +239,10 @@ def _check_report_rebuilds_from_tables(out):
     assert (out / "figures" / "completion_srta.png").is_file()
 
 
-def _check_other_configuration_is_refused(out, tmp_path, capsys):
+def _check_other_configuration_is_refused(out, tmp_path, capsys, config):
     capsys.readouterr()
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
-    assert main(["run", "--preset", "smoke", "--out", str(out), "--seed", "5"]) == 2
+    assert main(["run", "--preset", "smoke", "--out", str(out), "--seed", "5", "--config", str(config)]) == 2
     err = capsys.readouterr().err
     assert "another configuration (seed differ)" in err and "--force" in err and "\n" not in err.strip()
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
@@ -234,3 +258,4 @@ def test_ortools_may_play_only_the_first_instances_of_each_scale(prefect_api, tm
     table = read_table(paths["evaluation"], "evaluation")
     nearest, ortools = (table[table["policy"] == name]["episode_seed"].tolist() for name in ("nearest", "ortools"))
     assert len(nearest) == 5 and ortools == nearest[:3]
+

@@ -45,6 +45,7 @@ from codesign_core.reporting.headline import (
     headline_record,
 )
 from codesign_core.reporting.teams import team_comparison
+from codesign_core.talents.baselines import SAME_TALENTS
 from codesign_core.talents.boundary import BEYOND_DEPTHS, TalentBoundary
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS
 from codesign_core.vocabulary import TALENT_COLUMNS, format_duration
@@ -909,6 +910,11 @@ def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> 
                 "co-design minus it [95 % CI]": _intervals(against, "minus_baseline"),
                 "P(co-design better) [95 % CI]": _intervals(against, "p_better", ".2f")})
             lines += [_markdown_table(shown), ""]
+            if f"baseline-{SAME_TALENTS}" in set(against["baseline"]):
+                lines += [(f"`baseline-{SAME_TALENTS}` (the run's control, not in the paper): a fixed-talent training "
+                           "at each co-design's own learned talents, trained as the other baselines are. The two fly "
+                           "the same team, so the co-design minus it is what learning the talents together with the "
+                           "allocation does to the allocation policy."), ""]
     if not lines:
         return []
     return ["## Headline", "",

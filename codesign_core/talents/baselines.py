@@ -5,6 +5,11 @@ and more range. Both are Pareto points, so each is a competitive best trade-off,
 co-design in one or more talents. Among the candidates of each kind we take the one nearest to the
 co-designed talents (range and speed normalized by the front's spans), so the comparison isolates the
 trade-off rather than an extreme design. SRTA (paper section 4.D) uses one baseline with a higher payload.
+
+A run may add a control that is not in the paper: ``same-talents``, a fixed-talent baseline at the
+co-design's own learned talents. It differs from the co-design only in how the allocation policy was
+trained (with the talents fixed, as every baseline is, instead of learned with them), so the co-design minus
+it measures what learning both together does to the policy.
 """
 
 from __future__ import annotations
@@ -14,9 +19,17 @@ import pandas as pd
 
 from codesign_core.vocabulary import TALENT_COLUMNS
 
-#: the fixed-talent baselines of each case, by name (``baseline-<name>`` in a run folder)
+#: the fixed-talent baselines of each case picked from the front, by name (``baseline-<name>`` in a run folder)
 BASELINE_KINDS: dict[str, tuple[str, ...]] = {"mrta": ("more-capacity-more-speed", "less-capacity-more-range"),
                                               "srta": ("more-capacity",)}
+#: the optional control at the co-design's own talents (``baseline-same-talents``)
+SAME_TALENTS = "same-talents"
+
+
+def baseline_kinds(case: str, same_talents: bool = False) -> tuple[str, ...]:
+    """The baselines a run trains for ``case``: those of :data:`BASELINE_KINDS`, then :data:`SAME_TALENTS`
+    when the run asks for that control."""
+    return BASELINE_KINDS[case] + ((SAME_TALENTS,) if same_talents else ())
 
 
 def _nearest(candidates: pd.DataFrame, talents: np.ndarray, front: pd.DataFrame) -> pd.Series:
@@ -26,10 +39,11 @@ def _nearest(candidates: pd.DataFrame, talents: np.ndarray, front: pd.DataFrame)
     return candidates.iloc[int(np.argmin(distance))]
 
 
-def select_baselines(front: pd.DataFrame, codesign_talents, case: str = "mrta",
-                     strict: bool = True) -> dict[str, np.ndarray]:
-    """Baseline talents (range km, speed km/h, capacity) by name. If the front has no design of a kind,
-    raise ``ValueError`` (``strict``) or leave that kind out."""
+def select_baselines(front: pd.DataFrame, codesign_talents, case: str = "mrta", strict: bool = True,
+                     same_talents: bool = False) -> dict[str, np.ndarray]:
+    """Baseline talents (range km, speed km/h, capacity) by name (:func:`baseline_kinds` order). If the front
+    has no design of a kind, raise ``ValueError`` (``strict``) or leave that kind out. ``same_talents``: also
+    :data:`SAME_TALENTS`, the co-design's talents themselves (always offered)."""
     talents = np.asarray(codesign_talents, dtype=float)
     r, v, c = talents
     if case == "mrta":
@@ -48,4 +62,6 @@ def select_baselines(front: pd.DataFrame, codesign_talents, case: str = "mrta",
             raise ValueError(f"the Pareto front has no design with {name.replace('-', ' ')} than {talents.tolist()}")
         row = _nearest(front[mask], talents, front)
         chosen[name] = row[list(TALENT_COLUMNS)].to_numpy(dtype=float)
+    if same_talents:
+        chosen[SAME_TALENTS] = talents.copy()
     return chosen
