@@ -66,11 +66,16 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
 }
 #: entries of any codesign folder that are bookkeeping, not outputs (``.NAME.*.tmp``: an atomic write cut short)
 BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, ".*.tmp", ".codesign-probe-*")
-#: budget settings a command may raise on resume without changing what it computes so far
-EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions", "training.self_improvement_rounds")}
+#: the runs' optional control trainings (``baseline-same-talents``): a run may gain or drop them
+CONTROL_SETTINGS: tuple[str, ...] = ("mrta.same_talents_baseline", "srta.same_talents_baseline")
+#: settings a command may change on resume without changing what it computes so far: budgets a training
+#: may raise, and the controls a run may add (their trainings come on top of the others)
+EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions", "training.self_improvement_rounds"),
+                                          "run": CONTROL_SETTINGS}
 #: configuration sections a command does not read, so they may differ on resume (a preset's evaluation
 #: settings changed after a training started do not refuse the training's folder)
-UNREAD: dict[str, tuple[str, ...]] = {"train": ("evaluation", "cases"), "pareto": ("evaluation", "training", "cases")}
+UNREAD: dict[str, tuple[str, ...]] = {"train": ("evaluation", "cases", *CONTROL_SETTINGS),
+                                      "pareto": ("evaluation", "training", "cases", *CONTROL_SETTINGS)}
 #: list arguments a command may extend on a rerun (the old entries kept): ``ablate --variants`` adds
 #: variants to an ablation, reusing the trainings it has
 EXTENSIBLE_ARGUMENTS: dict[str, tuple[str, ...]] = {"ablate": ("variants",)}

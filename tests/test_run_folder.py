@@ -96,3 +96,16 @@ def test_inert_settings_follow_the_stages_that_are_off():
     assert "evaluation.generalization_episodes" not in trained.inert_settings()  # smoke plays 200x20
     unscaled = resolve_config("smoke", overrides={"evaluation": {"generalization_scales": []}})
     assert "evaluation.generalization_episodes" in unscaled.inert_settings()
+
+
+def test_a_run_may_add_or_drop_the_same_talents_control_and_train_or_pareto_do_not_read_it(tmp_path):
+    from codesign_core.output_folder import EXTENSIBLE, UNREAD
+
+    (tmp_path / "config.yaml").write_text(resolve_config("smoke").to_yaml())
+    control = resolve_config("smoke", overrides={"mrta": {"same_talents_baseline": True}})
+    with pytest.raises(RunFolderError, match=r"\(mrta.same_talents_baseline differ\)"):
+        check_run_folder(tmp_path, control)
+    for command in ("run", "train", "pareto"):
+        check_run_folder(tmp_path, control, allowed=(*EXTENSIBLE.get(command, ()), *UNREAD.get(command, ())))
+    (tmp_path / "config.yaml").write_text(control.to_yaml())
+    check_run_folder(tmp_path, resolve_config("smoke"), allowed=EXTENSIBLE["run"])
