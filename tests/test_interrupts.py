@@ -55,6 +55,13 @@ def _assert_no_survivors(tag: str) -> None:
     assert not alive, f"processes outlived the command: {alive}"
 
 
+def _command_line(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:  # the process has ended
+        return b""
+
+
 def _checkpoints(folder: Path) -> list[Path]:
     return sorted((folder / "checkpoints").glob("update_*.pt")) if (folder / "checkpoints").is_dir() else []
 
@@ -170,8 +177,11 @@ def test_a_command_on_threads_killed_outright_leaves_no_temporary_server(tmp_pat
     with the command through the parent-death signal, not run on."""
     out = tmp_path / "train"
     process, tag = _start([*TRAIN, "--out", str(out)], tmp_path, "train.log")
-    _wait_for(lambda: _checkpoints(out), 180, process, "a checkpoint")
-    assert len(tagged_processes(TAG, tag)) >= 2, "the command and its server"
+
+    def server_started() -> bool:
+        return any(b"uvicorn" in _command_line(pid) for pid in tagged_processes(TAG, tag) if pid != process.pid)
+
+    _wait_for(server_started, 120, process, "its temporary server")
     process.kill()
     assert process.wait(timeout=30) == -signal.SIGKILL
     _assert_no_survivors(tag)
