@@ -143,13 +143,19 @@ def test_ctrl_c_during_the_search_stops_it_and_is_raised_after_it():
 
     spec, core = _instances(150, 15, SEEDS[:1])
     config = PlannerConfig(solution_limit=100_000, time_limit_s=60.0)
-    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
-    start = time.perf_counter()
-    timer.start()
-    with pytest.raises(KeyboardInterrupt):
-        plan_instance(core.instances[0], spec, TALENTS, config)
-    timer.join()
-    assert time.perf_counter() - start < 15.0, "the search ran on after Ctrl-C"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler it wrapped, back in place
-    # and a search after it is not interrupted
-    assert plan_instance(core.instances[0], spec, TALENTS, PlannerConfig(solution_limit=5)).solutions >= 1
+    # Python's own Ctrl-C handler, whatever an earlier test in this process left installed (in one full run the
+    # signal raised nothing here and the search ran to its time limit; the cause is not known)
+    earlier = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
+        start = time.perf_counter()
+        timer.start()
+        with pytest.raises(KeyboardInterrupt):
+            plan_instance(core.instances[0], spec, TALENTS, config)
+        timer.join()
+        assert time.perf_counter() - start < 15.0, "the search ran on after Ctrl-C"
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler it wrapped, back in place
+        # and a search after it is not interrupted
+        assert plan_instance(core.instances[0], spec, TALENTS, PlannerConfig(solution_limit=5)).solutions >= 1
+    finally:
+        signal.signal(signal.SIGINT, earlier)
