@@ -458,10 +458,7 @@ def warm_start_record(folder: Path) -> dict | None:
     path = Path(folder) / IMITATION_RECORD
     if not path.is_file():
         return None
-    try:
-        record = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ReportInputError(f"{path} is unreadable ({type(exc).__name__}: {exc})") from None
+    record = read_json_file(path, "warm-start record", error=ReportInputError)
     if not isinstance(record, dict) or not isinstance(record.get("wall_s"), (int, float)):
         raise ReportInputError(f"{path} is not a warm-start record (a JSON object with wall_s)")
     return record
@@ -485,7 +482,7 @@ def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], p
                 folder = training_folder(run_folder, case, training_seed, policy) if run_folder is not None else None
                 rounds = self_improvement_records(folder) if folder is not None else []
                 warm = warm_start_record(folder) if folder is not None else None
-                extra = sum(r["wall_s"] for r in rounds) + (float(warm["wall_s"]) if warm else 0.0)
+                rounds_s = sum(r["wall_s"] for r in rounds)
                 detail = (f"{int(history['decisions'].iloc[-1]):,} decisions, "
                           f"{history['decisions'].iloc[-1] / history['wall_s'].iloc[-1]:.0f} decisions/s")
                 if warm:
@@ -493,9 +490,9 @@ def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], p
                               f"then PPO: {detail}")
                 if rounds:
                     plural = "s" if len(rounds) != 1 else ""
-                    detail += (f", then {len(rounds)} self-improvement round{plural} in "
-                               f"{sum(r['wall_s'] for r in rounds):.0f} s")
-                rows.append({"stage": f"  training {name}", "wall_s": float(history["wall_s"].iloc[-1]) + extra,
+                    detail += f", then {len(rounds)} self-improvement round{plural} in {rounds_s:.0f} s"
+                wall_s = float(history["wall_s"].iloc[-1]) + rounds_s + (float(warm["wall_s"]) if warm else 0.0)
+                rows.append({"stage": f"  training {name}", "wall_s": wall_s,
                              "detail": detail, "paper": "9 h 57 min" if policy == CODESIGN else "6 h 49 min"})
     return pd.DataFrame(rows)
 
