@@ -320,6 +320,13 @@ class TrainingConfig(_Strict):
         "(codesign_core/learning/self_improvement.py: keep_planner_plans); 0 = the policy's own rollouts only"))
     self_improvement_planner_solutions: int = Field(300, ge=1, le=100_000, description=(
         "the rounds' planner's search budget per instance (deterministic)"))
+    self_improvement_capacity_offsets: list[int] = Field(default_factory=lambda: [0], min_length=1, max_length=8,
+                                                          description=(
+        "the package offsets of the teams each round flies: its instances are split evenly into one contiguous "
+        "group per offset, and a group flies the round's team with that many packages more (at least 1 package; "
+        "range and speed unchanged): [0] = the round's own team alone, [-1, 0] = half the instances one package "
+        "lighter, a harder load the allocation also learns on (codesign_core/learning/self_improvement.py: "
+        "round_teams); the talent search and the evaluation fly the team itself"))
     checkpoint_every: int = Field(1, ge=1, le=10**6, description="updates between checkpoints")
     keep_checkpoints: int = Field(3, ge=1, le=1000, description="most recent checkpoints kept on disk")
     seeds: int = Field(1, ge=1, le=32, description="independent training seeds of every learned policy "
@@ -339,6 +346,15 @@ class TrainingConfig(_Strict):
         for name in ("peer_arrival_feature", "task_density_feature", "peer_race_summary"):
             if getattr(self, name) and not self.decision_features:
                 raise ValueError(f"{name} is a decision feature: it needs decision_features true")
+        offsets = self.self_improvement_capacity_offsets
+        if len(set(offsets)) != len(offsets) or any(abs(o) > 8 for o in offsets):
+            raise ValueError(f"self_improvement_capacity_offsets {offsets} must be distinct, each in -8..8")
+        if offsets != [0] and self.self_improvement_window > 1:
+            raise ValueError("self_improvement_capacity_offsets other than [0] need self_improvement_window 1 "
+                             "(a window replays each earlier round on one team)")
+        if len(offsets) > self.self_improvement_instances:
+            raise ValueError(f"{len(offsets)} self_improvement_capacity_offsets need at least as many "
+                             f"self_improvement_instances, got {self.self_improvement_instances}")
         if self.self_improvement_planner_instances > self.self_improvement_instances:
             raise ValueError(f"self_improvement_planner_instances {self.self_improvement_planner_instances} must "
                              f"not exceed self_improvement_instances {self.self_improvement_instances}")
@@ -362,7 +378,7 @@ class TrainingConfig(_Strict):
                       "self_improvement_epochs", "self_improvement_learning_rate",
                       "self_improvement_talent_candidates", "self_improvement_talent_spread",
                       "self_improvement_planner_instances", "self_improvement_planner_solutions",
-                      "self_improvement_window"]
+                      "self_improvement_window", "self_improvement_capacity_offsets"]
         else:
             if self.self_improvement_talent_candidates == 0:
                 inert.append("self_improvement_talent_spread")

@@ -18,6 +18,8 @@ from codesign_core.learning.self_improvement import (
     keep_planner_plans,
     planner_rollouts,
     replay_demonstrations,
+    round_seeds,
+    round_teams,
     self_improvement_round,
 )
 from codesign_core.learning.trained_policy import TrainedPolicy
@@ -351,6 +353,45 @@ def test_a_round_with_the_planner_records_what_it_kept():
     assert record["planner_instances"] == 4 and 0 <= record["planner_kept"] <= 4
     assert record["planner_completion"] >= 0 and record["planner_s"] >= 0
     assert record["best_completion"] >= record["greedy_completion"]
+
+
+def test_a_round_over_capacity_offsets_flies_each_group_of_instances_on_its_own_team():
+    torch.manual_seed(0)
+    model = make_model(codesign=False)
+    rounds = RoundSettings(instances=16, rollouts=4, epochs=1, batch_size=128, learning_rate=1e-3,
+                           capacity_offsets=(-1, 0))
+    seeds, sampling_seed = round_seeds(2, 0, 16)
+    with torch.no_grad():  # what each group should keep, played before the round's cloning moves the policy
+        lighter = best_rollouts(model.policy.net, SPEC, [9.4, 33.0, 2.0], seeds[:8], 4, sampling_seed)
+        own = best_rollouts(model.policy.net, SPEC, TALENTS, seeds[8:], 4, sampling_seed + 8)
+    record = self_improvement_round(model.policy, SPEC, TALENTS, 0, rounds, seed=2)
+    assert record["capacity_offsets"] == [-1, 0] and record["teams"] == [[9.4, 33.0, 2.0], [9.4, 33.0, 3.0]]
+    by_team = [np.mean(kept.greedy_success / 12) for kept in (lighter, own)]
+    assert record["greedy_completion_by_team"] == pytest.approx(by_team)
+    assert record["greedy_completion"] == pytest.approx(np.mean(by_team))
+    assert record["best_completion"] == pytest.approx(np.mean(np.concatenate([lighter.n_success, own.n_success]) / 12))
+    assert record["decisions"] == sum(d.size for d in lighter.decisions + own.decisions)
+
+
+def test_round_teams_keep_range_and_speed_and_at_least_one_package():
+    teams = round_teams(np.array([9.4, 33.0, 2.0]), (-2, -1, 0, 1))
+    assert teams.tolist() == [[9.4, 33.0, 1.0], [9.4, 33.0, 1.0], [9.4, 33.0, 2.0], [9.4, 33.0, 3.0]]
+
+
+def test_capacity_offsets_must_be_distinct_and_cannot_share_a_window():
+    from pydantic import ValidationError
+
+    from codesign_core.config import TrainingConfig
+
+    assert TrainingConfig(self_improvement_rounds=2).self_improvement_capacity_offsets == [0]
+    assert TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[-1, 0])
+    with pytest.raises(ValidationError, match="must be distinct"):
+        TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[0, 0])
+    with pytest.raises(ValidationError, match="need self_improvement_window 1"):
+        TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[-1, 0], self_improvement_window=2)
+    with pytest.raises(ValidationError):
+        TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[])
+    assert "self_improvement_capacity_offsets" in TrainingConfig().inert_settings()
 
 
 def test_the_rounds_planner_cannot_plan_more_instances_than_a_round_has():

@@ -33,6 +33,12 @@ unit square) and the talent network's mean moves to the best one, which the roun
 policy chooses its own team, not nearest-feasible; over the rounds this is a (1 + lambda) evolution
 strategy on the talents, with the task policy adapting to each new team in between.
 
+Optionally (``self_improvement_capacity_offsets``, e.g. [-1, 0]) the round's instances split into groups that
+fly its team with other capacities (:func:`round_teams`): the allocation is cloned on a lighter, harder load
+too, a mix of training teams (domain randomization over the design the policy will fly). A fixed-talent
+policy trained on three packages flew the co-design's four-package team better than the co-design's own
+policy (docs/ablations.md, "Probes (session 14)", swapped pilots); this lever asks whether that transfers.
+
 Deterministic for a seed and a round: instance seeds and sampling come from generators seeded from them.
 """
 
@@ -86,9 +92,13 @@ def best_rollouts(net, spec: EnvSpec, talents: np.ndarray, seeds: np.ndarray, ro
         raise ValueError(f"symmetries must be in 1..{SQUARE_SYMMETRIES} and divide the rollouts "
                          f"({rollouts}), got {symmetries}")
     seeds = np.asarray(seeds, dtype=np.int64)
-    parts = [_best_of_batch(net, spec, talents, seeds[i:i + INSTANCES_PER_BATCH], rollouts, seed + i, symmetries)
-             for i in range(0, seeds.size, INSTANCES_PER_BATCH)]
-    return BestRollouts(seeds, [d for part in parts for d in part.decisions],
+    return concatenate_best([_best_of_batch(net, spec, talents, seeds[i:i + INSTANCES_PER_BATCH], rollouts, seed + i,
+                                            symmetries) for i in range(0, seeds.size, INSTANCES_PER_BATCH)])
+
+
+def concatenate_best(parts: list[BestRollouts]) -> BestRollouts:
+    """The kept rollouts of ``parts`` as one set, in order."""
+    return BestRollouts(np.concatenate([part.seeds for part in parts]), [d for part in parts for d in part.decisions],
                         np.concatenate([part.n_success for part in parts]),
                         np.concatenate([part.greedy_success for part in parts]),
                         np.concatenate([part.symmetries for part in parts]))
@@ -253,6 +263,16 @@ def replay_demonstrations(spec: EnvSpec, talents: np.ndarray, best: BestRollouts
                           returns, n, float(np.mean(best.n_success / spec.instance.n_tasks)))
 
 
+def round_teams(talents: np.ndarray, capacity_offsets) -> np.ndarray:
+    """The teams (G, 3) a round's G instance groups fly: ``talents`` (3,) = (R km, v km/h, C) with each of
+    ``capacity_offsets`` (G,) added to its capacity, at least 1 package; range and speed unchanged. A lighter
+    team is a harder load on the same instances: the allocation the round clones learns on it too, while the
+    talent search and the evaluation fly ``talents`` itself."""
+    teams = np.repeat(np.asarray(talents, dtype=float)[None, :], len(capacity_offsets), axis=0)
+    teams[:, 2] = np.maximum(teams[:, 2] + np.asarray(capacity_offsets, dtype=float), 1.0)
+    return teams
+
+
 def round_seeds(seed: int, round_index: int, instances: int) -> tuple[np.ndarray, int]:
     """A round's instance seeds (instances,) and its sampling seed, from the training seed."""
     state = np.random.SeedSequence([int(seed), 0x5E1F, int(round_index)])
@@ -296,7 +316,8 @@ class RoundSettings:
     (split over ``symmetries`` images of each), the best one cloned for ``epochs`` passes (Adam,
     ``learning_rate``, ``batch_size``); ``talent_candidates`` teams searched first (y std
     ``talent_spread``); the OR-Tools planner on the first ``planner_instances`` (``planner_solutions``
-    each); the kept rollouts of the last ``window`` rounds cloned together. :meth:`from_training` reads them
+    each); the kept rollouts of the last ``window`` rounds cloned together; the instances split over the teams
+    of ``capacity_offsets`` (:func:`round_teams`). :meth:`from_training` reads them
     from a :class:`~codesign_core.config.TrainingConfig`."""
 
     instances: int
@@ -310,6 +331,7 @@ class RoundSettings:
     planner_instances: int = 0
     planner_solutions: int = 300
     window: int = 1
+    capacity_offsets: tuple[int, ...] = (0,)
 
     @classmethod
     def from_training(cls, settings) -> RoundSettings:
@@ -323,7 +345,8 @@ class RoundSettings:
                    talent_spread=settings.self_improvement_talent_spread,
                    planner_instances=settings.self_improvement_planner_instances,
                    planner_solutions=settings.self_improvement_planner_solutions,
-                   window=settings.self_improvement_window)
+                   window=settings.self_improvement_window,
+                   capacity_offsets=tuple(settings.self_improvement_capacity_offsets))
 
 
 def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_index: int, rounds: RoundSettings, *,
@@ -338,7 +361,10 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
     plans replace the kept rollouts they beat (:func:`keep_planner_plans`); the record counts them
     (``planner_kept``). With a window W > 1 the round stores its kept rollouts in training folder ``folder``
     (:func:`kept_rollouts_path`) and clones them together with those of the W - 1 rounds before it, each
-    replayed on its own team; files no later round needs are removed."""
+    replayed on its own team; files no later round needs are removed. With capacity offsets other than (0,)
+    the instances split into contiguous groups, one per team of :func:`round_teams`, each group's rollouts
+    (and planner plans) flown and replayed on its team; the record then lists the teams and each one's greedy
+    completion."""
     instances, rollouts, epochs, symmetries = rounds.instances, rounds.rollouts, rounds.epochs, rounds.symmetries
     planner_instances, window = rounds.planner_instances, rounds.window
     start = time.perf_counter()
@@ -349,25 +375,41 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
         search = talent_search(policy.net, spec, boundary, seeds, rounds.talent_candidates, rounds.talent_spread,
                                sampling_seed)
         talents = np.asarray(search["talents"], dtype=float)
-    with torch.no_grad():
-        best = best_rollouts(policy.net, spec, talents, seeds, rollouts, sampling_seed, symmetries)
+    teams = round_teams(talents, rounds.capacity_offsets)
+    groups = np.array_split(np.arange(instances), len(teams))  # contiguous: group g flies teams[g]
+    kept_by_team, replays, planned = [], [], []
+    for team, index in zip(teams, groups):
+        first = int(index[0])  # the group's rollouts are seeded where they would be in one group of all instances
+        with torch.no_grad():
+            best = best_rollouts(policy.net, spec, team, seeds[index], rollouts, sampling_seed + first, symmetries)
+        planned_here = int(np.clip(planner_instances - first, 0, index.size))  # of the round's first P instances
+        if planned_here:
+            own = best.n_success[:planned_here].copy()
+            clock = time.perf_counter()
+            decisions, planned_success = planner_rollouts(spec, team, seeds[index][:planned_here],
+                                                          rounds.planner_solutions)
+            best = keep_planner_plans(best, decisions, planned_success)
+            planned.append((own, planned_success, time.perf_counter() - clock))
+        kept_by_team.append(best)
+        replays.append(replay_demonstrations(spec, team, best))
+    best, demonstrations = concatenate_best(kept_by_team), concatenate_demonstrations(replays)
     planner = {}
-    if planner_instances:
-        own = best.n_success[:planner_instances].copy()
-        planned = time.perf_counter()
-        decisions, planned_success = planner_rollouts(spec, talents, seeds[:planner_instances],
-                                                      rounds.planner_solutions)
-        best = keep_planner_plans(best, decisions, planned_success)
+    if planned:
+        own, planned_success = (np.concatenate([part[i] for part in planned]) for i in (0, 1))
         planner = {"planner_instances": int(planner_instances), "planner_solutions": int(rounds.planner_solutions),
                    "planner_kept": int(np.sum(planned_success > own)),
                    "planner_completion": float(np.mean(planned_success / spec.instance.n_tasks)),
                    "own_best_completion": float(np.mean(own / spec.instance.n_tasks)),
-                   "planner_s": time.perf_counter() - planned}
-    demonstrations = replay_demonstrations(spec, talents, best)
+                   "planner_s": float(sum(part[2] for part in planned))}
+    mixed = {}
+    if tuple(rounds.capacity_offsets) != (0,):
+        mixed = {"capacity_offsets": [int(o) for o in rounds.capacity_offsets], "teams": teams.tolist(),
+                 "greedy_completion_by_team": [float(np.mean(part.greedy_success / spec.instance.n_tasks))
+                                               for part in kept_by_team]}
     if window > 1:
-        if folder is None:
-            raise ValueError("a window of rounds needs the training folder to keep them in")
-        save_kept_rollouts(kept_rollouts_path(folder, round_index + 1), best, talents)
+        if folder is None or len(teams) > 1:
+            raise ValueError("a window of rounds needs the training folder to keep them in, and one team a round")
+        save_kept_rollouts(kept_rollouts_path(folder, round_index + 1), best, teams[0])
         earlier = [load_kept_rollouts(kept_rollouts_path(folder, number), spec.instance.n_tasks)
                    for number in range(max(1, round_index + 2 - window), round_index + 1)]
         demonstrations = concatenate_demonstrations(
@@ -385,5 +427,5 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
             "best_completion": float(np.mean(best.n_success / n_tasks)),
             "improved_instances": int(np.sum(best.n_success > best.greedy_success)),
             "decisions": len(demonstrations), "epochs": int(epochs), "learning_rate": float(rounds.learning_rate),
-            **{key: float(value) for key, value in fit.items()}, **search, **planner,
+            **{key: float(value) for key, value in fit.items()}, **search, **planner, **mixed,
             "collect_s": collected - start, "wall_s": time.perf_counter() - start}
