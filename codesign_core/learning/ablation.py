@@ -158,6 +158,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("no-talent-search", {"self_improvement_talent_candidates": 0},
             "the default's PPO, then its self-improvement rounds keeping the talents PPO learned (for a run whose "
             "rounds search them, as the quick preset's do)", continues=DEFAULT),
+    Variant("capacity-mix", {"self_improvement_capacity_offsets": [-1, 0]},
+            "the default's PPO, then its self-improvement rounds with half of each round's instances flown one "
+            "package lighter, a harder load the allocation also clones on (for a run whose preset self-improves)",
+            continues=DEFAULT),
     Variant("peer-lead", {"peer_arrival_feature": True},
             "the network with a fourth pointer feature: per task, the deciding UAV's lead over the first "
             "competing peer to get there (trained from scratch with the run's settings)"),
