@@ -193,6 +193,11 @@ def test_the_report_says_when_the_policies_self_improved():
     quick = resolve_config("quick").training.model_dump(mode="json")
     assert "self-improved for 16 rounds, cloning its best of 64" in _network_statement(quick)
     assert "self-improved" not in _network_statement({**quick, "self_improvement_rounds": 0})
+    assert "packages" not in _network_statement(quick)
+    mixed = _network_statement({**quick, "self_improvement_capacity_offsets": [-1, 0]})
+    assert "256 training instances per round, split evenly over its team with 1 package less and its own team" in mixed
+    lighter = _network_statement({**quick, "self_improvement_capacity_offsets": [-2]})
+    assert "instances per round, flown by its team with 2 packages less (not" in lighter
 
 
 def test_the_report_reads_a_trainings_rounds_and_refuses_a_corrupt_record(tmp_path):

@@ -638,10 +638,16 @@ def _network_statement(training: dict) -> str:
     symmetries = int(training.get("self_improvement_symmetries") or 1)
     images = (f" over {symmetries} symmetric images of each instance (each image's first rollout arg-max)"
               if symmetries > 1 else "")
+    offsets = [int(o) for o in training.get("self_improvement_capacity_offsets") or [0]]
+    teams = [("its own team" if o == 0 else
+              f"its team with {abs(o)} package{'s' if abs(o) > 1 else ''} {'less' if o < 0 else 'more'}")
+             for o in offsets]
+    mix = (f", flown by {teams[0]}" if len(teams) == 1 else
+           f", split evenly over {', '.join(teams[:-1])} and {teams[-1]}") if offsets != [0] else ""
     improvement = (f" After PPO, every learned policy self-improved for {rounds} rounds, cloning its best of "
                    f"{training.get('self_improvement_rollouts')} sampled rollouts{images} on "
-                   f"{training.get('self_improvement_instances')} training instances per round (not in the paper; "
-                   "docs/training.md)." if rounds else "")
+                   f"{training.get('self_improvement_instances')} training instances per round{mix} (not in the "
+                   "paper; docs/training.md)." if rounds else "")
     return (f"Policy network: {network}; width {training.get('width')}, {training.get('encoder_layers')} encoder "
             f"layers. Talent log-probability counted {talent_log_prob}; GAE lambda {training.get('gae_lambda')}; "
             f"{training.get('seeds', 1)} training seed(s) per learned policy.{improvement}")
