@@ -162,6 +162,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "the default's PPO, then its self-improvement rounds with half of each round's instances flown one "
             "package lighter, a harder load the allocation also clones on (for a run whose preset self-improves)",
             continues=DEFAULT),
+    Variant("capacity-lighter", {"self_improvement_capacity_offsets": [-1]},
+            "the default's PPO, then its self-improvement rounds flown one package lighter on every instance (the "
+            "talent search and the evaluation stay on the team itself; for a run whose preset self-improves)",
+            continues=DEFAULT),
     Variant("peer-lead", {"peer_arrival_feature": True},
             "the network with a fourth pointer feature: per task, the deciding UAV's lead over the first "
             "competing peer to get there (trained from scratch with the run's settings)"),
