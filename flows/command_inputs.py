@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from codesign_core.config import RunConfig
+from codesign_core.config import RunConfig, TrainingConfig
 from codesign_core.output_folder import check_out_path, read_marker
 from flows.cli_options import Rollout, UsageError
 from flows.command_runner import finished_run_config
@@ -137,11 +137,21 @@ class AblationInputs:
 
 def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
                     total_decisions: int | None, case: str = "mrta") -> AblationInputs:
-    """The checked input of ``ablate``: refuses unknown variants, variants that change nothing in the
-    case's training settings (without ``--variants``, such variants are left out), and a run without the
-    case's boundary or without the co-design trainings the plan reuses. ``cfg`` is the run's configuration
-    as the case reads it (:meth:`RunConfig.for_case`: SRTA's own training settings, one UAV)."""
-    from codesign_core.learning.ablation import ablation_seeds, parse_variants, training_plan, unchanged_variants
+    """The checked input of ``ablate``: refuses unknown variants, variants whose settings do not hold
+    together with the case's training settings, variants that change nothing in them (a setting of rounds
+    or of a warm start the run does not have changes nothing; without ``--variants``, both kinds are left
+    out), and a run without the case's boundary or without the co-design trainings the plan reuses. ``cfg``
+    is the run's configuration as the case reads it (:meth:`RunConfig.for_case`: SRTA's own training
+    settings, one UAV)."""
+    from pydantic import ValidationError
+
+    from codesign_core.learning.ablation import (
+        ablation_seeds,
+        parse_variants,
+        training_plan,
+        unchanged_variants,
+        variant_settings,
+    )
     from codesign_core.learning.checkpoint import latest_checkpoint
 
     names = parse_variants(variants)  # before anything is read or written
@@ -150,12 +160,22 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
     if not (run_dir / case / "boundary.json").is_file():
         raise UsageError(f"--run {run_dir} has no {case.upper()} boundary yet; finish `codesign run` first")
     run_training = previous.for_case(case).training.model_dump(mode="json")
+    misfits = {}  # variants whose settings do not hold together with the run's (before anything is trained)
+    for name in names:
+        try:
+            TrainingConfig.model_validate(variant_settings(run_training, name))
+        except ValidationError as exc:
+            misfits[name] = exc.errors()[0]["msg"].removeprefix("Value error, ")
+    if misfits and variants is not None:
+        name, reason = next(iter(misfits.items()))
+        raise UsageError(f"variant {name} does not fit this run's training settings: {reason}")
+    names = [name for name in names if name not in misfits]  # all variants: those that fit
     same = unchanged_variants(run_training, names, getattr(previous, case).capacity_model)
     if same and variants is None:  # all variants: those the run's own settings already hold are its default
         names = [name for name in names if name not in same]
     elif same:
-        raise UsageError(f"variant(s) {', '.join(same)} change nothing in this run's training settings; leave "
-                         "them out of --variants")
+        raise UsageError(f"variant(s) {', '.join(same)} change nothing in this run's training settings (or only "
+                         "those of rounds or a warm start it does not have); leave them out of --variants")
     seed_list = ablation_seeds(previous.seed, previous.training.seeds, seeds)
     same_budget = cfg.training == previous.training
     cfg = cfg.for_case(case)

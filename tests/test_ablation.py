@@ -51,6 +51,10 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     # the front-envelope variant changes the boundary, not the training settings
     assert unchanged_variants(training, ["front-envelope"]) == []
     assert unchanged_variants(training, ["front-envelope"], capacity_model="front_envelope") == ["front-envelope"]
+    # a training without rounds is unchanged by what only the rounds read, not by what turns them on
+    smoke = resolve_config("smoke").training.model_dump(mode="json")
+    assert unchanged_variants(smoke, ["capacity-lighter", "talent-search", "self-improvement-k64"]) == [
+        "capacity-lighter", "talent-search"]
 
 
 def test_a_continuing_variant_changes_only_what_acts_after_the_ppo_it_continues_and_is_planned_after_it(tmp_path):
@@ -300,7 +304,16 @@ def test_ablate_refuses_a_run_without_codesign_or_a_variant_that_changes_nothing
     assert "self-improvement-k64 change nothing" in capsys.readouterr().err
     assert main(["ablate", "--run", str(improved)]) == 2  # all variants: the one it holds is left out
     assert "no co-design training in" in capsys.readouterr().err
-    assert not any((folder / "ablations").exists() for folder in (run, tuned, improved))
+    # a setting of rounds the run does not have changes nothing (the smoke preset plays no rounds)
+    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95,capacity-lighter"]) == 2
+    assert "capacity-lighter change nothing" in capsys.readouterr().err
+    # nor may a variant's settings contradict the run's (capacity offsets need a window of 1)
+    windowed = _fake_run(tmp_path / "windowed", self_improvement_rounds=2, self_improvement_window=2)
+    assert main(["ablate", "--run", str(windowed), "--variants", "capacity-mix"]) == 2
+    assert "variant capacity-mix does not fit" in capsys.readouterr().err
+    assert main(["ablate", "--run", str(windowed)]) == 2  # all variants: those that fit
+    assert "no co-design training in" in capsys.readouterr().err
+    assert not any((folder / "ablations").exists() for folder in (run, tuned, improved, windowed))
     # the single robot's ablation reads its own boundary and trainings
     assert main(["ablate", "--run", str(run), "--case", "srta"]) == 2
     assert "no SRTA boundary yet" in capsys.readouterr().err

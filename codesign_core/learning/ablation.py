@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from codesign_core.config import TrainingConfig
 from codesign_core.evaluation.statistics import paired_seed_difference
 from codesign_core.learning.checkpoint import IMITATION_RECORD
 from codesign_core.run_folder import seed_folder
@@ -208,10 +209,19 @@ def variant_settings(training: dict[str, Any], name: str) -> dict[str, Any]:
     return {**training, **VARIANTS[name].overrides}
 
 
+def acting_settings(training: dict[str, Any]) -> dict[str, Any]:
+    """``training`` (a ``TrainingConfig`` dump) less the settings that change nothing in it
+    (:meth:`~codesign_core.config.TrainingConfig.inert_settings`: those of rounds or of a warm start it does
+    not have)."""
+    inert = set(TrainingConfig.model_validate(training).inert_settings())
+    return {key: value for key, value in training.items() if key not in inert}
+
+
 def unchanged_variants(training: dict[str, Any], names: list[str], capacity_model: str = "surface") -> list[str]:
-    """The variants among ``names`` whose settings equal the run's, training settings and the boundary's
-    ``capacity_model`` both (they would only repeat the default)."""
-    return [name for name in names if variant_settings(training, name) == training
+    """The variants among ``names`` that would only repeat the default: their training settings act as the
+    run's do (:func:`acting_settings`: a setting of rounds or of a warm start the run does not have changes
+    nothing), and their boundary's ``capacity_model`` is the run's."""
+    return [name for name in names if acting_settings(variant_settings(training, name)) == acting_settings(training)
             and VARIANTS[name].capacity_model in (None, capacity_model)]
 
 
