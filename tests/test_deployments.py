@@ -98,9 +98,10 @@ def test_serve_registers_deployments_and_a_triggered_smoke_run_completes(prefect
         assert [s["schedule"]["cron"] for s in schedules] == ["0 2 * * 0"]
         assert not found["quick-on-demand"]["schedules"]
 
-        # in-process executors: this test is about scheduling (Ray has tests of its own), and it is faster
+        # in-process executors and the team alone: this test is about scheduling (Ray, the single robot and
+        # the whole smoke DAG have tests of their own), and it is faster
         threads = tmp_path / "threads.yaml"
-        threads.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n")
+        threads.write_text("cases: [mrta]\nevaluation: {executor: threads}\ntraining: {executor: threads}\n")
         def create_run():  # a loaded server answers 503 for a while: a transient refusal, so ask again
             response = httpx.post(f"{api}/deployments/{found['smoke-on-demand']['id']}/create_flow_run",
                                   json={"parameters": {"config_file": str(threads)}}, timeout=10)
@@ -119,8 +120,9 @@ def test_serve_registers_deployments_and_a_triggered_smoke_run_completes(prefect
         stop_group(proc, signal.SIGINT, grace_s=20)
     out = runs / "smoke-on-demand"
     for name in ("config.yaml", "evaluation.parquet", "morphology.parquet", "costs.parquet", "report.md",
-                 "report.html", "mrta/pareto.parquet", "srta/boundary.json", "figures/completion_mrta.png"):
+                 "report.html", "mrta/pareto.parquet", "mrta/boundary.json", "figures/completion_mrta.png"):
         assert (out / name).is_file(), name
+    assert not (out / "srta").exists()  # the run's configuration came from the triggered run's parameters
 
 
 def test_prefect_yaml_declares_the_served_deployments():
