@@ -193,7 +193,9 @@ def test_the_report_says_when_the_policies_self_improved():
     quick = resolve_config("quick").training.model_dump(mode="json")
     assert "self-improved for 16 rounds, cloning its best of 64" in _network_statement(quick)
     assert "self-improved" not in _network_statement({**quick, "self_improvement_rounds": 0})
-    assert "packages" not in _network_statement(quick)
+    # the quick preset's team flies its rounds one package lighter; rounds on the team itself say nothing of it
+    assert "instances per round, flown by its team with 1 package less (not" in _network_statement(quick)
+    assert "package" not in _network_statement({**quick, "self_improvement_capacity_offsets": [0]})
     mixed = _network_statement({**quick, "self_improvement_capacity_offsets": [-1, 0]})
     assert "256 training instances per round, split evenly over its team with 1 package less and its own team" in mixed
     lighter = _network_statement({**quick, "self_improvement_capacity_offsets": [-2]})
@@ -397,6 +399,12 @@ def test_capacity_offsets_must_be_distinct_and_cannot_share_a_window():
     with pytest.raises(ValidationError):
         TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[])
     assert "self_improvement_capacity_offsets" in TrainingConfig().inert_settings()
+    # the quick preset: the team's rounds one package lighter, the single robot's on its own load
+    from codesign_core.config import resolve_config
+
+    quick = resolve_config("quick")
+    assert quick.case_training("mrta").self_improvement_capacity_offsets == [-1]
+    assert quick.case_training("srta").self_improvement_capacity_offsets == [0]
 
 
 def test_the_rounds_planner_cannot_plan_more_instances_than_a_round_has():

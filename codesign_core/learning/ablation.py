@@ -167,6 +167,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "the default's PPO, then its self-improvement rounds flown one package lighter on every instance (the "
             "talent search and the evaluation stay on the team itself; for a run whose preset self-improves)",
             continues=DEFAULT),
+    Variant("no-capacity-lighter", {"self_improvement_capacity_offsets": [0]},
+            "the default's PPO, then its self-improvement rounds flown on the team itself (for a run whose rounds "
+            "fly one package lighter, as the quick preset's team's do)", continues=DEFAULT),
     Variant("peer-lead", {"peer_arrival_feature": True},
             "the network with a fourth pointer feature: per task, the deciding UAV's lead over the first "
             "competing peer to get there (trained from scratch with the run's settings)"),

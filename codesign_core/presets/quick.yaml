@@ -8,7 +8,7 @@
 # the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
 # The co-design also plays as a planner (best of 64 rollouts), and at three scales up to 20x the training one.
 # Every learned policy warm-starts from a teacher before PPO and self-improves after it (docs/training.md); the
-# co-designs' rounds also search their talents.
+# co-designs' rounds also search their talents, and the team's rounds fly one package lighter than it carries.
 seed: 0
 pareto:
   runs: 6
@@ -56,6 +56,12 @@ training:
   # the co-design's rounds also search its talents: each round it flies 16 teams around its own greedily on the
   # round's instances and keeps the best (docs/ablations.md, `talent-search`; the baselines keep theirs)
   self_improvement_talent_candidates: 16
+  # the rounds fly every instance one package lighter than the team carries (talent search and evaluation stay
+  # on the team itself): the policy clones its best rollouts under a tighter load (docs/ablations.md,
+  # `capacity-lighter`: the co-design +0.004 [+0.002, +0.006] over three seeds, the 3-package baseline -0.002
+  # [-0.004, -0.000]; co-design minus that baseline, both so trained, +0.011 [+0.009, +0.013], P(better) 1.00;
+  # co-designs and baselines alike, at no extra cost)
+  self_improvement_capacity_offsets: [-1]
   # the pointer's fourth decision feature: per task, the deciding UAV's lead over the first competing peer
   # (docs/ablations.md, `peer-lead`: +0.004 [+0.002, +0.006] over the run without it, 2 seeds; co-designs and
   # baselines alike)
@@ -71,3 +77,4 @@ srta:
     target_kl: null
     self_improvement_rounds: 24
     peer_arrival_feature: false  # a single robot races no peer
+    self_improvement_capacity_offsets: [0]  # its rounds fly its own load (lighter was measured on the team only)
