@@ -101,7 +101,8 @@ def check_run_folder(folder: Path, config: RunConfig, allowed: tuple[str, ...] =
     if changed:
         shown = ", ".join(changed[:4]) + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
         raise RunFolderError(f"{folder} holds a run made with another configuration ({shown} differ); "
-                             "use another --out, or --force to replace that run")
+                             "use another --out, a --config file setting them as that run's config.yaml does "
+                             "(to resume it after a preset changed), or --force to replace that run")
 
 
 def discard_run_outputs(folder: Path) -> list[Path]:
