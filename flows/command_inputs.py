@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from codesign_core.config import RunConfig, TrainingConfig
+from codesign_core.config import RunConfig, TrainingConfig, format_validation_error
 from codesign_core.output_folder import check_out_path, read_marker
 from flows.cli_options import Rollout, UsageError
 from flows.command_runner import finished_run_config
@@ -165,10 +165,10 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
         try:
             TrainingConfig.model_validate(variant_settings(run_training, name))
         except ValidationError as exc:
-            misfits[name] = exc.errors()[0]["msg"].removeprefix("Value error, ")
+            misfits[name] = format_validation_error(exc, f"variant {name} does not fit this run's training "
+                                                    "settings", top=None)
     if misfits and variants is not None:
-        name, reason = next(iter(misfits.items()))
-        raise UsageError(f"variant {name} does not fit this run's training settings: {reason}")
+        raise UsageError(next(iter(misfits.values())))
     names = [name for name in names if name not in misfits]  # all variants: those that fit
     same = unchanged_variants(run_training, names, getattr(previous, case).capacity_model)
     if same and variants is None:  # all variants: those the run's own settings already hold are its default

@@ -224,7 +224,8 @@ def unchanged_variants(training: dict[str, Any], names: list[str], capacity_mode
     """The variants among ``names`` that would only repeat the default: their training settings act as the
     run's do (:func:`acting_settings`: a setting of rounds or of a warm start the run does not have changes
     nothing), and their boundary's ``capacity_model`` is the run's."""
-    return [name for name in names if acting_settings(variant_settings(training, name)) == acting_settings(training)
+    run = acting_settings(training)
+    return [name for name in names if acting_settings(variant_settings(training, name)) == run
             and VARIANTS[name].capacity_model in (None, capacity_model)]
 
 
