@@ -73,7 +73,7 @@ def _learned(core):
         obs = tensors(observer.observe())
         obs["first_decision"] = torch.zeros_like(obs["first_decision"])  # task decisions (no design step)
         with torch.no_grad():
-            logits, _ = net.decode(encoding, obs)
+            logits = net.task_logits(encoding, obs)
         return logits.argmax(dim=-1).numpy()
 
     return act, encode_s

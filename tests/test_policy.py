@@ -204,3 +204,11 @@ def test_the_peer_race_summary_pools_every_competing_peers_race_to_each_task():
     assert torch.isfinite(logits[obs["mask"].bool()]).all() and torch.isfinite(value).all()
     logits[obs["mask"].bool()].sum().backward()  # the summary's MLP learns through the pointer
     assert net.peer_race[0].weight.grad is not None and net.peer_race[0].weight.grad.abs().sum() > 0
+
+
+def test_task_logits_are_decodes_logits_without_the_critic():
+    torch.manual_seed(0)
+    net = ActorCritic(PolicyConfig(width=32, heads=4, peer_arrival_feature=True))
+    obs = observations(batch=5)
+    encoding = net.encode(obs)
+    torch.testing.assert_close(net.task_logits(encoding, obs), net.decode(encoding, obs)[0], rtol=0, atol=0)

@@ -135,7 +135,7 @@ class TrainedPolicy:
         obs = self._tensors(self._observer.observe())
         obs["first_decision"] = torch.zeros_like(obs["first_decision"])  # task decisions (the design is done)
         with torch.no_grad():
-            logits, _ = self.net.decode(self._encoding, obs, self._instance)
+            logits = self.net.task_logits(self._encoding, obs, self._instance)
             actions = logits.argmax(dim=-1)
             if self._generator is not None:
                 probs = torch.softmax(logits, dim=-1).nan_to_num(0.0)

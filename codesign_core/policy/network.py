@@ -261,11 +261,23 @@ class ActorCritic(nn.Module):
 
         ``instance`` (B,) maps each decision to its row of ``encoding`` (default: row b <-> decision b).
         """
+        logits, context, graph = self._pointer(encoding, obs, instance)
+        value = self.critic(torch.cat([context, graph], dim=-1)).squeeze(-1)
+        return logits, value
+
+    def task_logits(self, encoding: Encoding, obs: dict[str, torch.Tensor],
+                    instance: torch.Tensor | None = None) -> torch.Tensor:
+        """The masked task logits (B, N+1) of :meth:`decode` without the critic: what acting needs
+        (evaluation, the self-improvement rounds' rollouts)."""
+        return self._pointer(encoding, obs, instance)[0]
+
+    def _pointer(self, encoding: Encoding, obs: dict[str, torch.Tensor],
+                 instance: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(task logits (B, N+1), context vectors (B, D), graph embeddings (B, D))."""
         graph = encoding.graph if instance is None else encoding.graph[instance]
         context = self.context_vector(graph, obs)
         logits = self.decoder(context, encoding.projected, obs["mask"].bool(), instance, self.pointer_bias(obs))
-        value = self.critic(torch.cat([context, graph], dim=-1)).squeeze(-1)
-        return logits, value
+        return logits, context, graph
 
     def forward(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         return self.decode(self.encode(obs), obs)
