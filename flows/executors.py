@@ -36,9 +36,9 @@ def make_task_runner(executor: str, workers: int | None = None, ray_address: str
 
         return ThreadPoolTaskRunner(max_workers=workers)
     if executor == "processes":
-        from prefect.task_runners import ProcessPoolTaskRunner
+        from flows.process_pool import InterruptibleProcessPoolTaskRunner
 
-        return ProcessPoolTaskRunner(max_workers=workers)
+        return InterruptibleProcessPoolTaskRunner(max_workers=workers)
     if executor == "ray":
         from prefect_ray.task_runners import RayTaskRunner
 

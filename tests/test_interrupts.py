@@ -112,6 +112,34 @@ def test_sigterm_during_an_ortools_search_stops_the_command(tmp_path, monkeypatc
     _assert_no_survivors(tag)
 
 
+def test_sigterm_to_the_command_alone_stops_its_process_pool_at_once(tmp_path):
+    """SIGTERM sent to the command's process only (as a scheduler or ``kill`` sends it; Ctrl-C reaches the
+    whole group) while a process-pool worker runs a long OR-Tools chunk: Prefect's pool would wait for the
+    chunk to end (minutes); the command must stop its workers and leave with 143 at once
+    (flows/process_pool.py)."""
+    config = tmp_path / "long-search.yaml"
+    config.write_text("evaluation:\n  ortools_solution_limit: 100000\n  ortools_time_limit_s: 600\n")
+    process, tag = _start(["evaluate", "--preset", "smoke", "--config", str(config), "--policy", "ortools",
+                           "--talents", "fixed:9.1,31.1,3", "--scales", "50x5", "--episodes", "4",
+                           "--executor", "processes", "--workers", "1", "--out", str(tmp_path / "ev")],
+                          tmp_path, "evaluate.log")
+    def worker_started() -> bool:
+        return any(b"multiprocessing" in _command_line(pid) for pid in tagged_processes(TAG, tag))
+
+    _wait_for(worker_started, 120, process, "the process pool's worker")
+    time.sleep(8)  # the worker imports the project and takes the chunk
+    started = time.monotonic()
+    process.send_signal(signal.SIGTERM)
+    try:
+        code = process.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        pytest.fail("SIGTERM did not stop the command's process pool within 60 s")
+    assert code == 143, (tmp_path / "evaluate.log").read_text()[-2000:]
+    assert time.monotonic() - started < 60
+    _assert_no_survivors(tag)
+
+
 def _free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))

@@ -1,0 +1,54 @@
+"""Prefect's process-pool task runner, stopped at once by an interrupt.
+
+Prefect's :class:`~prefect.task_runners.ProcessPoolTaskRunner` leaves its context with
+``shutdown(cancel_futures=True, wait=True)``: it waits for every task already running in a worker process,
+and runs those already handed to the pool. A SIGTERM sent to the command alone (a scheduler or ``kill``,
+unlike Ctrl-C in a terminal, which signals the whole process group and so the workers too) then left the
+command running until its chunks ended: an OR-Tools chunk runs for minutes (measured: 530 s after the
+signal). On an interrupt this runner terminates its worker processes first, so the pool breaks, its futures
+fail and the command leaves with 130 / 143; finished chunks are already cached and a rerun resumes from
+them. Inside a flow run the interrupt arrives as Prefect's ``TerminationSignal`` (its own SIGTERM handler,
+which re-sends the signal to the command's once the flow run has ended) or as ``KeyboardInterrupt``.
+"""
+
+from __future__ import annotations
+
+import sys
+from types import TracebackType
+
+from prefect.exceptions import TerminationSignal
+from prefect.task_runners import ProcessPoolTaskRunner
+
+from flows.interrupts import received_signal
+
+
+class InterruptibleProcessPoolTaskRunner(ProcessPoolTaskRunner):
+    """A :class:`~prefect.task_runners.ProcessPoolTaskRunner` whose workers are terminated on an interrupt
+    instead of waited for."""
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc_value: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        if is_interrupt(exc_value):
+            self.terminate_workers()
+        super().__exit__(exc_type, exc_value, traceback)
+
+    def cancel_all(self) -> None:
+        if is_interrupt(sys.exc_info()[1]):  # Prefect cancels a run's tasks while it handles the signal
+            self.terminate_workers()
+        super().cancel_all()
+
+    def terminate_workers(self) -> int:
+        """SIGTERM every worker process of the pool; returns how many. ``ProcessPoolExecutor`` keeps them in
+        its ``_processes`` (pid -> process), the only handle on them it has."""
+        executor = getattr(self, "_executor", None)
+        workers = list((getattr(executor, "_processes", None) or {}).values())
+        for worker in workers:
+            if worker.is_alive():
+                worker.terminate()
+        return len(workers)
+
+
+def is_interrupt(exc: BaseException | None) -> bool:
+    """Whether ``exc`` (the exception being handled, or None) is an interrupt's, or the command has received
+    one (:func:`flows.interrupts.received_signal`)."""
+    return isinstance(exc, (KeyboardInterrupt, TerminationSignal)) or received_signal() is not None
