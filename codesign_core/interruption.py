@@ -7,6 +7,11 @@ or Prefect's ``TerminationSignal`` inside a flow run), would vanish and the comm
 search, :func:`recording_interrupts` wraps whatever SIGINT and SIGTERM handlers are installed so that the
 exception they raise is also recorded: the callback stops the search when :func:`stop_requested`, and the
 exception is raised again once the search has returned.
+
+A search in a worker thread (an evaluation chunk on the threads executor) runs no handler at all: while an
+interrupt unwinds the command, which waits for its worker threads, :func:`searches_stopped` asks every search
+of the process to stop, and each raises :class:`SearchStopped` once it has returned, so that a cut-short plan
+is never kept as a result.
 """
 
 from __future__ import annotations
@@ -20,11 +25,31 @@ from collections.abc import Iterator
 #: the interrupt raised during the current native search and not yet raised again (at most one)
 _requested: list[BaseException] = []
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: set while an interrupt unwinds the command: every native search of the process stops (:func:`searches_stopped`)
+_stop_every_search = threading.Event()
+
+
+class SearchStopped(RuntimeError):
+    """A native search in a worker thread was stopped because the command is being interrupted; its plan,
+    cut short, is discarded."""
 
 
 def stop_requested() -> bool:
-    """Whether an interrupt arrived during the current native search: its callback should stop the search."""
-    return bool(_requested)
+    """Whether the current native search should stop: an interrupt arrived during it, or the command is being
+    interrupted (:func:`searches_stopped`)."""
+    return bool(_requested) or _stop_every_search.is_set()
+
+
+@contextlib.contextmanager
+def searches_stopped() -> Iterator[None]:
+    """While the block runs, every native search of this process stops at its next solution, those of worker
+    threads too, and raises :class:`SearchStopped` once it has returned: for the block in which an interrupted
+    command waits for its worker threads."""
+    _stop_every_search.set()
+    try:
+        yield
+    finally:
+        _stop_every_search.clear()
 
 
 def _recording(previous):
@@ -50,6 +75,8 @@ def recording_interrupts() -> Iterator[None]:
     own, the kept interrupt is raised. Off the main thread (where no handler runs) the block runs as is."""
     if threading.current_thread() is not threading.main_thread():
         yield
+        if _stop_every_search.is_set():
+            raise SearchStopped("the command was interrupted during this search")
         return
     previous = {signum: signal.getsignal(signum) for signum in _SIGNALS}
     handler = _recording(previous)

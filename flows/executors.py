@@ -32,11 +32,11 @@ def make_task_runner(executor: str, workers: int | None = None, ray_address: str
     """A Prefect task runner for ``executor`` in {'threads', 'processes', 'ray'}."""
     workers = workers or os.cpu_count() or 1
     if executor == "threads":
-        from prefect.task_runners import ThreadPoolTaskRunner
+        from flows.interruptible_runners import InterruptibleThreadPoolTaskRunner
 
-        return ThreadPoolTaskRunner(max_workers=workers)
+        return InterruptibleThreadPoolTaskRunner(max_workers=workers)
     if executor == "processes":
-        from flows.process_pool import InterruptibleProcessPoolTaskRunner
+        from flows.interruptible_runners import InterruptibleProcessPoolTaskRunner
 
         return InterruptibleProcessPoolTaskRunner(max_workers=workers)
     if executor == "ray":

@@ -112,31 +112,39 @@ def test_sigterm_during_an_ortools_search_stops_the_command(tmp_path, monkeypatc
     _assert_no_survivors(tag)
 
 
-def test_sigterm_to_the_command_alone_stops_its_process_pool_at_once(tmp_path):
+@pytest.mark.parametrize("executor", ["processes", "threads"])
+def test_sigterm_to_the_command_alone_stops_its_pool_at_once(tmp_path, monkeypatch, executor):
     """SIGTERM sent to the command's process only (as a scheduler or ``kill`` sends it; Ctrl-C reaches the
-    whole group) while a process-pool worker runs a long OR-Tools chunk: Prefect's pool would wait for the
-    chunk to end (minutes); the command must stop its workers and leave with 143 at once
-    (flows/process_pool.py)."""
+    whole group) while a pool runs a long OR-Tools chunk: Prefect's pools wait for the chunk to end (minutes);
+    the command must stop its worker processes, or the searches of its worker threads, and leave with 143 at
+    once (flows/interruptible_runners.py)."""
     config = tmp_path / "long-search.yaml"
     config.write_text("evaluation:\n  ortools_solution_limit: 100000\n  ortools_time_limit_s: 600\n")
+    monkeypatch.setenv("PYTHONUNBUFFERED", "1")  # its log tells when the flow run begins
+    monkeypatch.setenv("PREFECT_LOGGING_LEVEL", "INFO")
+    log = tmp_path / "evaluate.log"
     process, tag = _start(["evaluate", "--preset", "smoke", "--config", str(config), "--policy", "ortools",
                            "--talents", "fixed:9.1,31.1,3", "--scales", "50x5", "--episodes", "4",
-                           "--executor", "processes", "--workers", "1", "--out", str(tmp_path / "ev")],
-                          tmp_path, "evaluate.log")
-    def worker_started() -> bool:
-        return any(b"multiprocessing" in _command_line(pid) for pid in tagged_processes(TAG, tag))
+                           "--executor", executor, "--workers", "1", "--out", str(tmp_path / "ev")],
+                          tmp_path, log.name)
 
-    _wait_for(worker_started, 120, process, "the process pool's worker")
-    time.sleep(8)  # the worker imports the project and takes the chunk
+    def chunk_submitted() -> bool:
+        worker = executor == "threads" or any(b"multiprocessing" in _command_line(pid)
+                                              for pid in tagged_processes(TAG, tag))
+        return worker and "Beginning flow run" in log.read_text()
+
+    _wait_for(chunk_submitted, 120, process, "the evaluation's flow run")
+    time.sleep(8)  # the worker (a process: it imports the project first) is inside the search
     started = time.monotonic()
     process.send_signal(signal.SIGTERM)
     try:
         code = process.wait(timeout=60)
     except subprocess.TimeoutExpired:
         process.kill()
-        pytest.fail("SIGTERM did not stop the command's process pool within 60 s")
-    assert code == 143, (tmp_path / "evaluate.log").read_text()[-2000:]
+        pytest.fail(f"SIGTERM did not stop the command's {executor} pool within 60 s")
+    assert code == 143, log.read_text()[-2000:]
     assert time.monotonic() - started < 60
+    assert not list((tmp_path / "ev").glob("*.parquet")), "a cut-short search was kept as a result"
     _assert_no_survivors(tag)
 
 

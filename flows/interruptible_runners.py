@@ -1,4 +1,4 @@
-"""Prefect's process-pool task runner, stopped at once by an interrupt.
+"""Prefect's thread- and process-pool task runners, stopped at once by an interrupt.
 
 Prefect's :class:`~prefect.task_runners.ProcessPoolTaskRunner` leaves its context with
 ``shutdown(cancel_futures=True, wait=True)``: it waits for every task already running in a worker process,
@@ -9,17 +9,39 @@ signal). On an interrupt this runner terminates its worker processes first, so t
 fail and the command leaves with 130 / 143; finished chunks are already cached and a rerun resumes from
 them. Inside a flow run the interrupt arrives as Prefect's ``TerminationSignal`` (its own SIGTERM handler,
 which re-sends the signal to the command's once the flow run has ended) or as ``KeyboardInterrupt``.
+
+Prefect's :class:`~prefect.task_runners.ThreadPoolTaskRunner` waits for its running threads in the same way,
+and a thread cannot be terminated: on an interrupt this runner waits inside
+:func:`codesign_core.interruption.searches_stopped`, so that an OR-Tools search in a worker thread stops at its
+next solution and its chunk fails instead of keeping a cut-short plan (a `codesign evaluate --executor threads`
+of the same OR-Tools chunks still ran 9.5 min after its SIGTERM, until it was killed).
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from types import TracebackType
 
 from prefect.exceptions import TerminationSignal
-from prefect.task_runners import ProcessPoolTaskRunner
+from prefect.task_runners import ProcessPoolTaskRunner, ThreadPoolTaskRunner
 
+from codesign_core.interruption import searches_stopped
 from flows.interrupts import received_signal
+
+
+class InterruptibleThreadPoolTaskRunner(ThreadPoolTaskRunner):
+    """A :class:`~prefect.task_runners.ThreadPoolTaskRunner` whose native searches stop on an interrupt
+    instead of being waited for."""
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc_value: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        with searches_stopped() if is_interrupt(exc_value) else contextlib.nullcontext():
+            super().__exit__(exc_type, exc_value, traceback)
+
+    def cancel_all(self) -> None:
+        with searches_stopped() if is_interrupt(sys.exc_info()[1]) else contextlib.nullcontext():
+            super().cancel_all()
 
 
 class InterruptibleProcessPoolTaskRunner(ProcessPoolTaskRunner):
