@@ -63,7 +63,8 @@ def test_a_training_in_its_warm_start_or_its_rounds_says_so_and_how_long_its_pha
     from codesign_core.run_folder import RunFolderError
     from codesign_core.run_progress import training_progress
 
-    settings = resolve_config("quick").training  # warm-starts from OR-Tools, 16 rounds
+    settings = resolve_config("quick").training  # warm-starts from OR-Tools, then its rounds
+    rounds_total = settings.self_improvement_rounds
     folder = tmp_path / "codesign"
     assert training_progress(folder, settings, "mrta", 0).state == "not started"
     folder.mkdir()
@@ -75,18 +76,19 @@ def test_a_training_in_its_warm_start_or_its_rounds_says_so_and_how_long_its_pha
     from codesign_core.run_progress import RunProgress, progress_lines
 
     line = progress_lines(RunProgress(tmp_path, "quick", [warmed], 0, False, False, None))[1]
-    assert line == "  mrta seed 0 codesign: in PPO, PPO 0/100, rounds 0/16; team -; 30.0 s"
+    assert line == f"  mrta seed 0 codesign: in PPO, PPO 0/100, rounds 0/{rounds_total}; team -; 30.0 s"
     (folder / "imitation.json").write_text("[1, 2]")
     with pytest.raises(RunFolderError, match="not a warm-start record"):
         training_progress(folder, settings, "mrta", 0)
-    # past PPO, 4 of 16 rounds at 10 s each: 12 rounds, 120 s, left
+    # past PPO, 4 rounds at 10 s each: the others, at 10 s each, left
     rounds = tmp_path / "rounding"
     (rounds / "checkpoints").mkdir(parents=True)
     last = math.ceil(settings.total_decisions / settings.decisions_per_update)
     (rounds / "checkpoints" / f"update_{last:06d}.pt").write_bytes(b"")
     (rounds / "self_improvement.json").write_text(json.dumps([{"round": k, "wall_s": 10.0} for k in range(1, 5)]))
     improving = training_progress(rounds, settings, "mrta", 0)
-    assert (improving.state, improving.rounds, improving.phase_left_s) == ("self-improving", 4, 120.0)
+    assert (improving.state, improving.rounds, improving.phase_left_s) == ("self-improving", 4,
+                                                                            10.0 * (rounds_total - 4))
 
 
 def test_the_progress_command_prints_a_line_per_training_and_refuses_what_is_not_a_run(run_folder, tmp_path,
