@@ -41,12 +41,13 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     assert VARIANTS["reward-per-success"].overrides == {"reward_timing": "per_success"}
     assert VARIANTS["imitation-warm-start"].overrides["imitation_decisions"] > 0
     # the quick preset's defaults are what the ablations change, but the warm start, the KL early stop, the
-    # rounds (32 of 128 instances, with their talent search, flown one package lighter) and the peer lead it
-    # already takes; `no-warm-start`, `no-self-improvement`, `no-talent-search`, `no-capacity-lighter`,
-    # `self-improvement-k64-long` (16 rounds of 256) and `no-peer-lead` take them away
+    # rounds (with their talent search, flown one package lighter) and the peer lead it already takes;
+    # `no-warm-start`, `no-self-improvement`, `no-talent-search`, `no-capacity-lighter` and `no-peer-lead`
+    # take them away
     assert unchanged_variants(training, list(ABLATIONS)) == ["target-kl-0.02", "imitation-ortools",
-                                                             "imitation-ortools-no-kl", "talent-search",
-                                                             "capacity-lighter", "rounds-32x128", "peer-lead"]
+                                                             "imitation-ortools-no-kl", "self-improvement-k64-long",
+                                                             "imitation-ortools-k64-long", "talent-search",
+                                                             "capacity-lighter", "peer-lead"]
     assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
     # the front-envelope variant changes the boundary, not the training settings
     assert unchanged_variants(training, ["front-envelope"]) == []

@@ -172,9 +172,8 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "fly one package lighter, as the quick preset's team's do)", continues=DEFAULT),
     Variant("rounds-32x128", {"self_improvement_rounds": 32, "self_improvement_instances": 128},
             "the default's PPO, then 32 self-improvement rounds of 128 instances: the rollouts of 16 rounds of 256, "
-            "the policy refreshed twice as often, each talent search on half the instances (on a run whose rounds "
-            "are 32 of 128, as the quick preset's team's are, `self-improvement-k64-long` gives 16 of 256)",
-            continues=DEFAULT),
+            "the policy refreshed twice as often, each talent search on half the instances (for a run whose preset "
+            "self-improves)", continues=DEFAULT),
     Variant("peer-lead", {"peer_arrival_feature": True},
             "the network with a fourth pointer feature: per task, the deciding UAV's lead over the first "
             "competing peer to get there (trained from scratch with the run's settings)"),

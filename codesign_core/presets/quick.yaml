@@ -8,8 +8,7 @@
 # the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
 # The co-design also plays as a planner (best of 64 rollouts), and at three scales up to 20x the training one.
 # Every learned policy warm-starts from a teacher before PPO and self-improves after it (docs/training.md); the
-# co-designs' rounds also search their talents, and the team's 32 rounds of 128 instances fly one package
-# lighter than it carries.
+# co-designs' rounds also search their talents, and the team's rounds fly one package lighter than it carries.
 seed: 0
 pareto:
   runs: 6
@@ -41,21 +40,18 @@ training:
   n_epochs: 10
   learning_rate: 0.0003
   # before PPO, a warm start cloning OR-Tools' plans (32,768 decisions, 50 solutions per instance, 12
-  # epochs) and PPO with the KL early stop; after PPO, rounds of cloning the policy's own best of 64
-  # sampled rollouts on training instances. Together the lever measured to lift the learned allocation
+  # epochs) and PPO with the KL early stop; after PPO, 16 rounds of cloning the policy's own best of 64
+  # sampled rollouts on 256 training instances. Together the lever measured to lift the learned allocation
   # furthest past nearest-feasible (docs/ablations.md, `imitation-ortools-k64-long`: +0.031 [+0.028, +0.034]
-  # on its own team, +0.023 at 50/5; the teacher's plans took 349-849 s a training). The team's rounds are
-  # 32 of 128 instances, the same rollouts as 16 of 256 with the policy refreshed twice as often
-  # (docs/ablations.md, `rounds-32x128`: +2.3 [+1.8, +2.8] points over nearest-feasible at 50/5 against
-  # +1.65, level overall, +0.012 ahead of the 3-package baselines; all three seeds' search moved to
-  # 3-package teams)
+  # on its own team, +0.023 at 50/5; the teacher's plans took 349-849 s a training, a round 33 s on one
+  # idle core)
   imitation_decisions: 32768
   imitation_epochs: 12
   imitation_teacher: ortools
   imitation_ortools_solutions: 50
   target_kl: 0.02
-  self_improvement_rounds: 32
-  self_improvement_instances: 128
+  self_improvement_rounds: 16
+  self_improvement_instances: 256
   self_improvement_rollouts: 64
   # the co-design's rounds also search its talents: each round it flies 16 teams around its own greedily on the
   # round's instances and keeps the best (docs/ablations.md, `talent-search`; the baselines keep theirs)
@@ -80,6 +76,5 @@ srta:
     imitation_teacher: nearest
     target_kl: null
     self_improvement_rounds: 24
-    self_improvement_instances: 256  # its measured rounds: 24 of 256 instances
     peer_arrival_feature: false  # a single robot races no peer
     self_improvement_capacity_offsets: [0]  # its rounds fly its own load (lighter was measured on the team only)
