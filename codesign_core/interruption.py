@@ -72,7 +72,8 @@ def _recording(previous):
 def recording_interrupts() -> Iterator[None]:
     """Around a native search that calls back into Python: an interrupt arriving meanwhile runs the installed
     handler as before, and what the handler raises is kept; when the block ends without an exception of its
-    own, the kept interrupt is raised. Off the main thread (where no handler runs) the block runs as is."""
+    own, the kept interrupt is raised. Off the main thread (where no handler runs) the block runs as is, and
+    raises :class:`SearchStopped` if every search was asked to stop meanwhile (:func:`searches_stopped`)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         if _stop_every_search.is_set():
