@@ -112,7 +112,8 @@ def test_sigterm_during_an_ortools_search_stops_the_command(tmp_path, monkeypatc
     _assert_no_survivors(tag)
 
 
-@pytest.mark.parametrize("executor", ["processes", "threads"])
+# the default suite keeps the process pool (the measured 530 s); `make test-slow` runs the threads too
+@pytest.mark.parametrize("executor", ["processes", pytest.param("threads", marks=pytest.mark.slow)])
 def test_sigterm_to_the_command_alone_stops_its_pool_at_once(tmp_path, monkeypatch, executor):
     """SIGTERM sent to the command's process only (as a scheduler or ``kill`` sends it; Ctrl-C reaches the
     whole group) while a pool runs a long OR-Tools chunk: Prefect's pools wait for the chunk to end (minutes);
