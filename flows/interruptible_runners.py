@@ -30,44 +30,46 @@ from codesign_core.interruption import searches_stopped
 from flows.interrupts import received_signal
 
 
-class InterruptibleThreadPoolTaskRunner(ThreadPoolTaskRunner):
-    """A :class:`~prefect.task_runners.ThreadPoolTaskRunner` whose native searches stop on an interrupt
-    instead of being waited for."""
+class _StopsOnInterrupt:
+    """What both runners share: on an interrupt, Prefect's waiting exit (and its cancelling of a run's tasks,
+    which Prefect calls while it handles the signal) runs inside :meth:`_stopping`."""
+
+    def _stopping(self) -> contextlib.AbstractContextManager:
+        raise NotImplementedError
 
     def __exit__(self, exc_type: type[BaseException] | None, exc_value: BaseException | None,
                  traceback: TracebackType | None) -> None:
-        with searches_stopped() if is_interrupt(exc_value) else contextlib.nullcontext():
+        with self._stopping() if is_interrupt(exc_value) else contextlib.nullcontext():
             super().__exit__(exc_type, exc_value, traceback)
 
     def cancel_all(self) -> None:
-        with searches_stopped() if is_interrupt(sys.exc_info()[1]) else contextlib.nullcontext():
+        with self._stopping() if is_interrupt(sys.exc_info()[1]) else contextlib.nullcontext():
             super().cancel_all()
 
 
-class InterruptibleProcessPoolTaskRunner(ProcessPoolTaskRunner):
+class InterruptibleThreadPoolTaskRunner(_StopsOnInterrupt, ThreadPoolTaskRunner):
+    """A :class:`~prefect.task_runners.ThreadPoolTaskRunner` whose native searches stop on an interrupt
+    instead of being waited for."""
+
+    def _stopping(self) -> contextlib.AbstractContextManager:
+        return searches_stopped()
+
+
+class InterruptibleProcessPoolTaskRunner(_StopsOnInterrupt, ProcessPoolTaskRunner):
     """A :class:`~prefect.task_runners.ProcessPoolTaskRunner` whose workers are terminated on an interrupt
     instead of waited for."""
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc_value: BaseException | None,
-                 traceback: TracebackType | None) -> None:
-        if is_interrupt(exc_value):
-            self.terminate_workers()
-        super().__exit__(exc_type, exc_value, traceback)
+    def _stopping(self) -> contextlib.AbstractContextManager:
+        self.terminate_workers()
+        return contextlib.nullcontext()
 
-    def cancel_all(self) -> None:
-        if is_interrupt(sys.exc_info()[1]):  # Prefect cancels a run's tasks while it handles the signal
-            self.terminate_workers()
-        super().cancel_all()
-
-    def terminate_workers(self) -> int:
-        """SIGTERM every worker process of the pool; returns how many. ``ProcessPoolExecutor`` keeps them in
-        its ``_processes`` (pid -> process), the only handle on them it has."""
+    def terminate_workers(self) -> None:
+        """SIGTERM every worker process of the pool. ``ProcessPoolExecutor`` keeps them in its ``_processes``
+        (pid -> process), the only handle on them it has."""
         executor = getattr(self, "_executor", None)
-        workers = list((getattr(executor, "_processes", None) or {}).values())
-        for worker in workers:
+        for worker in list((getattr(executor, "_processes", None) or {}).values()):
             if worker.is_alive():
                 worker.terminate()
-        return len(workers)
 
 
 def is_interrupt(exc: BaseException | None) -> bool:
