@@ -253,6 +253,34 @@ def ablate(
                          executor=plan.cfg.training.executor)
 
 
+@app.command()
+def compare(
+    groups: Annotated[list[str], typer.Argument(help=(
+        "NAME=FOLDER[,FOLDER...]: a group of `codesign evaluate` folders, one per training seed, each holding one "
+        "trained policy (and nearest-feasible flying its talents; OR-Tools optional). A folder's training seed "
+        "comes from the training folder it evaluated; FOLDER@SEED gives it. The first group is the reference."),
+        show_default=False)],
+    json_output: Annotated[bool, typer.Option("--json", help="Print both tables as JSON records instead.")] = False,
+) -> None:
+    """Compare policies trained and evaluated apart, with the report's statistics: each group against
+    nearest-feasible on its own talents and against OR-Tools (the gap closed), and the first group against
+    every other one (paired difference over training seeds and instances, probability of improvement).
+
+    The folders must have played the same instances (`codesign evaluate` with the same --seed, --episodes and
+    --scales). Writes nothing. Example: codesign compare codesign=eval-a-s0,eval-a-s1 baseline=eval-b-s0,eval-b-s1
+    """
+    import json
+
+    from codesign_core.reporting.comparison import compare_groups, comparison_lines
+
+    against_nearest, against_reference = compare_groups(inputs.compared_groups(groups))
+    if json_output:
+        tables = {"against_nearest": against_nearest, "against_reference": against_reference}
+        typer.echo(json.dumps({k: json.loads(t.to_json(orient="records")) for k, t in tables.items()}, indent=1))
+    else:
+        typer.echo("\n".join(comparison_lines(against_nearest, against_reference)))
+
+
 cli_watch.register(app)  # ui, serve, render, config: after the reproduction's commands in --help
 
 

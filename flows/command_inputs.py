@@ -199,6 +199,32 @@ def finished_run(run_dir: Path) -> RunResults:
     return load_run(run_dir)  # and every table checked, before anything is written
 
 
+def compared_groups(groups: list[str]) -> dict[str, list]:
+    """``codesign compare``'s GROUP arguments (``NAME=FOLDER[@SEED][,FOLDER[@SEED]...]``) read into
+    :func:`codesign_core.reporting.comparison.read_evaluated_policy` records, every folder checked first."""
+    from codesign_core.reporting.comparison import read_evaluated_policy
+
+    read: dict[str, list] = {}
+    for text in groups:
+        name, sep, folders = text.partition("=")
+        name = name.strip()
+        if not sep or not name or not folders.strip():
+            raise UsageError(f"group '{text}': write NAME=FOLDER[,FOLDER...] (one `codesign evaluate` folder per "
+                             "training seed)")
+        if name in read:
+            raise UsageError(f"group '{name}' is given twice")
+        members = []
+        for item in (f.strip() for f in folders.split(",")):
+            folder, at, seed = item.rpartition("@")
+            if not (at and seed.isdigit()):
+                folder, seed = item, None
+            if not Path(folder).is_dir():
+                raise UsageError(f"group '{name}': evaluation folder not found: {folder}")
+            members.append(read_evaluated_policy(Path(folder), None if seed is None else int(seed)))
+        read[name] = members
+    return read
+
+
 def check_serve_inputs(runs_root: Path, paper_cron: str) -> None:
     """Refuse a bad ``serve --paper-cron``, an unusable ``--runs-root``, and a missing Prefect server (neither
     ``PREFECT_API_URL`` nor a running ``codesign ui``: :func:`flows.prefect_api.lasting_server`)."""
