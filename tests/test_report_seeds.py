@@ -166,3 +166,30 @@ def test_the_stored_headline_reads_back_as_its_tables_and_a_bad_one_is_refused(t
         (tmp_path / HEADLINE_FILE).write_text(bad)
         with pytest.raises(ReportInputError, match="headline"):
             read_headline(tmp_path)
+
+
+def test_the_headline_says_which_team_each_seed_of_a_baseline_flew():
+    """A run picks each seed's baselines around that seed's own team: one label, several teams."""
+    from codesign_core.reporting.headline import against_baselines, greedy_and_ceiling
+    from codesign_core.reporting.report import _headline_markdown, ceiling_table, teams_by_seed
+
+    def rows(policy, seed, rates, team):
+        return _rows("mrta", policy, 5, seed, rates).assign(range_km=team[0], speed_kmh=team[1], capacity=team[2])
+
+    four, three = (9.36, 31.3, 4), (10.53, 29.2, 3)
+    table = pd.concat([
+        rows("codesign", 0, [0.9, 0.9], four), rows("codesign", 1, [0.9, 0.8], three),
+        rows("codesign", 2, [0.9, 0.9], four),
+        *(rows("nearest", s, [0.8, 0.8], t) for s, t in ((0, four), (1, three), (2, four))),
+        rows("baseline-m", 0, [0.7, 0.7], (8.54, 32.3, 5)), rows("baseline-m", 1, [0.8, 0.8], (9.54, 30.6, 4)),
+        rows("baseline-m", 2, [0.7, 0.7], (8.54, 32.3, 5)),
+    ], ignore_index=True)
+    assert teams_by_seed(table, "codesign") == "seeds 0, 2: (9.36 km, 31.3 km/h, 4); seed 1: (10.53 km, 29.2 km/h, 3)"
+    assert teams_by_seed(table, "absent") == ""
+    tables = {"mrta": (greedy_and_ceiling(table, ceiling_table(table, "mrta"), "mrta"),
+                       against_baselines(table, "mrta", ["baseline-m"]))}
+    text = "\n".join(_headline_markdown(tables, table))
+    assert "The co-design's learned team: seeds 0, 2: (9.36 km, 31.3 km/h, 4); seed 1: (10.53" in text
+    row = next(line for line in text.splitlines() if line.startswith("| baseline-m"))
+    assert "seeds 0, 2: (8.54 km, 32.3 km/h, 5); seed 1: (9.54 km, 30.6 km/h, 4)" in row
+    assert "its team per training seed" not in "\n".join(_headline_markdown(tables))  # no table, no column

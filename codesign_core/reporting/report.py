@@ -688,7 +688,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
         "instances."),
         "",
     ]
-    lines += _headline_markdown(headline_tables(run, seed) if headline is None else headline)
+    lines += _headline_markdown(headline_tables(run, seed) if headline is None else headline, run.evaluation)
     for case in run.cases:
         title = CASE_TITLES[case]
         lines += [f"## {title}", "", "### Talent Pareto front", "",
@@ -890,13 +890,33 @@ def headline_lines(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> list
     return lines
 
 
-def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> list[str]:
+def teams_by_seed(rows: pd.DataFrame, policy: str) -> str:
+    """The team ``policy`` flew per training seed in evaluation ``rows``, seeds that flew the same team
+    together: ``seeds 0, 2: (9.36 km, 31.3 km/h, 4); seed 1: (10.53 km, 29.2 km/h, 3)``; empty without rows.
+    A run picks each seed's baselines around that seed's learned team, so one baseline label may stand for
+    several teams."""
+    rows = rows[rows["policy"] == policy]
+    if "training_seed" not in rows:
+        rows = rows.assign(training_seed=0)
+    teams: dict[str, list[int]] = {}
+    for seed, team in rows.groupby("training_seed", sort=True)[list(TALENT_COLUMNS)].first().iterrows():
+        text = f"({team['range_km']:.2f} km, {team['speed_kmh']:.1f} km/h, {int(team['capacity'])})"
+        teams.setdefault(text, []).append(int(seed))
+    return "; ".join(f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}: {text}"
+                     for text, seeds in teams.items())
+
+
+def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]],
+                       evaluation: pd.DataFrame | None = None) -> list[str]:
     """The headline (:mod:`codesign_core.reporting.headline`, :func:`headline_tables`): per case, the co-design
     against the greedy rule on its own talents and against the solver per scale, then against each
-    fixed-talent baseline."""
+    fixed-talent baseline; with the run's ``evaluation``, the team each policy flew per training seed."""
     lines = []
     for case, (greedy, against) in tables.items():
         lines += [f"**{CASE_TITLES[case]}.**", ""]
+        rows = None if evaluation is None else evaluation[evaluation["case"] == case]
+        if rows is not None and (teams := teams_by_seed(rows, CODESIGN)):
+            lines += [f"The co-design's learned team: {teams}.", ""]
         if len(greedy):
             shown = pd.DataFrame({
                 "scale": [f"{t}/{u}" for t, u in zip(greedy["n_tasks"], greedy["n_uavs"])],
@@ -912,6 +932,8 @@ def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> 
                 "co-design against": against["baseline"], "seeds": against["seeds"], "pairs": against["pairs"],
                 "co-design minus it [95 % CI]": _intervals(against, "minus_baseline"),
                 "P(co-design better) [95 % CI]": _intervals(against, "p_better", ".2f")})
+            if rows is not None:
+                shown["its team per training seed"] = [teams_by_seed(rows, b) for b in against["baseline"]]
             lines += [_markdown_table(shown), ""]
             if f"baseline-{SAME_TALENTS}" in set(against["baseline"]):
                 lines += [(f"`baseline-{SAME_TALENTS}` (the run's control, not in the paper): a fixed-talent training "
@@ -927,7 +949,9 @@ def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> 
              "bootstrap: instances, then seeds); the share of the nearest-to-OR-Tools gap it closes on the "
              "instances OR-Tools played; the co-design minus each fixed-talent baseline (scales pooled) and "
              "the probability that a co-design training seed beats a baseline's (training seeds resampled, "
-             "scales as strata). The sections below have the details."), "", *lines]
+             "scales as strata). A run picks each seed's baselines around that seed's own learned team, so a "
+             "baseline's label may stand for several teams: its table says which team each seed flew. The "
+             "sections below have the details."), "", *lines]
 
 
 def _intervals(table: pd.DataFrame, column: str, form: str = "+.3f", low: str | None = None,
