@@ -60,7 +60,7 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
     "ablate": ("default", "paper-network", "talent-logprob-every-decision", "gae-*", "reward-per-success",
                "imitation-*", "target-kl-*", "self-improvement*", "no-self-improvement", "no-warm-start",
                "front-envelope", "talent-search", "no-talent-search", "capacity-*", "no-capacity-lighter",
-               "rounds-*", "peer-lead", "no-peer-lead", "task-density", "peer-race",
+               "rounds-*", "peer-lead", "no-peer-lead", "task-density", "peer-race", "encoder-*",
                "evaluation",
                "ablations.parquet", "summary.json", "config.yaml"),
 }

@@ -187,6 +187,8 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("no-peer-lead", {"peer_arrival_feature": False},
             "the network without the peer-lead pointer feature (for a run that has it, as the quick preset's "
             "team does; trained from scratch)"),
+    Variant("encoder-3-layers", {"encoder_layers": 3},
+            "the GCAPCN encoder three layers deep instead of two (trained from scratch with the run's settings)"),
     Variant("front-envelope", {},
             "the run's training against a boundary that decodes capacity from the front's envelope (the most "
             "packages of a Pareto design with no less range and speed) instead of the floored surface "
