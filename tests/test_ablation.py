@@ -65,7 +65,9 @@ def test_a_continuing_variant_changes_only_what_acts_after_the_ppo_it_continues_
         source = VARIANTS[variant.continues]
         assert source.continues is None, name  # one level: the source trains from scratch
         before_rounds = {k: v for k, v in variant.overrides.items() if not k.startswith("self_improvement_")}
-        assert before_rounds == source.overrides and variant.overrides != source.overrides, name
+        # it differs in its rounds' settings, or in the boundary that decodes its talents from the rounds on
+        differs = variant.overrides != source.overrides or variant.capacity_model != source.capacity_model
+        assert before_rounds == source.overrides and differs, name
     plan = [(p.variant, p.seed) for p in training_plan(tmp_path, ["imitation-ortools-k64"], [0, 1], [0])]
     assert plan == [(DEFAULT, 0), (DEFAULT, 1), ("imitation-ortools", 0), ("imitation-ortools", 1),
                     ("imitation-ortools-k64", 0), ("imitation-ortools-k64", 1)]

@@ -193,6 +193,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "the run's training against a boundary that decodes capacity from the front's envelope (the most "
             "packages of a Pareto design with no less range and speed) instead of the floored surface "
             "(docs/pareto.md)", capacity_model="front_envelope"),
+    Variant("front-envelope-rounds", {},
+            "the default's PPO, then its self-improvement rounds, whose talent search moves the team, against the "
+            "front-envelope boundary: the search may reach every Pareto point's capacity (for a run whose rounds "
+            "search the talents)", continues=DEFAULT, capacity_model="front_envelope"),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
