@@ -306,6 +306,10 @@ class TrainingConfig(_Strict):
         "the round's instances (its current talents and draws around them in y), and the talent network's "
         "mean moves to the best one (codesign_core/learning/self_improvement.py: talent_search); 0 = the "
         "rounds keep the talents PPO learned"))
+    self_improvement_front_candidates: int = Field(0, ge=0, le=64, description=(
+        "with the talent search and a front-envelope boundary: each round's search also flies the Pareto "
+        "designs of the front nearest the current team (in y), this many, decoded exactly by the envelope, so "
+        "the team may jump to a design the local draws cannot reach; 0 = the local draws alone"))
     self_improvement_talent_spread: float = Field(0.1, gt=0.0, le=1.0, description=(
         "the standard deviation in y (the unit square of the boundary) of the talent candidates around the "
         "current mean, or the talent network's own std where larger"))
@@ -377,11 +381,12 @@ class TrainingConfig(_Strict):
             inert += ["self_improvement_instances", "self_improvement_rollouts", "self_improvement_symmetries",
                       "self_improvement_epochs", "self_improvement_learning_rate",
                       "self_improvement_talent_candidates", "self_improvement_talent_spread",
-                      "self_improvement_planner_instances", "self_improvement_planner_solutions",
-                      "self_improvement_window", "self_improvement_capacity_offsets"]
+                      "self_improvement_front_candidates", "self_improvement_planner_instances",
+                      "self_improvement_planner_solutions", "self_improvement_window",
+                      "self_improvement_capacity_offsets"]
         else:
             if self.self_improvement_talent_candidates == 0:
-                inert.append("self_improvement_talent_spread")
+                inert += ["self_improvement_talent_spread", "self_improvement_front_candidates"]
             if self.self_improvement_planner_instances == 0:
                 inert.append("self_improvement_planner_solutions")
         return tuple(inert)

@@ -311,6 +311,40 @@ def test_a_talent_search_flies_the_candidates_and_keeps_the_best_team(tmp_path):
         talent_search(policy.net, spec, BOUNDARY, seeds, 1, 0.3, seed=3)
 
 
+def test_front_candidates_are_pareto_designs_the_envelope_decodes_exactly_and_the_search_flies_them(tmp_path):
+    """With a front-envelope boundary the search may jump to the nearest Pareto designs, which the local
+    draws around the mean cannot reach across a notch of the front's capacity staircase."""
+    import dataclasses
+
+    from codesign_core.config import resolve_config
+    from codesign_core.learning.self_improvement import front_candidates, talent_search
+    from codesign_core.learning.training import train
+
+    # four Pareto designs inside the hand-made boundary's band (speed 40 - 1.2 R .. 50 - 1.8 R)
+    designs = [(7.0, 36.0, 6), (8.0, 33.0, 5), (9.0, 32.0, 4), (11.0, 28.0, 3)]
+    envelope = dataclasses.replace(BOUNDARY, capacity_envelope=tuple(designs))
+    mean = envelope.encode(np.array([9.0]), np.array([31.5]))[0]
+    ys = front_candidates(envelope, mean, 2)
+    decoded = envelope.decode(ys)
+    assert decoded["capacity"].tolist() == [4, 5]  # the two designs nearest the mean, nearest first
+    np.testing.assert_allclose(decoded["range_km"], [9.0, 8.0], atol=1e-3)
+    np.testing.assert_allclose(decoded["speed_kmh"], [32.0, 33.0], atol=1e-3)
+    assert (decoded["range_km"] < [9.0, 8.0]).all()  # just inside each corner, where the design's packages hold
+    assert len(front_candidates(envelope, mean, 10)) == 4
+    with pytest.raises(ValueError, match="front-envelope"):
+        front_candidates(BOUNDARY, mean, 2)
+
+    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 512})
+    train(settings, tmp_path / "codesign", boundary=envelope, seed=1)
+    spec, seeds = EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs)), np.arange(6)
+    local = talent_search(TrainedPolicy(tmp_path / "codesign").net, spec, envelope, seeds, 4, 0.05, seed=3)
+    policy = TrainedPolicy(tmp_path / "codesign")
+    found = talent_search(policy.net, spec, envelope, seeds, 4, 0.05, seed=3, front=4)
+    assert found["talent_candidates"] == 8 and found["talent_greedy_best"] >= local["talent_greedy_best"]
+    greedy = best_rollouts(policy.net, spec, np.asarray(found["talents"]), seeds, 1, 0)
+    assert np.isclose(greedy.n_success.mean() / spec.instance.n_tasks, found["talent_greedy_best"])
+
+
 def test_rounds_with_a_talent_search_leave_the_policy_on_the_team_they_found(tmp_path):
     from codesign_core.config import TrainingConfig, resolve_config
     from codesign_core.learning.training import train

@@ -280,8 +280,29 @@ def round_seeds(seed: int, round_index: int, instances: int) -> tuple[np.ndarray
     return rng.integers(0, 2**62, size=instances), int(state.generate_state(1)[0])
 
 
+#: how far inside a Pareto design's corner (km and km/h) a front candidate is put, so that the float32 talent
+#: mean decodes to no more range and speed than the design has and the envelope gives its packages
+FRONT_CANDIDATE_INSET = 1e-4
+
+
+def front_candidates(boundary, mean: np.ndarray, count: int) -> np.ndarray:
+    """The ``count`` Pareto designs of a front-envelope ``boundary`` nearest the talent mean ``mean`` (2,) in the
+    unit square, as points y (k, 2), k <= count: each just inside its design's corner (decoded, it has the
+    design's packages), among the designs the talent network's mean can reach. ``ValueError`` without an
+    envelope (the floored surface decodes a Pareto design's range and speed to other packages)."""
+    if not boundary.capacity_envelope:
+        raise ValueError("front candidates in the talent search need a front-envelope boundary "
+                         "(mrta.capacity_model: front_envelope)")
+    front = np.asarray(boundary.capacity_envelope, dtype=float)
+    ys = boundary.encode(front[:, 0] - FRONT_CANDIDATE_INSET, front[:, 1] - FRONT_CANDIDATE_INSET)
+    reachable = np.all((ys >= MEAN_EDGE) & (ys <= 1.0 - MEAN_EDGE), axis=1)
+    ys = ys[reachable]
+    nearest = np.argsort(np.linalg.norm(ys - mean[None], axis=1), kind="stable")[:count]
+    return ys[nearest]
+
+
 def talent_search(net, spec: EnvSpec, boundary, seeds: np.ndarray, candidates: int, spread: float,
-                  seed: int) -> dict:
+                  seed: int, front: int = 0) -> dict:
     """Move the talent network's mean to the best of ``candidates`` (M >= 2) teams for ``net`` (an
     ``ActorCritic``), in place; returns what it found.
 
@@ -289,7 +310,9 @@ def talent_search(net, spec: EnvSpec, boundary, seeds: np.ndarray, candidates: i
     around it, of std ``max(spread, the talent network's own std)``, clipped to [0, 1] (up to
     :data:`~codesign_core.policy.talent_net.MEAN_EDGE`); each is decoded by
     ``boundary`` and flown greedily on the instances of ``seeds`` (n,). The best mean completion wins, the
-    current mean on ties, so the team only moves for a measured gain on these instances. Returns
+    current mean on ties, so the team only moves for a measured gain on these instances. With ``front`` F > 0
+    (a front-envelope boundary) the F Pareto designs nearest the mean (:func:`front_candidates`) are flown
+    too. Returns
     ``{"talent_candidates", "talents_before", "talents", "talent_y", "talent_greedy_before",
     "talent_greedy_best"}`` (teams as [R km, v km/h, C], completions in [0, 1])."""
     if candidates < 2:
@@ -299,13 +322,15 @@ def talent_search(net, spec: EnvSpec, boundary, seeds: np.ndarray, candidates: i
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A1E]))
     ys = np.vstack([mean[None], mean + std * rng.standard_normal((candidates - 1, 2))])
     ys = np.clip(ys, MEAN_EDGE, 1.0 - MEAN_EDGE)  # where the talent network's mean can be put
+    if front:
+        ys = np.vstack([ys, front_candidates(boundary, mean, front)])
     teams = talent_array(boundary.decode(ys))
     with torch.no_grad():
         completion = np.array([best_rollouts(net, spec, team, seeds, 1, seed).n_success.mean()
                                for team in teams]) / spec.instance.n_tasks
     best = int(np.argmax(completion))  # the first maximum: the current mean wins ties
     net.talents.set_mean(ys[best])
-    return {"talent_candidates": int(candidates), "talents_before": teams[0].tolist(),
+    return {"talent_candidates": len(ys), "talents_before": teams[0].tolist(),
             "talents": teams[best].tolist(), "talent_y": ys[best].tolist(),
             "talent_greedy_before": float(completion[0]), "talent_greedy_best": float(completion[best])}
 
@@ -328,6 +353,7 @@ class RoundSettings:
     symmetries: int = 1
     talent_candidates: int = 0
     talent_spread: float = 0.1
+    front_candidates: int = 0
     planner_instances: int = 0
     planner_solutions: int = 300
     window: int = 1
@@ -343,6 +369,7 @@ class RoundSettings:
                    symmetries=settings.self_improvement_symmetries,
                    talent_candidates=settings.self_improvement_talent_candidates,
                    talent_spread=settings.self_improvement_talent_spread,
+                   front_candidates=settings.self_improvement_front_candidates,
                    planner_instances=settings.self_improvement_planner_instances,
                    planner_solutions=settings.self_improvement_planner_solutions,
                    window=settings.self_improvement_window,
@@ -373,7 +400,7 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
     search = {}
     if rounds.talent_candidates and boundary is not None:
         search = talent_search(policy.net, spec, boundary, seeds, rounds.talent_candidates, rounds.talent_spread,
-                               sampling_seed)
+                               sampling_seed, rounds.front_candidates)
         talents = np.asarray(search["talents"], dtype=float)
     teams = round_teams(talents, rounds.capacity_offsets)
     groups = np.array_split(np.arange(instances), len(teams))  # contiguous: group g flies teams[g]

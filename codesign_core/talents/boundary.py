@@ -162,6 +162,16 @@ class TalentBoundary:
         speed_kmh = y[:, 1] * (upper - lower) + lower
         return {"range_km": range_km, "speed_kmh": speed_kmh, "capacity": self.decoded_capacity(range_km, speed_kmh)}
 
+    def encode(self, range_km: np.ndarray, speed_kmh: np.ndarray) -> np.ndarray:
+        """The inverse of :meth:`decode` for range and speed: the points (n, 2) of the unit square that decode
+        to ``range_km`` x ``speed_kmh`` (each (n,)); a talent pair outside the range bounds or the speed band
+        at its range falls outside [0, 1]^2."""
+        r, v = np.asarray(range_km, dtype=float), np.asarray(speed_kmh, dtype=float)
+        lower, upper = self.speed_band(r)
+        y_range = (r - self.range_min_km) / (self.range_max_km - self.range_min_km)
+        y_speed = (v - lower) / np.where(upper > lower, upper - lower, np.inf)
+        return np.stack([y_range, y_speed], axis=-1)
+
     def within(self, talents: np.ndarray) -> np.ndarray:
         """Whether talent vectors (n, 3) lie in the region the decoder can produce: range within the
         bounds, speed within the band at that range, capacity at most the decoded capacity there."""
