@@ -38,16 +38,21 @@ from tasks.train import train_policy
 
 def variant_boundary(cfg: RunConfig, run: Path, case: str, variant: str) -> str:
     """The boundary file ``variant`` co-designs against: the run's own, or for a variant with its own
-    ``capacity_model`` the run's front refitted with it (the case's other boundary settings unchanged) into
-    ``<ablation folder>/<variant>/boundary.json``, once."""
-    capacity_model = VARIANTS[variant].capacity_model
-    if capacity_model is None:
+    ``capacity_model`` or speed quantiles the run's front refitted with them (the case's other boundary
+    settings unchanged) into ``<ablation folder>/<variant>/boundary.json``, once."""
+    spec = VARIANTS[variant]
+    if not spec.own_boundary:
         return str(run / case / "boundary.json")
     path = ablation_folder(run, case) / variant / "boundary.json"
     if not path.is_file():
-        surface = {**capacity_surface_settings(getattr(cfg, case)), "capacity_model": capacity_model}
+        surface = capacity_surface_settings(getattr(cfg, case))
+        if spec.capacity_model is not None:
+            surface["capacity_model"] = spec.capacity_model
+        settings = cfg.boundary.model_dump(mode="json")
+        if spec.speed_quantiles is not None:
+            settings["speed_quantiles"] = list(spec.speed_quantiles)
         fitted = fit_talent_boundary(read_table(run / case / "pareto.parquet", "pareto"),
-                                     cfg.boundary.model_dump(mode="json"), surface, cfg.case_seed(case), case)
+                                     settings, surface, cfg.case_seed(case), case)
         TalentBoundary.from_dict(fitted).save(path)
     return str(path)
 

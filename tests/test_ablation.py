@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import fnmatch
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -52,6 +53,10 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     # the front-envelope variant changes the boundary, not the training settings
     assert unchanged_variants(training, ["front-envelope"]) == []
     assert unchanged_variants(training, ["front-envelope"], capacity_model="front_envelope") == ["front-envelope"]
+    # front-reach widens the speed band too: only a run with both that band and the envelope holds it
+    assert unchanged_variants(training, ["front-reach"], "front_envelope", (0.05, 0.95)) == []
+    reach = {**training, "self_improvement_front_candidates": 8}
+    assert unchanged_variants(reach, ["front-reach"], "front_envelope", (0.005, 0.95)) == ["front-reach"]
     # a training without rounds is unchanged by what only the rounds read, not by what turns them on
     smoke = resolve_config("smoke").training.model_dump(mode="json")
     assert unchanged_variants(smoke, ["capacity-lighter", "talent-search", "self-improvement-k64"]) == [
@@ -66,7 +71,7 @@ def test_a_continuing_variant_changes_only_what_acts_after_the_ppo_it_continues_
         assert source.continues is None, name  # one level: the source trains from scratch
         before_rounds = {k: v for k, v in variant.overrides.items() if not k.startswith("self_improvement_")}
         # it differs in its rounds' settings, or in the boundary that decodes its talents from the rounds on
-        differs = variant.overrides != source.overrides or variant.capacity_model != source.capacity_model
+        differs = variant.overrides != source.overrides or variant.own_boundary
         assert before_rounds == source.overrides and differs, name
     plan = [(p.variant, p.seed) for p in training_plan(tmp_path, ["imitation-ortools-k64"], [0, 1], [0])]
     assert plan == [(DEFAULT, 0), (DEFAULT, 1), ("imitation-ortools", 0), ("imitation-ortools", 1),
@@ -396,3 +401,25 @@ def test_only_finished_baselines_of_the_run_are_compared(tmp_path):
     more_rounds = settings.model_copy(update={"self_improvement_rounds": 2}).model_dump(mode="json")
     assert finished_baselines(tmp_path, "mrta", 0, more_rounds) == []
     assert finished_baselines(tmp_path, "mrta", 1, settings.model_dump(mode="json")) == []
+
+
+def test_a_variant_with_its_own_speed_band_refits_the_runs_front_once(tmp_path, paper_budget_fronts):
+    from codesign_core.io import write_table
+    from codesign_core.talents.boundary import TalentBoundary
+    from flows.ablate import variant_boundary
+
+    cfg = resolve_config("quick")
+    run = tmp_path / "run"
+    (run / "mrta").mkdir(parents=True)
+    write_table(paper_budget_fronts["mrta"], run / "mrta" / "pareto.parquet", "pareto")
+    assert variant_boundary(cfg, run, "mrta", "gae-0.95") == str(run / "mrta" / "boundary.json")
+    path = variant_boundary(cfg, run, "mrta", "front-reach")
+    refitted = TalentBoundary.load(path)
+    assert refitted.speed_quantiles == (0.005, 0.95) and refitted.capacity_model == "front_envelope"
+    envelope = TalentBoundary.load(variant_boundary(cfg, run, "mrta", "front-envelope"))
+    assert envelope.speed_quantiles == (0.05, 0.95)
+    # the wider band starts below the Q05 line at every range, so more of the front's slow designs decode
+    r = paper_budget_fronts["mrta"]["range_km"].to_numpy()
+    assert (refitted.speed_band(r)[0] < envelope.speed_band(r)[0]).all()
+    mtime = Path(path).stat().st_mtime_ns
+    assert variant_boundary(cfg, run, "mrta", "front-reach") == path and Path(path).stat().st_mtime_ns == mtime

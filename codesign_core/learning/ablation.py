@@ -75,6 +75,14 @@ class Variant:
     #: the boundary's capacity decoder the variant co-designs against (``codesign_core.talents.boundary``,
     #: refitted on the run's front into the variant's folder); None: the run's own boundary
     capacity_model: str | None = None
+    #: the speed band's quantile levels (low, high) of the refitted boundary (``boundary.speed_quantiles``);
+    #: None: the run's
+    speed_quantiles: tuple[float, float] | None = None
+
+    @property
+    def own_boundary(self) -> bool:
+        """Whether the variant co-designs against the run's front refitted with settings of its own."""
+        return self.capacity_model is not None or self.speed_quantiles is not None
 
 
 _IMITATION_WARM_START = {"imitation_decisions": 65536, "imitation_epochs": 8}
@@ -197,6 +205,11 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "the default's PPO, then its self-improvement rounds, whose talent search moves the team, against the "
             "front-envelope boundary: the search may reach every Pareto point's capacity (for a run whose rounds "
             "search the talents)", continues=DEFAULT, capacity_model="front_envelope"),
+    Variant("front-reach", {"self_improvement_front_candidates": 8},
+            "front-envelope-rounds with the speed band widened to the Q0.5-Q95 lines and the talent search also "
+            "flying the 8 Pareto designs nearest the team: the co-design may fly the slow long-range designs a run "
+            "picks as baselines (for a run whose rounds search the talents)", continues=DEFAULT,
+            capacity_model="front_envelope", speed_quantiles=(0.005, 0.95)),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
@@ -230,13 +243,15 @@ def acting_settings(training: dict[str, Any]) -> dict[str, Any]:
     return {key: value for key, value in training.items() if key not in inert}
 
 
-def unchanged_variants(training: dict[str, Any], names: list[str], capacity_model: str = "surface") -> list[str]:
+def unchanged_variants(training: dict[str, Any], names: list[str], capacity_model: str = "surface",
+                       speed_quantiles: tuple[float, float] | None = None) -> list[str]:
     """The variants among ``names`` that would only repeat the default: their training settings act as the
     run's do (:func:`acting_settings`: a setting of rounds or of a warm start the run does not have changes
-    nothing), and their boundary's ``capacity_model`` is the run's."""
+    nothing), and their boundary's ``capacity_model`` and speed quantiles are the run's."""
     run = acting_settings(training)
     return [name for name in names if acting_settings(variant_settings(training, name)) == run
-            and VARIANTS[name].capacity_model in (None, capacity_model)]
+            and VARIANTS[name].capacity_model in (None, capacity_model)
+            and VARIANTS[name].speed_quantiles in (None, speed_quantiles)]
 
 
 def ablation_seeds(run_seed: int, run_seeds: int, seeds: int | None = None) -> list[int]:
