@@ -81,20 +81,38 @@ SAME_TALENTS_HELP = ("also train a fixed-talent baseline at each co-design's own
                      "talents and the allocation together; it costs one more training per seed (docs/ablations.md)")
 
 
+SPEED_QUANTILES_HELP = ("this case's speed band quantile levels [low, high] (0 < low < high < 1); null = "
+                        "boundary.speed_quantiles (the paper's 0.05/0.95). The talents the co-design can reach lie "
+                        "between the two quantile lines of the front's speed at each range")
+
+
+def _check_levels(value: tuple[float, float] | None) -> tuple[float, float] | None:
+    if value is not None and not 0.0 < value[0] < value[1] < 1.0:
+        raise ValueError(f"quantile levels must satisfy 0 < low < high < 1, got {list(value)}")
+    return value
+
+
 class MrtaCaseConfig(_Strict):
     """Multi-robot case. ``bounds`` omitted = :data:`codesign_core.talents.uav_model.MRTA_BOUNDS`."""
 
     bounds: BoundsConfig | None = None
+    speed_quantiles: tuple[float, float] | None = Field(None, description=SPEED_QUANTILES_HELP)
     capacity_degree: int = Field(2, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
     capacity_quantile: float | None = Field(None, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
     capacity_model: Literal["surface", "front_envelope"] = Field("surface", description=CAPACITY_MODEL_HELP)
     same_talents_baseline: bool = Field(False, description=SAME_TALENTS_HELP)
+
+    @field_validator("speed_quantiles")
+    @classmethod
+    def _levels(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        return _check_levels(value)
 
 
 class SrtaCaseConfig(_Strict):
     """Single-robot case. ``bounds`` omitted = the MRTA bounds with upper bounds x ``upper_scale``."""
 
     bounds: BoundsConfig | None = None
+    speed_quantiles: tuple[float, float] | None = Field(None, description=SPEED_QUANTILES_HELP)
     upper_scale: float = Field(3.5, ge=1.0, le=10.0, description="MRTA upper bounds x this (paper: 3-4)")
     # The single-robot front spans 2-24 packages with a steep capacity wall at short range; the paper's
     # least-squares quadratic leaves residuals above one package, so decoded capacities overshoot the
@@ -106,6 +124,11 @@ class SrtaCaseConfig(_Strict):
     training: dict[str, Any] = Field(default_factory=dict, description=(
         "settings of the training section that differ for the single robot's trainings (its n_uavs is 1 "
         "regardless), e.g. more self-improvement rounds; checked as the training section is"))
+
+    @field_validator("speed_quantiles")
+    @classmethod
+    def _levels(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        return _check_levels(value)
 
 
 def capacity_surface_settings(case: MrtaCaseConfig | SrtaCaseConfig) -> dict[str, Any]:
@@ -133,10 +156,7 @@ class BoundaryConfig(_Strict):
     @field_validator("speed_quantiles")
     @classmethod
     def _levels(cls, value: tuple[float, float]) -> tuple[float, float]:
-        lo, hi = value
-        if not 0.0 < lo < hi < 1.0:
-            raise ValueError(f"quantile levels must satisfy 0 < low < high < 1, got {list(value)}")
-        return value
+        return _check_levels(value)
 
 
 class ExecutionConfig(_Strict):
@@ -483,6 +503,14 @@ class RunConfig(_Strict):
         modulo 2**32); evaluation instances derive from ``seed`` alone, so every training seed plays the
         same instances."""
         return [(self.seed + k) % 2**32 for k in range(self.training.seeds)]
+
+    def boundary_settings(self, case: str) -> dict[str, Any]:
+        """The boundary section as ``case``'s boundary fit reads it (``tasks.pareto.fit_talent_boundary``'s
+        ``settings``): the case's own speed quantiles where it sets them."""
+        settings = self.boundary.model_dump(mode="json")
+        if getattr(self, case).speed_quantiles is not None:
+            settings["speed_quantiles"] = list(getattr(self, case).speed_quantiles)
+        return settings
 
     def case_seed(self, case: str) -> int:
         """Master seed of one case's stages, derived from the run seed (MRTA and SRTA differ)."""

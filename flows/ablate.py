@@ -48,7 +48,7 @@ def variant_boundary(cfg: RunConfig, run: Path, case: str, variant: str) -> str:
         surface = capacity_surface_settings(getattr(cfg, case))
         if spec.capacity_model is not None:
             surface["capacity_model"] = spec.capacity_model
-        settings = cfg.boundary.model_dump(mode="json")
+        settings = cfg.boundary_settings(case)
         if spec.speed_quantiles is not None:
             settings["speed_quantiles"] = list(spec.speed_quantiles)
         fitted = fit_talent_boundary(read_table(run / case / "pareto.parquet", "pareto"),

@@ -171,7 +171,7 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
         raise UsageError(next(iter(misfits.values())))
     names = [name for name in names if name not in misfits]  # all variants: those that fit
     same = unchanged_variants(run_training, names, getattr(previous, case).capacity_model,
-                              tuple(previous.boundary.speed_quantiles))
+                              tuple(previous.boundary_settings(case)["speed_quantiles"]))
     if same and variants is None:  # all variants: those the run's own settings already hold are its default
         names = [name for name in names if name not in same]
     elif same:

@@ -31,7 +31,7 @@ def talent_pareto(cfg: RunConfig, case: str, out_dir: str) -> dict[str, str]:
     pareto = merge_pareto([future.result() for future in futures])
     case_cfg = getattr(cfg, case)
     surface = capacity_surface_settings(case_cfg)
-    boundary = fit_talent_boundary(pareto, cfg.boundary.model_dump(mode="json"), surface, cfg.case_seed(case), case)
+    boundary = fit_talent_boundary(pareto, cfg.boundary_settings(case), surface, cfg.case_seed(case), case)
     paths = write_pareto_outputs(pareto, boundary, out_dir, case)
     print(
         f"{case}: {len(pareto)} Pareto designs, range {boundary['range_km']['min']:.2f}-"

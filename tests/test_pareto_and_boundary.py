@@ -231,3 +231,24 @@ def test_boundary_file_errors_are_one_line_and_name_the_file_and_field(tmp_path,
         TalentBoundary.load(path)
     assert str(caught.value).startswith(f"{path}: invalid talent boundary: ")
     assert message in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_a_case_may_widen_its_own_speed_band(paper_budget_fronts):
+    """``mrta.speed_quantiles`` overrides ``boundary.speed_quantiles`` for that case's fit alone: the slow
+    long-range designs below the Q05 line become reachable."""
+    from codesign_core.config import ConfigError, resolve_config
+
+    cfg = resolve_config("quick", None, {"mrta": {"speed_quantiles": [0.005, 0.95]}})
+    assert cfg.boundary_settings("mrta")["speed_quantiles"] == [0.005, 0.95]
+    assert cfg.boundary_settings("srta")["speed_quantiles"] == [0.05, 0.95]
+    front = paper_budget_fronts["mrta"]
+    r, v = front["range_km"].to_numpy(), front["speed_kmh"].to_numpy()
+
+    def share_below(levels) -> float:  # of the front's designs, below the band's lower line
+        boundary = fit_boundary(front, quantiles=tuple(levels), beyond_front_samples=500)
+        return float((boundary.encode(r, v)[:, 1] < 0).mean())
+
+    assert share_below(cfg.boundary_settings("srta")["speed_quantiles"]) > 0.03
+    assert share_below(cfg.boundary_settings("mrta")["speed_quantiles"]) < 0.01
+    with pytest.raises(ConfigError, match="0 < low < high < 1"):
+        resolve_config("quick", None, {"mrta": {"speed_quantiles": [0.5, 0.4]}})
