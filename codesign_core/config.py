@@ -453,6 +453,13 @@ class RunConfig(_Strict):
     @model_validator(mode="after")
     def _srta_training(self) -> RunConfig:
         self.case_training("srta")  # unknown keys and bad values are refused here, as in the training section
+        for case in self.cases:  # the search's Pareto candidates are the envelope's points
+            training = self.case_training(case)
+            if (training.self_improvement_front_candidates and "self_improvement_front_candidates"
+                    not in training.inert_settings() and getattr(self, case).capacity_model != "front_envelope"):
+                where = "srta.training" if case == "srta" else "training"
+                raise ValueError(f"{where}.self_improvement_front_candidates needs {case}.capacity_model: "
+                                 "front_envelope (the talent search flies the envelope's Pareto designs)")
         return self
 
     def case_training(self, case: str) -> TrainingConfig:

@@ -343,6 +343,17 @@ def test_front_candidates_are_pareto_designs_the_envelope_decodes_exactly_and_th
     assert found["talent_candidates"] == 8 and found["talent_greedy_best"] >= local["talent_greedy_best"]
     greedy = best_rollouts(policy.net, spec, np.asarray(found["talents"]), seeds, 1, 0)
     assert np.isclose(greedy.n_success.mean() / spec.instance.n_tasks, found["talent_greedy_best"])
+    # against the floored surface there are no Pareto designs to fly: refused before any work, and so is a
+    # run configuration that asks for them on a case decoded by the surface
+    searching = settings.model_copy(update={"self_improvement_rounds": 1, "self_improvement_talent_candidates": 4,
+                                            "self_improvement_front_candidates": 4})
+    with pytest.raises(ValueError, match="front-envelope boundary"):
+        train(searching, tmp_path / "refused", boundary=BOUNDARY, seed=1)
+    assert not (tmp_path / "refused").exists()
+    from codesign_core.config import ConfigError
+
+    with pytest.raises(ConfigError, match="needs mrta.capacity_model: front_envelope"):
+        resolve_config("quick", None, {"training": {"self_improvement_front_candidates": 8}})
 
 
 def test_rounds_with_a_talent_search_leave_the_policy_on_the_team_they_found(tmp_path):

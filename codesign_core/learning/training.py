@@ -226,6 +226,10 @@ def train(
 
     if (boundary is None) == (pinned_talents is None):
         raise ValueError("give exactly one of boundary (co-design) or pinned_talents (fixed talents)")
+    if (boundary is not None and settings.self_improvement_rounds and settings.self_improvement_talent_candidates
+            and settings.self_improvement_front_candidates and not boundary.capacity_envelope):
+        raise ValueError("self_improvement_front_candidates needs a front-envelope boundary (capacity_model: "
+                         "front_envelope): the talent search flies the envelope's Pareto designs")
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)  # from the start: `codesign progress` sees a training in its warm start
