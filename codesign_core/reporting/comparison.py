@@ -26,11 +26,10 @@ from pathlib import Path
 import pandas as pd
 
 from codesign_core.evaluation.policies import LEARNED_KINDS, split_suffix
-from codesign_core.io import read_json_file, read_table
+from codesign_core.io import CorruptFileError, read_json_file, read_table, read_yaml_file
 from codesign_core.learning.ablation import NEAREST
 from codesign_core.reporting.headline import BASELINE_COLUMNS, GREEDY_COLUMNS, against_baselines, greedy_and_ceiling
 from codesign_core.reporting.report import ceiling_table
-from codesign_core.run_folder import RunFolderError, saved_config
 
 #: the solver ceiling's label in an evaluation table
 ORTOOLS = "ortools"
@@ -68,6 +67,19 @@ def _policy_folder(policy: str) -> Path:
     return path if path.suffix != ".pt" else path.parent.parent if path.parent.name == "checkpoints" else path.parent
 
 
+def _config_seed(path: Path) -> int | None:
+    """The master ``seed`` of a training folder's config.yaml, read alone: a configuration written by another
+    version of codesign, which this one may no longer accept whole, still names its seed."""
+    if not path.is_file():
+        return None
+    try:
+        data = read_yaml_file(path, "configuration")
+    except CorruptFileError:
+        return None
+    seed = data.get("seed") if isinstance(data, dict) else None
+    return seed if isinstance(seed, int) and not isinstance(seed, bool) else None
+
+
 def _training_seed(folder: Path, label: str) -> int:
     """The training seed of the policy labelled ``label`` in evaluation ``folder``: from the training folder
     ``codesign evaluate`` was given (its config.yaml's ``seed``, written by ``codesign train``, or a run's
@@ -82,12 +94,9 @@ def _training_seed(folder: Path, label: str) -> int:
         match = _SEED_FOLDER.match(training.parent.name)
         if match:
             return int(match.group(1))
-        try:
-            config = saved_config(training)
-        except RunFolderError:
-            config = None
-        if config is not None:
-            return int(config.seed)
+        seed = _config_seed(training / "config.yaml")
+        if seed is not None:
+            return seed
     raise ValueError(f"{folder}: cannot tell which training seed its policy '{label}' was trained with (its "
                      "training folder is gone or not a `codesign train` folder); give it as FOLDER@SEED")
 
