@@ -31,7 +31,10 @@ Optionally (``self_improvement_talent_candidates`` M, co-design only) a round op
 greedily on the round's instances (its current talents and M - 1 draws around them in the boundary's
 unit square) and the talent network's mean moves to the best one, which the round then flies. The
 policy chooses its own team, not nearest-feasible; over the rounds this is a (1 + lambda) evolution
-strategy on the talents, with the task policy adapting to each new team in between.
+strategy on the talents, with the task policy adapting to each new team in between. With
+``self_improvement_front_candidates`` F and a front-envelope boundary the search also flies the F Pareto
+designs nearest the team (:func:`front_candidates`), so the team may jump across a notch of the front's
+capacity staircase that the local draws cannot cross.
 
 Optionally (``self_improvement_capacity_offsets``, e.g. [-1, 0]) the round's instances split into groups that
 fly its team with other capacities (:func:`round_teams`): the allocation is cloned on a lighter, harder load
