@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from codesign_core.limits import ENCODER_BYTES_PER_TASK_PAIR, MAX_CAPACITY, MAX_CHUNK_ENCODER_BYTES
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyBounds, UAVConstants, srta_bounds
@@ -86,33 +86,32 @@ SPEED_QUANTILES_HELP = ("this case's speed band quantile levels [low, high] (0 <
                         "between the two quantile lines of the front's speed at each range")
 
 
-def _check_levels(value: tuple[float, float] | None) -> tuple[float, float] | None:
-    if value is not None and not 0.0 < value[0] < value[1] < 1.0:
+def _check_levels(value: tuple[float, float]) -> tuple[float, float]:
+    if not 0.0 < value[0] < value[1] < 1.0:
         raise ValueError(f"quantile levels must satisfy 0 < low < high < 1, got {list(value)}")
     return value
+
+
+#: a speed band's quantile levels (low, high), 0 < low < high < 1
+QuantileLevels = Annotated[tuple[float, float], AfterValidator(_check_levels)]
 
 
 class MrtaCaseConfig(_Strict):
     """Multi-robot case. ``bounds`` omitted = :data:`codesign_core.talents.uav_model.MRTA_BOUNDS`."""
 
     bounds: BoundsConfig | None = None
-    speed_quantiles: tuple[float, float] | None = Field(None, description=SPEED_QUANTILES_HELP)
+    speed_quantiles: QuantileLevels | None = Field(None, description=SPEED_QUANTILES_HELP)
     capacity_degree: int = Field(2, ge=1, le=6, description=CAPACITY_DEGREE_HELP)
     capacity_quantile: float | None = Field(None, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
     capacity_model: Literal["surface", "front_envelope"] = Field("surface", description=CAPACITY_MODEL_HELP)
     same_talents_baseline: bool = Field(False, description=SAME_TALENTS_HELP)
-
-    @field_validator("speed_quantiles")
-    @classmethod
-    def _levels(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
-        return _check_levels(value)
 
 
 class SrtaCaseConfig(_Strict):
     """Single-robot case. ``bounds`` omitted = the MRTA bounds with upper bounds x ``upper_scale``."""
 
     bounds: BoundsConfig | None = None
-    speed_quantiles: tuple[float, float] | None = Field(None, description=SPEED_QUANTILES_HELP)
+    speed_quantiles: QuantileLevels | None = Field(None, description=SPEED_QUANTILES_HELP)
     upper_scale: float = Field(3.5, ge=1.0, le=10.0, description="MRTA upper bounds x this (paper: 3-4)")
     # The single-robot front spans 2-24 packages with a steep capacity wall at short range; the paper's
     # least-squares quadratic leaves residuals above one package, so decoded capacities overshoot the
@@ -124,11 +123,6 @@ class SrtaCaseConfig(_Strict):
     training: dict[str, Any] = Field(default_factory=dict, description=(
         "settings of the training section that differ for the single robot's trainings (its n_uavs is 1 "
         "regardless), e.g. more self-improvement rounds; checked as the training section is"))
-
-    @field_validator("speed_quantiles")
-    @classmethod
-    def _levels(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
-        return _check_levels(value)
 
 
 def capacity_surface_settings(case: MrtaCaseConfig | SrtaCaseConfig) -> dict[str, Any]:
@@ -149,14 +143,10 @@ class ParetoConfig(_Strict):
 class BoundaryConfig(_Strict):
     """Boundary model: speed quantile levels (paper 0.05/0.95), band polynomial degree, check sample size."""
 
-    speed_quantiles: tuple[float, float] = (0.05, 0.95)
+    speed_quantiles: QuantileLevels = (0.05, 0.95)
     speed_degree: int = Field(2, ge=1, le=3)
     beyond_front_samples: int = Field(10_000, ge=100, le=1_000_000)
 
-    @field_validator("speed_quantiles")
-    @classmethod
-    def _levels(cls, value: tuple[float, float]) -> tuple[float, float]:
-        return _check_levels(value)
 
 
 class ExecutionConfig(_Strict):

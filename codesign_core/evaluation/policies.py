@@ -118,6 +118,12 @@ class PolicySpec:
         return self.kind in LEARNED_KINDS
 
 
+def training_folder_of(path: Path) -> Path:
+    """The training folder of a trained policy's path: the folder itself, or a checkpoint's
+    (``FOLDER/checkpoints/update_*.pt``, or a file directly in it)."""
+    return path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
+
+
 def policy_label(policy: str) -> str:
     """Table label of a policy: its name, or for a checkpoint its training folder's name.
 
@@ -128,8 +134,7 @@ def policy_label(policy: str) -> str:
     if policy in REGISTRY:
         return policy + rollout_suffix(rollouts, symmetries)
     path = Path(policy)
-    folder = path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
-    label = folder.name or str(path)
+    label = training_folder_of(path).name or str(path)
     if label in REGISTRY:
         raise ValueError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
                          f"built-in policy '{label}'; rename the training folder")

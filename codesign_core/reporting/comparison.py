@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from codesign_core.evaluation.policies import LEARNED_KINDS, split_suffix
+from codesign_core.evaluation.policies import LEARNED_KINDS, split_suffix, training_folder_of
 from codesign_core.io import CorruptFileError, read_json_file, read_table, read_yaml_file
 from codesign_core.learning.ablation import NEAREST
 from codesign_core.reporting.headline import BASELINE_COLUMNS, GREEDY_COLUMNS, against_baselines, greedy_and_ceiling
@@ -61,12 +61,6 @@ class EvaluatedPolicy:
         return "srta" if (self.rows["n_uavs"] == 1).all() else "mrta"
 
 
-def _policy_folder(policy: str) -> Path:
-    """The training folder of a policy path as ``codesign evaluate`` was given it (folder or checkpoint)."""
-    path = Path(split_suffix(policy)[0])
-    return path if path.suffix != ".pt" else path.parent.parent if path.parent.name == "checkpoints" else path.parent
-
-
 def _config_seed(path: Path) -> int | None:
     """The master ``seed`` of a training folder's config.yaml, read alone: a configuration written by another
     version of codesign, which this one may no longer accept whole, still names its seed."""
@@ -88,7 +82,7 @@ def _training_seed(folder: Path, label: str) -> int:
     policies = read_json_file(marker, "folder marker").get("arguments", {}).get("policies", []) \
         if marker.is_file() else []
     for policy in policies:
-        training = _policy_folder(str(policy))
+        training = training_folder_of(Path(split_suffix(str(policy))[0]))
         if training.name != split_suffix(label)[0]:
             continue
         match = _SEED_FOLDER.match(training.parent.name)
@@ -128,8 +122,8 @@ def read_evaluated_policy(folder: Path | str, training_seed: int | None = None) 
 def _check_same_instances(policies: list[EvaluatedPolicy]) -> None:
     """``ValueError`` unless every folder played each of its instances with the same instance digest as
     every other folder that played it, and all cover the same scales."""
-    digests = pd.concat([p.rows[[*INSTANCE_KEYS, "instance_digest"]].drop_duplicates().assign(folder=str(p.folder))
-                         for p in policies], ignore_index=True)
+    digests = pd.concat([p.rows[[*INSTANCE_KEYS, "instance_digest"]].drop_duplicates() for p in policies],
+                        ignore_index=True)
     mismatched = digests.groupby(list(INSTANCE_KEYS))["instance_digest"].nunique()
     if (mismatched > 1).any():
         raise ValueError("the folders did not play the same instances (evaluate each with the same --seed, "

@@ -433,6 +433,11 @@ def self_improvement_records(folder: Path) -> list[dict]:
     return records
 
 
+def team_text(talents) -> str:
+    """A team (range km, speed km/h, capacity) as the report writes it: ``(9.36 km, 31.3 km/h, 4)``."""
+    return f"({talents[0]:.2f} km, {talents[1]:.1f} km/h, {int(talents[2])})"
+
+
 def _self_improvement_text(records: list[dict]) -> str:
     if not records:
         return ""
@@ -443,12 +448,8 @@ def _self_improvement_text(records: list[dict]) -> str:
             f"{sum(r['wall_s'] for r in records):.0f} s.")
     if "talents" in last and "talents_before" in first:
         moved = sum(r["talents"] != r["talents_before"] for r in records)
-
-        def team(talents: list) -> str:
-            return f"({talents[0]:.2f} km, {talents[1]:.1f} km/h, {int(talents[2])})"
-
         text += (f" Its talent search ({last['talent_candidates']} candidates a round) moved the team in {moved} "
-                 f"of them, from {team(first['talents_before'])} to {team(last['talents'])}.")
+                 f"of them, from {team_text(first['talents_before'])} to {team_text(last['talents'])}.")
     return text
 
 
@@ -900,8 +901,7 @@ def teams_by_seed(rows: pd.DataFrame, policy: str) -> str:
         rows = rows.assign(training_seed=0)
     teams: dict[str, list[int]] = {}
     for seed, team in rows.groupby("training_seed", sort=True)[list(TALENT_COLUMNS)].first().iterrows():
-        text = f"({team['range_km']:.2f} km, {team['speed_kmh']:.1f} km/h, {int(team['capacity'])})"
-        teams.setdefault(text, []).append(int(seed))
+        teams.setdefault(team_text(team.to_numpy()), []).append(int(seed))
     return "; ".join(f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}: {text}"
                      for text, seeds in teams.items())
 
