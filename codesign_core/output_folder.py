@@ -59,7 +59,7 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
     # the variant folders are the names of codesign_core.learning.ablation.VARIANTS (tests/test_ablation.py checks)
     "ablate": ("default", "paper-network", "talent-logprob-every-decision", "gae-*", "reward-per-success",
                "imitation-*", "target-kl-*", "self-improvement*", "no-self-improvement", "no-warm-start",
-               "front-envelope*", "front-reach", "talent-search", "no-talent-search", "capacity-*",
+               "front-envelope*", "front-reach", "no-front-reach", "talent-search", "no-talent-search", "capacity-*",
                "no-capacity-lighter", "rounds-*", "peer-lead", "no-peer-lead", "task-density", "peer-race", "encoder-*",
                "evaluation",
                "ablations.parquet", "summary.json", "config.yaml"),

@@ -45,10 +45,17 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     # rounds (with their talent search, flown one package lighter) and the peer lead it already takes;
     # `no-warm-start`, `no-self-improvement`, `no-talent-search`, `no-capacity-lighter` and `no-peer-lead`
     # take them away
-    assert unchanged_variants(training, list(ABLATIONS)) == ["target-kl-0.02", "imitation-ortools",
-                                                             "imitation-ortools-no-kl", "self-improvement-k64-long",
-                                                             "imitation-ortools-k64-long", "talent-search",
-                                                             "capacity-lighter", "peer-lead"]
+    # the quick preset's team also takes front-reach (the envelope, the Q0.5-Q95 band, 8 Pareto candidates), so
+    # front-reach is unchanged at its band; `no-front-reach` takes it away
+    quick = resolve_config("quick")
+    band = tuple(quick.boundary_settings("mrta")["speed_quantiles"])
+    assert quick.mrta.capacity_model == "front_envelope" and band == (0.005, 0.95)
+    assert unchanged_variants(training, list(ABLATIONS), "front_envelope", band) == [
+        "target-kl-0.02", "imitation-ortools", "imitation-ortools-no-kl", "self-improvement-k64-long",
+        "imitation-ortools-k64-long", "talent-search", "capacity-lighter", "peer-lead", "front-envelope",
+        "front-envelope-rounds", "front-reach"]
+    assert "no-front-reach" in unchanged_variants({**training, "self_improvement_front_candidates": 0},
+                                                  ["no-front-reach"], "surface", (0.05, 0.95))
     assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
     # the front-envelope variant changes the boundary, not the training settings
     assert unchanged_variants(training, ["front-envelope"]) == []
@@ -416,10 +423,11 @@ def test_a_variant_with_its_own_speed_band_refits_the_runs_front_once(tmp_path, 
     path = variant_boundary(cfg, run, "mrta", "front-reach")
     refitted = TalentBoundary.load(path)
     assert refitted.speed_quantiles == (0.005, 0.95) and refitted.capacity_model == "front_envelope"
-    envelope = TalentBoundary.load(variant_boundary(cfg, run, "mrta", "front-envelope"))
-    assert envelope.speed_quantiles == (0.05, 0.95)
+    # the quick preset's team takes that band; no-front-reach fits the paper's band and the floored surface
+    surface = TalentBoundary.load(variant_boundary(cfg, run, "mrta", "no-front-reach"))
+    assert surface.speed_quantiles == (0.05, 0.95) and surface.capacity_model == "surface"
     # the wider band starts below the Q05 line at every range, so more of the front's slow designs decode
     r = paper_budget_fronts["mrta"]["range_km"].to_numpy()
-    assert (refitted.speed_band(r)[0] < envelope.speed_band(r)[0]).all()
+    assert (refitted.speed_band(r)[0] < surface.speed_band(r)[0]).all()
     mtime = Path(path).stat().st_mtime_ns
     assert variant_boundary(cfg, run, "mrta", "front-reach") == path and Path(path).stat().st_mtime_ns == mtime

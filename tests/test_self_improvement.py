@@ -352,8 +352,13 @@ def test_front_candidates_are_pareto_designs_the_envelope_decodes_exactly_and_th
     assert not (tmp_path / "refused").exists()
     from codesign_core.config import ConfigError
 
+    # the quick preset's team searches them on its envelope; on the floored surface it is refused, and so is the
+    # single robot (decoded by the surface) asking for them
+    assert resolve_config("quick").case_training("mrta").self_improvement_front_candidates == 8
     with pytest.raises(ConfigError, match="needs mrta.capacity_model: front_envelope"):
-        resolve_config("quick", None, {"training": {"self_improvement_front_candidates": 8}})
+        resolve_config("quick", None, {"mrta": {"capacity_model": "surface"}})
+    with pytest.raises(ConfigError, match="srta.training.self_improvement_front_candidates needs srta.capacity_model"):
+        resolve_config("quick", None, {"srta": {"training": {"self_improvement_front_candidates": 8}}})
 
 
 def test_rounds_with_a_talent_search_leave_the_policy_on_the_team_they_found(tmp_path):

@@ -210,6 +210,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "flying the 8 Pareto designs nearest the team: the co-design may fly the slow long-range designs a run "
             "picks as baselines (for a run whose rounds search the talents)", continues=DEFAULT,
             capacity_model="front_envelope", speed_quantiles=(0.005, 0.95)),
+    Variant("no-front-reach", {"self_improvement_front_candidates": 0},
+            "the default's PPO, then its self-improvement rounds against the floored surface's Q05-Q95 band, the "
+            "talent search flying only the teams around its own (for a run that takes front-reach, as the quick "
+            "preset's team does)", continues=DEFAULT, capacity_model="surface", speed_quantiles=(0.05, 0.95)),
 )}
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)

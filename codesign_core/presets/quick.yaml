@@ -10,6 +10,13 @@
 # Every learned policy warm-starts from a teacher before PPO and self-improves after it (docs/training.md); the
 # co-designs' rounds also search their talents, and the team's rounds fly one package lighter than it carries.
 seed: 0
+mrta:
+  # the team's boundary decodes capacity from the front's envelope (the most packages of a Pareto design with no
+  # less range and speed) and its speed band spans the Q0.5-Q95 lines, so the slow long-range Pareto designs a run
+  # picks as baselines, such as (9.54 km, 30.6 km/h, 4), are in the co-design's reach (docs/pareto.md, "The speed
+  # band's lower edge"; docs/ablations.md, `front-reach`)
+  capacity_model: front_envelope
+  speed_quantiles: [0.005, 0.95]
 pareto:
   runs: 6
   pop_size: 120
@@ -56,6 +63,10 @@ training:
   # the co-design's rounds also search its talents: each round it flies 16 teams around its own greedily on the
   # round's instances and keeps the best (docs/ablations.md, `talent-search`; the baselines keep theirs)
   self_improvement_talent_candidates: 16
+  # ... and also flies the 8 Pareto designs nearest its team (docs/ablations.md, `front-reach`: after the same
+  # PPO, +0.0071 [+0.0051, +0.0091] over the rounds without them on the Q05 surface band, P(better) 0.81, 3 seeds;
+  # every seed moved to (9.54, 30.6, 4))
+  self_improvement_front_candidates: 8
   # the rounds fly every instance one package lighter than the team carries (talent search and evaluation stay
   # on the team itself): the policy clones its best rollouts under a tighter load (docs/ablations.md,
   # `capacity-lighter`: the co-design +0.004 [+0.002, +0.006] over three seeds, the 3-package baseline -0.002
@@ -78,3 +89,4 @@ srta:
     self_improvement_rounds: 24
     peer_arrival_feature: false  # a single robot races no peer
     self_improvement_capacity_offsets: [0]  # its rounds fly its own load (lighter was measured on the team only)
+    self_improvement_front_candidates: 0  # its boundary is the floored quartic surface (no envelope)
