@@ -423,7 +423,8 @@ def test_a_variant_with_its_own_speed_band_refits_the_runs_front_once(tmp_path, 
     path = variant_boundary(cfg, run, "mrta", "front-reach")
     refitted = TalentBoundary.load(path)
     assert refitted.speed_quantiles == (0.005, 0.95) and refitted.capacity_model == "front_envelope"
-    # the quick preset's team takes that band; no-front-reach fits the paper's band and the floored surface
+    # no-front-reach fits the paper's band and the floored surface (those of the quick preset's team before it
+    # took front-reach)
     surface = TalentBoundary.load(variant_boundary(cfg, run, "mrta", "no-front-reach"))
     assert surface.speed_quantiles == (0.05, 0.95) and surface.capacity_model == "surface"
     # the wider band starts below the Q05 line at every range, so more of the front's slow designs decode

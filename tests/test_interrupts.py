@@ -69,7 +69,11 @@ def _checkpoints(folder: Path) -> list[Path]:
 TRAIN = ["train", "--preset", "smoke", "--talents", "fixed:9,30,3", "--total-decisions", "8192"]
 
 
-@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["sigint", "sigterm"])
+# the default suite keeps Ctrl-C (SIGTERM to a command has default tests of its own below: during an OR-Tools search
+# and to a process pool); `make test-slow` runs SIGTERM here too
+@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130),
+                                          pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow)],
+                         ids=["sigint", "sigterm"])
 def test_interrupted_first_training_keeps_its_checkpoints_stops_its_children_and_resumes(tmp_path, signum, code):
     out = tmp_path / "train"  # a new folder: the command creates it
     process, tag = _start([*TRAIN, "--out", str(out)], tmp_path, "first.log")
