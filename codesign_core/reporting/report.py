@@ -593,9 +593,14 @@ def _front_summary(front: pd.DataFrame, boundary: TalentBoundary) -> str:
     spans = (f"range {front['range_km'].min():.1f}-{front['range_km'].max():.1f} km, speed "
              f"{front['speed_kmh'].min():.1f}-{front['speed_kmh'].max():.1f} km/h, "
              f"{front['capacity'].min():.0f}-{front['capacity'].max():.0f} packages")
-    text = (f"{len(front)} Pareto designs ({spans}); capacity surface of degree {boundary.capacity_degree}"
+    low, high = boundary.speed_quantiles
+    text = (f"{len(front)} Pareto designs ({spans}); speed band between the Q{100 * low:g} and Q{100 * high:g} "
+            f"lines; capacity surface of degree {boundary.capacity_degree}"
             f"{'' if boundary.capacity_quantile is None else f' fitted to the {boundary.capacity_quantile:g} quantile'}"
             f", R² {boundary.capacity_r2:.3f}")
+    if boundary.capacity_model == "front_envelope":
+        text += (f"; decoded capacity from the front's envelope instead (the most packages of a Pareto design with no "
+                 f"less range and speed, {len(boundary.capacity_envelope)} corners)")
     if np.isfinite(boundary.beyond_front_fraction):
         deep = dict(zip(BEYOND_DEPTHS, boundary.beyond_front_deep))
         text += (f"; of {boundary.beyond_front_samples:,} decoded talents, "
@@ -816,9 +821,11 @@ def _landscape_markdown(run: RunResults, case: str, figures: dict[str, Path]) ->
     grid = landscape_over_scales(landscape)
     best = grid.loc[grid["completion"].idxmax()]
     points, episodes = math.isqrt(len(grid)), int(landscape["episodes"].max())
+    envelope = run.boundaries[case].capacity_model == "front_envelope"
+    decoder = "front's envelope" if envelope else "capacity surface"
     lines = ["### Talent landscape", "",
              (f"Nearest-feasible flies each point of a {points} x {points} grid of the talent boundary (y in "
-              f"[0, 1]², range then speed within its band; the capacity follows from the surface) on the "
+              f"[0, 1]², range then speed within its band; the capacity follows from the {decoder}) on the "
               f"evaluation's instances ({episodes} per scale), averaged over the scales. The best grid point, "
               f"({best['range_km']:.2f} km, {best['speed_kmh']:.1f} km/h, {int(best['capacity'])} packages), "
               f"completes {best['completion']:.3f}; the median point {grid['completion'].median():.3f}. Each "
