@@ -8,7 +8,8 @@
 # the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
 # The co-design also plays as a planner (best of 64 rollouts), and at three scales up to 20x the training one.
 # Every learned policy warm-starts from a teacher before PPO and self-improves after it (docs/training.md); the
-# co-designs' rounds also search their talents, and the team's rounds fly one package lighter than it carries.
+# co-designs' rounds also search their talents (the team's among the Pareto designs nearest it too), and the
+# team's rounds fly one package lighter than it carries.
 seed: 0
 mrta:
   # the team's boundary decodes capacity from the front's envelope (the most packages of a Pareto design with no
