@@ -80,10 +80,13 @@ def test_ui_listens_on_loopback_only(prefect_server):
             assert sock.connect_ex((address, port)) != 0, f"the UI answers on {address}"
 
 
-def test_serve_registers_deployments_and_a_triggered_smoke_run_completes(prefect_server, tmp_path):
+@pytest.fixture(scope="module")
+def served(prefect_server, tmp_path_factory):
+    """`codesign serve` against the module's server; yields (api_url, {deployment name: deployment}, runs root,
+    the serve process, its log) once its three deployments are registered."""
     api, env = prefect_server
-    runs = tmp_path / "runs"
-    log = tmp_path / "serve.log"
+    folder = tmp_path_factory.mktemp("serve")
+    runs, log = folder / "runs", folder / "serve.log"
     with log.open("w") as sink:
         proc = subprocess.Popen([sys.executable, "-m", "flows.cli", "serve", "--runs-root", str(runs)], cwd=ROOT,
                                 env=env, stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
@@ -93,31 +96,43 @@ def test_serve_registers_deployments_and_a_triggered_smoke_run_completes(prefect
             return {d["name"]: d for d in response.json()} if response.status_code == 200 else None
 
         found = _wait(lambda: (d := deployments()) and len(d) == 3 and d, 120, "the deployments", proc, log)
-        assert set(found) == {"smoke-on-demand", "quick-on-demand", "paper-weekly"}
-        schedules = found["paper-weekly"]["schedules"]
-        assert [s["schedule"]["cron"] for s in schedules] == ["0 2 * * 0"]
-        assert not found["quick-on-demand"]["schedules"]
-
-        # in-process executors and the team alone: this test is about scheduling (Ray, the single robot and
-        # the whole smoke DAG have tests of their own), and it is faster
-        threads = tmp_path / "threads.yaml"
-        threads.write_text("cases: [mrta]\nevaluation: {executor: threads}\ntraining: {executor: threads}\n")
-        def create_run():  # a loaded server answers 503 for a while: a transient refusal, so ask again
-            response = httpx.post(f"{api}/deployments/{found['smoke-on-demand']['id']}/create_flow_run",
-                                  json={"parameters": {"config_file": str(threads)}}, timeout=10)
-            return None if response.status_code == 503 else response
-
-        run = _wait(create_run, 60, "the flow run to be created", proc, log)
-        assert run.status_code == 201, run.text
-        run_id = run.json()["id"]
-
-        def final_state():
-            state = httpx.get(f"{api}/flow_runs/{run_id}", timeout=10).json()["state"]["type"]
-            return state if state in ("COMPLETED", "FAILED", "CRASHED", "CANCELLED") else None
-
-        assert _wait(final_state, 540, "the smoke flow run", proc, log) == "COMPLETED", log.read_text()[-4000:]
+        yield api, found, runs, proc, log
     finally:
         stop_group(proc, signal.SIGINT, grace_s=20)
+
+
+def test_serve_registers_the_reproductions_deployments_with_their_schedules(served):
+    _, found, _, _, _ = served
+    assert set(found) == {"smoke-on-demand", "quick-on-demand", "paper-weekly"}
+    schedules = found["paper-weekly"]["schedules"]
+    assert [s["schedule"]["cron"] for s in schedules] == ["0 2 * * 0"]
+    assert not found["quick-on-demand"]["schedules"]
+
+
+# a whole smoke reproduction through the scheduler (60-90 s): `make test-slow`; the default suite runs the same
+# flow through the CLI (tests/test_flows.py) and the deployments' registration above
+@pytest.mark.slow
+def test_a_triggered_smoke_deployment_runs_to_completion(served, tmp_path):
+    api, found, runs, proc, log = served
+    # in-process executors and the team alone: this test is about scheduling (Ray, the single robot and
+    # the whole smoke DAG have tests of their own), and it is faster
+    threads = tmp_path / "threads.yaml"
+    threads.write_text("cases: [mrta]\nevaluation: {executor: threads}\ntraining: {executor: threads}\n")
+
+    def create_run():  # a loaded server answers 503 for a while: a transient refusal, so ask again
+        response = httpx.post(f"{api}/deployments/{found['smoke-on-demand']['id']}/create_flow_run",
+                              json={"parameters": {"config_file": str(threads)}}, timeout=10)
+        return None if response.status_code == 503 else response
+
+    run = _wait(create_run, 60, "the flow run to be created", proc, log)
+    assert run.status_code == 201, run.text
+    run_id = run.json()["id"]
+
+    def final_state():
+        state = httpx.get(f"{api}/flow_runs/{run_id}", timeout=10).json()["state"]["type"]
+        return state if state in ("COMPLETED", "FAILED", "CRASHED", "CANCELLED") else None
+
+    assert _wait(final_state, 540, "the smoke flow run", proc, log) == "COMPLETED", log.read_text()[-4000:]
     out = runs / "smoke-on-demand"
     for name in ("config.yaml", "evaluation.parquet", "morphology.parquet", "costs.parquet", "report.md",
                  "report.html", "mrta/pareto.parquet", "mrta/boundary.json", "figures/completion_mrta.png"):

@@ -8,6 +8,7 @@ every file is recomputed.
 from __future__ import annotations
 
 import pandas as pd
+import pytest
 import torch
 
 from codesign_core.config import resolve_config
@@ -26,26 +27,37 @@ def _recompute(tmp_path, name: str, argv: list[str]):
     return out
 
 
-def test_pareto_and_boundary_files_are_identical_across_runs_and_executors(prefect_api, tmp_path):
-    argv = ["pareto", "--preset", "smoke", "--seed", "11", "--workers", "2"]
-    runs = {name: _recompute(tmp_path, name, [*argv, "--executor", executor])
-            for name, executor in [("threads", "threads"), ("threads-again", "threads"), ("processes", "processes"),
-                                   ("ray", "ray")]}
-    for name, out in runs.items():
-        for file in ("pareto.parquet", "boundary.json"):
-            assert (out / file).read_bytes() == (runs["threads"] / file).read_bytes(), (name, file)
-
-
-def test_evaluation_file_is_identical_across_runs_and_executors(prefect_api, tmp_path):
-    argv = ["evaluate", "--preset", "smoke", "--policy", "nearest", "--policy", "feas-rnd", "--policy", "ortools",
+PARETO = ["pareto", "--preset", "smoke", "--seed", "11", "--workers", "2"]
+EVALUATE = ["evaluate", "--preset", "smoke", "--policy", "nearest", "--policy", "feas-rnd", "--policy", "ortools",
             "--talents", "fixed:9.4,33,3", "--scales", "20x2,30x3", "--episodes", "4", "--seed", "2"]
+
+# the default suite compares in-process runs and a process pool; Ray (a cluster start, 10-20 s each) is compared
+# in `make test-slow`, and a smoke reproduction on Ray runs in the default suite (tests/test_flows.py)
+ON_RAY = pytest.param(("ray",), marks=pytest.mark.slow, id="ray")
+
+
+def _identical_across_executors(tmp_path, argv: list[str], executors: tuple[str, ...], files: tuple[str, ...]):
+    """Recompute ``argv`` on threads twice and then on each of ``executors``; every file is byte-identical."""
     runs = {name: _recompute(tmp_path, name, [*argv, "--executor", executor])
-            for name, executor in [("threads", "threads"), ("threads-again", "threads"), ("ray", "ray")]}
-    reference = (runs["threads"] / "evaluation.parquet").read_bytes()
+            for name, executor in [("threads", "threads"), ("threads-again", "threads"),
+                                   *((e, e) for e in executors)]}
     for name, out in runs.items():
-        assert (out / "evaluation.parquet").read_bytes() == reference, name
+        for file in files:
+            assert (out / file).read_bytes() == (runs["threads"] / file).read_bytes(), (name, file)
+    return runs
+
+
+@pytest.mark.parametrize("executors", [pytest.param(("processes",), id="processes"), ON_RAY])
+def test_pareto_and_boundary_files_are_identical_across_runs_and_executors(prefect_api, tmp_path, executors):
+    _identical_across_executors(tmp_path, PARETO, executors, ("pareto.parquet", "boundary.json"))
+
+
+@pytest.mark.parametrize("executors", [pytest.param(("processes",), id="processes"), ON_RAY])
+def test_evaluation_file_is_identical_across_runs_and_executors(prefect_api, tmp_path, executors):
+    runs = _identical_across_executors(tmp_path, EVALUATE, executors, ("evaluation.parquet",))
+    for out in runs.values():
         assert (out / "completion_20x2.png").is_file() and (out / "evaluation_timing.parquet").is_file()
-    table = read_table(runs["ray"] / "evaluation.parquet", "evaluation")
+    table = read_table(runs["threads"] / "evaluation.parquet", "evaluation")
     assert not table["planner_time_capped"].any(), "a capped OR-Tools search would be machine-dependent"
     assert table["policy"].tolist()[:12] == ["nearest"] * 4 + ["feas-rnd"] * 4 + ["ortools"] * 4
 

@@ -53,10 +53,8 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
 
     out = tmp_path / "run"
     control = _control_config(tmp_path)
-    single = _check_a_run_of_one_case(out, capsys, control)  # the single robot alone first; the run below adds the team
     assert main(["run", "--preset", "smoke", "--out", str(out), "--config", str(control)]) == 0
     printed = capsys.readouterr().out  # the report's headline, in the console too
-    assert {p: p.stat().st_mtime_ns for p in (out / "srta").rglob("checkpoints/*.pt")} == single  # not retrained
     assert "MRTA co-design minus nearest-feasible on its talents: 50/5" in printed
     assert printed.count("co-design minus baseline-") == 4 and "P(co-design better)" in printed
     from codesign_core.reporting.report import headline_lines, read_headline  # printed from the stored headline
@@ -127,6 +125,19 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypatch)
     _check_report_rebuilds_from_tables(out)
     _check_other_configuration_is_refused(out, tmp_path, capsys, control)
+
+
+# the default suite runs both cases at once (above); `make test-slow` also grows a folder from one case to both
+@pytest.mark.slow
+def test_a_run_of_one_case_then_of_both_keeps_the_first_cases_trainings(prefect_api, tmp_path, capsys):
+    out = tmp_path / "run"
+    control = _control_config(tmp_path)
+    single = _check_a_run_of_one_case(out, capsys, control)
+    assert main(["run", "--preset", "smoke", "--out", str(out), "--config", str(control)]) == 0
+    assert {p: p.stat().st_mtime_ns for p in (out / "srta").rglob("checkpoints/*.pt")} == single  # not retrained
+    assert set(read_table(out / "evaluation.parquet", "evaluation")["case"]) == {"mrta", "srta"}
+    assert main(["progress", str(out)]) == 0
+    assert "6 of 6 trainings finished" in capsys.readouterr().out
 
 
 def _control_config(tmp_path):
