@@ -50,11 +50,11 @@ MARKER_VERSION = 1
 #: what each command writes into its folder (``fnmatch`` patterns of top-level entries)
 OUTPUTS: dict[str, tuple[str, ...]] = {
     "run": (*RUN_OUTPUTS, f"{TASK_RESULTS}-refused", "nested", "ablations", "ablations-*"),
-    "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", "config.yaml"),
+    "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", ".pareto.outputs.json", "config.yaml"),
     "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
               IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, "kept_rollouts", "config.yaml"),
     "evaluate": ("evaluation.parquet", "evaluation_timing.parquet", "evaluation_summary.parquet",
-                 "completion_*.png", "config.yaml"),
+                 "completion_*.png", ".evaluation.outputs.json", "config.yaml"),
     "nested": ("candidate-*", "evaluation", "nested.parquet", "summary.json", "config.yaml"),
     # the variant folders are the names of codesign_core.learning.ablation.VARIANTS (tests/test_ablation.py checks)
     "ablate": ("default", "paper-network", "talent-logprob-every-decision", "gae-*", "reward-per-success",

@@ -15,6 +15,7 @@ from codesign_core.io import write_table
 from codesign_core.reporting.figures import plot_completion_boxes
 from codesign_core.vocabulary import Scale
 from tasks.results import CACHED, cached_without
+from tasks.unchanged_outputs import outputs_are_current, outputs_key, record_outputs
 
 
 @task(name="evaluate-chunk", retries=2, **cached_without("policy"))
@@ -66,12 +67,16 @@ def write_evaluation_outputs(table: pd.DataFrame, out_dir: str) -> dict[str, str
     out = Path(out_dir)
     paths = {"evaluation": out / "evaluation.parquet", "timing": out / "evaluation_timing.parquet",
              "summary": out / "evaluation_summary.parquet"}
-    write_table(table[list(TIMING_COLUMNS)], paths["timing"], table="evaluation_timing")
-    table = table[list(EVALUATION_COLUMNS)]
-    write_table(table, paths["evaluation"], table="evaluation")
-    write_table(summarize(table), paths["summary"], table="evaluation_summary")
-    for (n_tasks, n_uavs), group in table.groupby(["n_tasks", "n_uavs"], sort=True):
-        label = f"{n_tasks}x{n_uavs}"
-        paths[f"figure_{label}"] = out / f"completion_{label}.png"
-        plot_completion_boxes(group, paths[f"figure_{label}"], f"{n_tasks} tasks, {n_uavs} UAVs")
+    scales = table[["n_tasks", "n_uavs"]].drop_duplicates().sort_values(["n_tasks", "n_uavs"])
+    for n_tasks, n_uavs in scales.itertuples(index=False):
+        paths[f"figure_{n_tasks}x{n_uavs}"] = out / f"completion_{n_tasks}x{n_uavs}.png"
+    key = outputs_key(table)
+    if not outputs_are_current(out, "evaluation", key):  # a rerun of a finished evaluation does not redraw it
+        write_table(table[list(TIMING_COLUMNS)], paths["timing"], table="evaluation_timing")
+        results = table[list(EVALUATION_COLUMNS)]
+        write_table(results, paths["evaluation"], table="evaluation")
+        write_table(summarize(results), paths["summary"], table="evaluation_summary")
+        for (n_tasks, n_uavs), group in results.groupby(["n_tasks", "n_uavs"], sort=True):
+            plot_completion_boxes(group, paths[f"figure_{n_tasks}x{n_uavs}"], f"{n_tasks} tasks, {n_uavs} UAVs")
+        record_outputs(out, "evaluation", key, paths.values())
     return {key: str(path) for key, path in paths.items()}

@@ -20,6 +20,7 @@ from codesign_core.talents.boundary import TalentBoundary, fit_boundary
 from codesign_core.talents.pareto import merge_fronts, run_nsga2
 from codesign_core.talents.uav_model import MorphologyBounds, UAVConstants
 from tasks.results import CACHED
+from tasks.unchanged_outputs import outputs_are_current, outputs_key, record_outputs
 
 
 @task(name="nsga2-run", retries=1, **CACHED)
@@ -71,7 +72,10 @@ def write_pareto_outputs(pareto: pd.DataFrame, boundary: dict, out_dir: str, cas
         "boundary": out / "boundary.json",
         "figure": out / "pareto_front.png",
     }
-    write_table(pareto, paths["pareto"], table="pareto")
-    fitted.save(paths["boundary"])
-    plot_talent_front(pareto, fitted, paths["figure"], title=f"Talent Pareto front ({case.upper()})")
+    key = outputs_key(pareto, boundary, case)
+    if not outputs_are_current(out, "pareto", key):  # a rerun of a finished stage does not redraw it
+        write_table(pareto, paths["pareto"], table="pareto")
+        fitted.save(paths["boundary"])
+        plot_talent_front(pareto, fitted, paths["figure"], title=f"Talent Pareto front ({case.upper()})")
+        record_outputs(out, "pareto", key, paths.values())
     return {key: str(path) for key, path in paths.items()}

@@ -9,6 +9,7 @@ from prefect.artifacts import create_markdown_artifact, create_table_artifact
 from prefect.cache_policies import NO_CACHE
 
 from codesign_core.reporting.report import completion_table, cost_table, load_run, write_report
+from tasks.unchanged_outputs import outputs_are_current, outputs_key, record_outputs
 
 #: Prefect artifact keys (lowercase letters, digits and dashes only)
 REPORT_ARTIFACT = "codesign-report"
@@ -18,9 +19,15 @@ REPORT_ARTIFACT = "codesign-report"
 def render_case_episode(policy_dir: str, scale: str, seed: int, frames: int, out: str) -> str:
     """The report's animation of one case: the trained policy of ``policy_dir`` and nearest-feasible
     flying its talents, side by side on the first evaluation instance of ``seed`` at ``scale``."""
+    from codesign_core.learning.checkpoint import latest_checkpoint
     from codesign_core.reporting.render import render_side_by_side
 
-    return str(render_side_by_side(policy_dir, "nearest", None, scale, seed, out, n_frames=frames))
+    gif = Path(out)
+    key = outputs_key(latest_checkpoint(Path(policy_dir)), scale, seed, frames, gif.name)
+    if not outputs_are_current(gif.parent, gif.stem, key):  # a rerun of a finished run does not redraw it
+        render_side_by_side(policy_dir, "nearest", None, scale, seed, out, n_frames=frames)
+        record_outputs(gif.parent, gif.stem, key, [gif])
+    return str(gif)
 
 
 @task(name="build-report", cache_policy=NO_CACHE)

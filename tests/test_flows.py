@@ -228,7 +228,10 @@ def _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypa
     checkpoints = {p.relative_to(moved): p.stat().st_mtime_ns for p in moved.rglob("checkpoints/*.pt")}
     for target in ("tasks.pareto.run_nsga2", "tasks.evaluate.evaluate_chunk", "tasks.reproduce.finalize_morphology",
                    "codesign_core.evaluation.landscape.evaluate_chunk",
-                   "stable_baselines3.PPO.train", "stable_baselines3.PPO.collect_rollouts"):
+                   "stable_baselines3.PPO.train", "stable_baselines3.PPO.collect_rollouts",
+                   # nor are its figures, tables and animations drawn again (tasks/unchanged_outputs.py)
+                   "tasks.pareto.plot_talent_front", "tasks.evaluate.plot_completion_boxes",
+                   "codesign_core.reporting.render.render_side_by_side"):
         _forbid(monkeypatch, target)
     in_process = tmp_path / "threads.yaml"  # where work runs may change between the runs; results may not
     in_process.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n"
