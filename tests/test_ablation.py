@@ -51,9 +51,14 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     band = tuple(quick.boundary_settings("mrta")["speed_quantiles"])
     assert quick.mrta.capacity_model == "front_envelope" and band == (0.005, 0.95)
     assert unchanged_variants(training, list(ABLATIONS), "front_envelope", band) == [
-        "target-kl-0.02", "imitation-ortools", "imitation-ortools-no-kl", "self-improvement-k64-long",
-        "imitation-ortools-k64-long", "talent-search", "capacity-lighter", "peer-lead", "front-envelope",
-        "front-envelope-rounds", "front-reach"]
+        "target-kl-0.02", "imitation-ortools", "imitation-ortools-no-kl", "talent-search", "capacity-lighter",
+        "rounds-32x128", "peer-lead", "front-envelope", "front-envelope-rounds", "front-reach"]
+    # the quick team's rounds are 32 of 128 (the variants of 16 rounds of 256 now differ from it)
+    assert (quick.case_training("mrta").self_improvement_rounds, quick.case_training("mrta").self_improvement_instances,
+            quick.case_training("srta").self_improvement_instances) == (32, 128, 256)
+    sixteen = {**training, "self_improvement_rounds": 16, "self_improvement_instances": 256}
+    assert {"rounds-16x256", "self-improvement-k64-long", "imitation-ortools-k64-long"} <= set(
+        unchanged_variants(sixteen, list(ABLATIONS), "front_envelope", band))
     assert "no-front-reach" in unchanged_variants({**training, "self_improvement_front_candidates": 0},
                                                   ["no-front-reach"], "surface", (0.05, 0.95))
     assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]

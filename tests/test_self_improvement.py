@@ -191,13 +191,13 @@ def test_the_report_says_when_the_policies_self_improved():
     from codesign_core.reporting.report import _network_statement
 
     quick = resolve_config("quick").training.model_dump(mode="json")
-    assert "self-improved for 16 rounds, cloning its best of 64" in _network_statement(quick)
+    assert "self-improved for 32 rounds, cloning its best of 64" in _network_statement(quick)
     assert "self-improved" not in _network_statement({**quick, "self_improvement_rounds": 0})
     # the quick preset's team flies its rounds one package lighter; rounds on the team itself say nothing of it
     assert "instances per round, flown by its team with 1 package less (not" in _network_statement(quick)
     assert "package" not in _network_statement({**quick, "self_improvement_capacity_offsets": [0]})
     mixed = _network_statement({**quick, "self_improvement_capacity_offsets": [-1, 0]})
-    assert "256 training instances per round, split evenly over its team with 1 package less and its own team" in mixed
+    assert "128 training instances per round, split evenly over its team with 1 package less and its own team" in mixed
     lighter = _network_statement({**quick, "self_improvement_capacity_offsets": [-2]})
     assert "instances per round, flown by its team with 2 packages less (not" in lighter
 

@@ -181,7 +181,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("rounds-32x128", {"self_improvement_rounds": 32, "self_improvement_instances": 128},
             "the default's PPO, then 32 self-improvement rounds of 128 instances: the rollouts of 16 rounds of 256, "
             "the policy refreshed twice as often, each talent search on half the instances (for a run whose preset "
-            "self-improves)", continues=DEFAULT),
+            "self-improves; the quick preset's team takes it)", continues=DEFAULT),
+    Variant("rounds-16x256", {"self_improvement_rounds": 16, "self_improvement_instances": 256},
+            "the default's PPO, then 16 self-improvement rounds of 256 instances, as the quick preset's team played "
+            "them before it took rounds-32x128 (for a run whose preset self-improves)", continues=DEFAULT),
     Variant("peer-lead", {"peer_arrival_feature": True},
             "the network with a fourth pointer feature: per task, the deciding UAV's lead over the first "
             "competing peer to get there (trained from scratch with the run's settings)"),

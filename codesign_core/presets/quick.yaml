@@ -48,18 +48,20 @@ training:
   n_epochs: 10
   learning_rate: 0.0003
   # before PPO, a warm start cloning OR-Tools' plans (32,768 decisions, 50 solutions per instance, 12
-  # epochs) and PPO with the KL early stop; after PPO, 16 rounds of cloning the policy's own best of 64
-  # sampled rollouts on 256 training instances. Together the lever measured to lift the learned allocation
-  # furthest past nearest-feasible (docs/ablations.md, `imitation-ortools-k64-long`: +0.031 [+0.028, +0.034]
-  # on its own team, +0.023 at 50/5; the teacher's plans took 349-849 s a training, a round 33 s on one
-  # idle core)
+  # epochs) and PPO with the KL early stop; after PPO, rounds of cloning the policy's own best of 64
+  # sampled rollouts. Together the lever measured to lift the learned allocation furthest past nearest-feasible
+  # (docs/ablations.md, `imitation-ortools-k64-long`: +0.031 [+0.028, +0.034] on its own team, +0.023 at 50/5;
+  # the teacher's plans took 349-849 s a training). The team plays 32 rounds of 128 training instances: the
+  # rollouts of 16 rounds of 256 (the same cost, 60-70 s a round beside two trainings), the policy refreshed
+  # twice as often (docs/ablations.md, `rounds-32x128`, session 20: +0.0225 [+0.0167, +0.0281] over
+  # nearest-feasible at 50/5 from scratch, 2 seeds; 16 rounds of 256 gave +0.019)
   imitation_decisions: 32768
   imitation_epochs: 12
   imitation_teacher: ortools
   imitation_ortools_solutions: 50
   target_kl: 0.02
-  self_improvement_rounds: 16
-  self_improvement_instances: 256
+  self_improvement_rounds: 32
+  self_improvement_instances: 128
   self_improvement_rollouts: 64
   # the co-design's rounds also search its talents: each round it flies 16 teams around its own greedily on the
   # round's instances and keeps the best (docs/ablations.md, `talent-search`; the baselines keep theirs)
@@ -88,6 +90,7 @@ srta:
     imitation_teacher: nearest
     target_kl: null
     self_improvement_rounds: 24
+    self_improvement_instances: 256  # its rounds as measured (the team's 32 of 128 were measured on the team only)
     peer_arrival_feature: false  # a single robot races no peer
     self_improvement_capacity_offsets: [0]  # its rounds fly its own load (lighter was measured on the team only)
     self_improvement_front_candidates: 0  # its boundary is the floored quartic surface (no envelope)
