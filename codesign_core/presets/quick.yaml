@@ -52,9 +52,9 @@ training:
   # sampled rollouts. Together the lever measured to lift the learned allocation furthest past nearest-feasible
   # (docs/ablations.md, `imitation-ortools-k64-long`: +0.031 [+0.028, +0.034] on its own team, +0.023 at 50/5;
   # the teacher's plans took 349-849 s a training). The team plays 32 rounds of 128 training instances: the
-  # rollouts of 16 rounds of 256 (the same cost, 60-70 s a round beside two trainings), the policy refreshed
-  # twice as often (docs/ablations.md, `rounds-32x128`, session 20: +0.0225 [+0.0167, +0.0281] over
-  # nearest-feasible at 50/5 from scratch, 2 seeds; 16 rounds of 256 gave +0.019)
+  # rollouts of 16 rounds of 256 (the same cost, 46-106 s a round beside one to three other trainings), the
+  # policy refreshed twice as often (docs/ablations.md, `rounds-32x128`, session 20: +0.0221 [+0.0164, +0.0277]
+  # over nearest-feasible at 50/5 from scratch, 3 seeds, each above +0.02; 16 rounds of 256 gave +0.019)
   imitation_decisions: 32768
   imitation_epochs: 12
   imitation_teacher: ortools
