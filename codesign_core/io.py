@@ -12,6 +12,7 @@ checkpoints of at most :data:`~codesign_core.limits.MAX_CHECKPOINT_BYTES` (1 GiB
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import stat
@@ -54,6 +55,11 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def file_digest(path: Path) -> str:
+    """The SHA-256 of a file's bytes, in hex (identifies an input file or a written output)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -16,7 +16,7 @@ from typing import Annotated
 import typer
 
 from codesign_core.config import ConfigError, resolve_config
-from codesign_core.io import CorruptFileError
+from codesign_core.io import CorruptFileError, file_digest
 from codesign_core.learning.ablation import ABLATIONS
 from flows import cli_options as opt
 from flows import cli_watch
@@ -182,7 +182,7 @@ def train(
     cfg = inputs.check_devices(resolve_config(preset.value, config, {
         "seed": seed, "training": {"total_decisions": total_decisions, "device": opt.choice(device)}}))
     rollouts = inputs.rollout_spec(rollout, rollout_workers, ray_address, cfg.training.n_envs)
-    identity = {"talents": pinned, "boundary": runner.file_digest(boundary) if boundary is not None else None}
+    identity = {"talents": pinned, "boundary": file_digest(boundary) if boundary is not None else None}
     runner.run_in_folder(cfg, out, "train", runner.training_flow(cfg, out, boundary, pinned, rollouts),
                          arguments=identity, force=force, ray_address=ray_address,
                          check=lambda: runner.check_resumable_training(out, cfg, pinned))

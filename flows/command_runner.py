@@ -97,13 +97,6 @@ def finished_run_config(run_dir: Path, total_decisions: int | None) -> tuple[Run
         raise ConfigError(format_validation_error(exc)) from None
 
 
-def file_digest(path: Path) -> str:
-    """The SHA-256 of a file's bytes, in hex (identifies an input file, e.g. ``train --boundary``)."""
-    import hashlib
-
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def check_resumable_training(out: Path, cfg: RunConfig, pinned: list[float] | None) -> None:
     """Refuse (:class:`UsageError`) to resume a training folder whose checkpoint is of another kind, talents
     or network (:func:`codesign_core.learning.checkpoint.check_resumable`); a corrupt checkpoint stops here too."""

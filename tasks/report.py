@@ -19,11 +19,11 @@ REPORT_ARTIFACT = "codesign-report"
 def render_case_episode(policy_dir: str, scale: str, seed: int, frames: int, out: str) -> str:
     """The report's animation of one case: the trained policy of ``policy_dir`` and nearest-feasible
     flying its talents, side by side on the first evaluation instance of ``seed`` at ``scale``."""
-    from codesign_core.learning.checkpoint import latest_checkpoint
+    from codesign_core.learning.trained_policy import checkpoint_fingerprint
     from codesign_core.reporting.render import render_side_by_side
 
     gif = Path(out)
-    key = outputs_key(latest_checkpoint(Path(policy_dir)), scale, seed, frames, gif.name)
+    key = outputs_key(checkpoint_fingerprint(policy_dir), scale, seed, frames, gif.name)
     if not outputs_are_current(gif.parent, gif.stem, key):  # a rerun of a finished run does not redraw it
         render_side_by_side(policy_dir, "nearest", None, scale, seed, out, n_frames=frames)
         record_outputs(gif.parent, gif.stem, key, [gif])

@@ -22,15 +22,13 @@ from typing import Any
 
 import pandas as pd
 
-from codesign_core.io import atomic_write_text
+from codesign_core.io import atomic_write_text, file_digest
 
 
 def _digest_of(value: Any, sha: hashlib._Hash) -> None:
     if isinstance(value, pd.DataFrame):
         sha.update(json.dumps([list(map(str, value.columns)), list(map(str, value.dtypes))]).encode())
         sha.update(pd.util.hash_pandas_object(value, index=False).to_numpy().tobytes())
-    elif isinstance(value, Path):
-        sha.update(value.read_bytes())
     else:
         sha.update(json.dumps(value, sort_keys=True, default=str).encode())
     sha.update(b"\x00")
@@ -51,8 +49,7 @@ def _code_digest() -> str:
 
 
 def outputs_key(*inputs: Any) -> str:
-    """SHA-256 (hex) of ``inputs`` and of the code: DataFrames by content, Paths by the file's bytes,
-    anything else by its JSON."""
+    """SHA-256 (hex) of ``inputs`` and of the code: DataFrames by content, anything else by its JSON."""
     sha = hashlib.sha256(_code_digest().encode())
     for value in inputs:
         _digest_of(value, sha)
@@ -63,17 +60,13 @@ def _record_path(folder: Path, name: str) -> Path:
     return folder / f".{name}.outputs.json"
 
 
-def _file_digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def outputs_are_current(folder: Path, name: str, key: str) -> bool:
     """Whether the outputs recorded under ``name`` in ``folder`` were written with ``key`` and are unchanged."""
     try:
         record = json.loads(_record_path(folder, name).read_text())
         if record["key"] != key or not record["files"]:
             return False
-        return all(_file_digest(folder / file) == digest for file, digest in record["files"].items())
+        return all(file_digest(folder / file) == digest for file, digest in record["files"].items())
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return False
 
@@ -81,5 +74,5 @@ def outputs_are_current(folder: Path, name: str, key: str) -> bool:
 def record_outputs(folder: Path, name: str, key: str, files: Iterable[Path]) -> None:
     """Record ``files`` (in ``folder``) as written with ``key``."""
     folder = Path(folder)
-    digests = {Path(path).relative_to(folder).as_posix(): _file_digest(Path(path)) for path in files}
+    digests = {Path(path).relative_to(folder).as_posix(): file_digest(Path(path)) for path in files}
     atomic_write_text(_record_path(folder, name), json.dumps({"key": key, "files": digests}, indent=1))

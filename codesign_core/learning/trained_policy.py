@@ -8,7 +8,6 @@ the policy was trained against, which the checkpoint carries) or the pinned ones
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +16,7 @@ import torch
 from codesign_core.config import TrainingConfig
 from codesign_core.env.core import BatchedMRTAFlood
 from codesign_core.env.observation import Observer
-from codesign_core.io import CorruptFileError
+from codesign_core.io import CorruptFileError, file_digest
 from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
 from codesign_core.policy.network import ActorCritic, PolicyConfig
 from codesign_core.talents.boundary import TalentBoundary
@@ -39,7 +38,7 @@ def resolve_checkpoint(path: str | Path) -> Path:
 
 def checkpoint_fingerprint(path: str | Path) -> str:
     """SHA-256 of the checkpoint file (part of cache keys: a retrained policy is evaluated anew)."""
-    return hashlib.sha256(resolve_checkpoint(path).read_bytes()).hexdigest()
+    return file_digest(resolve_checkpoint(path))
 
 
 class TrainedPolicy:
