@@ -1,4 +1,5 @@
-"""Prefect's thread- and process-pool task runners, stopped at once by an interrupt.
+"""Prefect's thread- and process-pool task runners as the commands use them: stopped at once by an interrupt,
+and a process pool's workers' logs and events sent to the command's own Prefect server.
 
 Prefect's :class:`~prefect.task_runners.ProcessPoolTaskRunner` leaves its context with
 ``shutdown(cancel_futures=True, wait=True)``: it waits for every task already running in a worker process,
@@ -15,11 +16,18 @@ and a thread cannot be terminated: on an interrupt this runner waits inside
 :func:`codesign_core.interruption.searches_stopped`, so that an OR-Tools search in a worker thread stops at its
 next solution and its chunk fails instead of keeping a cut-short plan (a `codesign evaluate --executor threads`
 of the same OR-Tools chunks still ran 9.5 min after its SIGTERM, until it was killed).
+
+Prefect's process pool forwards its workers' logs and events from a thread of its own, started without the
+caller's context, so Prefect's settings there are those it read when it was imported: no ``PREFECT_API_URL``
+of the command's temporary server. The thread then started a second temporary server of its own (3-14 s at
+every process-pool command, with no parent-death signal) and sent the workers' events there, where no UI shows
+them. This runner's forwarding thread runs in the context of the flow run that entered the runner.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import sys
 from types import TracebackType
 
@@ -57,7 +65,16 @@ class InterruptibleThreadPoolTaskRunner(_StopsOnInterrupt, ThreadPoolTaskRunner)
 
 class InterruptibleProcessPoolTaskRunner(_StopsOnInterrupt, ProcessPoolTaskRunner):
     """A :class:`~prefect.task_runners.ProcessPoolTaskRunner` whose workers are terminated on an interrupt
-    instead of waited for."""
+    instead of waited for, and whose workers' logs and events reach the server of the flow run using it."""
+
+    def __enter__(self):
+        self._entering_context = contextvars.copy_context()  # read by the forwarding thread super() starts
+        return super().__enter__()
+
+    def _forward_subprocess_messages(self) -> None:
+        """Prefect's forwarding of the workers' logs and events, in the context of the flow run that entered
+        the runner (its settings: the command's server)."""
+        self._entering_context.run(super()._forward_subprocess_messages)
 
     def _stopping(self) -> contextlib.AbstractContextManager:
         self.terminate_workers()

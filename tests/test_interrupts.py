@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from codesign_core.io import read_table
-from tests.processes import tagged_processes
+from tests.processes import prefect_home, tagged_processes
 
 TAG = "CODESIGN_TEST_TAG"
 
@@ -28,7 +28,7 @@ TAG = "CODESIGN_TEST_TAG"
 def _start(args: list[str], tmp_path: Path, log: str, own_group: bool = False) -> tuple[subprocess.Popen, str]:
     """The command as a child process (``own_group``: in a process group of its own, as a terminal's job)."""
     tag = uuid.uuid4().hex
-    env = {**os.environ, TAG: tag, "PREFECT_HOME": str(tmp_path / "prefect-home")}
+    env = {**os.environ, TAG: tag, "PREFECT_HOME": str(prefect_home(tmp_path / "prefect-home"))}
     env.pop("PREFECT_API_URL", None)  # the command starts (and must stop) its own temporary server
     with open(tmp_path / log, "w") as handle:  # the child keeps its own copy of the descriptor
         process = subprocess.Popen([sys.executable, "-m", "flows.cli", *args], env=env, stdout=handle,
@@ -151,6 +151,8 @@ def test_sigterm_to_the_command_alone_stops_its_pool_at_once(tmp_path, monkeypat
     assert time.monotonic() - started < 60
     assert not list((tmp_path / "ev").glob("*.parquet")), "a cut-short search was kept as a result"
     _assert_no_survivors(tag)
+    # one server for the command and its pool (the pool's forwarding thread started a second one before)
+    assert log.read_text().count("Starting temporary server") == 1, log.read_text()[-2000:]
 
 
 def _free_port() -> int:
