@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import atexit
+import functools
 import os
+import shutil
 import signal
 import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 
@@ -36,3 +41,25 @@ def stop_group(process: subprocess.Popen, first: signal.Signals = signal.SIGTERM
     except subprocess.TimeoutExpired:
         os.killpg(process.pid, signal.SIGKILL)
         process.wait(timeout=30)
+
+
+@functools.cache
+def _migrated_prefect_database() -> Path:
+    """A Prefect database at the installed Prefect's schema, made once per test process (about 10 s)."""
+    home = Path(tempfile.mkdtemp(prefix="codesign-prefect-template-"))
+    atexit.register(shutil.rmtree, home, ignore_errors=True)
+    env = {**os.environ, "PREFECT_HOME": str(home)}
+    env.pop("PREFECT_API_URL", None)
+    subprocess.run([sys.executable, "-m", "prefect", "server", "database", "upgrade", "-y"], env=env, check=True,
+                   capture_output=True, timeout=300)
+    return home / "prefect.db"
+
+
+def prefect_home(folder: Path) -> Path:
+    """``folder`` as a PREFECT_HOME of its own, for a command or server a test starts; returns it. A new one
+    gets a copy of an already migrated database: the server in a bare one first spends about 8 s migrating it
+    (a temporary server took 13 s to start in a bare home, 6 s with the copy)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if not (folder / "prefect.db").exists():
+        shutil.copyfile(_migrated_prefect_database(), folder / "prefect.db")
+    return folder

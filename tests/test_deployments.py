@@ -18,7 +18,7 @@ import httpx
 import pytest
 import yaml
 
-from tests.processes import stop_group
+from tests.processes import prefect_home, stop_group
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,7 +47,7 @@ def _wait(predicate, timeout_s: float, what: str, proc: subprocess.Popen | None 
 @pytest.fixture(scope="module")
 def prefect_server(tmp_path_factory):
     """`codesign ui` on a free port, in its own PREFECT_HOME; yields (api_url, env for clients)."""
-    home = tmp_path_factory.mktemp("prefect-home")
+    home = prefect_home(tmp_path_factory.mktemp("prefect-home"))
     port = _free_port()
     env = {key: value for key, value in os.environ.items() if key not in ("PREFECT_API_URL", "PREFECT_HOME")}
     env |= {"PREFECT_HOME": str(home), "PREFECT_SERVER_ANALYTICS_ENABLED": "false", "PREFECT_LOGGING_LEVEL": "INFO"}

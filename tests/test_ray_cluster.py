@@ -39,7 +39,7 @@ from pathlib import Path
 import pytest
 
 from codesign_core.io import read_table
-from tests.processes import stop_group, tagged_processes
+from tests.processes import prefect_home, stop_group, tagged_processes
 
 ROOT = Path(__file__).resolve().parents[1]
 TAG = "CODESIGN_RAY_CLUSTER_TEST_TAG"
@@ -179,7 +179,7 @@ def test_smoke_run_on_a_two_node_ray_cluster(ray_cluster, tmp_path):
     refused = _state(cluster, {**tokenless, "HOME": str(tmp_path)})  # no token, nor a ~/.ray/auth_token
     assert refused.returncode != 0 and "AuthenticationError" in refused.stderr, "the cluster answers without a token"
 
-    env = {**cluster["env"], "PREFECT_HOME": str(tmp_path / "prefect-home")}
+    env = {**cluster["env"], "PREFECT_HOME": str(prefect_home(tmp_path / "prefect-home"))}
     env.pop("PREFECT_API_URL", None)  # the command starts (and stops) its own temporary Prefect server
     argv = [sys.executable, "-m", "flows.cli", "run", "--preset", "smoke", "--out", str(out),
             "--ray-address", cluster["address"]]

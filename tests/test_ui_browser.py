@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from tests.browser import HeadlessChromium, chromium_path
-from tests.processes import stop_group
+from tests.processes import prefect_home, stop_group
 
 pytestmark = pytest.mark.slow
 
@@ -53,7 +53,7 @@ def _get(api: str, path: str) -> dict:
 def ui_server(tmp_path):
     """`codesign ui` on a free port with a database of its own; yields (environment, API URL, UI URL)."""
     port = _free_port()
-    env = {**os.environ, "PREFECT_HOME": str(tmp_path / "prefect-home")}
+    env = {**os.environ, "PREFECT_HOME": str(prefect_home(tmp_path / "prefect-home"))}
     env.pop("PREFECT_API_URL", None)
     log = (tmp_path / "ui.log").open("w")
     server = subprocess.Popen([CODESIGN, "ui", "--port", str(port)], env=env, stdout=log, stderr=subprocess.STDOUT,
