@@ -4,14 +4,17 @@ Prefect traceback or minutes of Ray retries.
 * ``PREFECT_API_URL``, when set, must answer ``GET /health``.
 * A Ray address (``--ray-address``, ``execution.ray_address``, or ``RAY_ADDRESS`` when a stage may run on
   Ray: ``ray``, or an evaluation's ``auto``, which joins the cluster of ``RAY_ADDRESS``) must accept a TCP
-  connection.
+  connection; a cluster on another machine needs a Prefect API off this machine's loopback (its workers
+  report their task runs there, docs/ray.md).
 * ``codesign ui --port`` must be free on its host.
 """
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import socket
+from urllib.parse import urlsplit
 
 #: seconds each probe waits for an answer
 PROBE_TIMEOUT_S = 5.0
@@ -68,6 +71,37 @@ def check_services(config, ray_address: str | None = None) -> None:
     for address in (ray_address, config.execution.ray_address, os.environ.get("RAY_ADDRESS") if uses_ray else None):
         if address:
             check_ray_address(address)
+            check_workers_reach_the_prefect_api(address)
+
+
+def check_workers_reach_the_prefect_api(address: str) -> None:
+    """Refuse a Ray cluster on another machine when the Prefect API its workers would be given is on this
+    machine's loopback: a temporary server (it binds 127.0.0.1), or a ``PREFECT_API_URL`` or ``codesign ui``
+    on 127.0.0.1. Its workers would fail to report their first task run."""
+    target = _host_port(address)
+    if target is None or _is_loopback(target[0]):
+        return
+    from prefect.settings import PREFECT_API_URL
+
+    from flows.prefect_api import lasting_server
+
+    server = lasting_server()
+    api = None if server is None else (server.exported_api or PREFECT_API_URL.value())
+    if api is None or _is_loopback(urlsplit(api).hostname or ""):
+        where = f"at {api}" if api else "on a temporary server at 127.0.0.1"
+        raise ServiceError(f"the Ray cluster at {address} is on another machine, whose workers cannot reach this "
+                           f"command's Prefect API {where}: serve one on the cluster's network (`codesign ui "
+                           "--host ADDRESS`) and export PREFECT_API_URL=http://ADDRESS:4200/api, or address a "
+                           "cluster of this machine alone as 127.0.0.1 (docs/ray.md)")
+
+
+def _is_loopback(host: str) -> bool:
+    """Whether ``host`` (a name or an address) is this machine's loopback; a name that does not resolve is not."""
+    try:
+        addresses = {info[4][0] for info in socket.getaddrinfo(host, None)}
+    except (socket.gaierror, UnicodeError):
+        return False
+    return bool(addresses) and all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in addresses)
 
 
 def check_port_free(host: str, port: int) -> None:

@@ -872,6 +872,9 @@ def _place_and_service_cases(tmp: Path, monkeypatch) -> dict[str, tuple[list[str
                                                "--ray-address", f"127.0.0.1:{_closed_port()}"], "no Ray cluster"),
         "run: --ray-address not host:port": (["run", "--preset", "smoke", "--out", str(tmp / "out"),
                                               "--ray-address", "nohost"], "HOST:PORT"),
+        "run: --ray-address on another machine, no Prefect API it reaches": (
+            ["run", "--preset", "smoke", "--out", str(tmp / "out"), "--ray-address", "10.255.255.1:6379"],
+            "cannot reach this command's Prefect API on a temporary server"),
         "ui: port already in use": (["ui", "--port", str(busy_port)], "in use"),
         "pareto: PREFECT_API_URL at a closed port": ([*pareto, "--out", str(tmp / "out")], "does not answer"),
     }, listener
@@ -880,6 +883,7 @@ def _place_and_service_cases(tmp: Path, monkeypatch) -> dict[str, tuple[list[str
 PLACE_AND_SERVICE_CASES = ["pareto: --out a symlink loop", "pareto: --out a dangling symlink",
                            "pareto: --out under a dangling symlink", "report: read-only run folder",
                            "run: --ray-address nobody answers", "run: --ray-address not host:port",
+                           "run: --ray-address on another machine, no Prefect API it reaches",
                            "ui: port already in use", "pareto: PREFECT_API_URL at a closed port"]
 
 
@@ -891,6 +895,8 @@ def test_cli_refuses_unusable_places_and_silent_services(case, tmp_path, capsys,
     argv, fragment = cases[case]
     if "PREFECT_API_URL" in case:
         monkeypatch.setenv("PREFECT_API_URL", f"http://127.0.0.1:{_closed_port()}/api")
+    if "another machine" in case:  # a cluster there would answer: only the Prefect API is missing
+        monkeypatch.setattr("flows.services.check_ray_address", lambda address: None)
     before = _snapshot(tmp_path)
     start = time.monotonic()
     with listener, _time_limit(60):
