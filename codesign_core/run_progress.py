@@ -8,8 +8,11 @@ whose folder exists without a checkpoint is in its warm start until ``imitation.
 each phase come from those records and the training history, and the time left in the current phase is that phase's
 pace so far). The run plans per case and training seed one co-design and, once that has finished, one training per
 fixed-talent baseline kind (:func:`~codesign_core.talents.baselines.baseline_kinds`); the baselines not yet picked
-are counted, not named. The evaluation is done when the run's ``evaluation.parquet`` exists, and the report when
-``report.md`` does. Whether a command is writing the run now comes from the holder its lock file names
+are counted, not named. The training time a run has left (:attr:`RunProgress.training_left_s`) is each unfinished
+training's expected wall time, the mean of the finished trainings of its case and kind (co-design or baseline; while
+there are none, of its case, else of all), less its time so far, shared among the trainings that run side by side.
+The evaluation is done when the run's ``evaluation.parquet`` exists, and the report when ``report.md`` does.
+Whether a command is writing the run now comes from the holder its lock file names
 (:func:`~codesign_core.output_folder.active_writer`): a training "in PPO" of a run nobody writes is paused, and
 resumes when the run's command is given again.
 """
@@ -17,6 +20,7 @@ resumes when the run's command is given again.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -92,20 +96,31 @@ class TrainingProgress:
             return self.ppo_s / self.updates * (self.total_updates - self.updates)
         return self.rounds_s / self.rounds * (self.total_rounds - self.rounds) if self.rounds else None
 
+    @property
+    def kind(self) -> str:
+        """``codesign`` or ``baseline``: trainings of one kind and case take about as long."""
+        return "codesign" if self.policy == "codesign" else "baseline"
+
 
 @dataclass(frozen=True)
 class RunProgress:
     """A run folder's trainings (those with a folder, in case, seed, policy order), the baselines still to
-    be picked (they are picked when their seed's co-design finishes), whether the evaluation and the
-    report are written, and the command writing the run now (None: no command is, so nothing moves)."""
+    be picked per case (they are picked when their seed's co-design finishes), whether the evaluation and the
+    report are written, the command writing the run now (None: no command is, so nothing moves), and how
+    many trainings run side by side (``parallel``: the run's workers, one training each)."""
 
     folder: Path
     preset: str | None
     trainings: list[TrainingProgress]
-    unpicked_baselines: int
+    unpicked: dict[str, int]
     evaluated: bool
     reported: bool
     writer: str | None = None
+    parallel: int = 1
+
+    @property
+    def unpicked_baselines(self) -> int:
+        return sum(self.unpicked.values())
 
     @property
     def planned(self) -> int:
@@ -114,6 +129,30 @@ class RunProgress:
     @property
     def finished(self) -> int:
         return sum(t.finished for t in self.trainings)
+
+    def pace_s(self, case: str, kind: str) -> float | None:
+        """Mean wall seconds of the finished trainings of ``case`` and ``kind``; while none has finished, of those
+        of ``case``, else of all (None: no training has finished)."""
+        finished = [t for t in self.trainings if t.finished]
+        for same in (lambda t: t.case == case and t.kind == kind, lambda t: t.case == case, lambda t: True):
+            if walls := [t.wall_s for t in finished if same(t)]:
+                return sum(walls) / len(walls)
+        return None
+
+    @property
+    def training_left_s(self) -> float | None:
+        """Wall seconds of training the run has left: per unfinished training, the pace of its case and kind
+        less its time so far (at least what its current phase has left), plus the pace of each baseline not
+        yet picked, over ``parallel`` side by side (fewer when fewer are left). 0 when every training has
+        finished; None before any has."""
+        left = [(t.case, t.kind, t.wall_s, t.phase_left_s or 0.0) for t in self.trainings if not t.finished]
+        left += [(case, "baseline", 0.0, 0.0) for case, n in self.unpicked.items() for _ in range(n)]
+        total = 0.0
+        for case, kind, so_far, phase_left in left:
+            if (pace := self.pace_s(case, kind)) is None:
+                return None
+            total += max(pace - so_far, phase_left)
+        return total / max(1, min(self.parallel, len(left))) if left else 0.0
 
 
 def total_updates(settings: TrainingConfig) -> int:
@@ -166,7 +205,7 @@ def run_progress(folder: Path) -> RunProgress:
     cfg = saved_config(folder)
     if cfg is None:
         raise RunFolderError(f"{folder} holds no config.yaml: not a run folder (from `codesign run`)")
-    trainings, unpicked = [], 0
+    trainings, unpicked = [], {}
     for case in cfg.cases:
         settings = cfg.for_case(case).training
         for training_seed in cfg.training_seeds():
@@ -174,9 +213,11 @@ def run_progress(folder: Path) -> RunProgress:
             trainings.append(training_progress(seed_dir / "codesign", settings, case, training_seed))
             picked = sorted(p for p in seed_dir.glob("baseline-*") if p.is_dir()) if seed_dir.is_dir() else []
             trainings += [training_progress(p, settings, case, training_seed) for p in picked]
-            unpicked += max(len(baseline_kinds(case, getattr(cfg, case).same_talents_baseline)) - len(picked), 0)
+            unpicked[case] = unpicked.get(case, 0) + max(
+                len(baseline_kinds(case, getattr(cfg, case).same_talents_baseline)) - len(picked), 0)
     return RunProgress(folder, cfg.preset, trainings, unpicked, (folder / "evaluation.parquet").is_file(),
-                       (folder / "report.md").is_file(), active_writer(folder))
+                       (folder / "report.md").is_file(), active_writer(folder),
+                       parallel=cfg.execution.workers or os.cpu_count() or 1)
 
 
 def _left(training: TrainingProgress) -> str:
@@ -205,6 +246,11 @@ def progress_lines(progress: RunProgress) -> list[str]:
     if progress.unpicked_baselines:
         lines.append(f"  {progress.unpicked_baselines} baseline training(s) not yet picked: a baseline is picked "
                      "from the front once its seed's co-design has finished")
+    if progress.finished < progress.planned:
+        left = progress.training_left_s
+        lines.append(f"  training left: about {format_duration(left)}, at the pace of the finished trainings, "
+                     f"{progress.parallel} side by side" if left is not None else
+                     "  training left: estimated once a training has finished")
     lines.append("  evaluation: " + ("written (evaluation.parquet)" if progress.evaluated else "not yet written")
                  + "; report: " + ("written (report.md)" if progress.reported else "not yet written"))
     if progress.writer is not None:

@@ -75,7 +75,7 @@ def test_a_training_in_its_warm_start_or_its_rounds_says_so_and_how_long_its_pha
     assert warmed.state == "in PPO" and warmed.warm_start_s == warmed.wall_s == 30.0
     from codesign_core.run_progress import RunProgress, progress_lines
 
-    line = progress_lines(RunProgress(tmp_path, "quick", [warmed], 0, False, False, None))[1]
+    line = progress_lines(RunProgress(tmp_path, "quick", [warmed], {}, False, False, None))[1]
     assert line == f"  mrta seed 0 codesign: in PPO, PPO 0/100, rounds 0/{rounds_total}; team -; 30.0 s"
     (folder / "imitation.json").write_text("[1, 2]")
     with pytest.raises(RunFolderError, match="not a warm-start record"):
@@ -89,6 +89,30 @@ def test_a_training_in_its_warm_start_or_its_rounds_says_so_and_how_long_its_pha
     improving = training_progress(rounds, settings, "mrta", 0)
     assert (improving.state, improving.rounds, improving.phase_left_s) == ("self-improving", 4,
                                                                             10.0 * (rounds_total - 4))
+
+
+def test_the_training_left_is_each_unfinished_trainings_pace_less_its_time_so_far_side_by_side(tmp_path):
+    from codesign_core.run_progress import RunProgress, TrainingProgress, progress_lines
+
+    def training(case: str, policy: str, updates: int, ppo_s: float) -> TrainingProgress:
+        return TrainingProgress(case, 0, policy, updates, 10, 0, 0, None, ppo_s=ppo_s, started=updates > 0)
+
+    finished = [training("mrta", "codesign", 10, 600.0), training("mrta", "baseline-a", 10, 300.0)]
+    running = training("mrta", "codesign", 5, 200.0)  # its pace: 400 s more (its PPO alone: 200 s more)
+    slow = training("mrta", "codesign", 2, 500.0)  # behind the pace: its PPO's own 2,000 s more count
+    srta = training("srta", "codesign", 0, 0.0)  # no SRTA training has finished: the mean of all, 450 s
+    progress = RunProgress(tmp_path, "quick", [*finished, running, slow, srta], {"mrta": 2}, False, False, parallel=2)
+    assert progress.pace_s("mrta", "baseline") == 300.0 and progress.pace_s("srta", "baseline") == 450.0
+    assert progress.training_left_s == pytest.approx((400 + 2000 + 450 + 2 * 300) / 2)
+    assert "  training left: about 28.8 min, at the pace of the finished trainings, 2 side by side" in \
+        progress_lines(progress)
+    one_left = RunProgress(tmp_path, "quick", [*finished, running], {}, False, False, parallel=2)
+    assert one_left.training_left_s == pytest.approx(400)  # one training left runs alone
+    done = RunProgress(tmp_path, "quick", finished, {}, True, True, parallel=2)
+    assert done.training_left_s == 0 and not any("training left" in line for line in progress_lines(done))
+    nothing_yet = RunProgress(tmp_path, "quick", [running], {"mrta": 1}, False, False, parallel=2)
+    assert nothing_yet.training_left_s is None
+    assert "  training left: estimated once a training has finished" in progress_lines(nothing_yet)
 
 
 def test_the_progress_command_prints_a_line_per_training_and_refuses_what_is_not_a_run(run_folder, tmp_path,
