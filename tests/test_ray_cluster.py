@@ -211,8 +211,9 @@ def test_smoke_run_on_a_two_node_ray_cluster(ray_cluster, tmp_path):
     assert len(finished.get("train-policy", [])) == trainings
     chunk = 3  # smoke: evaluation.chunk_size
     generalization = read_table(out / "generalization.parquet", "generalization")  # smoke: 200x20, on Ray too
-    chunks = sum(math.ceil(n / chunk) for table in (evaluation, generalization)
-                 for n in table.groupby(["case", "training_seed", "policy", "n_tasks"]).size())
+    teams = read_table(out / "teams.parquet", "teams")  # nearest-feasible flying each baseline's talents
+    chunks = sum(math.ceil(n / chunk) for table, by in ((evaluation, []), (generalization, []), (teams, ["talents_of"]))
+                 for n in table.groupby(["case", "training_seed", *by, "policy", "n_tasks"]).size())
     assert len(finished.get("evaluate-chunk", [])) == chunks
     assert len(finished.get("nsga2-run", [])) == 2 * 6  # --ray-address puts the NSGA-II runs on Ray too
     used = {name: set(where) for name, where in finished.items()}
