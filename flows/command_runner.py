@@ -264,11 +264,12 @@ def run_prefect_server(host: str, port: int) -> int:
     """
     import subprocess
 
-    if host not in ("127.0.0.1", "localhost", "::1"):
+    from flows.prefect_api import announced_ui
+    from flows.services import check_port_free, is_loopback
+
+    if not is_loopback(host):
         typer.echo(f"warning: binding {host} makes the Prefect UI and API reachable from the network, "
                    "without authentication", err=True)
-    from flows.prefect_api import announced_ui
-    from flows.services import check_port_free
 
     check_port_free(host, port)
     command = [sys.executable, "-m", "prefect", "server", "start", "--host", host, "--port", str(port)]

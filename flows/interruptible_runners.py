@@ -19,8 +19,9 @@ of the same OR-Tools chunks still ran 9.5 min after its SIGTERM, until it was ki
 
 Prefect's process pool forwards its workers' logs and events from a thread of its own, started without the
 caller's context, so Prefect's settings there are those it read when it was imported: no ``PREFECT_API_URL``
-of the command's temporary server. The thread then started a second temporary server of its own (3-14 s at
-every process-pool command, with no parent-death signal) and sent the workers' events there, where no UI shows
+of the command's temporary server. The thread then started a second temporary server of its own at every
+process-pool command (a server takes 13 s to start in a bare PREFECT_HOME, 5 s beside a migrated database; it
+had no parent-death signal) and sent the workers' events there, where no UI shows
 them. This runner's forwarding thread runs in the context of the flow run that entered the runner.
 """
 

@@ -79,7 +79,7 @@ def check_workers_reach_the_prefect_api(address: str) -> None:
     machine's loopback: a temporary server (it binds 127.0.0.1), or a ``PREFECT_API_URL`` or ``codesign ui``
     on 127.0.0.1. Its workers would fail to report their first task run."""
     target = _host_port(address)
-    if target is None or _is_loopback(target[0]):
+    if target is None or is_loopback(target[0]):
         return
     from prefect.settings import PREFECT_API_URL
 
@@ -87,7 +87,7 @@ def check_workers_reach_the_prefect_api(address: str) -> None:
 
     server = lasting_server()
     api = None if server is None else (server.exported_api or PREFECT_API_URL.value())
-    if api is None or _is_loopback(urlsplit(api).hostname or ""):
+    if api is None or is_loopback(urlsplit(api).hostname or ""):
         where = f"at {api}" if api else "on a temporary server at 127.0.0.1"
         raise ServiceError(f"the Ray cluster at {address} is on another machine, whose workers cannot reach this "
                            f"command's Prefect API {where}: serve one on the cluster's network (`codesign ui "
@@ -95,8 +95,9 @@ def check_workers_reach_the_prefect_api(address: str) -> None:
                            "cluster of this machine alone as 127.0.0.1 (docs/ray.md)")
 
 
-def _is_loopback(host: str) -> bool:
-    """Whether ``host`` (a name or an address) is this machine's loopback; a name that does not resolve is not."""
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (a name or an address) resolves to this machine's loopback only; a name that does not
+    resolve, or a wildcard address (0.0.0.0, ::), is not."""
     try:
         addresses = {info[4][0] for info in socket.getaddrinfo(host, None)}
     except (socket.gaierror, UnicodeError):
