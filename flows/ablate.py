@@ -26,7 +26,7 @@ from codesign_core.learning.ablation import (
     training_plan,
     variant_settings,
 )
-from codesign_core.reporting.report import ReportInputError, load_run, self_improvement_records
+from codesign_core.reporting.run_results import ReportInputError, load_run, self_improvement_records
 from codesign_core.talents.boundary import TalentBoundary
 from flows.evaluate import evaluate_policies
 from flows.executors import on_evaluation_executor

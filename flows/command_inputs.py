@@ -20,7 +20,7 @@ from flows.cli_options import Rollout, UsageError
 from flows.command_runner import finished_run_config
 
 if TYPE_CHECKING:
-    from codesign_core.reporting.report import RunResults
+    from codesign_core.reporting.run_results import RunResults
 
 
 def evaluation_policies(policy: list[str], talents: str | None) -> tuple[list[str], list[float]]:
@@ -188,9 +188,9 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
 
 
 def finished_run(run_dir: Path) -> RunResults:
-    """The run in ``run_dir`` loaded for its report (``codesign_core.reporting.report.load_run``, every table
+    """The run in ``run_dir`` loaded for its report (``codesign_core.reporting.run_results.load_run``, every table
     checked), before anything is written; refuses a path that is not a writable run folder."""
-    from codesign_core.reporting.report import load_run
+    from codesign_core.reporting.run_results import load_run
 
     if not run_dir.is_dir():
         raise UsageError(f"run folder not found: {run_dir}" if not run_dir.exists() else f"{run_dir} is not a folder")

@@ -31,7 +31,7 @@ from flows.interrupts import (
 )
 
 if TYPE_CHECKING:
-    from codesign_core.reporting.report import RunResults
+    from codesign_core.reporting.run_results import RunResults
     from flows.command_inputs import AblationInputs
 
 #: the Prefect settings every command starts with, unless the environment sets them (benchmarks/small_command.py
@@ -174,7 +174,7 @@ def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
     flow = recorded(reproduce)
 
     def reproduction() -> None:
-        from codesign_core.reporting.report import headline_lines, read_headline
+        from codesign_core.reporting.headline import headline_lines, read_headline
 
         with task_results_in(out / TASK_RESULTS):
             flow(cfg, str(out))

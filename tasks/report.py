@@ -8,7 +8,9 @@ from prefect import task
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
 from prefect.cache_policies import NO_CACHE
 
-from codesign_core.reporting.report import completion_table, cost_table, load_run, write_report
+from codesign_core.reporting.report import write_report
+from codesign_core.reporting.run_results import load_run
+from codesign_core.reporting.tables import completion_table, cost_table
 from tasks.unchanged_outputs import outputs_are_current, outputs_key, record_outputs
 
 #: Prefect artifact keys (lowercase letters, digits and dashes only)

@@ -693,7 +693,8 @@ def _api_report_empty_evaluation(tmp: Path):
 
 
 def _api_report_history_without_column(tmp: Path):
-    from codesign_core.reporting.report import RunResults, write_report
+    from codesign_core.reporting.report import write_report
+    from codesign_core.reporting.run_results import RunResults
 
     row = pd.DataFrame([EVALUATION_ROW])
     front = pd.DataFrame({"range_km": [9.0], "speed_kmh": [33.0], "capacity": [3]})
@@ -710,7 +711,7 @@ def _api_report_history_without_column(tmp: Path):
 def _errors():
     from codesign_core.config import ConfigError
     from codesign_core.io import CorruptFileError
-    from codesign_core.reporting.report import ReportInputError
+    from codesign_core.reporting.run_results import ReportInputError
     from codesign_core.run_folder import RunFolderError
 
     return ConfigError, CorruptFileError, ReportInputError, RunFolderError

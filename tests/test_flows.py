@@ -57,7 +57,7 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     printed = capsys.readouterr().out  # the report's headline, in the console too
     assert "MRTA co-design minus nearest-feasible on its talents: 50/5" in printed
     assert printed.count("co-design minus baseline-") == 4 and "P(co-design better)" in printed
-    from codesign_core.reporting.report import headline_lines, read_headline  # printed from the stored headline
+    from codesign_core.reporting.headline import headline_lines, read_headline  # printed from the stored headline
     assert all(line in printed for line in headline_lines(read_headline(out)))
     mrta = _check_case_folder(out / "mrta", expected_runs=6)
     srta = _check_case_folder(out / "srta", expected_runs=6)

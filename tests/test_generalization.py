@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 
 from codesign_core.config import ConfigError, resolve_config
-from codesign_core.reporting.report import _generalization_markdown, generalization_table
+from codesign_core.reporting.report import _generalization_markdown
+from codesign_core.reporting.tables import generalization_table
 
 
 def test_the_generalization_evaluation_is_the_runs_evaluation_at_its_own_scales():

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from codesign_core.reporting.report import over_training_seeds, single_vs_multi_robot
+from codesign_core.reporting.tables import over_training_seeds, single_vs_multi_robot
 
 
 def _rows(case: str, policy: str, n_uavs: int, seed: int, rates) -> pd.DataFrame:
@@ -41,7 +41,7 @@ def test_single_vs_multi_robot_pairs_the_same_instances():
 
 
 def test_ceiling_table_gives_the_share_of_the_gap_each_learned_policy_closes():
-    from codesign_core.reporting.report import ceiling_table
+    from codesign_core.reporting.tables import ceiling_table
 
     def rows(policy, rates):
         return _rows("mrta", policy, 5, 0, rates).assign(reachability_bound=50)
@@ -114,7 +114,7 @@ def test_team_comparison_splits_the_lead_over_a_baseline_into_talents_and_policy
 
 def test_headline_pairs_the_codesign_with_the_greedy_rule_the_solver_and_each_baseline():
     from codesign_core.reporting.headline import against_baselines, greedy_and_ceiling
-    from codesign_core.reporting.report import ceiling_table
+    from codesign_core.reporting.tables import ceiling_table
 
     def rows(policy, seed, rates):
         return _rows("mrta", policy, 5, seed, rates).assign(reachability_bound=50)
@@ -149,8 +149,14 @@ def test_headline_pairs_the_codesign_with_the_greedy_rule_the_solver_and_each_ba
 def test_the_stored_headline_reads_back_as_its_tables_and_a_bad_one_is_refused(tmp_path):
     import json
 
-    from codesign_core.reporting.headline import BASELINE_COLUMNS, GREEDY_COLUMNS, headline_record
-    from codesign_core.reporting.report import HEADLINE_FILE, ReportInputError, read_headline
+    from codesign_core.reporting.headline import (
+        BASELINE_COLUMNS,
+        GREEDY_COLUMNS,
+        HEADLINE_FILE,
+        headline_record,
+        read_headline,
+    )
+    from codesign_core.reporting.run_results import ReportInputError
 
     greedy = pd.DataFrame([[50, 5, 2, 200, 0.9, 0.88, 0.02, 0.01, 0.03, float("nan"), 0],
                            [100, 10, 2, 200, 0.9, 0.89, 0.01, 0.0, 0.02, 0.4, 40]], columns=list(GREEDY_COLUMNS))
@@ -171,7 +177,8 @@ def test_the_stored_headline_reads_back_as_its_tables_and_a_bad_one_is_refused(t
 def test_the_headline_says_which_team_each_seed_of_a_baseline_flew():
     """A run picks each seed's baselines around that seed's own team: one label, several teams."""
     from codesign_core.reporting.headline import against_baselines, greedy_and_ceiling
-    from codesign_core.reporting.report import _headline_markdown, ceiling_table, teams_by_seed
+    from codesign_core.reporting.report import _headline_markdown, teams_by_seed
+    from codesign_core.reporting.tables import ceiling_table
 
     def rows(policy, seed, rates, team):
         return _rows("mrta", policy, 5, seed, rates).assign(range_km=team[0], speed_kmh=team[1], capacity=team[2])

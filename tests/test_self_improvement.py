@@ -203,12 +203,8 @@ def test_the_report_says_when_the_policies_self_improved():
 
 
 def test_the_report_reads_a_trainings_rounds_and_refuses_a_corrupt_record(tmp_path):
-    from codesign_core.reporting.report import (
-        ReportInputError,
-        _self_improvement_text,
-        self_improvement_records,
-        training_folder,
-    )
+    from codesign_core.reporting.report import _self_improvement_text
+    from codesign_core.reporting.run_results import ReportInputError, self_improvement_records, training_folder
 
     folder = training_folder(tmp_path, "mrta", 0, "codesign")
     assert folder == tmp_path / "mrta" / "seed-0" / "codesign" and self_improvement_records(folder) == []
@@ -229,7 +225,8 @@ def test_the_cost_table_counts_a_training_from_its_own_records_warm_start_includ
     stage times only its own reloading); a corrupt warm-start record is a report input error."""
     import pandas as pd
 
-    from codesign_core.reporting.report import ReportInputError, cost_table, training_folder
+    from codesign_core.reporting.run_results import ReportInputError, training_folder
+    from codesign_core.reporting.tables import cost_table
 
     folder = training_folder(tmp_path, "mrta", 0, "codesign")
     folder.mkdir(parents=True)

@@ -29,7 +29,7 @@ from codesign_core.evaluation.policies import LEARNED_KINDS, split_suffix, train
 from codesign_core.io import CorruptFileError, read_json_file, read_table, read_yaml_file
 from codesign_core.learning.ablation import NEAREST
 from codesign_core.reporting.headline import BASELINE_COLUMNS, GREEDY_COLUMNS, against_baselines, greedy_and_ceiling
-from codesign_core.reporting.report import ceiling_table
+from codesign_core.reporting.tables import ceiling_table
 
 #: the solver ceiling's label in an evaluation table
 ORTOOLS = "ortools"

@@ -4,7 +4,7 @@
    co-design's own talents, per scale, paired on the same (training seed, instance) pairs, with the
    two-stage bootstrap interval of :func:`~codesign_core.evaluation.statistics.paired_seed_difference`.
 2. *How close is it to the solver?* The share of the nearest-to-OR-Tools gap it closes, on the instances
-   OR-Tools played (:func:`~codesign_core.reporting.report.ceiling_table`: 0 = the greedy rule, 1 = the
+   OR-Tools played (:func:`~codesign_core.reporting.tables.ceiling_table`: 0 = the greedy rule, 1 = the
    solver's search).
 3. *Does co-design beat fixing the talents?* The co-design minus each fixed-talent baseline (paired as in
    1, scales pooled) and the probability that a co-design training seed beats a baseline one
@@ -17,11 +17,16 @@ summary at the end of ``codesign run`` and for scripts that check a run's result
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 
 from codesign_core.evaluation.statistics import improvement_table, paired_seed_difference
+from codesign_core.io import read_json_file
 from codesign_core.learning.ablation import NEAREST
+from codesign_core.reporting.run_results import CODESIGN, ReportInputError, RunResults
+from codesign_core.reporting.tables import ceiling_table, policy_kinds
 
 #: columns of :func:`greedy_and_ceiling`
 GREEDY_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs", "seeds", "pairs", "codesign", "nearest", "minus_nearest",
@@ -124,3 +129,52 @@ def headline_from_record(data: dict) -> dict[str, tuple[pd.DataFrame, pd.DataFra
             raise ValueError(f"the headline record of case {case!r} lacks its tables' columns") from None
         tables[case] = (greedy.astype({"gap_closed": float}), against)
     return tables
+
+
+#: the headline's tables beside ``report.md`` (:func:`write_report`, :func:`read_headline`)
+HEADLINE_FILE = "headline.json"
+
+
+def read_headline(folder: Path) -> dict[str, tuple[pd.DataFrame, pd.DataFrame]]:
+    """The headline tables a report stored in run folder ``folder`` (:data:`HEADLINE_FILE`);
+    :class:`ReportInputError` naming the file if it is missing or not a headline record."""
+    path = Path(folder) / HEADLINE_FILE
+    data = read_json_file(path, "headline", error=ReportInputError)
+    try:
+        return headline_from_record(data)
+    except ValueError as exc:
+        raise ReportInputError(f"{path} is not a codesign headline: {exc}") from None
+
+
+def headline_tables(run: RunResults, seed: int = 0) -> dict[str, tuple[pd.DataFrame, pd.DataFrame]]:
+    """Per case with anything to show: (:func:`~codesign_core.reporting.headline.greedy_and_ceiling`,
+    :func:`~codesign_core.reporting.headline.against_baselines` over the run's fixed-talent baselines)."""
+    tables = {}
+    for case in run.cases:
+        rows = run.evaluation[run.evaluation["case"] == case]
+        greedy = greedy_and_ceiling(run.evaluation, ceiling_table(run.evaluation, case), case, CODESIGN, seed)
+        baselines = [p for p, kind in policy_kinds(rows).items() if kind == "fixed-talent"]
+        against = against_baselines(run.evaluation, case, baselines, CODESIGN, seed)
+        if len(greedy) or len(against):
+            tables[case] = (greedy, against)
+    return tables
+
+
+def headline_lines(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> list[str]:
+    """The headline as plain lines (what ``codesign run`` prints at its end), from :func:`headline_tables`."""
+    lines = []
+    for case, (greedy, against) in tables.items():
+        if len(greedy):
+            per_scale = "; ".join(
+                f"{row.n_tasks}/{row.n_uavs} {row.minus_nearest:+.3f} [{row.minus_nearest_low:+.3f}, "
+                f"{row.minus_nearest_high:+.3f}]"
+                + (f", closing {row.gap_closed:+.0%} of the nearest-to-OR-Tools gap" if np.isfinite(row.gap_closed)
+                   else "")
+                for row in greedy.itertuples())
+            lines.append(f"{case.upper()} co-design minus nearest-feasible on its talents: {per_scale}")
+        for row in against.itertuples():
+            lines.append(f"{case.upper()} co-design minus {row.baseline}: {row.minus_baseline:+.3f} "
+                         f"[{row.minus_baseline_low:+.3f}, {row.minus_baseline_high:+.3f}], P(co-design better) "
+                         f"{row.p_better:.2f} [{row.p_better_low:.2f}, {row.p_better_high:.2f}] over {row.seeds} "
+                         "training seed(s)")
+    return lines

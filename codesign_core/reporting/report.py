@@ -1,14 +1,10 @@
 """The run report: the paper's figures and tables, rebuilt from the tables of one run folder.
 
-``build_report(folder)`` reads ``config.yaml``, each case's front, boundary and training histories, and
-the run's ``evaluation``, ``morphology`` and ``costs`` tables (and ``teams``, ``generalization``, the nested
-and ablation tables where the run has them); it writes ``figures/*.png``,
-``report.md`` and ``report.html`` (the same content), atomically. Nothing here trains or evaluates: the
-report of a finished run can be rebuilt at any time (``codesign report DIR``).
-
-What the paper reports is quoted beside our numbers (:data:`PAPER_COMPLETION`, :data:`PAPER_COSTS`), read
-from its text (section 4); its figures are not in the reference material, so medians read off its box
-plots are the ones the text states.
+``build_report(folder)`` reads the run (:func:`~codesign_core.reporting.run_results.load_run`), derives its
+tables (:mod:`codesign_core.reporting.tables`) and its headline (:mod:`codesign_core.reporting.headline`),
+and writes ``figures/*.png``, ``report.md``, ``report.html`` (the same content) and ``headline.json``,
+atomically. Nothing here trains or evaluates: the report of a finished run can be rebuilt at any time
+(``codesign report DIR``).
 """
 
 from __future__ import annotations
@@ -16,21 +12,15 @@ from __future__ import annotations
 import html
 import json
 import math
-from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from codesign_core.config import CASES
-from codesign_core.evaluation.harness import paired_difference, summarize
 from codesign_core.evaluation.landscape import landscape_over_scales, share_of_grid_below
-from codesign_core.evaluation.policies import LEARNED_KINDS
-from codesign_core.evaluation.statistics import bootstrap_mean_ci, group_generator
-from codesign_core.io import CorruptFileError, atomic_write_text, read_json_file, read_table, read_yaml_file
+from codesign_core.io import atomic_write_text
 from codesign_core.learning.ablation import ablation_folder, baseline_comparison
-from codesign_core.learning.checkpoint import IMITATION_RECORD, SELF_IMPROVEMENT_RECORD
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
     plot_talent_front,
@@ -38,11 +28,27 @@ from codesign_core.reporting.figures import (
     plot_training_comparison,
     plot_training_history,
 )
-from codesign_core.reporting.headline import (
-    against_baselines,
-    greedy_and_ceiling,
-    headline_from_record,
-    headline_record,
+from codesign_core.reporting.headline import HEADLINE_FILE, headline_record, headline_tables
+from codesign_core.reporting.run_results import (
+    CODESIGN,
+    RunResults,
+    check_table,
+    first_seed_histories,
+    load_run,
+    self_improvement_records,
+    training_folder,
+)
+from codesign_core.reporting.tables import (
+    MIN_CEILING_GAP_TASKS,
+    ceiling_table,
+    codesign_advantage,
+    completion_table,
+    cost_table,
+    design_table,
+    generalization_table,
+    over_training_seeds,
+    policy_kinds,
+    single_vs_multi_robot,
 )
 from codesign_core.reporting.teams import team_comparison
 from codesign_core.talents.baselines import SAME_TALENTS
@@ -51,335 +57,6 @@ from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS
 from codesign_core.vocabulary import TALENT_COLUMNS, format_duration
 
 CASE_TITLES = {"mrta": "Multi-robot task allocation (MRTA)", "srta": "Single-robot task allocation (SRTA)"}
-CODESIGN = "codesign"
-
-#: median task completion the paper states (section 4.E-F), by (case, tasks, policy kind)
-PAPER_COMPLETION: dict[tuple[str, int, str], str] = {
-    ("mrta", 50, "codesign"): "≈ 0.90",
-    ("mrta", 50, "baseline"): "≈ 0.83",
-    ("srta", 50, "codesign"): "> 0.90 (above the MRTA co-design)",
-    ("srta", 100, "codesign"): "≈ 0.65",
-    ("srta", 150, "codesign"): "< 0.50",
-}
-
-#: compute cost of each stage in the paper (section 4.G; i9-12900K, 24 threads, RTX 3080 Ti)
-PAPER_COSTS: dict[str, str] = {
-    "talent-pareto": "6.7 min (6 x NSGA-II) + 3.5 s (boundary)",
-    "train": "9 h 57 min co-design; 6 h 49 min per fixed-talent training",
-    "evaluate": "not reported",
-    "finalize-morphology": "2.3 min (MDPSO)",
-}
-
-
-class ReportInputError(CorruptFileError):
-    """The folder is not a finished run folder (a table or file is missing, unreadable, empty or lacks a
-    column the report reads)."""
-
-
-#: the columns the report reads from each table (a table must also have at least one row)
-REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
-    "evaluation": ("case", "policy", "n_tasks", "n_uavs", "episode_seed", "completion_rate", "reachability_bound"),
-    "morphology": ("case", "policy"),
-    "costs": ("stage", "case", "wall_s"),
-    "pareto": ("range_km", "speed_kmh", "capacity"),
-    "training_history": ("decisions", "wall_s", "mean_reward", "completion_rate", "talent_range_km",
-                         "talent_speed_kmh", "talent_capacity", "talent_y1", "talent_y2", "talent_std_y1",
-                         "talent_std_y2"),
-    "nested": ("policy", "kind", "range_km", "speed_kmh", "capacity", "mean", "ci_low", "ci_high", "training_wall_s"),
-    "ablations": ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate"),
-    "landscape": ("y1", "y2", "range_km", "speed_kmh", "capacity", "n_tasks", "n_uavs", "episodes", "completion"),
-    "teams": ("case", "talents_of", "policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate"),
-    "generalization": ("policy", "training_seed", "n_tasks", "n_uavs", "episode_seed", "completion_rate",
-                       "reachability_bound", "planner_time_capped"),
-}
-#: the keys the report reads from nested/summary.json
-NESTED_SUMMARY_KEYS: tuple[str, ...] = (
-    "candidates", "cost_ratio", "paper_estimated_cost_ratio", "best_candidate", "best_is_nearest_candidate",
-    "codesign_minus_best_candidate", "codesign_minus_best_candidate_ci")
-
-
-def check_table(frame: pd.DataFrame, table: str, path: Path | str) -> pd.DataFrame:
-    """``frame`` (read from ``path``) must have a row and every column of ``REPORT_COLUMNS[table]``;
-    :class:`ReportInputError` otherwise."""
-    missing = [column for column in REPORT_COLUMNS[table] if column not in frame.columns]
-    if missing:
-        raise ReportInputError(f"{path} lacks the column(s) {', '.join(missing)} the report needs")
-    if frame.empty:
-        raise ReportInputError(f"{path} is empty: the report needs at least one row")
-    return frame
-
-
-def _read(path: Path, table: str) -> pd.DataFrame:
-    return check_table(read_table(path, table), table, path)
-
-
-@dataclass
-class RunResults:
-    """Everything the report reads from one run folder."""
-
-    folder: Path
-    config: dict
-    fronts: dict[str, pd.DataFrame]
-    boundaries: dict[str, TalentBoundary]
-    histories: dict[str, dict[tuple[int, str], pd.DataFrame]]  # case -> (training seed, policy) -> history
-    evaluation: pd.DataFrame
-    morphology: pd.DataFrame
-    costs: pd.DataFrame
-    cases: list[str] = field(default_factory=list)
-    nested: pd.DataFrame | None = None  # from `codesign nested`, if it ran
-    nested_summary: dict | None = None
-    # from `codesign ablate`, per case it ran for: its evaluation rows, and their comparison
-    # (codesign_core.learning.ablation)
-    ablations: dict[str, pd.DataFrame] = field(default_factory=dict)
-    ablation_comparison: dict[str, pd.DataFrame] = field(default_factory=dict)
-    generalization: pd.DataFrame | None = None  # evaluation rows at evaluation.generalization_scales, if any
-    teams: pd.DataFrame | None = None  # nearest-feasible flying each baseline's talents (codesign_core.reporting.teams)
-    landscapes: dict[str, pd.DataFrame] = field(default_factory=dict)  # case -> its talent landscape, if any
-
-
-def _training_histories(case_folder: Path) -> list[tuple[int, Path]]:
-    """(training seed, history path) of every training of a case: ``seed-<s>/<policy>/`` folders, or
-    ``<policy>/`` folders of a run made before training seeds (seed -1: unknown)."""
-    found = [(int(path.parent.parent.name.removeprefix("seed-")), path)
-             for path in case_folder.glob("seed-*/*/training_history.parquet")
-             if path.parent.parent.name.removeprefix("seed-").isdigit()]
-    if not found:
-        found = [(-1, path) for path in case_folder.glob("*/training_history.parquet")]
-    return sorted(found, key=lambda item: (item[0], item[1].parent.name))
-
-
-def first_seed_histories(histories: dict[tuple[int, str], pd.DataFrame]) -> dict[str, pd.DataFrame]:
-    """Policy -> training history of its first training seed (what the training figures show)."""
-    chosen: dict[str, pd.DataFrame] = {}
-    for (_, name), history in sorted(histories.items(), key=lambda item: item[0][0]):
-        chosen.setdefault(name, history)
-    return {name: chosen[name] for name in sorted(chosen, key=lambda name: (name != CODESIGN, name))}
-
-
-def load_run(folder: Path) -> RunResults:
-    """Read a finished run folder; :class:`ReportInputError` names the first missing or bad file."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise ReportInputError(f"run folder not found: {folder}")
-    config_path = folder / "config.yaml"
-    if not config_path.exists():
-        raise ReportInputError(f"{folder} is not a run folder (no config.yaml)")
-    try:
-        config = read_yaml_file(config_path, "run configuration") or {}
-    except CorruptFileError as exc:
-        raise ReportInputError(f"cannot read {config_path}: {exc}") from None
-    if not isinstance(config, dict):
-        raise ReportInputError(f"{config_path} does not hold a configuration mapping")
-    tables = {}
-    for name in ("evaluation", "morphology", "costs"):
-        path = folder / f"{name}.parquet"
-        if not path.is_file():
-            raise ReportInputError(f"{folder} has no {name}.parquet: the run has not finished (rerun it to resume)")
-        tables[name] = _read(path, name)
-    cases = [case for case in CASES if case in set(tables["evaluation"]["case"])]
-    if not cases:
-        raise ReportInputError(f"{folder / 'evaluation.parquet'} holds no rows of a known case ({', '.join(CASES)})")
-    fronts, boundaries, histories = {}, {}, {}
-    for case in cases:
-        fronts[case] = _read(folder / case / "pareto.parquet", "pareto")
-        boundaries[case] = TalentBoundary.load(folder / case / "boundary.json")
-        histories[case] = {}
-        for seed, training in _training_histories(folder / case):
-            histories[case][seed, training.parent.name] = _read(training, "training_history")
-            self_improvement_records(training.parent)  # checked before anything is written
-        ordered = sorted(histories[case], key=lambda key: (key[1] != CODESIGN, key[1], key[0]))
-        histories[case] = {key: histories[case][key] for key in ordered}
-    run = RunResults(folder, config, fronts, boundaries, histories, tables["evaluation"], tables["morphology"],
-                     tables["costs"], cases)
-    if (folder / "nested" / "nested.parquet").is_file():
-        run.nested = _read(folder / "nested" / "nested.parquet", "nested")
-        summary_path = folder / "nested" / "summary.json"
-        try:
-            run.nested_summary = read_json_file(summary_path, "nested summary")
-        except CorruptFileError as exc:
-            raise ReportInputError(f"cannot read {summary_path}: {exc}") from None
-        if not isinstance(run.nested_summary, dict):
-            raise ReportInputError(f"{summary_path} does not hold a JSON object")
-        missing = [key for key in NESTED_SUMMARY_KEYS if key not in run.nested_summary]
-        if missing:
-            raise ReportInputError(f"{summary_path} lacks {', '.join(missing)}")
-    for case in CASES:
-        if (ablation_folder(folder, case) / "ablations.parquet").is_file():
-            run.ablations[case], run.ablation_comparison[case] = load_ablations(folder, case)
-    for case in cases:
-        if (folder / case / "landscape.parquet").is_file():
-            run.landscapes[case] = _read(folder / case / "landscape.parquet", "landscape")
-    for name in ("teams", "generalization"):
-        if (folder / f"{name}.parquet").is_file():
-            setattr(run, name, _read(folder / f"{name}.parquet", name))
-    return run
-
-
-def load_ablations(folder: Path, case: str = "mrta") -> tuple[pd.DataFrame, pd.DataFrame]:
-    """``ablations.parquet`` of ``case`` (from `codesign ablate`, in ``RUN/ablations`` for MRTA,
-    ``RUN/ablations-srta`` for SRTA) and its comparison
-    (:func:`codesign_core.learning.ablation.ablation_comparison`); :class:`ReportInputError` for a table that lacks
-    a column or cannot be compared (a variant on other seeds or instances than the default's)."""
-    from codesign_core.learning.ablation import ablation_comparison
-
-    path = ablation_folder(folder, case) / "ablations.parquet"
-    table = _read(path, "ablations")
-    try:
-        return table, ablation_comparison(table)
-    except ValueError as exc:
-        raise ReportInputError(f"{path} cannot be compared: {exc}") from None
-
-
-# ------------------------------------------------------------------------------------------------ tables
-def policy_kinds(evaluation: pd.DataFrame) -> dict[str, str]:
-    """Each policy label's kind (:data:`codesign_core.evaluation.policies.POLICY_KINDS`), read from the
-    table's ``policy_kind`` column. Tables written before that column existed get the kinds their labels
-    implied then: ``codesign``, ``baseline-*`` (fixed-talent), ``ortools`` (planner), else heuristic."""
-    if "policy_kind" in evaluation:
-        return dict(zip(evaluation["policy"], evaluation["policy_kind"]))
-    legacy = {CODESIGN: "codesign", "ortools": "planner"}
-    return {p: legacy.get(p, "fixed-talent" if p.startswith("baseline-") else "heuristic")
-            for p in dict.fromkeys(evaluation["policy"])}
-
-
-def completion_table(evaluation: pd.DataFrame, case: str, seed: int = 0) -> pd.DataFrame:
-    """Per scale and policy: episodes, mean completion with its 95 % bootstrap interval, median, the
-    reachability bound, and the paper's stated median where it states one."""
-    rows = evaluation[evaluation["case"] == case]
-    summary = summarize(rows, seed=seed)
-    order = {policy: i for i, policy in enumerate(dict.fromkeys(rows["policy"]))}
-    summary = summary.sort_values(["n_tasks", "n_uavs", "policy"], key=lambda col: col.map(order)
-                                  if col.name == "policy" else col).reset_index(drop=True)
-    kinds = summary["policy"].map(policy_kinds(rows))
-    summary["paper_median"] = [PAPER_COMPLETION.get((case, int(n), "baseline" if kind == "fixed-talent" else kind), "")
-                               for n, kind in zip(summary["n_tasks"], kinds)]
-    return summary
-
-
-def codesign_advantage(evaluation: pd.DataFrame, case: str, seed: int = 0) -> pd.DataFrame:
-    """Paired co-design minus every other policy, per scale (same instances)."""
-    rows = evaluation[evaluation["case"] == case]
-    others = [p for p in dict.fromkeys(rows["policy"]) if p != CODESIGN]
-    frames = [paired_difference(rows, CODESIGN, other, seed=seed) for other in others]
-    frames = [frame for frame in frames if len(frame)]
-    if not frames:
-        return pd.DataFrame()
-    return pd.concat(frames, ignore_index=True).sort_values(["n_tasks", "n_uavs"], kind="stable").reset_index(drop=True)
-
-
-#: the smallest nearest-to-OR-Tools gap, in tasks per instance, of which the report gives the share a policy
-#: closes: below it the share divides by noise (a smoke run's OR-Tools, 0.3 tasks above nearest-feasible,
-#: gave "-8900 %")
-MIN_CEILING_GAP_TASKS = 0.5
-
-
-def ceiling_table(evaluation: pd.DataFrame, case: str) -> pd.DataFrame:
-    """Per scale, on the instances OR-Tools played (with every training seed's talents): mean completion of
-    nearest-feasible, of each learned policy, of OR-Tools and the reachability bound, and the share of the
-    nearest-to-OR-Tools gap each learned policy closes ((policy - nearest) / (OR-Tools - nearest); below 0:
-    worse than nearest, 1: level with OR-Tools; NaN where OR-Tools is less than
-    :data:`MIN_CEILING_GAP_TASKS` tasks per instance above nearest). Empty without OR-Tools or nearest rows."""
-    rows = evaluation[evaluation["case"] == case]
-    if not {"ortools", "nearest"} <= set(rows["policy"]):
-        return pd.DataFrame()
-    keys = [k for k in ("training_seed", "n_tasks", "n_uavs", "episode_seed") if k in rows]
-    played = rows.loc[rows["policy"] == "ortools", keys].drop_duplicates()
-    rows = rows.merge(played, on=keys)
-    kinds = policy_kinds(rows)
-    learned = [p for p in dict.fromkeys(rows["policy"]) if kinds[p] in LEARNED_KINDS]
-    out = []
-    for (n_tasks, n_uavs), group in rows.groupby(["n_tasks", "n_uavs"], sort=True):
-        means = group.groupby("policy")["completion_rate"].mean()
-        nearest, ortools = means["nearest"], means["ortools"]
-        gap = ortools - nearest
-        for policy in learned:
-            if policy in means:
-                solver = group[group["policy"] == "ortools"]
-                out.append({"n_tasks": n_tasks, "n_uavs": n_uavs, "policy": policy, "instances": len(solver),
-                            "nearest": nearest, "completion": means[policy], "ortools": ortools,
-                            "bound": float((solver["reachability_bound"] / solver["n_tasks"]).mean()),
-                            "gap_closed": ((means[policy] - nearest) / gap if gap * n_tasks >= MIN_CEILING_GAP_TASKS
-                                               else np.nan)})
-    return pd.DataFrame(out)
-
-
-def over_training_seeds(evaluation: pd.DataFrame, case: str, seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The rliable-style aggregates of one case (:mod:`codesign_core.evaluation.statistics`): per policy, the
-    interquartile mean and the mean of completion over training seeds (runs) and evaluation scales (the
-    strata; a seed's score on a scale is its mean completion over the scale's instances, as rliable scores
-    a run on a task by its mean return), with stratified-bootstrap 95 % intervals; and the probability
-    that the co-design improves on each other policy (on the instances both played), with its interval. A
-    table without ``training_seed`` (a run made before training seeds) counts as one seed."""
-    from codesign_core.evaluation.statistics import aggregate_table, improvement_table
-
-    rows = evaluation[evaluation["case"] == case]
-    if "training_seed" not in rows:
-        rows = rows.assign(training_seed=0)
-    keys = {"policy_col": "policy", "run_col": "training_seed", "task_cols": ("n_tasks", "n_uavs"),
-            "score_col": "completion_rate", "seed": seed}
-    aggregates = aggregate_table(rows, **keys)
-    if CODESIGN not in set(rows["policy"]):
-        return aggregates, pd.DataFrame()
-    cells = ["n_tasks", "n_uavs", "episode_seed"]
-    frames = []
-    for policy in [p for p in dict.fromkeys(rows["policy"]) if p != CODESIGN]:
-        # on the instances both played (OR-Tools may play only the first instances of each scale)
-        played = rows.loc[rows["policy"] == policy, cells].drop_duplicates()
-        pair = rows[rows["policy"].isin([CODESIGN, policy])].merge(played, on=cells)
-        frames.append(improvement_table(pair, CODESIGN, **keys))
-    return aggregates, pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-
-
-def single_vs_multi_robot(evaluation: pd.DataFrame, policy: str = CODESIGN, resamples: int = 2000,
-                          seed: int = 0) -> pd.DataFrame:
-    """Per task count: the multi-robot team's completion minus the single robot's, both played by
-    ``policy`` on the same instances (paired by ``instance_digest``, and by training seed), with a 95 %
-    bootstrap interval of the mean difference (:func:`~codesign_core.evaluation.statistics.bootstrap_mean_ci`).
-    Empty for a table without instance digests (older runs)."""
-    if "instance_digest" not in evaluation or not {"mrta", "srta"} <= set(evaluation["case"]):
-        return pd.DataFrame()
-    rows = evaluation[evaluation["policy"] == policy]
-    keys = [k for k in ("training_seed", "n_tasks", "instance_digest") if k in rows]
-    multi = rows[rows["case"] == "mrta"].set_index(keys)
-    single = rows[rows["case"] == "srta"].set_index(keys)
-    paired = multi[["n_uavs", "completion_rate"]].join(single[["completion_rate"]], rsuffix="_single", how="inner")
-    out = []
-    for n_tasks, group in paired.groupby(level="n_tasks"):
-        delta = (group["completion_rate"] - group["completion_rate_single"]).to_numpy()
-        low, high = bootstrap_mean_ci(delta, resamples, 0.95, group_generator(seed, policy, n_tasks))
-        out.append({"n_tasks": int(n_tasks), "n_uavs": int(group["n_uavs"].iloc[0]), "pairs": delta.size,
-                    "multi": group["completion_rate"].mean(), "single": group["completion_rate_single"].mean(),
-                    "mean_difference": delta.mean(), "ci_low": low, "ci_high": high})
-    return pd.DataFrame(out)
-
-
-def generalization_table(generalization: pd.DataFrame, resamples: int = 2000, seed: int = 0) -> pd.DataFrame:
-    """Per generalization scale, over every training seed's co-design and its instances: episodes, the
-    co-design's and nearest-feasible's mean completion, their paired difference with a 95 % bootstrap
-    interval, OR-Tools and the co-design on the instances OR-Tools played (with how many of its searches hit
-    the time cap), and the mean reachability bound."""
-    rows = []
-    difference = paired_difference(generalization, CODESIGN, "nearest", resamples, seed).set_index(
-        ["n_tasks", "n_uavs"])
-    for (n_tasks, n_uavs), group in generalization.groupby(["n_tasks", "n_uavs"], sort=True):
-        mean = group.groupby("policy")["completion_rate"].mean()
-        planner = group[group["policy"] == "ortools"]
-        played = group[group.set_index(["training_seed", "episode_seed"]).index.isin(
-            planner.set_index(["training_seed", "episode_seed"]).index)]
-        pair = difference.loc[(n_tasks, n_uavs)] if (n_tasks, n_uavs) in difference.index else None
-        rows.append({
-            "n_tasks": n_tasks, "n_uavs": n_uavs, "episodes": int((group["policy"] == CODESIGN).sum()),
-            "codesign": mean.get(CODESIGN, np.nan), "nearest": mean.get("nearest", np.nan),
-            "difference": pair["mean_difference"] if pair is not None else np.nan,
-            "difference_low": pair["ci_low"] if pair is not None else np.nan,
-            "difference_high": pair["ci_high"] if pair is not None else np.nan,
-            "ortools_instances": len(planner), "ortools_capped": int(planner["planner_time_capped"].sum()),
-            "ortools": planner["completion_rate"].mean() if len(planner) else np.nan,
-            "codesign_on_ortools_instances": played.loc[played["policy"] == CODESIGN, "completion_rate"].mean()
-            if len(planner) else np.nan,
-            "bound": (group["reachability_bound"] / group["n_tasks"]).mean(),
-        })
-    return pd.DataFrame(rows)
 
 
 def _generalization_markdown(table: pd.DataFrame) -> list[str]:
@@ -405,34 +82,6 @@ def _generalization_markdown(table: pd.DataFrame) -> list[str]:
             _markdown_table(shown), ""]
 
 
-def design_table(morphology: pd.DataFrame, case: str) -> pd.DataFrame:
-    """Paper Table 2: target talents, the PSO morphology and the talents it achieves, per policy."""
-    return morphology[morphology["case"] == case].reset_index(drop=True)
-
-
-def training_folder(run_folder: Path, case: str, training_seed: int, name: str) -> Path:
-    """Where a training of the run lives (``case/seed-<s>/<name>``, or ``case/<name>`` for a single seed)."""
-    case_folder = Path(run_folder) / case
-    return case_folder / f"seed-{training_seed}" / name if training_seed >= 0 else case_folder / name
-
-
-def self_improvement_records(folder: Path) -> list[dict]:
-    """The rounds of a training's ``self_improvement.json`` ([] without one); ``ReportInputError`` if it is
-    not a list of round records."""
-    path = Path(folder) / SELF_IMPROVEMENT_RECORD
-    if not path.is_file():
-        return []
-    try:
-        records = json.loads(path.read_text())
-        if not isinstance(records, list) or not all(
-                isinstance(r, dict) and all(isinstance(r.get(key), (int, float)) for key in (
-                    "round", "greedy_completion", "best_completion", "wall_s")) for r in records):
-            raise ValueError("not a list of round records")
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ReportInputError(f"{path} is unreadable ({type(exc).__name__}: {exc})") from None
-    return records
-
-
 def team_text(talents) -> str:
     """A team (range km, speed km/h, capacity) as the report writes it: ``(9.36 km, 31.3 km/h, 4)``."""
     return f"({talents[0]:.2f} km, {talents[1]:.1f} km/h, {int(talents[2])})"
@@ -451,51 +100,6 @@ def _self_improvement_text(records: list[dict]) -> str:
         text += (f" Its talent search ({last['talent_candidates']} candidates a round) moved the team in {moved} "
                  f"of them, from {team_text(first['talents_before'])} to {team_text(last['talents'])}.")
     return text
-
-
-def warm_start_record(folder: Path) -> dict | None:
-    """A training's ``imitation.json`` (its warm start: teacher, decisions, wall seconds), None without one;
-    ``ReportInputError`` if it is not such a record."""
-    path = Path(folder) / IMITATION_RECORD
-    if not path.is_file():
-        return None
-    record = read_json_file(path, "warm-start record", error=ReportInputError)
-    if not isinstance(record, dict) or not isinstance(record.get("wall_s"), (int, float)):
-        raise ReportInputError(f"{path} is not a warm-start record (a JSON object with wall_s)")
-    return record
-
-
-def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], pd.DataFrame]],
-               run_folder: Path | None = None) -> pd.DataFrame:
-    """Wall time per stage (as measured by the flow in the invocation that wrote ``costs``), the training time
-    of each policy from its own records (warm start, PPO, self-improvement rounds: the same whichever
-    invocation trained it), and the paper's."""
-    rows = []
-    for stage, group in costs.groupby("stage", sort=False):
-        per_case = ", ".join(f"{case} {wall:.0f} s" for case, wall in zip(group["case"], group["wall_s"]))
-        # a stage that ran both cases side by side has one row, case "mrta+srta"
-        rows.append({"stage": stage, "wall_s": float(group["wall_s"].sum()), "detail": per_case,
-                     "paper": PAPER_COSTS.get(stage, "")})
-    for case, policies in histories.items():
-        for (training_seed, policy), history in policies.items():
-            if len(history):
-                name = f"{case}/seed-{training_seed}/{policy}" if training_seed >= 0 else f"{case}/{policy}"
-                folder = training_folder(run_folder, case, training_seed, policy) if run_folder is not None else None
-                rounds = self_improvement_records(folder) if folder is not None else []
-                warm = warm_start_record(folder) if folder is not None else None
-                rounds_s = sum(r["wall_s"] for r in rounds)
-                detail = (f"{int(history['decisions'].iloc[-1]):,} decisions, "
-                          f"{history['decisions'].iloc[-1] / history['wall_s'].iloc[-1]:.0f} decisions/s")
-                if warm:
-                    detail = (f"warm start cloning {warm.get('teacher', 'its teacher')} in {warm['wall_s']:.0f} s, "
-                              f"then PPO: {detail}")
-                if rounds:
-                    plural = "s" if len(rounds) != 1 else ""
-                    detail += f", then {len(rounds)} self-improvement round{plural} in {rounds_s:.0f} s"
-                wall_s = float(history["wall_s"].iloc[-1]) + rounds_s + (float(warm["wall_s"]) if warm else 0.0)
-                rows.append({"stage": f"  training {name}", "wall_s": wall_s,
-                             "detail": detail, "paper": "9 h 57 min" if policy == CODESIGN else "6 h 49 min"})
-    return pd.DataFrame(rows)
 
 
 # ------------------------------------------------------------------------------------------------ figures
@@ -846,55 +450,6 @@ def _landscape_markdown(run: RunResults, case: str, figures: dict[str, Path]) ->
     lines.append("")
     if f"landscape_{case}" in figures:
         lines += [f"![{case} talent landscape](figures/{figures[f'landscape_{case}'].name})", ""]
-    return lines
-
-
-#: the headline's tables beside ``report.md`` (:func:`write_report`, :func:`read_headline`)
-HEADLINE_FILE = "headline.json"
-
-
-def read_headline(folder: Path) -> dict[str, tuple[pd.DataFrame, pd.DataFrame]]:
-    """The headline tables a report stored in run folder ``folder`` (:data:`HEADLINE_FILE`);
-    :class:`ReportInputError` naming the file if it is missing or not a headline record."""
-    path = Path(folder) / HEADLINE_FILE
-    data = read_json_file(path, "headline", error=ReportInputError)
-    try:
-        return headline_from_record(data)
-    except ValueError as exc:
-        raise ReportInputError(f"{path} is not a codesign headline: {exc}") from None
-
-
-def headline_tables(run: RunResults, seed: int = 0) -> dict[str, tuple[pd.DataFrame, pd.DataFrame]]:
-    """Per case with anything to show: (:func:`~codesign_core.reporting.headline.greedy_and_ceiling`,
-    :func:`~codesign_core.reporting.headline.against_baselines` over the run's fixed-talent baselines)."""
-    tables = {}
-    for case in run.cases:
-        rows = run.evaluation[run.evaluation["case"] == case]
-        greedy = greedy_and_ceiling(run.evaluation, ceiling_table(run.evaluation, case), case, CODESIGN, seed)
-        baselines = [p for p, kind in policy_kinds(rows).items() if kind == "fixed-talent"]
-        against = against_baselines(run.evaluation, case, baselines, CODESIGN, seed)
-        if len(greedy) or len(against):
-            tables[case] = (greedy, against)
-    return tables
-
-
-def headline_lines(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> list[str]:
-    """The headline as plain lines (what ``codesign run`` prints at its end), from :func:`headline_tables`."""
-    lines = []
-    for case, (greedy, against) in tables.items():
-        if len(greedy):
-            per_scale = "; ".join(
-                f"{row.n_tasks}/{row.n_uavs} {row.minus_nearest:+.3f} [{row.minus_nearest_low:+.3f}, "
-                f"{row.minus_nearest_high:+.3f}]"
-                + (f", closing {row.gap_closed:+.0%} of the nearest-to-OR-Tools gap" if np.isfinite(row.gap_closed)
-                   else "")
-                for row in greedy.itertuples())
-            lines.append(f"{case.upper()} co-design minus nearest-feasible on its talents: {per_scale}")
-        for row in against.itertuples():
-            lines.append(f"{case.upper()} co-design minus {row.baseline}: {row.minus_baseline:+.3f} "
-                         f"[{row.minus_baseline_low:+.3f}, {row.minus_baseline_high:+.3f}], P(co-design better) "
-                         f"{row.p_better:.2f} [{row.p_better_low:.2f}, {row.p_better_high:.2f}] over {row.seeds} "
-                         "training seed(s)")
     return lines
 
 
