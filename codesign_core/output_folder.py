@@ -39,7 +39,7 @@ from typing import Any
 
 from codesign_core.config import RunConfig
 from codesign_core.io import atomic_write_text, read_json_file
-from codesign_core.learning.checkpoint import IMITATION_RECORD, SELF_IMPROVEMENT_RECORD
+from codesign_core.learning.checkpoint import IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, TRAINING_STARTED
 from codesign_core.run_folder import RUN_OUTPUTS, TASK_RESULTS, RunFolderError, check_run_folder, saved_config
 
 #: the marker naming the command that owns a folder (JSON)
@@ -52,7 +52,7 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
     "run": (*RUN_OUTPUTS, f"{TASK_RESULTS}-refused", "nested", "ablations", "ablations-*"),
     "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", ".pareto.outputs.json", "config.yaml"),
     "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
-              IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, "kept_rollouts", "config.yaml"),
+              IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, TRAINING_STARTED, "kept_rollouts", "config.yaml"),
     "evaluate": ("evaluation.parquet", "evaluation_timing.parquet", "evaluation_summary.parquet",
                  "completion_*.png", ".evaluation.outputs.json", "config.yaml"),
     "nested": ("candidate-*", "evaluation", "nested.parquet", "summary.json", "config.yaml"),

@@ -14,11 +14,14 @@ there are none, of its case, else of all), less its time so far, shared among th
 The evaluation is done when the run's ``evaluation.parquet`` exists, and the report when ``report.md`` does.
 Whether a command is writing the run now comes from the holder its lock file names
 (:func:`~codesign_core.output_folder.active_writer`): a training "in PPO" of a run nobody writes is paused, and
-resumes when the run's command is given again.
+resumes when the run's command is given again. While a command writes the run, a training it has started or resumed
+is running (its ``training_started.json`` is newer than the command's lock), and an unfinished one it has not is
+waiting for a free worker (the run resumes it once one is free).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from dataclasses import dataclass
@@ -30,9 +33,10 @@ from codesign_core.learning.checkpoint import (
     CHECKPOINT_PATTERN,
     IMITATION_RECORD,
     SELF_IMPROVEMENT_RECORD,
+    TRAINING_STARTED,
     latest_checkpoint,
 )
-from codesign_core.output_folder import active_writer
+from codesign_core.output_folder import LOCK, active_writer
 from codesign_core.run_folder import RunFolderError, saved_config, seed_folder
 from codesign_core.talents.baselines import baseline_kinds
 from codesign_core.vocabulary import format_duration
@@ -48,7 +52,9 @@ class TrainingProgress:
     ``ppo_s`` and ``rounds_s`` the seconds its warm start, its PPO updates and its rounds took so far
     (``wall_s``: their sum); ``greedy`` and ``best`` its last round's greedy and kept completion on that
     round's instances (None before any round). ``started``: its folder exists; ``warm_start`` its settings'
-    teacher (None: no warm start) and ``warmed`` whether that warm start has finished."""
+    teacher (None: no warm start) and ``warmed`` whether that warm start has finished. ``running``: whether the
+    command writing the run trains it now (None: unknown, when no command writes the run or the training has no
+    :data:`~codesign_core.learning.checkpoint.TRAINING_STARTED` record, as a training of an earlier codesign)."""
 
     case: str
     training_seed: int
@@ -66,6 +72,12 @@ class TrainingProgress:
     warm_start: str | None = None
     warmed: bool = False
     warm_start_s: float = 0.0
+    running: bool | None = None
+
+    @property
+    def waiting(self) -> bool:
+        """Started, unfinished and not trained now by the command writing the run: it waits for a free worker."""
+        return self.started and not self.finished and self.running is False
 
     @property
     def wall_s(self) -> float:
@@ -160,10 +172,12 @@ def total_updates(settings: TrainingConfig) -> int:
     return math.ceil(settings.total_decisions / settings.decisions_per_update)
 
 
-def training_progress(folder: Path, settings: TrainingConfig, case: str, training_seed: int) -> TrainingProgress:
+def training_progress(folder: Path, settings: TrainingConfig, case: str, training_seed: int,
+                      writer_since: float | None = None) -> TrainingProgress:
     """Where the training in ``folder`` stands against ``settings``' budget (a folder not yet made: not
-    started). :class:`~codesign_core.io.CorruptFileError` naming the file if its history or its rounds'
-    record is unreadable."""
+    started); ``writer_since`` (Unix seconds) is when the command writing the run took its lock (None: no
+    command writes it). :class:`~codesign_core.io.CorruptFileError` naming the file if its history or its
+    rounds' record is unreadable."""
     folder = Path(folder)
     checkpoint = latest_checkpoint(folder)
     updates = int(CHECKPOINT_PATTERN.search(checkpoint.name)[1]) if checkpoint is not None else 0
@@ -195,7 +209,20 @@ def training_progress(folder: Path, settings: TrainingConfig, case: str, trainin
         float(last["greedy_completion"]) if "greedy_completion" in last else None,
         float(last["best_completion"]) if "best_completion" in last else None,
         started=folder.is_dir(), warm_start=settings.imitation_teacher if settings.imitation_decisions else None,
-        warmed=warm is not None, warm_start_s=float(warm.get("wall_s", 0.0)) if warm else 0.0)
+        warmed=warm is not None, warm_start_s=float(warm.get("wall_s", 0.0)) if warm else 0.0,
+        running=_trained_since(folder, writer_since))
+
+
+def _trained_since(folder: Path, writer_since: float | None) -> bool | None:
+    """Whether the training in ``folder`` started or resumed after ``writer_since`` (None: no writer, or no
+    start record). A record that cannot be read counts as absent: it says who trains, not what was trained."""
+    if writer_since is None:
+        return None
+    try:
+        since = float(json.loads((folder / TRAINING_STARTED).read_text())["since"])
+    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+        return None
+    return since >= writer_since
 
 
 def run_progress(folder: Path) -> RunProgress:
@@ -205,18 +232,23 @@ def run_progress(folder: Path) -> RunProgress:
     cfg = saved_config(folder)
     if cfg is None:
         raise RunFolderError(f"{folder} holds no config.yaml: not a run folder (from `codesign run`)")
+    writer = active_writer(folder)
+    try:
+        writer_since = (folder / LOCK).stat().st_mtime if writer is not None else None  # written as it took the lock
+    except OSError:
+        writer_since = None
     trainings, unpicked = [], {}
     for case in cfg.cases:
         settings = cfg.for_case(case).training
         for training_seed in cfg.training_seeds():
             seed_dir = seed_folder(folder / case, training_seed)
-            trainings.append(training_progress(seed_dir / "codesign", settings, case, training_seed))
+            trainings.append(training_progress(seed_dir / "codesign", settings, case, training_seed, writer_since))
             picked = sorted(p for p in seed_dir.glob("baseline-*") if p.is_dir()) if seed_dir.is_dir() else []
-            trainings += [training_progress(p, settings, case, training_seed) for p in picked]
+            trainings += [training_progress(p, settings, case, training_seed, writer_since) for p in picked]
             unpicked[case] = unpicked.get(case, 0) + max(
                 len(baseline_kinds(case, getattr(cfg, case).same_talents_baseline)) - len(picked), 0)
     return RunProgress(folder, cfg.preset, trainings, unpicked, (folder / "evaluation.parquet").is_file(),
-                       (folder / "report.md").is_file(), active_writer(folder),
+                       (folder / "report.md").is_file(), writer,
                        parallel=cfg.execution.workers or os.cpu_count() or 1)
 
 
@@ -233,15 +265,19 @@ def progress_lines(progress: RunProgress) -> list[str]:
               "trainings finished")]
     for t in progress.trainings:
         if t.state in ("not started", "in its warm start"):
-            cloning = (f" (cloning its teacher, {t.warm_start}; an interrupted warm start starts again)"
-                       if t.state == "in its warm start" else "")
-            lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state}{cloning}")
+            if t.waiting:
+                state = f"waiting for a free worker (its warm start, cloning {t.warm_start}, starts again)"
+            else:
+                state = t.state + (f" (cloning its teacher, {t.warm_start}; an interrupted warm start starts again)"
+                                   if t.state == "in its warm start" else "")
+            lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {state}")
             continue
         team = (f"{t.talents[0]:.2f} km, {t.talents[1]:.1f} km/h, {t.talents[2]:.0f}" if t.talents else "-")
         rounds = f", rounds {t.rounds}/{t.total_rounds}" if t.total_rounds else ""
         last = (f", last round greedy {t.greedy:.3f} / best {t.best:.3f}" if t.greedy is not None and not t.finished
                 else "")
-        lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {t.state}, PPO {t.updates}/"
+        state = f"waiting for a free worker ({t.state} when it stopped)" if t.waiting else t.state
+        lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {state}, PPO {t.updates}/"
                      f"{t.total_updates}{rounds}; team {team}; {format_duration(t.wall_s)}{_left(t)}{last}")
     if progress.unpicked_baselines:
         lines.append(f"  {progress.unpicked_baselines} baseline training(s) not yet picked: a baseline is picked "

@@ -179,3 +179,37 @@ def test_a_run_training_in_its_warm_start_has_its_folder_so_progress_sees_it(tmp
     with pytest.raises(RuntimeError, match="warm start"):
         training.train(settings, tmp_path / "run" / "mrta" / "seed-0" / "codesign", boundary=BOUNDARY, seed=0)
     assert seen == ["in its warm start"]
+
+
+def test_while_a_command_writes_the_run_a_training_it_has_not_resumed_waits_for_a_free_worker(run_folder, tmp_path,
+                                                                                                capsys):
+    import time
+
+    from codesign_core.learning.checkpoint import TRAINING_STARTED
+    from codesign_core.output_folder import folder_lock
+    from codesign_core.run_progress import run_progress
+
+    run = tmp_path / "run"
+    shutil.copytree(run_folder, run)
+    seed_dir = run / "mrta" / "seed-0"
+    assert json.loads((seed_dir / "codesign" / TRAINING_STARTED).read_text())["since"] > 0  # train() wrote it
+    paused = seed_dir / "baseline-more-capacity-more-speed"
+    shutil.copytree(seed_dir / "codesign", paused)
+    (paused / "checkpoints" / "update_000002.pt").unlink()  # stopped in PPO by an earlier command
+    (seed_dir / "baseline-less-capacity-more-range").mkdir()  # stopped in its warm start, no record of its start
+    assert not any(t.waiting for t in run_progress(run).trainings)  # nobody writes the run: paused, not waiting
+    time.sleep(0.05)
+    with folder_lock(run, "codesign run --preset smoke --out run"):
+        progress = run_progress(run)
+        waiting = {t.policy: t.waiting for t in progress.trainings if t.case == "mrta"}
+        assert waiting == {"codesign": False, "baseline-less-capacity-more-range": False,  # unknown: not claimed
+                           "baseline-more-capacity-more-speed": True}
+        assert main(["progress", str(run)]) == 0
+        printed = capsys.readouterr().out
+        assert ("mrta seed 0 baseline-more-capacity-more-speed: waiting for a free worker (in PPO when it stopped), "
+                "PPO 1/2") in printed
+        (paused / TRAINING_STARTED).write_text(json.dumps({"pid": 1, "host": "h", "since": time.time() + 1}))
+        resumed = next(t for t in run_progress(run).trainings if t.policy == paused.name)
+        assert resumed.running and not resumed.waiting and resumed.state == "in PPO"
+        (paused / TRAINING_STARTED).write_text("{not json")  # says who trains, not what: read as unknown
+        assert next(t for t in run_progress(run).trainings if t.policy == paused.name).running is None

@@ -46,6 +46,9 @@ PPO_CHECKPOINT = "before_self_improvement.pt"
 SELF_IMPROVEMENT_RECORD = "self_improvement.json"
 #: a training folder's record of its imitation warm start (the teacher, its decisions, the cloning's fit)
 IMITATION_RECORD = "imitation.json"
+#: who trains a training folder: the process id, host and start (Unix seconds) of the training that last started
+#: or resumed there (written as it starts; ``codesign progress`` tells a running training from a waiting one by it)
+TRAINING_STARTED = "training_started.json"
 
 
 def ppo_checkpoint(folder: Path) -> Path | None:

@@ -27,6 +27,8 @@ checkpoints (:mod:`codesign_core.learning.checkpoint`), and restores a checkpoin
 from __future__ import annotations
 
 import json
+import os
+import socket
 import time
 import warnings
 from collections.abc import Callable
@@ -46,6 +48,7 @@ from codesign_core.learning.checkpoint import (
     IMITATION_RECORD,
     PPO_CHECKPOINT,
     SELF_IMPROVEMENT_RECORD,
+    TRAINING_STARTED,
     checkpoint_path,
     latest_checkpoint,
     load_checkpoint,
@@ -233,6 +236,8 @@ def train(
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)  # from the start: `codesign progress` sees a training in its warm start
+    atomic_write_text(out_dir / TRAINING_STARTED, json.dumps(
+        {"pid": os.getpid(), "host": socket.gethostname(), "since": time.time()}) + "\n")
     checkpoint = latest_checkpoint(out_dir)
     history, updates, state = pd.DataFrame(), 0, None
     if checkpoint is not None:
