@@ -627,8 +627,6 @@ def _cost_markdown(costs: pd.DataFrame) -> str:
     return _markdown_table(shown)
 
 
-
-
 HTML_PAGE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{title}</title>
 <style>

@@ -22,7 +22,6 @@ from codesign_core.learning.checkpoint import IMITATION_RECORD, SELF_IMPROVEMENT
 from codesign_core.talents.boundary import TalentBoundary
 
 #: the co-design's policy label in a run's tables
-
 CODESIGN = "codesign"
 
 

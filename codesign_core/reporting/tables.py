@@ -38,7 +38,6 @@ PAPER_COSTS: dict[str, str] = {
 }
 
 
-
 def policy_kinds(evaluation: pd.DataFrame) -> dict[str, str]:
     """Each policy label's kind (:data:`codesign_core.evaluation.policies.POLICY_KINDS`), read from the
     table's ``policy_kind`` column. Tables written before that column existed get the kinds their labels
