@@ -82,12 +82,11 @@ training:
   peer_arrival_feature: true
   seeds: 3
 srta:
-  # the single robot: a warm start cloning nearest-feasible, PPO without the early stop, 24 rounds
-  # (docs/ablations.md, "The single robot": level with nearest-feasible at 50 and 100 tasks over 2 seeds)
+  # the single robot: the team's warm start cloning OR-Tools' plans (32,768 decisions, 50 solutions, 12 epochs),
+  # PPO without the early stop, 24 rounds. docs/ablations.md, "Probes (session 22)": +0.026 [+0.016, +0.035] over
+  # nearest-feasible on its own team at 50 tasks (2 seeds, each above +0.02), +0.010 [+0.004, +0.015] more
+  # completion than the nearest-feasible warm start (3 seeds: +0.003 at 50 tasks), P(better) 0.75
   training:
-    imitation_decisions: 65536
-    imitation_epochs: 8
-    imitation_teacher: nearest
     target_kl: null
     self_improvement_rounds: 24
     self_improvement_instances: 256  # its rounds as measured (the team's 32 of 128 were measured on the team only)
