@@ -3,9 +3,14 @@
 :func:`install_signal_handlers` turns SIGINT into ``KeyboardInterrupt`` and SIGTERM into
 :class:`Terminated` (a ``KeyboardInterrupt``, so Prefect and Ray unwind the same way for both) and
 records which arrived (Prefect's own SIGTERM bridge inside a flow run re-sends the signal to the handler
-it replaced, so it is recorded too). After an interrupt, :func:`stop_descendants` stops what the command
-started: Prefect's temporary server (uvicorn), the local Ray cluster (GCS, raylet, workers), process-pool
-workers, ``prefect server start`` under ``codesign ui``.
+it replaced, so it is recorded too). A signal whose exception is raised inside a finalizer (an object's
+``__del__`` run by the garbage collector, which Python reports as "Exception ignored in" and goes on)
+would be lost, and the command would run on: :func:`install_signal_handlers` also hooks
+``sys.unraisablehook`` and sends such a signal again, so that it lands outside the finalizer.
+
+After an interrupt, :func:`stop_descendants` stops what the command started: Prefect's temporary
+server (uvicorn), the local Ray cluster (GCS, raylet, workers), process-pool workers, ``prefect server start``
+under ``codesign ui``.
 
 Finished work needs no saving: every result file is written atomically when it is finished, and a
 training checkpoints as it goes, so rerunning the command resumes.
@@ -16,6 +21,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 
 #: exit codes of a command stopped by a signal (the shell's convention: 128 + signal number)
 EXIT_SIGINT = 128 + signal.SIGINT
@@ -35,18 +41,59 @@ def _on_signal(signum, frame) -> None:
     raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
 
+#: seconds after which a signal swallowed by a finalizer is sent again
+REDELIVERY_DELAY_S = 0.05
+#: the ``sys.unraisablehook`` that :func:`install_signal_handlers` replaced
+_previous_unraisablehook = None
+
+
+def swallowed_signal(exc: BaseException | None) -> int | None:
+    """The signal whose handler raised ``exc`` (ours: ``KeyboardInterrupt`` for SIGINT, :class:`Terminated`
+    for SIGTERM; Prefect's: ``TerminationSignal``, which names its signal), or None for any other exception."""
+    if isinstance(exc, Terminated):
+        return signal.SIGTERM
+    if isinstance(exc, KeyboardInterrupt):
+        return signal.SIGINT
+    signum = getattr(exc, "signal", None)
+    return signum if type(exc).__name__ == "TerminationSignal" and isinstance(signum, int) else None
+
+
+def _redeliver_swallowed_signal(unraisable) -> None:
+    """``sys.unraisablehook``: an interrupt raised inside a finalizer is reported and dropped by Python; send its
+    signal again, from a timer thread, so the main thread receives it once the finalizer has returned. Anything
+    else goes to the hook this one replaced."""
+    signum = swallowed_signal(unraisable.exc_value)
+    if signum is None:
+        (_previous_unraisablehook or sys.__unraisablehook__)(unraisable)
+        return
+    print(f"codesign: signal {signal.Signals(signum).name} arrived inside a finalizer; sending it again",
+          file=sys.stderr)
+    timer = threading.Timer(REDELIVERY_DELAY_S, os.kill, (os.getpid(), signum))
+    timer.daemon = True
+    timer.start()
+
+
 def install_signal_handlers() -> dict[int, object]:
     """Record SIGINT and SIGTERM, and make both unwind the stack like Ctrl-C (``finally`` blocks and
     context managers run). Libraries may turn the ``KeyboardInterrupt`` into something else (typer
-    returns exit code 130 for both signals); :func:`received_signal` still knows which came.
+    returns exit code 130 for both signals); :func:`received_signal` still knows which came. An interrupt
+    a finalizer swallowed is sent again (:func:`_redeliver_swallowed_signal`).
     Returns the handlers it replaced (for :func:`restore_signal_handlers`)."""
+    global _previous_unraisablehook
     _received.clear()
+    if sys.unraisablehook is not _redeliver_swallowed_signal:
+        _previous_unraisablehook = sys.unraisablehook
+        sys.unraisablehook = _redeliver_swallowed_signal
     return {signum: signal.signal(signum, _on_signal) for signum in (signal.SIGINT, signal.SIGTERM)}
 
 
 def restore_signal_handlers(previous: dict[int, object]) -> None:
+    global _previous_unraisablehook
     for signum, handler in previous.items():
         signal.signal(signum, handler)
+    if sys.unraisablehook is _redeliver_swallowed_signal:
+        sys.unraisablehook = _previous_unraisablehook or sys.__unraisablehook__
+        _previous_unraisablehook = None
 
 
 def received_signal() -> int | None:
