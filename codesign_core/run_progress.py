@@ -16,7 +16,8 @@ Whether a command is writing the run now comes from the holder its lock file nam
 (:func:`~codesign_core.output_folder.active_writer`): a training "in PPO" of a run nobody writes is paused, and
 resumes when the run's command is given again. While a command writes the run, a training it has started or resumed
 is running (its ``training_started.json`` is newer than the command's lock), and an unfinished one it has not is
-waiting for a free worker (the run resumes it once one is free).
+waiting for a free worker (the run resumes it once one is free). A training folder (from ``codesign train``, its
+marker says so) is one such training: :func:`folder_progress` reads either.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from codesign_core.config import TrainingConfig
@@ -36,7 +37,7 @@ from codesign_core.learning.checkpoint import (
     TRAINING_STARTED,
     latest_checkpoint,
 )
-from codesign_core.output_folder import LOCK, active_writer
+from codesign_core.output_folder import LOCK, active_writer, read_marker
 from codesign_core.run_folder import RunFolderError, saved_config, seed_folder
 from codesign_core.talents.baselines import baseline_kinds
 from codesign_core.vocabulary import format_duration
@@ -225,6 +226,15 @@ def _trained_since(folder: Path, writer_since: float | None) -> bool | None:
     return since >= writer_since
 
 
+def _writer(folder: Path) -> tuple[str | None, float | None]:
+    """The command writing ``folder`` now (None: none) and when it took the lock (Unix seconds)."""
+    writer = active_writer(folder)
+    try:
+        return writer, (folder / LOCK).stat().st_mtime if writer is not None else None  # written as it took the lock
+    except OSError:
+        return writer, None
+
+
 def run_progress(folder: Path) -> RunProgress:
     """Every training run folder ``folder`` plans, with where it stands; :class:`RunFolderError` if the
     folder holds no run configuration."""
@@ -232,11 +242,7 @@ def run_progress(folder: Path) -> RunProgress:
     cfg = saved_config(folder)
     if cfg is None:
         raise RunFolderError(f"{folder} holds no config.yaml: not a run folder (from `codesign run`)")
-    writer = active_writer(folder)
-    try:
-        writer_since = (folder / LOCK).stat().st_mtime if writer is not None else None  # written as it took the lock
-    except OSError:
-        writer_since = None
+    writer, writer_since = _writer(folder)
     trainings, unpicked = [], {}
     for case in cfg.cases:
         settings = cfg.for_case(case).training
@@ -252,6 +258,48 @@ def run_progress(folder: Path) -> RunProgress:
                        parallel=cfg.execution.workers or os.cpu_count() or 1)
 
 
+@dataclass(frozen=True)
+class TrainingFolderProgress:
+    """A training folder (from ``codesign train``): its one training, its preset, its pinned talents (R km,
+    v km/h, C; None: a co-design) and the command writing it now (None: none)."""
+
+    folder: Path
+    preset: str | None
+    training: TrainingProgress
+    pinned: tuple[float, float, float] | None = None
+    writer: str | None = None
+
+
+def training_folder_progress(folder: Path) -> TrainingFolderProgress:
+    """Where the training in the ``codesign train`` folder ``folder`` stands (its saved config's training
+    settings and seed); :class:`RunFolderError` if the folder holds no configuration."""
+    folder = Path(folder)
+    cfg = saved_config(folder)
+    if cfg is None:
+        raise RunFolderError(f"{folder} holds no config.yaml: not a training folder (from `codesign train`)")
+    marker = read_marker(folder) or {}
+    talents = marker.get("arguments", {}).get("talents")
+    pinned = tuple(float(v) for v in talents) if isinstance(talents, list) and len(talents) == 3 else None
+    writer, writer_since = _writer(folder)
+    case = "srta" if cfg.training.n_uavs == 1 else "mrta"
+    training = training_progress(folder, cfg.training, case, cfg.seed, writer_since)
+    return TrainingFolderProgress(folder, cfg.preset, replace(training, policy="codesign" if pinned is None
+                                                                 else "fixed-talent"), pinned, writer)
+
+
+def folder_progress(folder: Path) -> RunProgress | TrainingFolderProgress:
+    """A run folder's progress, or a training folder's (its marker names ``codesign train``);
+    :class:`RunFolderError` for a folder of another command, or none."""
+    marker = read_marker(folder)
+    command = marker["command"] if marker is not None else "run"  # a folder from before markers: a run's
+    if command == "train":
+        return training_folder_progress(folder)
+    if command != "run":
+        raise RunFolderError(f"{folder} holds the outputs of `codesign {command}`: `codesign progress` reads a run "
+                             "folder (from `codesign run`) or a training folder (from `codesign train`)")
+    return run_progress(folder)
+
+
 def _left(training: TrainingProgress) -> str:
     left = training.phase_left_s
     if left is None:
@@ -259,26 +307,44 @@ def _left(training: TrainingProgress) -> str:
     return f", about {format_duration(left)} " + ("more of PPO" if training.state == "in PPO" else "left")
 
 
+def training_state(t: TrainingProgress) -> str:
+    """One training's state for ``codesign progress``: its phase, PPO updates and rounds against the budget, the
+    team it flies, its wall time, its current phase's time left and its last round's completion."""
+    if t.state in ("not started", "in its warm start"):
+        if t.waiting:
+            return f"waiting for a free worker (its warm start, cloning {t.warm_start}, starts again)"
+        return t.state + (f" (cloning its teacher, {t.warm_start}; an interrupted warm start starts again)"
+                          if t.state == "in its warm start" else "")
+    team = (f"{t.talents[0]:.2f} km, {t.talents[1]:.1f} km/h, {t.talents[2]:.0f}" if t.talents else "-")
+    rounds = f", rounds {t.rounds}/{t.total_rounds}" if t.total_rounds else ""
+    last = (f", last round greedy {t.greedy:.3f} / best {t.best:.3f}" if t.greedy is not None and not t.finished
+            else "")
+    state = f"waiting for a free worker ({t.state} when it stopped)" if t.waiting else t.state
+    return (f"{state}, PPO {t.updates}/{t.total_updates}{rounds}; team {team}; "
+            f"{format_duration(t.wall_s)}{_left(t)}{last}")
+
+
+def training_folder_lines(progress: TrainingFolderProgress) -> list[str]:
+    """``codesign progress``'s text for a training folder: the training, then whether a command trains it now."""
+    t = progress.training
+    what = ("co-design" if progress.pinned is None else
+            "fixed talents {:.2f} km, {:.1f} km/h, {:.0f}".format(*progress.pinned))
+    crew = "a single robot" if t.case == "srta" else "a team"
+    lines = [f"{progress.folder} (codesign train, {progress.preset} preset, seed {t.training_seed}, {what}, {crew})",
+             f"  {training_state(t)}"]
+    if progress.writer is not None:
+        lines.append(f"  running: {progress.writer}")
+    elif not t.finished:
+        lines.append("  not running: no command trains it now; give its `codesign train` command again to resume "
+                     "it (finished updates and rounds are kept)")
+    return lines
+
+
 def progress_lines(progress: RunProgress) -> list[str]:
     """``codesign progress``'s text: a line per training, then the run's totals."""
     lines = [(f"{progress.folder} ({progress.preset} preset): {progress.finished} of {progress.planned} "
               "trainings finished")]
-    for t in progress.trainings:
-        if t.state in ("not started", "in its warm start"):
-            if t.waiting:
-                state = f"waiting for a free worker (its warm start, cloning {t.warm_start}, starts again)"
-            else:
-                state = t.state + (f" (cloning its teacher, {t.warm_start}; an interrupted warm start starts again)"
-                                   if t.state == "in its warm start" else "")
-            lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {state}")
-            continue
-        team = (f"{t.talents[0]:.2f} km, {t.talents[1]:.1f} km/h, {t.talents[2]:.0f}" if t.talents else "-")
-        rounds = f", rounds {t.rounds}/{t.total_rounds}" if t.total_rounds else ""
-        last = (f", last round greedy {t.greedy:.3f} / best {t.best:.3f}" if t.greedy is not None and not t.finished
-                else "")
-        state = f"waiting for a free worker ({t.state} when it stopped)" if t.waiting else t.state
-        lines.append(f"  {t.case} seed {t.training_seed} {t.policy}: {state}, PPO {t.updates}/"
-                     f"{t.total_updates}{rounds}; team {team}; {format_duration(t.wall_s)}{_left(t)}{last}")
+    lines += [f"  {t.case} seed {t.training_seed} {t.policy}: {training_state(t)}" for t in progress.trainings]
     if progress.unpicked_baselines:
         lines.append(f"  {progress.unpicked_baselines} baseline training(s) not yet picked: a baseline is picked "
                      "from the front once its seed's co-design has finished")

@@ -80,16 +80,26 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"animation in {written}")
 
     def progress(run_dir: Annotated[Path, typer.Argument(
-            help="A run folder (from `codesign run`), finished or not.", show_default=False)]) -> None:
+            help="A run folder (from `codesign run`) or a training folder (from `codesign train`), finished or not.",
+            show_default=False)]) -> None:
         """How far a run has got, from its files alone (it may be running): per case, training seed and policy,
         its PPO updates and self-improvement rounds against the budget, the team it flies, its wall time and
         its last round's completion; the baselines not yet picked; whether the evaluation and the report are
-        written. Reads nothing but the run's files and writes nothing."""
-        from codesign_core.run_progress import progress_lines, run_progress
+        written. Given a training folder, the same for its one training. Reads nothing but the folder's files
+        and writes nothing."""
+        from codesign_core.run_progress import (
+            TrainingFolderProgress,
+            folder_progress,
+            progress_lines,
+            training_folder_lines,
+        )
 
         if not run_dir.is_dir():
             raise UsageError(f"{run_dir} is not a folder")
-        for line in progress_lines(run_progress(run_dir)):
+        progress = folder_progress(run_dir)
+        lines = (training_folder_lines(progress) if isinstance(progress, TrainingFolderProgress)
+                 else progress_lines(progress))
+        for line in lines:
             typer.echo(line)
 
     for command in (ui, serve, render, progress):

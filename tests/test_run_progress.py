@@ -213,3 +213,39 @@ def test_while_a_command_writes_the_run_a_training_it_has_not_resumed_waits_for_
         assert resumed.running and not resumed.waiting and resumed.state == "in PPO"
         (paused / TRAINING_STARTED).write_text("{not json")  # says who trains, not what: read as unknown
         assert next(t for t in run_progress(run).trainings if t.policy == paused.name).running is None
+
+
+def test_progress_reads_a_training_folder_as_its_one_training_and_refuses_another_commands(run_folder, tmp_path,
+                                                                                           capsys):
+    """A ``codesign train`` folder (its marker says so) is one training, not a run planning fifteen; a folder of
+    another command is refused in a line."""
+    from codesign_core.output_folder import LOCK, MARKER, folder_lock
+
+    trained = tmp_path / "trained"
+    shutil.copytree(run_folder / "mrta" / "seed-0" / "codesign", trained)
+    shutil.copy(run_folder / "config.yaml", trained / "config.yaml")
+    marker = {"command": "train", "arguments": {"talents": [9.5, 30.5, 4.0], "boundary": None}, "version": 1}
+    (trained / MARKER).write_text(json.dumps(marker))
+    (trained / "checkpoints" / "update_000002.pt").unlink()  # stopped in PPO
+    assert main(["progress", str(trained)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0] == (f"{trained} (codesign train, smoke preset, seed 0, fixed talents 9.50 km, 30.5 km/h, 4, "
+                          "a team)")
+    assert printed[1].startswith("  in PPO, PPO 1/2; team ")
+    assert printed[2].startswith("  not running: no command trains it now") and len(printed) == 3
+    with folder_lock(trained, "codesign train --out trained"):
+        assert main(["progress", str(trained)]) == 0
+        assert "  running: pid " in capsys.readouterr().out
+    (trained / LOCK).unlink()  # its holder (this process) lives on: as if the command had ended
+    (trained / MARKER).write_text(json.dumps({**marker, "arguments": {"talents": None, "boundary": None}}))
+    shutil.copy(run_folder / "mrta" / "seed-0" / "codesign" / "checkpoints" / "update_000002.pt",
+                trained / "checkpoints")
+    assert main(["progress", str(trained)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert "seed 0, co-design, a team)" in printed[0] and printed[1].startswith("  finished, PPO 2/2; team ")
+    assert len(printed) == 2  # a finished training needs no command
+    evaluated = tmp_path / "evaluated"
+    evaluated.mkdir()
+    (evaluated / MARKER).write_text(json.dumps({"command": "evaluate", "arguments": {}, "version": 1}))
+    assert main(["progress", str(evaluated)]) == 2
+    assert "holds the outputs of `codesign evaluate`" in capsys.readouterr().err
