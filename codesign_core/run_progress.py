@@ -37,7 +37,7 @@ from codesign_core.learning.checkpoint import (
     TRAINING_STARTED,
     latest_checkpoint,
 )
-from codesign_core.output_folder import LOCK, active_writer, read_marker
+from codesign_core.output_folder import LOCK, MARKER, active_writer, read_marker
 from codesign_core.run_folder import RunFolderError, saved_config, seed_folder
 from codesign_core.talents.baselines import baseline_kinds
 from codesign_core.vocabulary import format_duration
@@ -111,8 +111,11 @@ class TrainingProgress:
 
     @property
     def kind(self) -> str:
-        """``codesign`` or ``baseline``: trainings of one kind and case take about as long."""
-        return "codesign" if self.policy == "codesign" else "baseline"
+        """``codesign``, ``baseline`` or an ablation's variant (a nested search's candidates are all ``candidate``):
+        trainings of one kind and case take about as long."""
+        if self.policy.startswith("baseline-"):
+            return "baseline"
+        return "candidate" if self.policy.startswith("candidate-") else self.policy
 
 
 @dataclass(frozen=True)
@@ -130,6 +133,9 @@ class RunProgress:
     reported: bool
     writer: str | None = None
     parallel: int = 1
+    command: str = "run"
+    #: the folders of ``codesign ablate`` and ``nested`` inside a run (each has a progress of its own)
+    inside: tuple[Path, ...] = ()
 
     @property
     def unpicked_baselines(self) -> int:
@@ -253,9 +259,61 @@ def run_progress(folder: Path) -> RunProgress:
             trainings += [training_progress(p, settings, case, training_seed, writer_since) for p in picked]
             unpicked[case] = unpicked.get(case, 0) + max(
                 len(baseline_kinds(case, getattr(cfg, case).same_talents_baseline)) - len(picked), 0)
+    inside = tuple(path for path in sorted(folder.glob("ablations*")) + [folder / "nested"]
+                   if (path / MARKER).is_file())
     return RunProgress(folder, cfg.preset, trainings, unpicked, (folder / "evaluation.parquet").is_file(),
                        (folder / "report.md").is_file(), writer,
-                       parallel=cfg.execution.workers or os.cpu_count() or 1)
+                       parallel=cfg.execution.workers or os.cpu_count() or 1, inside=inside)
+
+
+def ablation_progress(folder: Path) -> RunProgress:
+    """Every training the ``codesign ablate`` folder ``folder`` (``RUN/ablations`` or ``RUN/ablations-srta``)
+    plans, per variant and training seed, the default variant's reused ones in the run's own folder; its marker
+    names the variants and seeds. "Evaluated": its evaluation of the last seed is written; "reported": its
+    comparison (``ablations.parquet``)."""
+    from codesign_core.learning.ablation import ablation_folder, training_plan, variant_settings
+
+    folder = Path(folder)
+    cfg, run_cfg = saved_config(folder), saved_config(folder.parent)
+    if cfg is None or run_cfg is None:
+        raise RunFolderError(f"{folder} and its run folder must both hold a config.yaml (from `codesign ablate`)")
+    arguments = (read_marker(folder) or {}).get("arguments", {})
+    variants, seeds = arguments.get("variants"), arguments.get("seeds")
+    if not (isinstance(variants, list) and isinstance(seeds, list) and all(isinstance(v, int) for v in seeds)):
+        raise RunFolderError(f"{folder / MARKER} names no variants and seeds of `codesign ablate`")
+    case = "srta" if folder.name == ablation_folder(folder.parent, "srta").name else "mrta"
+    same_budget = cfg.training == run_cfg.for_case(case).training
+    plan = training_plan(folder.parent, variants, seeds, run_cfg.training_seeds(), same_budget, case)
+    writer, writer_since = _writer(folder)
+    settings = cfg.training.model_dump(mode="json")
+    trainings = []
+    for item in plan:
+        variant = TrainingConfig.model_validate(variant_settings(settings, item.variant))
+        trainings.append(replace(training_progress(item.folder, variant, case, item.seed, writer_since),
+                                 policy=item.variant if item.variant != "default" else "codesign"))
+    last_seed = folder / "evaluation" / f"seed-{seeds[-1]}" / "evaluation.parquet" if seeds else None
+    return RunProgress(folder, cfg.preset, trainings, {}, last_seed is not None and last_seed.is_file(),
+                       (folder / "ablations.parquet").is_file(), writer,
+                       parallel=cfg.execution.workers or os.cpu_count() or 1, command="ablate")
+
+
+def nested_progress(folder: Path) -> RunProgress:
+    """The candidate trainings of the ``codesign nested`` folder ``folder`` (``RUN/nested``): as many as its
+    marker's ``candidates`` (fewer if the front has fewer designs: then the unmade ones count as not started).
+    "Evaluated": its evaluation is written; "reported": its comparison (``nested.parquet``)."""
+    folder = Path(folder)
+    cfg = saved_config(folder)
+    if cfg is None:
+        raise RunFolderError(f"{folder} holds no config.yaml: not a `codesign nested` folder")
+    candidates = (read_marker(folder) or {}).get("arguments", {}).get("candidates")
+    if not isinstance(candidates, int) or candidates < 1:
+        raise RunFolderError(f"{folder / MARKER} names no candidates of `codesign nested`")
+    writer, writer_since = _writer(folder)
+    trainings = [training_progress(folder / f"candidate-{i}", cfg.training, "mrta", cfg.seed, writer_since)
+                 for i in range(candidates)]
+    return RunProgress(folder, cfg.preset, trainings, {}, (folder / "evaluation" / "evaluation.parquet").is_file(),
+                       (folder / "nested.parquet").is_file(), writer,
+                       parallel=cfg.execution.workers or os.cpu_count() or 1, command="nested")
 
 
 @dataclass(frozen=True)
@@ -288,16 +346,16 @@ def training_folder_progress(folder: Path) -> TrainingFolderProgress:
 
 
 def folder_progress(folder: Path) -> RunProgress | TrainingFolderProgress:
-    """A run folder's progress, or a training folder's (its marker names ``codesign train``);
-    :class:`RunFolderError` for a folder of another command, or none."""
+    """The progress of the folder of ``codesign run``, ``train``, ``ablate`` or ``nested`` (its marker names the
+    command; a folder without one is a run's); :class:`RunFolderError` for a folder of another command."""
     marker = read_marker(folder)
     command = marker["command"] if marker is not None else "run"  # a folder from before markers: a run's
-    if command == "train":
-        return training_folder_progress(folder)
-    if command != "run":
-        raise RunFolderError(f"{folder} holds the outputs of `codesign {command}`: `codesign progress` reads a run "
-                             "folder (from `codesign run`) or a training folder (from `codesign train`)")
-    return run_progress(folder)
+    readers = {"run": run_progress, "train": training_folder_progress, "ablate": ablation_progress,
+               "nested": nested_progress}
+    if command not in readers:
+        raise RunFolderError(f"{folder} holds the outputs of `codesign {command}`: `codesign progress` reads the "
+                             "folder of `codesign run`, `train`, `ablate` or `nested`")
+    return readers[command](folder)
 
 
 def _left(training: TrainingProgress) -> str:
@@ -342,7 +400,8 @@ def training_folder_lines(progress: TrainingFolderProgress) -> list[str]:
 
 def progress_lines(progress: RunProgress) -> list[str]:
     """``codesign progress``'s text: a line per training, then the run's totals."""
-    lines = [(f"{progress.folder} ({progress.preset} preset): {progress.finished} of {progress.planned} "
+    what = {"run": "", "ablate": "codesign ablate, ", "nested": "codesign nested, "}[progress.command]
+    lines = [(f"{progress.folder} ({what}{progress.preset} preset): {progress.finished} of {progress.planned} "
               "trainings finished")]
     lines += [f"  {t.case} seed {t.training_seed} {t.policy}: {training_state(t)}" for t in progress.trainings]
     if progress.unpicked_baselines:
@@ -353,11 +412,15 @@ def progress_lines(progress: RunProgress) -> list[str]:
         lines.append(f"  training left: about {format_duration(left)}, at the pace of the finished trainings, "
                      f"{progress.parallel} side by side" if left is not None else
                      "  training left: estimated once a training has finished")
-    lines.append("  evaluation: " + ("written (evaluation.parquet)" if progress.evaluated else "not yet written")
-                 + "; report: " + ("written (report.md)" if progress.reported else "not yet written"))
+    evaluation, last, last_file = {"run": ("evaluation.parquet", "report", "report.md"),
+                                   "ablate": ("evaluation/", "comparison", "ablations.parquet"),
+                                   "nested": ("evaluation/", "comparison", "nested.parquet")}[progress.command]
+    lines.append("  evaluation: " + (f"written ({evaluation})" if progress.evaluated else "not yet written")
+                 + f"; {last}: " + (f"written ({last_file})" if progress.reported else "not yet written"))
     if progress.writer is not None:
         lines.append(f"  running: {progress.writer}")
     elif not progress.reported:
-        lines.append("  not running: no command writes this run now; give the run's `codesign run` command again "
-                     "to resume it (finished work is kept)")
+        lines.append(f"  not running: no command writes this folder now; give its `codesign {progress.command}` "
+                     "command again to resume it (finished work is kept)")
+    lines += [f"  {path.name}: its own trainings, `codesign progress {path}`" for path in progress.inside]
     return lines

@@ -80,13 +80,13 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"animation in {written}")
 
     def progress(run_dir: Annotated[Path, typer.Argument(
-            help="A run folder (from `codesign run`) or a training folder (from `codesign train`), finished or not.",
-            show_default=False)]) -> None:
+            help="The folder of `codesign run`, `train`, `ablate` (RUN/ablations) or `nested` (RUN/nested), finished "
+                 "or not.", show_default=False)]) -> None:
         """How far a run has got, from its files alone (it may be running): per case, training seed and policy,
         its PPO updates and self-improvement rounds against the budget, the team it flies, its wall time and
         its last round's completion; the baselines not yet picked; whether the evaluation and the report are
-        written. Given a training folder, the same for its one training. Reads nothing but the folder's files
-        and writes nothing."""
+        written. Given the folder of `codesign train`, `ablate` or `nested`, the same for the trainings it plans
+        (per variant and seed, or per candidate). Reads nothing but the folder's files and writes nothing."""
         from codesign_core.run_progress import (
             TrainingFolderProgress,
             folder_progress,

@@ -143,7 +143,7 @@ def test_progress_says_whether_a_command_writes_the_run_now(run_folder, tmp_path
     shutil.copytree(run_folder, run)
     assert active_writer(run) is None  # never locked
     assert main(["progress", str(run)]) == 0
-    assert "not running: no command writes this run now" in capsys.readouterr().out
+    assert "not running: no command writes this folder now" in capsys.readouterr().out
     with folder_lock(run, "codesign run --preset smoke --out run"):  # as a running command holds it
         assert active_writer(run).startswith(f"pid {os.getpid()} since ")
         assert main(["progress", str(run)]) == 0
@@ -249,3 +249,46 @@ def test_progress_reads_a_training_folder_as_its_one_training_and_refuses_anothe
     (evaluated / MARKER).write_text(json.dumps({"command": "evaluate", "arguments": {}, "version": 1}))
     assert main(["progress", str(evaluated)]) == 2
     assert "holds the outputs of `codesign evaluate`" in capsys.readouterr().err
+
+
+def test_progress_reads_an_ablation_and_a_nested_folder_as_their_planned_trainings(run_folder, tmp_path, capsys):
+    """``codesign ablate``'s folder plans each variant for each seed (the default's reused from the run where the
+    run trained that seed); ``codesign nested``'s plans its candidates."""
+    from codesign_core.output_folder import MARKER
+
+    run = tmp_path / "run"
+    shutil.copytree(run_folder, run)
+    trained = run / "mrta" / "seed-0" / "codesign"
+    ablations = run / "ablations"
+    ablations.mkdir()
+    shutil.copy(run / "config.yaml", ablations / "config.yaml")
+    (ablations / MARKER).write_text(json.dumps(
+        {"command": "ablate", "arguments": {"variants": ["paper-network"], "seeds": [0, 1]}, "version": 1}))
+    shutil.copytree(trained, ablations / "paper-network" / "seed-0" / "paper-network")
+    assert main(["progress", str(ablations)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0] == f"{ablations} (codesign ablate, smoke preset): 2 of 4 trainings finished"
+    assert printed[1].startswith("  mrta seed 0 codesign: finished, PPO 2/2")  # the run's own, reused
+    assert printed[2] == "  mrta seed 1 codesign: not started"  # a seed the run lacks: the ablation trains it
+    assert printed[3].startswith("  mrta seed 0 paper-network: finished, PPO 2/2")
+    assert printed[4] == "  mrta seed 1 paper-network: not started"
+    assert "  evaluation: not yet written; comparison: not yet written" in printed
+    assert "give its `codesign ablate` command again" in printed[-1]
+    assert main(["progress", str(run)]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last == f"  ablations: its own trainings, `codesign progress {ablations}`"
+
+    nested = run / "nested"
+    nested.mkdir()
+    shutil.copy(run / "config.yaml", nested / "config.yaml")
+    (nested / MARKER).write_text(json.dumps({"command": "nested", "arguments": {"candidates": 2}, "version": 1}))
+    shutil.copytree(trained, nested / "candidate-0")
+    assert main(["progress", str(nested)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0] == f"{nested} (codesign nested, smoke preset): 1 of 2 trainings finished"
+    assert printed[1].startswith("  mrta seed 0 candidate-0: finished") and printed[2] == (
+        "  mrta seed 0 candidate-1: not started")
+    assert printed[3].startswith("  training left: about ")  # at the finished candidate's pace
+    (nested / MARKER).write_text(json.dumps({"command": "nested", "arguments": {}, "version": 1}))
+    assert main(["progress", str(nested)]) == 2
+    assert "names no candidates" in capsys.readouterr().err
