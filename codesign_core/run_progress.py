@@ -16,8 +16,10 @@ Whether a command is writing the run now comes from the holder its lock file nam
 (:func:`~codesign_core.output_folder.active_writer`): a training "in PPO" of a run nobody writes is paused, and
 resumes when the run's command is given again. While a command writes the run, a training it has started or resumed
 is running (its ``training_started.json`` is newer than the command's lock), and an unfinished one it has not is
-waiting for a free worker (the run resumes it once one is free). A training folder (from ``codesign train``, its
-marker says so) is one such training: :func:`folder_progress` reads either.
+waiting for a free worker (the run resumes it once one is free).
+
+The folders of ``codesign train`` (one training), ``ablate`` (per variant and seed) and ``nested`` (per candidate)
+are read the same way; :func:`folder_progress` reads any of them, the command coming from the folder's marker.
 """
 
 from __future__ import annotations
@@ -298,9 +300,9 @@ def ablation_progress(folder: Path) -> RunProgress:
 
 
 def nested_progress(folder: Path) -> RunProgress:
-    """The candidate trainings of the ``codesign nested`` folder ``folder`` (``RUN/nested``): as many as its
-    marker's ``candidates`` (fewer if the front has fewer designs: then the unmade ones count as not started).
-    "Evaluated": its evaluation is written; "reported": its comparison (``nested.parquet``)."""
+    """The candidate trainings of the ``codesign nested`` folder ``folder`` (``RUN/nested``): its marker's
+    ``candidates``, fixed-talent trainings with its config's settings and seed. "Evaluated": its evaluation is
+    written; "reported": its comparison (``nested.parquet``)."""
     folder = Path(folder)
     cfg = saved_config(folder)
     if cfg is None:
