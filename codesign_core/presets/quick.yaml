@@ -83,9 +83,9 @@ training:
   seeds: 3
 srta:
   # the single robot: the team's warm start cloning OR-Tools' plans (32,768 decisions, 50 solutions, 12 epochs),
-  # PPO without the early stop, 24 rounds. docs/ablations.md, "Probes (session 22)": +0.026 [+0.016, +0.035] over
-  # nearest-feasible on its own team at 50 tasks (2 seeds, each above +0.02), +0.010 [+0.004, +0.015] more
-  # completion than the nearest-feasible warm start (3 seeds: +0.003 at 50 tasks), P(better) 0.75
+  # PPO without the early stop, 24 rounds. docs/ablations.md, "Probes (session 22)" and "(session 23)": +0.014
+  # [+0.005, +0.022] over nearest-feasible on its own team at 50 tasks (3 seeds), +0.008 [+0.004, +0.012] more
+  # completion than the nearest-feasible warm start (3 seeds), P(better) 0.78
   training:
     target_kl: null
     self_improvement_rounds: 24
