@@ -243,6 +243,11 @@ def _writer(folder: Path) -> tuple[str | None, float | None]:
         return writer, None
 
 
+def _side_by_side(cfg) -> int:
+    """How many trainings a command with ``cfg`` runs side by side: its workers, one training each."""
+    return cfg.execution.workers or os.cpu_count() or 1
+
+
 def run_progress(folder: Path) -> RunProgress:
     """Every training run folder ``folder`` plans, with where it stands; :class:`RunFolderError` if the
     folder holds no run configuration."""
@@ -265,7 +270,7 @@ def run_progress(folder: Path) -> RunProgress:
                    if (path / MARKER).is_file())
     return RunProgress(folder, cfg.preset, trainings, unpicked, (folder / "evaluation.parquet").is_file(),
                        (folder / "report.md").is_file(), writer,
-                       parallel=cfg.execution.workers or os.cpu_count() or 1, inside=inside)
+                       parallel=_side_by_side(cfg), inside=inside)
 
 
 def ablation_progress(folder: Path) -> RunProgress:
@@ -273,7 +278,13 @@ def ablation_progress(folder: Path) -> RunProgress:
     plans, per variant and training seed, the default variant's reused ones in the run's own folder; its marker
     names the variants and seeds. "Evaluated": its evaluation of the last seed is written; "reported": its
     comparison (``ablations.parquet``)."""
-    from codesign_core.learning.ablation import ablation_folder, training_plan, variant_settings
+    from codesign_core.learning.ablation import (
+        CODESIGN_LABEL,
+        DEFAULT,
+        ablation_folder,
+        training_plan,
+        variant_settings,
+    )
 
     folder = Path(folder)
     cfg, run_cfg = saved_config(folder), saved_config(folder.parent)
@@ -292,11 +303,11 @@ def ablation_progress(folder: Path) -> RunProgress:
     for item in plan:
         variant = TrainingConfig.model_validate(variant_settings(settings, item.variant))
         trainings.append(replace(training_progress(item.folder, variant, case, item.seed, writer_since),
-                                 policy=item.variant if item.variant != "default" else "codesign"))
+                                 policy=CODESIGN_LABEL if item.variant == DEFAULT else item.variant))
     last_seed = folder / "evaluation" / f"seed-{seeds[-1]}" / "evaluation.parquet" if seeds else None
     return RunProgress(folder, cfg.preset, trainings, {}, last_seed is not None and last_seed.is_file(),
                        (folder / "ablations.parquet").is_file(), writer,
-                       parallel=cfg.execution.workers or os.cpu_count() or 1, command="ablate")
+                       parallel=_side_by_side(cfg), command="ablate")
 
 
 def nested_progress(folder: Path) -> RunProgress:
@@ -315,7 +326,7 @@ def nested_progress(folder: Path) -> RunProgress:
                  for i in range(candidates)]
     return RunProgress(folder, cfg.preset, trainings, {}, (folder / "evaluation" / "evaluation.parquet").is_file(),
                        (folder / "nested.parquet").is_file(), writer,
-                       parallel=cfg.execution.workers or os.cpu_count() or 1, command="nested")
+                       parallel=_side_by_side(cfg), command="nested")
 
 
 @dataclass(frozen=True)
@@ -342,9 +353,8 @@ def training_folder_progress(folder: Path) -> TrainingFolderProgress:
     pinned = tuple(float(v) for v in talents) if isinstance(talents, list) and len(talents) == 3 else None
     writer, writer_since = _writer(folder)
     case = "srta" if cfg.training.n_uavs == 1 else "mrta"
-    training = training_progress(folder, cfg.training, case, cfg.seed, writer_since)
-    return TrainingFolderProgress(folder, cfg.preset, replace(training, policy="codesign" if pinned is None
-                                                                 else "fixed-talent"), pinned, writer)
+    return TrainingFolderProgress(folder, cfg.preset, training_progress(folder, cfg.training, case, cfg.seed,
+                                                                        writer_since), pinned, writer)
 
 
 def folder_progress(folder: Path) -> RunProgress | TrainingFolderProgress:
