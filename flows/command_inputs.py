@@ -131,7 +131,7 @@ class AblationInputs:
     cfg: RunConfig  #: the run's configuration, with the ablation's training budget
     seeds: list[int]  #: the training seeds of every variant
     run_seeds: list[int]  #: the run's own training seeds (their default trainings are reused)
-    same_budget: bool  #: whether the run's training settings are unchanged (else the default is retrained)
+    same_budget: bool  #: whether the case's training settings are the run's (else the default is retrained)
     case: str = "mrta"  #: whose co-design is ablated
 
 
@@ -178,8 +178,10 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
         raise UsageError(f"variant(s) {', '.join(same)} change nothing in this run's training settings (or only "
                          "those of rounds or a warm start it does not have); leave them out of --variants")
     seed_list = ablation_seeds(previous.seed, previous.training.seeds, seeds)
-    same_budget = cfg.training == previous.training
     cfg = cfg.for_case(case)
+    # the case's own settings decide whether the run's co-design is the default: a budget that
+    # srta.training pins is not changed by --total-decisions, so the run's SRTA co-design is still reused
+    same_budget = cfg.training == previous.for_case(case).training
     plan = training_plan(run_dir, names, seed_list, previous.training_seeds(), same_budget, case)
     missing = [str(item.folder) for item in plan if item.reused and latest_checkpoint(item.folder) is None]
     if missing:

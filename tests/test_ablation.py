@@ -438,3 +438,20 @@ def test_a_variant_with_its_own_speed_band_refits_the_runs_front_once(tmp_path, 
     assert (refitted.speed_band(r)[0] < surface.speed_band(r)[0]).all()
     mtime = Path(path).stat().st_mtime_ns
     assert variant_boundary(cfg, run, "mrta", "front-reach") == path and Path(path).stat().st_mtime_ns == mtime
+
+
+def test_ablate_reuses_the_single_robots_codesign_when_its_own_settings_pin_the_budget(tmp_path):
+    """--total-decisions changes the team's budget; a budget that srta.training pins stays the run's, so the
+    run's own SRTA co-design is the default (reused), as `codesign progress` reads the ablation folder."""
+    from flows.cli_options import UsageError
+    from flows.command_inputs import ablation_inputs
+
+    run = _fake_run(tmp_path / "run", "srta")
+    cfg = resolve_config("smoke", None, {"srta": {"training": {"total_decisions": 4096}}})
+    (run / "config.yaml").write_text(cfg.to_yaml())
+    (run / "mrta").mkdir()
+    (run / "mrta" / "boundary.json").write_text("{}")
+    with pytest.raises(UsageError, match="no co-design training in .*srta"):  # it would reuse the run's
+        ablation_inputs(run, "gae-0.95", 2, 8192, "srta")
+    team = ablation_inputs(run, "gae-0.95", 2, 8192, "mrta")  # the team's budget did change: retrained
+    assert not team.same_budget and team.cfg.training.total_decisions == 8192
