@@ -446,12 +446,12 @@ def test_capacity_offsets_must_be_distinct_and_cannot_share_a_window():
     with pytest.raises(ValidationError):
         TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[])
     assert "self_improvement_capacity_offsets" in TrainingConfig().inert_settings()
-    # the quick preset: the team's rounds one package lighter, the single robot's on its own load
+    # the quick preset: the team's rounds and the single robot's one package lighter
     from codesign_core.config import resolve_config
 
     quick = resolve_config("quick")
     assert quick.case_training("mrta").self_improvement_capacity_offsets == [-1]
-    assert quick.case_training("srta").self_improvement_capacity_offsets == [0]
+    assert quick.case_training("srta").self_improvement_capacity_offsets == [-1]
 
 
 def test_the_rounds_planner_cannot_plan_more_instances_than_a_round_has():

@@ -8,8 +8,8 @@
 # the ceiling, searches 300 solutions per instance (deterministic; 30 s safety cap) on the first 20 of them.
 # The co-design also plays as a planner (best of 64 rollouts), and at three scales up to 20x the training one.
 # Every learned policy warm-starts from a teacher before PPO and self-improves after it (docs/training.md); the
-# co-designs' rounds also search their talents (the team's among the Pareto designs nearest it too), and the
-# team's rounds fly one package lighter than it carries.
+# co-designs' rounds also search their talents (the team's among the Pareto designs nearest it too), and every
+# policy's rounds fly one package lighter than it carries.
 seed: 0
 mrta:
   # the team's boundary decodes capacity from the front's envelope (the most packages of a Pareto design with no
@@ -83,13 +83,13 @@ training:
   seeds: 3
 srta:
   # the single robot: the team's warm start cloning OR-Tools' plans (32,768 decisions, 50 solutions, 12 epochs),
-  # PPO without the early stop, 24 rounds. docs/ablations.md, "Probes (session 22)" and "(session 23)": +0.014
-  # [+0.005, +0.022] over nearest-feasible on its own team at 50 tasks (3 seeds), +0.008 [+0.004, +0.012] more
-  # completion than the nearest-feasible warm start (3 seeds), P(better) 0.78
+  # PPO without the early stop, 24 rounds flown one package lighter, as the team's are. docs/ablations.md,
+  # "Probes (session 22)" to "(session 24)": +0.027 [+0.018, +0.037] over nearest-feasible on its own team at 50
+  # tasks (3 seeds); against the `more-capacity` baseline a run picks around its team, trained the same way,
+  # +0.011 [+0.007, +0.016] over the three scales, P(better) 0.81 (3 seeds; 0.74 with its rounds on its own load)
   training:
     target_kl: null
     self_improvement_rounds: 24
     self_improvement_instances: 256  # its rounds as measured (the team's 32 of 128 were measured on the team only)
     peer_arrival_feature: false  # a single robot races no peer
-    self_improvement_capacity_offsets: [0]  # its rounds fly its own load (lighter was measured on the team only)
     self_improvement_front_candidates: 0  # its boundary is the floored quartic surface (no envelope)
