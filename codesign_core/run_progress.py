@@ -283,6 +283,7 @@ def ablation_progress(folder: Path) -> RunProgress:
         DEFAULT,
         ablation_folder,
         training_plan,
+        trains_as_run,
         variant_settings,
     )
 
@@ -295,7 +296,7 @@ def ablation_progress(folder: Path) -> RunProgress:
     if not (isinstance(variants, list) and isinstance(seeds, list) and all(isinstance(v, int) for v in seeds)):
         raise RunFolderError(f"{folder / MARKER} names no variants and seeds of `codesign ablate`")
     case = "srta" if folder.name == ablation_folder(folder.parent, "srta").name else "mrta"
-    same_budget = cfg.training == run_cfg.for_case(case).training
+    same_budget = trains_as_run(cfg.training, run_cfg, case)
     plan = training_plan(folder.parent, variants, seeds, run_cfg.training_seeds(), same_budget, case)
     writer, writer_since = _writer(folder)
     settings = cfg.training.model_dump(mode="json")

@@ -149,6 +149,7 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
         ablation_seeds,
         parse_variants,
         training_plan,
+        trains_as_run,
         unchanged_variants,
         variant_settings,
     )
@@ -179,9 +180,7 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
                          "those of rounds or a warm start it does not have); leave them out of --variants")
     seed_list = ablation_seeds(previous.seed, previous.training.seeds, seeds)
     cfg = cfg.for_case(case)
-    # the case's own settings decide whether the run's co-design is the default: a budget that
-    # srta.training pins is not changed by --total-decisions, so the run's SRTA co-design is still reused
-    same_budget = cfg.training == previous.for_case(case).training
+    same_budget = trains_as_run(cfg.training, previous, case)
     plan = training_plan(run_dir, names, seed_list, previous.training_seeds(), same_budget, case)
     missing = [str(item.folder) for item in plan if item.reused and latest_checkpoint(item.folder) is None]
     if missing:

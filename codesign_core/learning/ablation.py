@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from codesign_core.config import TrainingConfig
+from codesign_core.config import RunConfig, TrainingConfig
 from codesign_core.evaluation.statistics import paired_seed_difference
 from codesign_core.learning.checkpoint import IMITATION_RECORD
 from codesign_core.run_folder import seed_folder
@@ -259,6 +259,13 @@ def unchanged_variants(training: dict[str, Any], names: list[str], capacity_mode
     return [name for name in names if acting_settings(variant_settings(training, name)) == run
             and VARIANTS[name].capacity_model in (None, capacity_model)
             and VARIANTS[name].speed_quantiles in (None, speed_quantiles)]
+
+
+def trains_as_run(training: TrainingConfig, run: RunConfig, case: str) -> bool:
+    """Whether an ablation of ``case`` whose default trains with ``training`` (the case's settings, the
+    ablation's budget applied) trains it as the run did, so the run's own co-designs are its default (reused).
+    The case's own settings decide: a budget that ``srta.training`` pins is not changed by --total-decisions."""
+    return training == run.for_case(case).training
 
 
 def ablation_seeds(run_seed: int, run_seeds: int, seeds: int | None = None) -> list[int]:

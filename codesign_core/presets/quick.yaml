@@ -1,5 +1,5 @@
 # quick: the paper's comparison (co-design vs fixed-talent baselines) over 3 training seeds, in about 6 hours
-# on 2 CPU cores (estimated, not timed end to end: an MRTA training took 32-67 min and an SRTA one 34-62 min,
+# on 2 CPU cores (estimated, not timed end to end: an MRTA training took 32-67 min and an SRTA one 29-62 min,
 # two or more at a time, plus the evaluation; `codesign run --case mrta` runs the team alone). The Pareto stage is
 # cheap, so it uses the paper's NSGA-II budget (6 runs x population 120 x 40 generations). Every learned
 # policy (2 co-designs, 3 baselines) is trained with 3 seeds: 15 trainings of 204,800 decisions (100 PPO
