@@ -15,9 +15,11 @@ from codesign_core.evaluation.statistics import (
     IMPROVEMENT_COLUMNS,
     aggregate_table,
     bootstrap_mean_ci,
+    crossed_mean_interval,
     improvement_table,
     interquartile_mean,
     mean_score,
+    paired_seed_difference,
     probability_of_improvement,
     probability_of_improvement_ci,
     score_matrices,
@@ -409,3 +411,50 @@ def test_adding_a_policy_moves_no_other_policy_s_interval():
     pd.testing.assert_frame_equal(before, after.loc[before.index])
     pd.testing.assert_frame_equal(paired_difference(table, "codesign", "nearest"),
                                   paired_difference(wider, "codesign", "nearest"))
+
+
+# ---------------------------------------------------------------- the paired difference over seeds x instances
+def _crossed_differences(rng, seed_sd: float, instance_sd: float, noise_sd: float, seeds: int = 3,
+                         instances: int = 100, mean: float = 0.02) -> np.ndarray:
+    """Simulated paired differences (seeds, instances): a mean, a training-seed effect shared by every instance,
+    an instance effect shared by every seed, and noise."""
+    return (mean + seed_sd * rng.standard_normal((seeds, 1)) + instance_sd * rng.standard_normal((1, instances))
+            + noise_sd * rng.standard_normal((seeds, instances)))
+
+
+@pytest.mark.parametrize("seed_sd, instance_sd, noise_sd", [
+    (0.012, 0.05, 0.05),   # seeds that differ as the single robot's (+0.037 / +0.034 / +0.011)
+    (0.03, 0.02, 0.05),    # the seeds dominate
+    (0.0, 0.05, 0.05),     # seeds that agree: the instances dominate
+    (0.012, 0.0, 0.05),    # no instance effect
+])
+def test_paired_difference_interval_covers_the_mean_over_new_seeds_and_instances(seed_sd, instance_sd, noise_sd):
+    rng, trials, hits = np.random.default_rng(11), 1000, 0
+    for _ in range(trials):
+        low, high, _, _ = crossed_mean_interval(_crossed_differences(rng, seed_sd, instance_sd, noise_sd))
+        hits += low <= 0.02 <= high
+    assert hits / trials >= 0.90
+
+
+def test_paired_difference_interval_widens_with_a_seed_effect_the_instances_do_not_show():
+    # three seeds, 100 instances each, no instance noise at all: seeds at +0.037, +0.034, +0.011
+    per_seed = np.array([0.037, 0.034, 0.011])
+    rows = [{"policy": policy, "training_seed": s, "n_tasks": 50, "n_uavs": 1, "episode_seed": i,
+             "completion_rate": 0.5 + (per_seed[s] if policy == "A" else 0.0)}
+            for policy in ("A", "B") for s in range(3) for i in range(100)]
+    result = paired_seed_difference(pd.DataFrame(rows), "A", "B")
+    assert result["seeds"] == 3 and result["instances"] == 100 and result["pairs"] == 300
+    assert result["mean_difference"] == pytest.approx(per_seed.mean())
+    half = stats.t.ppf(0.975, 2) * per_seed.std(ddof=1) / np.sqrt(3)  # the t interval over the 3 seed means
+    assert (result["ci_low"], result["ci_high"]) == pytest.approx((per_seed.mean() - half, per_seed.mean() + half))
+    assert result["ci_low"] < 0.011 and result["ci_high"] > 0.037  # not the +-0.0015 of averaging seeds away
+
+
+def test_crossed_interval_edge_cases():
+    low, high, se, _ = crossed_mean_interval(np.full((3, 5), 0.25))
+    assert (low, high, se) == (0.25, 0.25, 0.0)
+    one_seed = np.array([[0.0, 0.1, 0.2, 0.3]])
+    low, high, se, dof = crossed_mean_interval(one_seed)  # the instances' t interval
+    assert dof == pytest.approx(3) and se == pytest.approx(one_seed.std(ddof=1) / 2)
+    with pytest.raises(ValueError):
+        crossed_mean_interval(np.array([[np.nan, 0.1]]))

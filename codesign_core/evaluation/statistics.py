@@ -52,6 +52,7 @@ __all__ = [
     "IMPROVEMENT_COLUMNS",
     "aggregate_table",
     "bootstrap_mean_ci",
+    "crossed_mean_interval",
     "improvement_table",
     "interquartile_mean",
     "mean_score",
@@ -472,19 +473,33 @@ def improvement_table(frame: pd.DataFrame, reference_policy, policy_col: str = "
 def paired_seed_difference(evaluation: pd.DataFrame, reference: str, other: str, n_resamples: int = 2000,
                            confidence: float = 0.95, seed: int = 0,
                            cells: Sequence[str] = PAIRED_CELL_COLUMNS) -> dict[str, float]:
-    """Mean of ``reference - other`` over the same (training seed, instance) pairs, with a bootstrap interval.
+    """Mean of ``reference - other`` over the same (training seed, instance) pairs, with a t interval of the
+    crossed design.
 
     Rows sharing a (training seed, cell) are averaged first; both policies must cover the same pairs
-    (``ValueError`` otherwise). The interval is the percentile interval of a two-stage bootstrap: each
-    resample draws the evaluation cells (instances) with replacement, then, within each drawn cell, the
-    training seeds with replacement (``numpy.random.Generator(PCG64(seed))``, deterministic). Returns
-    ``{"pairs", "mean_difference", "ci_low", "ci_high"}``.
+    (``ValueError`` otherwise). The differences form a (seeds S, instances I) matrix ``d``: every training
+    seed plays every instance, so a seed's effect is shared by all instances and an instance's by all seeds
+    (a two-way crossed design, ``d[s, i] = mu + a_s + b_i + e_si``). The estimand is ``mu``, the mean over new
+    training seeds *and* new instances, so the interval must carry both sources:
 
-    Hand-written, not ``scipy.stats.bootstrap``: scipy resamples the observations *within* each of a fixed
-    set of samples (independently, or by shared indices when ``paired``), so it cannot first draw *which*
-    samples (the instances) enter a resample, with repeats, and then redraw the seeds inside each drawn one;
-    that nesting is what lets the interval reflect the instances as well as the seeds.
+        SE^2 = var(seed means) / S + var(instance means) / I          (sample variances, ddof 1)
+
+    (an unbiased moment estimate of ``var(a)/S + var(b)/I`` plus, counted twice, the small ``var(e)/(S I)``:
+    conservative; never below the interaction's mean square over S I, which seed and instance means can
+    cancel), with the Welch-Satterthwaite degrees of freedom of the two terms and Student's t. With
+    3 seeds and a large seed effect the interval widens to t(2) = 4.30 standard errors; with seeds that
+    agree it is the instances' t interval. Why not a bootstrap: resampling 3 seeds cannot see a seed variance
+    larger than the 3 seeds show (the bootstrap variance of a mean of S draws is (S - 1)/S = 2/3 of the
+    unbiased one), so a percentile interval covers about 89 % at nominal 95 %, and the former two-stage
+    bootstrap, which redrew the seeds inside every instance, averaged the seed effect away (about 72 %);
+    ``tests/test_statistics.py`` simulates seed effects and instance noise and requires >= 90 %.
+
+    With one training seed only the instances vary (the interval says nothing of other seeds); with one
+    instance only the seeds do. ``n_resamples`` and ``seed`` are accepted for the callers' uniform signature
+    and do not change the (closed-form) result. Returns ``{"pairs", "seeds", "instances", "mean_difference",
+    "ci_low", "ci_high", "standard_error", "dof"}``.
     """
+    del n_resamples, seed
     keys = ["training_seed", *cells]
     means_by_pair = evaluation.groupby(["policy", *keys], sort=True)["completion_rate"].mean()
     x, y = means_by_pair.loc[reference], means_by_pair.loc[other]
@@ -494,16 +509,33 @@ def paired_seed_difference(evaluation: pd.DataFrame, reference: str, other: str,
     difference = (x - y).unstack(list(cells))  # (seeds, cells)
     if difference.isna().any().any():
         raise ValueError(f"some training seed of {reference!r} lacks an instance the others have")
-    matrix = difference.to_numpy(dtype=float)
+    low, high, se, dof = crossed_mean_interval(difference.to_numpy(dtype=float), confidence)
+    n_seeds, n_cells = difference.shape
+    return {"pairs": int(difference.size), "seeds": int(n_seeds), "instances": int(n_cells),
+            "mean_difference": float(difference.to_numpy().mean()), "ci_low": low, "ci_high": high,
+            "standard_error": se, "dof": dof}
+
+
+def crossed_mean_interval(matrix, confidence: float = 0.95) -> tuple[float, float, float, float]:
+    """The t interval of the grand mean of ``matrix`` (S training seeds, I instances), every seed having played
+    every instance: ``(low, high, standard_error, degrees_of_freedom)``; see :func:`paired_seed_difference`
+    for the estimator and why it is not a bootstrap. A matrix of one value gives ``(x, x, 0, inf)``."""
+    from scipy import stats
+
+    matrix = _as_scores(matrix, "matrix")
+    _check_bootstrap_args(1, confidence)
     n_seeds, n_cells = matrix.shape
-    rng = np.random.Generator(np.random.PCG64(seed))
-    means, chunk = [], max(1, (1 << 22) // matrix.size)
-    for start in range(0, n_resamples, chunk):
-        size = min(chunk, n_resamples - start)
-        columns = rng.integers(0, n_cells, size=(size, 1, n_cells))
-        rows = rng.integers(0, n_seeds, size=(size, n_seeds, n_cells))
-        means.append(matrix[rows, columns].mean(axis=(1, 2)))
-    alpha = (1.0 - confidence) / 2.0
-    low, high = np.quantile(np.concatenate(means), [alpha, 1.0 - alpha])
-    return {"pairs": int(matrix.size), "mean_difference": float(matrix.mean()), "ci_low": float(low),
-            "ci_high": float(high)}
+    seed_term = matrix.mean(axis=1).var(ddof=1) / n_seeds if n_seeds > 1 else 0.0
+    cell_term = matrix.mean(axis=0).var(ddof=1) / n_cells if n_cells > 1 else 0.0
+    spread = ((seed_term ** 2 / (n_seeds - 1) if n_seeds > 1 else 0.0)
+              + (cell_term ** 2 / (n_cells - 1) if n_cells > 1 else 0.0))
+    dof = (seed_term + cell_term) ** 2 / spread if spread > 0 else float("inf")
+    if n_seeds > 1 and n_cells > 1:  # never below the interaction's own share, which the means can cancel
+        residual = matrix - matrix.mean(axis=1, keepdims=True) - matrix.mean(axis=0, keepdims=True) + matrix.mean()
+        interaction = float((residual ** 2).sum()) / ((n_seeds - 1) * (n_cells - 1)) / matrix.size
+        if interaction > seed_term + cell_term:
+            seed_term, cell_term, dof = interaction, 0.0, float((n_seeds - 1) * (n_cells - 1))
+    standard_error = float(np.sqrt(seed_term + cell_term))
+    half = float(stats.t.ppf(0.5 + confidence / 2.0, dof)) * standard_error if standard_error > 0 else 0.0
+    mean = float(matrix.mean())
+    return mean - half, mean + half, standard_error, float(dof)

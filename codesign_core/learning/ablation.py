@@ -11,9 +11,9 @@ compares each with the default:
 * the probability that the default completes more than the variant, with its interval
   (:func:`codesign_core.evaluation.statistics.improvement_table`);
 * the paired mean difference default minus variant over the same (training seed, instance) pairs, with a
-  two-stage bootstrap interval
-  (:func:`codesign_core.evaluation.statistics.paired_seed_difference`: instances with replacement, then training
-  seeds with replacement within each instance), so that it reflects both the instances and the seeds.
+  t interval of the crossed design
+  (:func:`codesign_core.evaluation.statistics.paired_seed_difference`: the variance of the seed means and of the
+  instance means), so that it reflects both the instances and the seeds.
 
 No Prefect, no Ray: the flow (``flows/ablate.py``) trains and evaluates, this module only plans folders and
 compares tables.

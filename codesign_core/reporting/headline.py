@@ -2,7 +2,7 @@
 
 1. *Does the learned allocation beat the greedy rule?* The co-design minus nearest-feasible flying the
    co-design's own talents, per scale, paired on the same (training seed, instance) pairs, with the
-   two-stage bootstrap interval of :func:`~codesign_core.evaluation.statistics.paired_seed_difference`.
+   crossed seeds-by-instances t interval of :func:`~codesign_core.evaluation.statistics.paired_seed_difference`.
 2. *How close is it to the solver?* The share of the nearest-to-OR-Tools gap it closes, on the instances
    OR-Tools played (:func:`~codesign_core.reporting.tables.ceiling_table`: 0 = the greedy rule, 1 = the
    solver's search).

@@ -507,8 +507,8 @@ def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]],
     return ["## Headline", "",
             ("Does the learned allocation beat the greedy rule, how much of the way to the solver does it go, "
              "and does co-designing the talents beat fixing them? The co-design minus nearest-feasible flying "
-             "the co-design's own talents, per scale, paired by training seed and instance (two-stage "
-             "bootstrap: instances, then seeds); the share of the nearest-to-OR-Tools gap it closes on the "
+             "the co-design's own talents, per scale, paired by training seed and instance (a t interval "
+             "with both the seeds' and the instances' variance); the share of the nearest-to-OR-Tools gap it closes on the "
              "instances OR-Tools played; the co-design minus each fixed-talent baseline (scales pooled) and "
              "the probability that a co-design training seed beats a baseline's (training seeds resampled, "
              "scales as strata). A run picks each seed's baselines around that seed's own learned team, so a "
@@ -541,8 +541,8 @@ def _team_markdown(table: pd.DataFrame) -> list[str]:
             ("Nearest-feasible flies every learned policy's team on the same instances, for every training "
              "seed. The co-design's lead over a baseline (last column) is the lead its talents give the "
              "greedy rule (the team difference) plus its policy's lift over the greedy rule on its own team "
-             "minus the baseline's. Paired by training seed and instance; two-stage bootstrap intervals "
-             "(instances, then seeds)."), "", _markdown_table(shown), ""]
+             "minus the baseline's. Paired by training seed and instance; t intervals "
+             "with both the seeds' and the instances' variance."), "", _markdown_table(shown), ""]
 
 
 def _nested_markdown(table: pd.DataFrame, summary: dict) -> list[str]:

@@ -10,8 +10,9 @@ splits the co-design's lead over a baseline in two paired differences:
 * *lift*: each learned policy minus nearest-feasible on its own team, what learning adds to that team.
 
 The co-design minus the baseline is the team difference plus the co-design's lift minus the baseline's,
-on the same (training seed, instance) pairs. Every difference has the two-stage bootstrap interval of
-:func:`codesign_core.evaluation.statistics.paired_seed_difference` (instances, then training seeds).
+on the same (training seed, instance) pairs. Every difference has the interval of
+:func:`codesign_core.evaluation.statistics.paired_seed_difference` (a t interval over training seeds and
+instances, crossed).
 """
 
 from __future__ import annotations
