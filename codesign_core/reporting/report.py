@@ -509,8 +509,8 @@ def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]],
              "and does co-designing the talents beat fixing them? The co-design minus nearest-feasible flying "
              "the co-design's own talents, per scale, paired by training seed and instance (a t interval "
              "with both the seeds' and the instances' variance); the share of the nearest-to-OR-Tools gap it "
-             "closes on the instances OR-Tools played; the co-design minus each fixed-talent baseline (scales pooled) and "
-             "the probability that a co-design training seed beats a baseline's (training seeds resampled, "
+             "closes on the instances OR-Tools played; the co-design minus each fixed-talent baseline (scales "
+             "pooled) and the probability that a co-design training seed beats a baseline's (training seeds resampled, "
              "scales as strata). A run picks each seed's baselines around that seed's own learned team, so a "
              "baseline's label may stand for several teams: its table says which team each seed flew. The "
              "sections below have the details."), "", *lines]
