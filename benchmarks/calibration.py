@@ -55,7 +55,7 @@ def main() -> None:
     for label, y in POINTS.items():
         talents = talent_array(boundary.decode(np.array([y])))[0]
         for scale in SCALES:
-            seeds = episode_seeds(0, scale.n_tasks, args.episodes)
+            seeds = episode_seeds(0, scale.n_tasks, args.episodes, "dev")
             for policy in ("feas-rnd", "edf", "nearest"):
                 jobs.append((label, talents, policy, scale, seeds, planner))
             for chunk in np.array_split(seeds[: args.ortools_episodes], max(1, args.ortools_episodes // 5)):

@@ -65,7 +65,7 @@ def single(env, decisions: int = 20_000) -> float:
 def heuristics_eval(episodes: int = 250) -> float:
     start = time.perf_counter()
     for scale in (Scale(50, 5), Scale(100, 10), Scale(150, 15)):
-        seeds = episode_seeds(0, scale.n_tasks, episodes)
+        seeds = episode_seeds(0, scale.n_tasks, episodes, "dev")
         for policy in ("feas-rnd", "edf", "nearest"):
             evaluate_chunk(policy, scale, np.array(TALENTS, float), seeds)
     return time.perf_counter() - start

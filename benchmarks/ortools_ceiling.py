@@ -42,7 +42,7 @@ TALENTS = {
 
 def unseen_seeds(master_seed: int, scale: Scale, episodes: int) -> np.ndarray:
     """The evaluation harness's instance seeds of a scale (unseen in training)."""
-    return episode_seeds(master_seed, scale.n_tasks, episodes)
+    return episode_seeds(master_seed, scale.n_tasks, episodes, "dev")
 
 
 def _play(job):

@@ -85,7 +85,7 @@ def play(policy: str, n_tasks: int, n_uavs: int, episodes: int) -> dict:
     from codesign_core.env.instance import InstanceSpec, episode_seeds
 
     core = BatchedMRTAFlood(EnvSpec(InstanceSpec(n_tasks, n_uavs)), episodes)
-    core.reset(episode_seeds(0, n_tasks, episodes), np.array(TALENTS))
+    core.reset(episode_seeds(0, n_tasks, episodes, "dev"), np.array(TALENTS))
     act, encode_s = (_learned if policy == "learned" else _nearest)(core)
     steps, decisions = [], 0
     start = time.perf_counter()

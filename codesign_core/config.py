@@ -26,6 +26,17 @@ PRESETS: tuple[str, ...] = ("smoke", "quick", "paper")
 CASES: tuple[str, ...] = ("mrta", "srta")
 
 
+#: the training seeds of a test-split run start here; those of a dev run and of every selection lie below
+TEST_TRAINING_SEEDS_FROM = 2**31
+
+
+def training_seed_numbers(seed: int, count: int, split: str = "dev") -> list[int]:
+    """``count`` training seeds from ``seed`` in ``split``'s range: ``seed + k`` modulo 2**31, plus
+    :data:`TEST_TRAINING_SEEDS_FROM` for ``test``."""
+    base = TEST_TRAINING_SEEDS_FROM if split == "test" else 0
+    return [base + (int(seed) + k) % TEST_TRAINING_SEEDS_FROM for k in range(int(count))]
+
+
 class ConfigError(ValueError):
     """A configuration value, file or preset is invalid; the message is one line, fit for a user."""
 
@@ -407,6 +418,10 @@ class RunConfig(_Strict):
 
     preset: str = "custom"
     seed: int = Field(0, ge=0, le=2**32 - 1)
+    split: Literal["dev", "test"] = Field("dev", description=(
+        "which held-out instances the run's evaluation plays and which training seeds it uses: dev (every "
+        "selection: ablations, comparisons, tuning) or test (the report's headline; `codesign run` by default). "
+        "Test runs train with seeds of their own, from 2**31 up, which no selection uses"))
     cases: tuple[Literal["mrta", "srta"], ...] = Field(CASES, description=(
         "the cases the run reproduces: mrta (the team), srta (the single robot), or both (the default); "
         "a case's results do not depend on whether the other one runs beside it"))
@@ -497,9 +512,10 @@ class RunConfig(_Strict):
 
     def training_seeds(self) -> list[int]:
         """The training seeds of a reproduction: ``seed``, ``seed + 1``, ... (``training.seeds`` of them,
-        modulo 2**32); evaluation instances derive from ``seed`` alone, so every training seed plays the
-        same instances."""
-        return [(self.seed + k) % 2**32 for k in range(self.training.seeds)]
+        modulo 2**31), shifted by :data:`TEST_TRAINING_SEEDS_FROM` in a test-split run, so that the trainings
+        a headline reports are never ones a selection (ablation, nested, a dev run) trained. Evaluation
+        instances derive from ``seed`` and ``split`` alone, so every training seed plays the same instances."""
+        return training_seed_numbers(self.seed, self.training.seeds, self.split)
 
     def boundary_settings(self, case: str) -> dict[str, Any]:
         """The boundary section as ``case``'s boundary fit reads it (``tasks.pareto.fit_talent_boundary``'s

@@ -79,6 +79,9 @@ def run(
         help="Reproduce only this case: mrta (the team) or srta (the single robot); repeat for both (the default, "
              "or the config's `cases`). A case's results are the same with or without the other beside it.")
     ] = None,
+    split: Annotated[opt.Split, typer.Option(help=opt.SPLIT_HELP + " A test run trains with its own seeds "
+                                             "(from 2**31 up); a dev run's are the ones ablations use.")
+                     ] = opt.Split.test,
     force: opt.ForceOpt = False,
 ) -> None:
     """The paper's reproduction for both cases (MRTA, SRTA) or the one --case names: talent Pareto, co-design
@@ -93,7 +96,7 @@ def run(
     """
     overrides = {"seed": seed, "execution": runner.execution_overrides(executor, workers, ray_address),
                  "training": {"device": opt.choice(device)}, "evaluation": {"device": opt.choice(device)},
-                 "cases": [c.value for c in case] if case else None}
+                 "cases": [c.value for c in case] if case else None, "split": split.value}
     cfg = inputs.check_devices(resolve_config(preset.value, config, overrides))
     runner.run_in_folder(cfg, out, "run", runner.reproduction_flow(cfg, out), force=force,
                          executor=runner.reproduction_executor(cfg))
@@ -126,12 +129,13 @@ def evaluate(
     workers: opt.WorkersOpt = None,
     ray_address: opt.RayOpt = None,
     device: opt.DeviceOpt = None,
+    split: Annotated[opt.Split, typer.Option(help=opt.SPLIT_HELP)] = opt.Split.dev,
     force: opt.ForceOpt = False,
 ) -> None:
     """Evaluate policies on the same instances at every scale (paper Fig. 6).
 
-    Episode seeds of each scale derive from --seed, so every policy, in this run or another with the
-    same seed, plays the same instances. A --policy PATH (checkpoint or training folder) plays with its
+    Episode seeds of each scale derive from --seed and --split, so every policy, in this run or another with
+    the same seed and split, plays the same instances. A --policy PATH (checkpoint or training folder) plays with its
     learned (or pinned) talents; without --talents the heuristics get the first checkpoint's talents. Chunks
     of episodes run in parallel (--executor auto: in process for a small evaluation, on Ray for a large one)
     and are cached: an interrupted evaluation resumes without replaying finished chunks.
@@ -143,7 +147,7 @@ def evaluate(
                   "ortools_solution_limit": ortools_solution_limit, "executor": execution.pop("executor"),
                   "device": opt.choice(device)}
     cfg = inputs.check_devices(resolve_config(preset.value, config, {"seed": seed, "evaluation": evaluation,
-                                                                      "execution": execution}))
+                                                                      "execution": execution, "split": split.value}))
     where = runner.evaluation_executor(cfg, policies)  # auto: threads or ray
     runner.run_in_folder(cfg, out, "evaluate", runner.evaluation_flow(cfg, policies, team, out, where), force=force,
                          arguments=inputs.evaluation_identity(policies, team), executor=where)

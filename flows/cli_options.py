@@ -67,6 +67,14 @@ PresetOpt = Annotated[Preset, typer.Option(
 ConfigOpt = Annotated[
     Path | None, typer.Option("--config", help="YAML file overriding the preset (see `codesign config`).")
 ]
+class Split(str, Enum):
+    dev = "dev"
+    test = "test"
+
+
+SPLIT_HELP = ("Which held-out instances to play: dev (for every choice: tuning, ablations, comparisons) or test "
+              "(for the claim a report makes, and nothing else). The two never share an instance, nor an instance "
+              "with training.")
 SeedOpt = Annotated[int | None, typer.Option(help="Master seed; every stage derives its seeds from it.")]
 ExecutorOpt = Annotated[
     Executor | None,

@@ -117,7 +117,7 @@ def nested_config(run_dir: Path, total_decisions: int | None) -> RunConfig:
 
     previous, cfg = finished_run_config(run_dir, total_decisions)
     require_case(previous, run_dir, "mrta", "to nest")
-    codesign_dir = seed_folder(run_dir / "mrta", previous.seed) / "codesign"
+    codesign_dir = seed_folder(run_dir / "mrta", previous.training_seeds()[0]) / "codesign"
     if not (run_dir / "mrta" / "pareto.parquet").is_file() or latest_checkpoint(codesign_dir) is None:
         raise UsageError(f"--run {run_dir} has no MRTA front and co-design training yet; finish `codesign run` first")
     return cfg

@@ -81,14 +81,15 @@ def execution_overrides(executor: Executor | EvaluationExecutor | None, workers:
 
 
 def finished_run_config(run_dir: Path, total_decisions: int | None) -> tuple[RunConfig, RunConfig]:
-    """(the configuration of the run in ``run_dir``, the same with ``total_decisions`` if given), for the
-    commands that train more policies beside a finished run (``nested``, ``ablate``)."""
+    """(the configuration of the run in ``run_dir``, the same on the dev split and with ``total_decisions`` if
+    given), for the commands that train more policies beside a finished run (``nested``, ``ablate``)."""
     from codesign_core.run_folder import saved_config
 
     previous = saved_config(run_dir) if run_dir.is_dir() else None
     if previous is None:
         raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
     data = previous.model_dump(mode="json")
+    data["split"] = "dev"  # what these commands train and play is a selection: never the test split's
     if total_decisions is not None:
         data["training"]["total_decisions"] = total_decisions
     try:

@@ -79,7 +79,7 @@ def _submit_chunks(job: EvaluationJob, specs: dict) -> list:
     ev, futures = job.cfg.evaluation, []
     playable = {policy: playable_policy(policy, spec) for policy, spec in specs.items()}
     for scale in parse_scales(",".join(ev.scales)):
-        seeds = episode_seeds(job.cfg.seed, scale.n_tasks, ev.episodes)
+        seeds = episode_seeds(job.cfg.seed, scale.n_tasks, ev.episodes, job.cfg.split)
         for k, chunk in enumerate(chunk_seeds(seeds, ev.chunk_size)):
             for policy in job.policies:
                 played = chunk  # the planners (OR-Tools, best-of-K) play the first ortools_episodes instances

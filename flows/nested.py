@@ -11,7 +11,7 @@ from prefect import flow
 from codesign_core.config import RunConfig
 from codesign_core.io import atomic_write_text, read_table, write_table
 from codesign_core.learning.nested import nested_comparison, spread_designs
-from codesign_core.run_folder import seed_folder
+from codesign_core.run_folder import saved_config, seed_folder
 from codesign_core.vocabulary import TALENT_COLUMNS
 from flows.evaluate import evaluate_policies
 from flows.executors import on_evaluation_executor
@@ -37,7 +37,7 @@ def nested_codesign(cfg: RunConfig, run_dir: str, candidates: int) -> dict[str, 
     for future in futures:
         future.result()
 
-    codesign_dir = seed_folder(run / "mrta", cfg.seed) / "codesign"  # the run's first training seed
+    codesign_dir = seed_folder(run / "mrta", saved_config(run).training_seeds()[0]) / "codesign"  # its first seed
     scale = f"{cfg.training.n_tasks}x{cfg.training.n_uavs}"
     eval_config = cfg.model_copy(update={"evaluation": cfg.evaluation.model_copy(update={"scales": [scale]})})
     policies = [str(codesign_dir), *map(str, folders.values())]

@@ -170,7 +170,7 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
         start, ev = time.perf_counter(), case_cfgs[case].evaluation
         boundary = TalentBoundary.load(out / case / "boundary.json").to_dict()
         landscapes[case] = talent_landscape_task(boundary, list(ev.scales), ev.episodes, cfg.seed,
-                                                 ev.landscape_points, ev.allow_late_arrivals)
+                                                 ev.landscape_points, ev.allow_late_arrivals, "dev")
         timed(case, "talent-landscape", start)
 
     for case in cfg.cases:
@@ -201,13 +201,13 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
 
 @flow(name="reproduce-preset", log_prints=True)
 def reproduce_preset(preset: str = "quick", out_dir: str = "runs/quick", config_file: str | None = None,
-                     seed: int | None = None, force: bool = False) -> dict[str, str]:
+                     seed: int | None = None, force: bool = False, split: str = "test") -> dict[str, str]:
     """The reproduction by preset name, for deployments (``codesign serve``, ``deployments/prefect.yaml``).
 
     Same contract as ``codesign run``: the folder's configuration must match (or ``force``), a rerun
-    resumes, task results persist inside ``out_dir``.
+    resumes, task results persist inside ``out_dir``; ``split`` as ``codesign run --split`` (test by default).
     """
-    cfg = resolve_config(preset, Path(config_file) if config_file else None, {"seed": seed})
+    cfg = resolve_config(preset, Path(config_file) if config_file else None, {"seed": seed, "split": split})
     out = Path(out_dir)
     with prepared_folder(out, "run", cfg, force=force), task_results_in(out / TASK_RESULTS):
         return reproduce(cfg, str(out))

@@ -46,9 +46,9 @@ def evaluate_episodes(policy: str, policy_label: str, n_tasks: int, n_uavs: int,
 
 @task(name="talent-landscape", **CACHED)
 def talent_landscape_task(boundary: dict, scales: list[str], episodes: int, master_seed: int, points: int,
-                          allow_late_arrivals: bool) -> pd.DataFrame:
+                          allow_late_arrivals: bool, split: str = "dev") -> pd.DataFrame:
     """Nearest-feasible over a ``points x points`` grid of the boundary (``TalentBoundary.to_dict()``) on
-    the evaluation's instances of each scale (cached: :mod:`codesign_core.evaluation.landscape`)."""
+    ``episodes`` instances of ``split`` at each scale (cached: :mod:`codesign_core.evaluation.landscape`)."""
     from codesign_core.env.instance import episode_seeds
     from codesign_core.evaluation.landscape import talent_landscape
     from codesign_core.talents.boundary import TalentBoundary
@@ -56,7 +56,7 @@ def talent_landscape_task(boundary: dict, scales: list[str], episodes: int, mast
 
     parsed = parse_scales(",".join(scales))
     return talent_landscape(TalentBoundary.from_dict(boundary), parsed,
-                            {scale: episode_seeds(master_seed, scale.n_tasks, episodes) for scale in parsed},
+                            {scale: episode_seeds(master_seed, scale.n_tasks, episodes, split) for scale in parsed},
                             points, allow_late_arrivals=allow_late_arrivals)
 
 

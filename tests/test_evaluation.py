@@ -71,7 +71,7 @@ def test_best_of_k_names_are_parsed_and_refused_where_meaningless():
 
 
 def test_best_of_k_random_rollouts_keep_each_instance_s_best():
-    seeds = episode_seeds(3, 20, 4)
+    seeds = episode_seeds(3, 20, 4, "dev")
     one = evaluate_chunk("feas-rnd", Scale(20, 2), TALENTS, seeds, seed=1)
     best = evaluate_chunk("feas-rnd@best-of-32", Scale(20, 2), TALENTS, seeds, seed=1)
     assert (best["policy"] == "feas-rnd@best-of-32").all() and len(best) == len(seeds)
@@ -81,17 +81,17 @@ def test_best_of_k_random_rollouts_keep_each_instance_s_best():
 
 
 def test_every_policy_plays_the_same_instances_and_respects_the_bound():
-    seeds = episode_seeds(3, 20, 4)
+    seeds = episode_seeds(3, 20, 4, "dev")
     tables = {p: evaluate_chunk(p, Scale(20, 2), TALENTS, seeds, seed=1) for p in ["feas-rnd", "edf", "nearest"]}
     for table in tables.values():
         assert list(table.columns) == [*EVALUATION_COLUMNS, "wall_s", "planner_search_s"]
         assert table["episode_seed"].tolist() == seeds.tolist()
         assert (table["n_success"] <= table["reachability_bound"]).all()
-    assert np.array_equal(episode_seeds(3, 20, 4), seeds) and not np.array_equal(episode_seeds(4, 20, 4), seeds)
+    assert np.array_equal(episode_seeds(3, 20, 4, "dev"), seeds) and not np.array_equal(episode_seeds(4, 20, 4, "dev"), seeds)
 
 
 def test_ortools_plan_is_feasible_when_replayed():
-    seeds = episode_seeds(0, 20, 3)
+    seeds = episode_seeds(0, 20, 3, "dev")
     from codesign_core.evaluation.ortools_planner import PlannerConfig
 
     table = evaluate_chunk("ortools", Scale(20, 2), TALENTS, seeds, planner=PlannerConfig(solution_limit=20))
@@ -102,7 +102,7 @@ def test_ortools_plan_is_feasible_when_replayed():
 
 
 def test_summary_has_bootstrap_intervals():
-    table = evaluate_chunk("nearest", Scale(20, 2), TALENTS, episode_seeds(0, 20, 12))
+    table = evaluate_chunk("nearest", Scale(20, 2), TALENTS, episode_seeds(0, 20, 12, "dev"))
     row = summarize(table).iloc[0]
     assert row["ci_low"] <= row["mean"] <= row["ci_high"] and row["episodes"] == 12
 
@@ -110,7 +110,7 @@ def test_summary_has_bootstrap_intervals():
 def test_ortools_plans_are_deterministic_under_a_solution_limit():
     from codesign_core.evaluation.ortools_planner import PlannerConfig
 
-    seeds = episode_seeds(5, 30, 2)
+    seeds = episode_seeds(5, 30, 2, "dev")
     runs = [evaluate_chunk("ortools", Scale(30, 3), TALENTS, seeds, planner=PlannerConfig(solution_limit=30))
             for _ in range(2)]
     assert not runs[0]["planner_time_capped"].any()
@@ -123,8 +123,8 @@ def test_ortools_plans_are_deterministic_under_a_solution_limit():
 def test_the_same_task_count_plays_the_same_instances_at_every_team_size():
     from codesign_core.env.instance import generate_instances, instance_digest
 
-    seeds = episode_seeds(0, 50, 6)
-    assert np.array_equal(seeds, episode_seeds(0, 50, 6)) and not np.array_equal(seeds, episode_seeds(0, 100, 6))
+    seeds = episode_seeds(0, 50, 6, "dev")
+    assert np.array_equal(seeds, episode_seeds(0, 50, 6, "dev")) and not np.array_equal(seeds, episode_seeds(0, 100, 6, "dev"))
     multi, single = (evaluate_chunk("nearest", Scale(50, uavs), TALENTS, seeds) for uavs in (5, 1))
     assert multi["instance_digest"].tolist() == single["instance_digest"].tolist()
     assert multi["instance_digest"].nunique() == 6

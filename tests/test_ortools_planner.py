@@ -121,7 +121,7 @@ def test_plans_free_their_routing_models():
 
     from codesign_core.env.instance import episode_seeds
 
-    process, seeds = psutil.Process(), episode_seeds(0, 50, 4)
+    process, seeds = psutil.Process(), episode_seeds(0, 50, 4, "dev")
 
     def plan_chunk() -> int:
         evaluate_chunk("ortools", Scale(50, 5), np.array([8.9, 32.3, 4.0]), seeds,

@@ -148,7 +148,7 @@ def test_render_seed_is_the_first_evaluation_episode():
     """``render --seed N`` plays the instance of the first evaluation row of master seed N, and a
     deterministic policy scores there what evaluation scored (evaluation plays a batch of 4)."""
     scale = Scale(12, 2)
-    seeds = episode_seeds(7, scale.n_tasks, 4)
+    seeds = episode_seeds(7, scale.n_tasks, 4, "dev")
     assert episode_instance_seed(7, scale) == seeds[0]
     row = evaluate_chunk("nearest", scale, TALENTS, seeds).iloc[0]
     rec = _recording("nearest", SMALL, seed=int(seeds[0]))

@@ -97,11 +97,11 @@ def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tm
     assert policy.codesign and policy.boundary is not None
     lo, hi = policy.boundary.range_min_km, policy.boundary.range_max_km
     assert lo <= policy.talents[0] <= hi and policy.talents[2] == int(policy.talents[2])
-    table = evaluate_chunk(str(run), Scale(20, 2), np.zeros(3), episode_seeds(0, 20, 4))
+    table = evaluate_chunk(str(run), Scale(20, 2), np.zeros(3), episode_seeds(0, 20, 4, "dev"))
     assert (table["policy"] == "codesign").all() and (table["range_km"] == policy.talents[0]).all()
     assert (table["n_success"] <= table["reachability_bound"]).all()
     # best of 8 rollouts: rollout 0 is the greedy one, so no instance completes less; seeded, so repeatable
-    seeds = episode_seeds(0, 20, 6)
+    seeds = episode_seeds(0, 20, 6, "dev")
     greedy = evaluate_chunk(str(run), Scale(20, 2), np.zeros(3), seeds)
     best = evaluate_chunk(f"{run}@best-of-8", Scale(20, 2), np.zeros(3), seeds, seed=3)
     assert (best["policy"] == "codesign@best-of-8").all() and (best["policy_kind"] == "codesign").all()

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec, validate_talents
-from codesign_core.env.instance import Instance, InstanceSpec
+from codesign_core.env.instance import TRAINING_SEED_LIMIT, Instance, InstanceSpec
 from codesign_core.env.observation import Observer, observation_space
 from codesign_core.limits import check_scale, check_talents
 
@@ -113,7 +113,7 @@ class MRTAFloodEnv(gym.Env):
         options = options or {}
         if "talents" in options:
             self.talents = talents_array(options["talents"])
-        instance_seed = seed if seed is not None else int(self.np_random.integers(0, 2**62))
+        instance_seed = seed if seed is not None else int(self.np_random.integers(0, TRAINING_SEED_LIMIT))
         if isinstance(instance_seed, bool) or int(instance_seed) < 0:
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
         self.core.reset([int(instance_seed)], self.talents)

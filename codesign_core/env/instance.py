@@ -148,12 +148,45 @@ def rollout_symmetries(instances: int, rollouts: int, symmetries: int) -> np.nda
     return np.tile(np.repeat(np.arange(symmetries), rollouts // symmetries), instances)
 
 
-def episode_seeds(master_seed: int, n_tasks: int, episodes: int) -> np.ndarray:
-    """Evaluation instance seeds of one task count, derived from a master seed: the same for every policy
-    and every team size (50/5 and 50/1 play the same instances)."""
-    state = np.random.SeedSequence([int(master_seed), int(n_tasks)]).generate_state(2 * episodes, np.uint32)
+#: The three instance streams. ``train`` feeds everything that learns or searches (PPO, the warm start's
+#: teacher, the rounds, the talent search), ``dev`` every selection (ablations, comparisons, the nested
+#: candidates, the sequential-design pick, preset tuning) and ``test`` the report's headline alone.
+SPLITS: tuple[str, ...] = ("train", "dev", "test")
+#: An instance seed is a 63-bit integer whose two top bits (62 and 61) name its stream: training instances are
+#: every seed below 2**62 (bit 62 clear; the training samplers draw from [0, 2**62)), held-out ones have bit 62
+#: set, and bit 61 tells test (set) from dev (clear). So no seed of one stream can equal a seed of another.
+STREAM_SHIFT = 61
+TRAINING_SEED_LIMIT = 1 << 62
+_HELD_OUT_TAG = {"dev": 0b10, "test": 0b11}
+_LOW_BITS = (1 << STREAM_SHIFT) - 1
+
+
+def check_split(split: str, held_out: bool = True) -> str:
+    """``split`` if it names a stream (a held-out one, ``dev`` or ``test``, when ``held_out``); ``ValueError``
+    otherwise."""
+    allowed = tuple(_HELD_OUT_TAG) if held_out else SPLITS
+    if split not in allowed:
+        raise ValueError(f"unknown split {split!r} (choose from {', '.join(allowed)})")
+    return split
+
+
+def instance_split(seeds) -> np.ndarray:
+    """The stream of each instance seed (n,): ``"train"``, ``"dev"`` or ``"test"`` (see :data:`STREAM_SHIFT`)."""
+    tags = np.atleast_1d(np.asarray(seeds, dtype=np.int64)) >> STREAM_SHIFT
+    return np.where(tags < 0b10, "train", np.where(tags == 0b10, "dev", "test"))
+
+
+def episode_seeds(master_seed: int, n_tasks: int, episodes: int, split: str) -> np.ndarray:
+    """Held-out instance seeds (episodes,) of one task count and ``split`` (``dev`` or ``test``), derived from a
+    master seed: the same for every policy and every team size (50/5 and 50/1 play the same instances). Dev and
+    test draw from separate ``SeedSequence`` streams and carry their stream's tag in bits 61-62, so they are
+    disjoint from each other and from every training instance by construction."""
+    tag = _HELD_OUT_TAG[check_split(split)]
+    state = np.random.SeedSequence([int(master_seed), int(n_tasks), 0x5E7, tag]).generate_state(2 * episodes,
+                                                                                             np.uint32)
     pairs = state.reshape(episodes, 2).astype(np.uint64)
-    return ((pairs[:, 0] << np.uint64(31)) ^ pairs[:, 1]).astype(np.int64)
+    raw = ((pairs[:, 0] << np.uint64(32)) | pairs[:, 1]) & np.uint64(_LOW_BITS)
+    return (raw | np.uint64(tag << STREAM_SHIFT)).astype(np.int64)
 
 
 def instance_digest(instance: Instance) -> str:

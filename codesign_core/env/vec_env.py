@@ -13,6 +13,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from codesign_core.env.core import REWARD_SCALE, BatchedMRTAFlood, EnvSpec
+from codesign_core.env.instance import TRAINING_SEED_LIMIT
 from codesign_core.env.observation import Observer, observation_space
 
 
@@ -33,7 +34,7 @@ class MRTAFloodVecEnv(VecEnv):
     def _next_instances(self, k: int) -> tuple[np.ndarray, np.ndarray | None]:
         """The next ``k`` episodes' instance seeds (k,) and their symmetries of the square (k,), or None for
         the instances themselves. A subclass that scripts its instances overrides this."""
-        return self._seed_rng.integers(0, 2**62, size=k), None
+        return self._seed_rng.integers(0, TRAINING_SEED_LIMIT, size=k), None
 
     def _restart(self, envs: np.ndarray) -> None:
         seeds, symmetries = self._next_instances(envs.size)

@@ -270,11 +270,14 @@ def trains_as_run(training: TrainingConfig, run: RunConfig, case: str) -> bool:
 
 def ablation_seeds(run_seed: int, run_seeds: int, seeds: int | None = None) -> list[int]:
     """The training seeds of an ablation: ``seeds`` of them (default: the run's count, at least 2), numbered
-    like :meth:`codesign_core.config.RunConfig.training_seeds` (``run_seed``, ``run_seed + 1``, ...)."""
+    like a dev run's :meth:`codesign_core.config.RunConfig.training_seeds` (``run_seed``, ``run_seed + 1``, ...):
+    a selection never trains with a test run's seeds."""
+    from codesign_core.config import training_seed_numbers
+
     count = max(2, run_seeds) if seeds is None else int(seeds)
     if count < 2:
         raise ValueError("an ablation needs at least 2 training seeds")
-    return [(int(run_seed) + k) % 2**32 for k in range(count)]
+    return training_seed_numbers(run_seed, count, "dev")
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ import torch
 
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
-from codesign_core.env.instance import SQUARE_SYMMETRIES, rollout_symmetries
+from codesign_core.env.instance import SQUARE_SYMMETRIES, TRAINING_SEED_LIMIT, rollout_symmetries
 from codesign_core.evaluation.ortools_planner import PlannerConfig, PlanPolicy, plan_instance
 from codesign_core.io import CorruptFileError, atomic_write_bytes
 from codesign_core.learning.imitation import Demonstrations, clone_behaviour, concatenate_demonstrations
@@ -280,7 +280,7 @@ def round_seeds(seed: int, round_index: int, instances: int) -> tuple[np.ndarray
     """A round's instance seeds (instances,) and its sampling seed, from the training seed."""
     state = np.random.SeedSequence([int(seed), 0x5E1F, int(round_index)])
     rng = np.random.default_rng(state)
-    return rng.integers(0, 2**62, size=instances), int(state.generate_state(1)[0])
+    return rng.integers(0, TRAINING_SEED_LIMIT, size=instances), int(state.generate_state(1)[0])
 
 
 #: how far inside a Pareto design's corner (km and km/h) a front candidate is put, so that the float32 talent

@@ -342,8 +342,9 @@ def interpolate(recording: EpisodeRecording, times) -> FrameState:
 # ------------------------------------------------------------------------------------------------ policies
 def episode_instance_seed(seed: int, scale: Scale) -> int:
     """The instance ``codesign render --seed N`` shows: the first evaluation episode of a run with master
-    seed N at this task count (``episode_seeds(N, n_tasks, episodes)[0]`` for any number of episodes)."""
-    return int(episode_seeds(int(seed), scale.n_tasks, 1)[0])
+    seed N at this task count, on the dev split (``episode_seeds(N, n_tasks, episodes, "dev")[0]`` for any number
+    of episodes)."""
+    return int(episode_seeds(int(seed), scale.n_tasks, 1, "dev")[0])
 
 
 def make_actor(policy: str, spec: EnvSpec, talents, instance_seed: int, *, seed: int = 0,
