@@ -35,7 +35,8 @@ def team_swap(folders: list[str], scales: str, episodes: int, seed: int = 0) -> 
     policies = {folder: TrainedPolicy(folder) for folder in folders}
     rows = []
     for scale in parse_scales(scales):
-        spec, seeds = EnvSpec(InstanceSpec(scale.n_tasks, scale.n_uavs)), episode_seeds(seed, scale.n_tasks, episodes, "dev")
+        spec = EnvSpec(InstanceSpec(scale.n_tasks, scale.n_uavs))
+        seeds = episode_seeds(seed, scale.n_tasks, episodes, "dev")
         for folder, policy in policies.items():
             for team, flown in policies.items():
                 played = best_rollouts(policy.net, spec, np.asarray(flown.talents), seeds, rollouts=1, seed=0)

@@ -87,7 +87,8 @@ def test_every_policy_plays_the_same_instances_and_respects_the_bound():
         assert list(table.columns) == [*EVALUATION_COLUMNS, "wall_s", "planner_search_s"]
         assert table["episode_seed"].tolist() == seeds.tolist()
         assert (table["n_success"] <= table["reachability_bound"]).all()
-    assert np.array_equal(episode_seeds(3, 20, 4, "dev"), seeds) and not np.array_equal(episode_seeds(4, 20, 4, "dev"), seeds)
+    assert np.array_equal(episode_seeds(3, 20, 4, "dev"), seeds)
+    assert not np.array_equal(episode_seeds(4, 20, 4, "dev"), seeds)
 
 
 def test_ortools_plan_is_feasible_when_replayed():
@@ -124,7 +125,8 @@ def test_the_same_task_count_plays_the_same_instances_at_every_team_size():
     from codesign_core.env.instance import generate_instances, instance_digest
 
     seeds = episode_seeds(0, 50, 6, "dev")
-    assert np.array_equal(seeds, episode_seeds(0, 50, 6, "dev")) and not np.array_equal(seeds, episode_seeds(0, 100, 6, "dev"))
+    assert np.array_equal(seeds, episode_seeds(0, 50, 6, "dev"))
+    assert not np.array_equal(seeds, episode_seeds(0, 100, 6, "dev"))
     multi, single = (evaluate_chunk("nearest", Scale(50, uavs), TALENTS, seeds) for uavs in (5, 1))
     assert multi["instance_digest"].tolist() == single["instance_digest"].tolist()
     assert multi["instance_digest"].nunique() == 6

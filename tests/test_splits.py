@@ -30,7 +30,7 @@ def test_held_out_streams_are_tagged_and_disjoint_from_each_other_and_from_train
 @pytest.fixture
 def instances_made(monkeypatch):
     """Every instance seed any environment generates during the test."""
-    import codesign_core.env.core as core
+    from codesign_core.env import core
 
     made: list[np.ndarray] = []
     original = core.generate_instances
