@@ -26,13 +26,14 @@ PRESETS: tuple[str, ...] = ("smoke", "quick", "paper")
 CASES: tuple[str, ...] = ("mrta", "srta")
 
 
-#: the training seeds of a test-split run start here; those of a dev run and of every selection lie below
-TEST_TRAINING_SEEDS_FROM = 2**31
+#: the training seeds of a test-split run are 1000-1999; those of a dev run and of every selection 0-999
+TEST_TRAINING_SEEDS_FROM = 1000
 
 
 def training_seed_numbers(seed: int, count: int, split: str = "dev") -> list[int]:
-    """``count`` training seeds from ``seed`` in ``split``'s range: ``seed + k`` modulo 2**31, plus
-    :data:`TEST_TRAINING_SEEDS_FROM` for ``test``."""
+    """``count`` training seeds from ``seed`` in ``split``'s range: ``seed + k`` modulo 1000, plus
+    :data:`TEST_TRAINING_SEEDS_FROM` for ``test`` (seed 0: 0, 1, 2 in a dev run, 1000, 1001, 1002 in a test
+    run)."""
     base = TEST_TRAINING_SEEDS_FROM if split == "test" else 0
     return [base + (int(seed) + k) % TEST_TRAINING_SEEDS_FROM for k in range(int(count))]
 
@@ -90,6 +91,10 @@ CAPACITY_MODEL_HELP = ("how decoded capacity is read: surface = f_S floored (the
 SAME_TALENTS_HELP = ("also train a fixed-talent baseline at each co-design's own learned talents "
                      "(baseline-same-talents, trained as the other baselines are): the control for learning the "
                      "talents and the allocation together; it costs one more training per seed (docs/ablations.md)")
+SEQUENTIAL_HELP = ("also train a fixed-talent baseline at the talents a sequential designer fixes first "
+                   "(baseline-sequential): nearest-feasible flown over every Pareto design and every landscape grid "
+                   "point on dev instances, the best kept; the control for what co-design adds over picking the "
+                   "talents with a cheap proxy; one more training per seed")
 
 
 SPEED_QUANTILES_HELP = ("this case's speed band quantile levels [low, high] (0 < low < high < 1); null = "
@@ -116,6 +121,7 @@ class MrtaCaseConfig(_Strict):
     capacity_quantile: float | None = Field(None, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
     capacity_model: Literal["surface", "front_envelope"] = Field("surface", description=CAPACITY_MODEL_HELP)
     same_talents_baseline: bool = Field(False, description=SAME_TALENTS_HELP)
+    sequential_baseline: bool = Field(False, description=SEQUENTIAL_HELP)
 
 
 class SrtaCaseConfig(_Strict):
@@ -131,6 +137,7 @@ class SrtaCaseConfig(_Strict):
     capacity_quantile: float | None = Field(0.25, gt=0.0, lt=1.0, description=CAPACITY_QUANTILE_HELP)
     capacity_model: Literal["surface", "front_envelope"] = Field("surface", description=CAPACITY_MODEL_HELP)
     same_talents_baseline: bool = Field(False, description=SAME_TALENTS_HELP)
+    sequential_baseline: bool = Field(False, description=SEQUENTIAL_HELP)
     training: dict[str, Any] = Field(default_factory=dict, description=(
         "settings of the training section that differ for the single robot's trainings (its n_uavs is 1 "
         "regardless), e.g. more self-improvement rounds; checked as the training section is"))
@@ -421,7 +428,7 @@ class RunConfig(_Strict):
     split: Literal["dev", "test"] = Field("dev", description=(
         "which held-out instances the run's evaluation plays and which training seeds it uses: dev (every "
         "selection: ablations, comparisons, tuning) or test (the report's headline; `codesign run` by default). "
-        "Test runs train with seeds of their own, from 2**31 up, which no selection uses"))
+        "Test runs train with seeds of their own, 1000 and up, which no selection uses"))
     cases: tuple[Literal["mrta", "srta"], ...] = Field(CASES, description=(
         "the cases the run reproduces: mrta (the team), srta (the single robot), or both (the default); "
         "a case's results do not depend on whether the other one runs beside it"))
@@ -512,7 +519,7 @@ class RunConfig(_Strict):
 
     def training_seeds(self) -> list[int]:
         """The training seeds of a reproduction: ``seed``, ``seed + 1``, ... (``training.seeds`` of them,
-        modulo 2**31), shifted by :data:`TEST_TRAINING_SEEDS_FROM` in a test-split run, so that the trainings
+        modulo 1000), shifted by :data:`TEST_TRAINING_SEEDS_FROM` in a test-split run, so that the trainings
         a headline reports are never ones a selection (ablation, nested, a dev run) trained. Evaluation
         instances derive from ``seed`` and ``split`` alone, so every training seed plays the same instances."""
         return training_seed_numbers(self.seed, self.training.seeds, self.split)

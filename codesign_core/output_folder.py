@@ -66,8 +66,10 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
 }
 #: entries of any codesign folder that are bookkeeping, not outputs (``.NAME.*.tmp``: an atomic write cut short)
 BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, ".*.tmp", ".codesign-probe-*")
-#: the runs' optional control trainings (``baseline-same-talents``): a run may gain or drop them
-CONTROL_SETTINGS: tuple[str, ...] = ("mrta.same_talents_baseline", "srta.same_talents_baseline")
+#: the runs' optional control trainings (``baseline-same-talents``, ``baseline-sequential``): a run may gain or
+#: drop them
+CONTROL_SETTINGS: tuple[str, ...] = ("mrta.same_talents_baseline", "srta.same_talents_baseline",
+                                     "mrta.sequential_baseline", "srta.sequential_baseline")
 #: settings a command may change on resume without changing what it computes so far: budgets a training
 #: may raise, and the controls a run may add (their trainings come on top of the others)
 EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions", "training.self_improvement_rounds"),

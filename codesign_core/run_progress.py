@@ -265,7 +265,8 @@ def run_progress(folder: Path) -> RunProgress:
             picked = sorted(p for p in seed_dir.glob("baseline-*") if p.is_dir()) if seed_dir.is_dir() else []
             trainings += [training_progress(p, settings, case, training_seed, writer_since) for p in picked]
             unpicked[case] = unpicked.get(case, 0) + max(
-                len(baseline_kinds(case, getattr(cfg, case).same_talents_baseline)) - len(picked), 0)
+                len(baseline_kinds(case, getattr(cfg, case).same_talents_baseline,
+                                   getattr(cfg, case).sequential_baseline)) - len(picked), 0)
     inside = tuple(path for path in sorted(folder.glob("ablations*")) + [folder / "nested"]
                    if (path / MARKER).is_file())
     return RunProgress(folder, cfg.preset, trainings, unpicked, (folder / "evaluation.parquet").is_file(),

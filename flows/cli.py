@@ -80,7 +80,7 @@ def run(
              "or the config's `cases`). A case's results are the same with or without the other beside it.")
     ] = None,
     split: Annotated[opt.Split, typer.Option(help=opt.SPLIT_HELP + " A test run trains with its own seeds "
-                                             "(from 2**31 up); a dev run's are the ones ablations use.")
+                                             "(1000 and up); a dev run's are the ones ablations use.")
                      ] = opt.Split.test,
     force: opt.ForceOpt = False,
 ) -> None:

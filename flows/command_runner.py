@@ -175,11 +175,11 @@ def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
     flow = recorded(reproduce)
 
     def reproduction() -> None:
-        from codesign_core.reporting.headline import headline_lines, read_headline
+        from codesign_core.reporting.headline import headline_summary_lines
 
         with task_results_in(out / TASK_RESULTS):
             flow(cfg, str(out))
-        for line in headline_lines(read_headline(out)):  # the report's headline, in the console
+        for line in headline_summary_lines(out):  # the report's headline, in the console
             typer.echo(line)
 
     return reproduction

@@ -19,15 +19,20 @@ from prefect import flow
 from prefect.futures import as_completed
 
 from codesign_core.config import RunConfig, resolve_config
+from codesign_core.evaluation.landscape import LANDSCAPE_COLUMNS
+from codesign_core.evaluation.policies import policy_label
 from codesign_core.io import read_table
+from codesign_core.learning.checkpoint import PPO_CHECKPOINT
 from codesign_core.output_folder import prepared_folder
+from codesign_core.reporting.budget import run_phase_rows
 from codesign_core.reporting.teams import TEAM_HEURISTIC
 from codesign_core.run_folder import TASK_RESULTS, seed_folder
+from codesign_core.talents.baselines import SEQUENTIAL
 from codesign_core.talents.boundary import TalentBoundary
 from flows.evaluate import EvaluationJob, evaluate_jobs
 from flows.executors import evaluation_jobs_executor, task_results_in, with_executor
 from flows.pareto import talent_pareto
-from tasks.evaluate import talent_landscape_task
+from tasks.evaluate import sequential_design_task, talent_landscape_task
 from tasks.report import render_case_episode, report
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables
 from tasks.train import train_policy
@@ -38,62 +43,79 @@ HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
 @flow(name="train-policies", log_prints=True)
 def train_policies(cases: dict[str, dict]) -> list[dict]:
     """Every training of the reproduction, as soon as it can start: each case's co-design for every
-    training seed first, and the moment one finishes, the baselines of that case and seed (picked from
-    the case's front around the talents that seed learned), trained with the same seed.
+    training seed first, with the sequential-design baseline of every seed where the run has one (its talents
+    are fixed before any co-design), and the moment a co-design finishes, the baselines of that case and seed
+    (picked from the case's front around the talents that seed learned), trained with the same seed.
 
     Args:
         cases: case -> {"settings": training settings, "folder": the case folder (with pareto.parquet
             and boundary.json), "seeds": the training seeds, and optionally "same_talents": also train the
-            baseline at the co-design's own talents}.
+            baseline at the co-design's own talents, "sequential": the talents of the sequential-design
+            baseline (None: none)}.
 
     Returns:
         one record per case and seed: {"case", "training_seed", "talents": learned talents,
         "baselines": baseline name -> pinned talents}.
     """
-    codesign = {}
+    codesign, baseline_futures = {}, []
     for case, spec in cases.items():
         for seed in spec["seeds"]:
             folder = seed_folder(spec["folder"], seed)
             future = train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-codesign").submit(
                 spec["settings"], f"{folder}/codesign", f"{spec['folder']}/boundary.json", None, seed)
             codesign[future] = (case, seed)
-    results, baseline_futures = {}, []
+            if spec.get("sequential") is not None:
+                baseline_futures.append(_train_baseline(spec, case, seed, SEQUENTIAL, spec["sequential"]))
+    results = {}
     for future in as_completed(list(codesign)):
         future.result()
         case, seed = codesign[future]
         spec, folder = cases[case], seed_folder(cases[case]["folder"], seed)
         talents = learned_talents(f"{folder}/codesign")
         baselines = pick_baselines(f"{spec['folder']}/pareto.parquet", talents, case, spec.get("same_talents", False))
-        results[case, seed] = {"case": case, "training_seed": seed, "talents": talents, "baselines": baselines}
         for name, pinned in baselines.items():
-            baseline_futures.append(train_policy.with_options(
-                task_run_name=f"train-{case}-seed{seed}-baseline-{name}").submit(
-                spec["settings"], f"{folder}/baseline-{name}", None, pinned, seed))
+            baseline_futures.append(_train_baseline(spec, case, seed, name, pinned))
+        if spec.get("sequential") is not None:
+            baselines[SEQUENTIAL] = list(spec["sequential"])
+        results[case, seed] = {"case": case, "training_seed": seed, "talents": talents, "baselines": baselines}
     for future in baseline_futures:
         future.result()
     return [results[case, seed] for case, spec in cases.items() for seed in spec["seeds"]]
 
 
+def _train_baseline(spec: dict, case: str, seed: int, name: str, pinned: list[float]):
+    """Submit the training of the fixed-talent baseline ``name`` flying ``pinned`` (its future)."""
+    return train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-baseline-{name}").submit(
+        spec["settings"], f"{seed_folder(spec['folder'], seed)}/baseline-{name}", None, list(pinned), seed)
+
+
 def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
                     trained: list[dict]) -> list[tuple[str, dict, EvaluationJob]]:
     """Every evaluation of the reproduction, as (table, training record, job): per case and training seed,
-    that seed's trained policies with the heuristics, OR-Tools and the best-of-K planners flying its learned
+    that seed's trained policies (and the co-design's PPO checkpoint before its rounds, as ``codesign-ppo``,
+    where it had rounds) with the heuristics, OR-Tools and the best-of-K planners flying its learned
     talents, into ``seed-<s>/evaluation/`` (table ``evaluation``); nearest-feasible flying each baseline's
-    talents, into ``seed-<s>/teams/baseline-<name>/`` (table ``teams``; the record gains ``talents_of``, the
-    baseline); and, at ``evaluation.generalization_scales``, each seed's MRTA co-design, nearest-feasible and
-    OR-Tools (first instances only), into ``seed-<s>/generalization/`` (table ``generalization``)."""
+    talents and the PPO checkpoint's, into ``seed-<s>/teams/<label>/`` (table ``teams``; the record gains
+    ``talents_of``, the policy whose team it flies); and, at ``evaluation.generalization_scales``, each
+    seed's MRTA co-design, nearest-feasible and OR-Tools (first instances only), into
+    ``seed-<s>/generalization/`` (table ``generalization``)."""
     jobs = []
     for record in trained:
         case, folder = record["case"], seed_folder(out / record["case"], record["training_seed"])
-        learned = [str(folder / "codesign"), *(str(folder / f"baseline-{name}") for name in record["baselines"])]
+        ppo = ppo_checkpoint(folder / "codesign")
+        learned = [str(folder / "codesign"), *([str(ppo)] if ppo else []),
+                   *(str(folder / f"baseline-{name}") for name in record["baselines"])]
         planners = best_of_rollouts(folder / "codesign", case_cfgs[case].evaluation)
         job = EvaluationJob(cfg=case_cfgs[case], policies=[*learned, *HEURISTICS_AND_PLANNER, *planners],
                             talents=record["talents"], out_dir=str(folder / "evaluation"))
         jobs.append(("evaluation", record, job))
-        for name, pinned in record["baselines"].items():
-            job = EvaluationJob(cfg=case_cfgs[case], policies=[TEAM_HEURISTIC], talents=list(pinned),
-                                out_dir=str(folder / "teams" / f"baseline-{name}"))
-            jobs.append(("teams", {**record, "talents_of": f"baseline-{name}"}, job))
+        teams = {f"baseline-{name}": list(pinned) for name, pinned in record["baselines"].items()}
+        if ppo:
+            teams[policy_label(str(ppo))] = learned_talents(str(ppo))
+        for label, team in teams.items():
+            job = EvaluationJob(cfg=case_cfgs[case], policies=[TEAM_HEURISTIC], talents=team,
+                                out_dir=str(folder / "teams" / label))
+            jobs.append(("teams", {**record, "talents_of": label}, job))
     ev = case_cfgs["mrta"].evaluation if "mrta" in case_cfgs else None
     if ev is not None and ev.generalization_scales:
         cfg = case_cfgs["mrta"].model_copy(update={"evaluation": ev.generalization()})
@@ -104,6 +126,14 @@ def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
                                 talents=record["talents"], out_dir=str(folder / "generalization"))
             jobs.append(("generalization", record, job))
     return jobs
+
+
+def ppo_checkpoint(training: Path) -> Path | None:
+    """The co-design's checkpoint at the end of PPO, before its rounds searched its talents and cloned its best
+    rollouts (None for a training without rounds: its final checkpoint is PPO's): what talent-infused PPO
+    alone reached, the paper's mechanism."""
+    path = Path(training) / "checkpoints" / PPO_CHECKPOINT
+    return path if path.is_file() else None
 
 
 def best_of_rollouts(codesign: Path, evaluation) -> list[str]:
@@ -146,9 +176,29 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
         pareto_flow(cfg, case, str(out / case))
         timed(case, "talent-pareto", start)
 
+    # before any training: the greedy rule over the boundary (the report's landscape) and, where the run has
+    # the control, the talents a sequential designer would fix with it, both on dev instances
+    landscapes, sequential = {}, {}
+    for case in cfg.cases if cfg.evaluation.landscape_points else ():
+        start, ev = time.perf_counter(), case_cfgs[case].evaluation
+        boundary = TalentBoundary.load(out / case / "boundary.json").to_dict()
+        landscapes[case] = talent_landscape_task(boundary, list(ev.scales), ev.episodes, cfg.seed,
+                                                 ev.landscape_points, ev.allow_late_arrivals, "dev")
+        timed(case, "talent-landscape", start)
+    for case in (case for case in cfg.cases if getattr(cfg, case).sequential_baseline):
+        start, ev = time.perf_counter(), case_cfgs[case].evaluation
+        grid = landscapes.get(case, pd.DataFrame(columns=list(LANDSCAPE_COLUMNS)))
+        sequential[case] = sequential_design_task(grid, read_table(out / case / "pareto.parquet", "pareto"),
+                                                  list(ev.scales), ev.episodes, cfg.seed, ev.allow_late_arrivals)
+        print(f"{case} sequential design: {[round(x, 2) for x in sequential[case]['talents']]} "
+              f"({sequential[case]['source']}, nearest-feasible {sequential[case]['completion']:.3f} on dev, "
+              f"best of {sequential[case]['candidates']} teams)")
+        timed(case, "sequential-design", start)
+
     start = time.perf_counter()
     trained = training({case: {"settings": case_cfgs[case].training.model_dump(mode="json"), "folder": str(out / case),
-                               "seeds": seeds, "same_talents": getattr(cfg, case).same_talents_baseline}
+                               "seeds": seeds, "same_talents": getattr(cfg, case).same_talents_baseline,
+                               "sequential": sequential[case]["talents"] if case in sequential else None}
                         for case in cfg.cases})
     timed(side_by_side, "train", start)
 
@@ -164,14 +214,6 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
             table.insert(2, "talents_of", record["talents_of"])
         tables[table_name].append(table)
     timed(side_by_side, "evaluate", start)
-
-    landscapes = {}
-    for case in cfg.cases if cfg.evaluation.landscape_points else ():
-        start, ev = time.perf_counter(), case_cfgs[case].evaluation
-        boundary = TalentBoundary.load(out / case / "boundary.json").to_dict()
-        landscapes[case] = talent_landscape_task(boundary, list(ev.scales), ev.episodes, cfg.seed,
-                                                 ev.landscape_points, ev.allow_late_arrivals, "dev")
-        timed(case, "talent-landscape", start)
 
     for case in cfg.cases:
         start = time.perf_counter()
@@ -193,8 +235,11 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
                                 cfg.evaluation.animation_frames, str(out / "figures" / f"episode_{case}.gif"))
     optional = {name: pd.concat(tables[name], ignore_index=True) if tables[name] else None
                 for name in ("teams", "generalization")}
+    trainings = [(r["case"], r["training_seed"], name) for r in trained
+                 for name in ["codesign", *(f"baseline-{b}" for b in r["baselines"])]]
+    costs_table = pd.concat([pd.DataFrame(costs), run_phase_rows(out, trainings)], ignore_index=True)
     write_run_tables(str(out), pd.concat(tables["evaluation"], ignore_index=True), pd.DataFrame(designs),
-                     pd.DataFrame(costs), **optional, landscapes=landscapes)
+                     costs_table, **optional, landscapes=landscapes)
     paths = report(str(out))
     return {**{name: str(out / f"{name}.parquet") for name in ("evaluation", "morphology", "costs")}, **paths}
 

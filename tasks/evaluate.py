@@ -60,6 +60,27 @@ def talent_landscape_task(boundary: dict, scales: list[str], episodes: int, mast
                             points, allow_late_arrivals=allow_late_arrivals)
 
 
+@task(name="sequential-design", **CACHED)
+def sequential_design_task(landscape: pd.DataFrame, front: pd.DataFrame, scales: list[str], episodes: int,
+                           master_seed: int, allow_late_arrivals: bool) -> dict:
+    """The talents a sequential designer fixes before any co-design
+    (:func:`codesign_core.talents.baselines.sequential_design`): nearest-feasible over every Pareto design of
+    ``front`` (flown here) and every grid point of ``landscape`` (:func:`talent_landscape_task`'s table), on
+    ``episodes`` dev instances of each scale; cached."""
+    from codesign_core.env.instance import episode_seeds
+    from codesign_core.evaluation.landscape import fly_teams, front_teams
+    from codesign_core.talents.baselines import sequential_design
+    from codesign_core.vocabulary import TALENT_COLUMNS, parse_scales
+
+    parsed = parse_scales(",".join(scales))
+    seeds = {scale: episode_seeds(master_seed, scale.n_tasks, episodes, "dev") for scale in parsed}
+    flown = fly_teams(front_teams(front), parsed, seeds, allow_late_arrivals=allow_late_arrivals)
+    columns = [*TALENT_COLUMNS, "n_tasks", "n_uavs", "completion"]
+    scores = pd.concat([flown[columns].assign(source="front"), landscape[columns].assign(source="grid")],
+                       ignore_index=True)
+    return sequential_design(scores)
+
+
 @task(name="write-evaluation", cache_policy=NO_CACHE)
 def write_evaluation_outputs(table: pd.DataFrame, out_dir: str) -> dict[str, str]:
     """evaluation.parquet (results), evaluation_timing.parquet (wall seconds per episode),

@@ -110,8 +110,8 @@ def test_variants_are_parsed_in_registry_order_and_unknown_ones_refused():
 def test_seeds_default_to_the_runs_and_at_least_two():
     assert ablation_seeds(7, 1) == [7, 8]
     assert ablation_seeds(7, 3) == [7, 8, 9]
-    assert ablation_seeds(2**31 - 1, 1, 3) == [2**31 - 1, 0, 1]  # below the test runs' seeds (2**31 up)
-    assert ablation_seeds(2**32 - 1, 1, 2) == [2**31 - 1, 0]
+    assert ablation_seeds(999, 1, 3) == [999, 0, 1]  # below the test runs' seeds (1000 and up)
+    assert ablation_seeds(2**32 - 1, 1, 2) == [295, 296]
     with pytest.raises(ValueError, match="at least 2"):
         ablation_seeds(0, 5, 1)
 

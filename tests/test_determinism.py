@@ -67,7 +67,8 @@ def test_training_histories_and_weights_are_identical_in_one_process(tmp_path):
     histories, weights = [], []
     for name in ("first", "second"):
         out = tmp_path / name
-        histories.append(train(settings, out, pinned_talents=[9.4, 33.0, 3.0], seed=7).drop(columns="wall_s"))
+        history = train(settings, out, pinned_talents=[9.4, 33.0, 3.0], seed=7)
+        histories.append(history.drop(columns=["wall_s", "cpu_s"]))
         weights.append(load_checkpoint(latest_checkpoint(out))["policy"])
     pd.testing.assert_frame_equal(histories[0], histories[1])
     assert weights[0].keys() == weights[1].keys()

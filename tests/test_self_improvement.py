@@ -11,6 +11,7 @@ import torch
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec
+from codesign_core.learning.checkpoint import MEASURED_KEYS
 from codesign_core.learning.imitation import clone_behaviour
 from codesign_core.learning.self_improvement import (
     RoundSettings,
@@ -132,7 +133,7 @@ def test_training_with_self_improvement_records_each_round_and_resumes_after_the
         assert records[1]["decisions"] > records[0]["decisions"]
         for folder in (whole, split):
             assert sorted(p.name for p in (folder / "kept_rollouts").iterdir()) == ["round_0002.npz"]
-    assert records == [{**r, "collect_s": records[i]["collect_s"], "wall_s": records[i]["wall_s"]}
+    assert records == [{**r, **{key: records[i][key] for key in MEASURED_KEYS if key in r}}
                        for i, r in enumerate(json.loads((split / "self_improvement.json").read_text()))]
     a, b = (load_checkpoint(latest_checkpoint(folder)) for folder in (whole, split))
     assert a["updates"] == b["updates"] == 1 and len(a["self_improvement"]) == 2

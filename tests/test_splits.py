@@ -95,7 +95,7 @@ def test_a_test_run_trains_with_seeds_no_selection_uses(tmp_path):
     from codesign_core.learning.ablation import ablation_seeds
     from flows.command_runner import finished_run_config
 
-    for seed in (0, 5, 2**31 - 1, 2**32 - 1):
+    for seed in (0, 5, 999, 2**32 - 1):
         test = resolve_config("quick", None, {"seed": seed, "split": "test"}).training_seeds()
         dev = resolve_config("quick", None, {"seed": seed}).training_seeds()
         assert all(s >= TEST_TRAINING_SEEDS_FROM for s in test) and all(s < TEST_TRAINING_SEEDS_FROM for s in dev)

@@ -196,7 +196,7 @@ def test_resume_is_exact_at_every_interruption_point(tmp_path, codesign):
     settings = resolve_config("smoke").training.model_copy(
         update={"total_decisions": 6 * 512, "checkpoint_every": 1, "keep_checkpoints": 10})
     talents = {"boundary": BOUNDARY} if codesign else {"pinned_talents": [9.4, 33.0, 3.0]}
-    full = train(settings, tmp_path / "full", seed=3, **talents).drop(columns="wall_s")
+    full = train(settings, tmp_path / "full", seed=3, **talents).drop(columns=["wall_s", "cpu_s"])
     assert full["update"].tolist() == list(range(1, 7))
     final = load_checkpoint(tmp_path / "full" / "checkpoints" / "update_000006.pt")
     for k, how in ((1, "crash"), (2, "budget"), (4, "crash")):
@@ -210,7 +210,7 @@ def test_resume_is_exact_at_every_interruption_point(tmp_path, codesign):
                     path.unlink()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            resumed = train(settings, out, seed=3, **talents).drop(columns="wall_s")
+            resumed = train(settings, out, seed=3, **talents).drop(columns=["wall_s", "cpu_s"])
         assert not [w for w in caught if "rollout state" in str(w.message)], f"k={k}: not an exact resume"
         pd.testing.assert_frame_equal(resumed, full, obj=f"history resumed after update {k}")
         resumed_final = load_checkpoint(out / "checkpoints" / "update_000006.pt")

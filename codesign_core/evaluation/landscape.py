@@ -36,25 +36,38 @@ def boundary_grid(boundary: TalentBoundary, points: int) -> pd.DataFrame:
     return pd.DataFrame({"y1": y1, "y2": y2, **{column: talents[column] for column in TALENT_COLUMNS}})
 
 
+def fly_teams(teams: pd.DataFrame, scales: Sequence[Scale], instance_seeds: dict[Scale, np.ndarray],
+              policy: str = "nearest", seed: int = 0, allow_late_arrivals: bool = False) -> pd.DataFrame:
+    """Mean completion of ``policy`` (a heuristic) flying each team of ``teams`` (rows with the talent columns,
+    any other columns kept), per scale, on that scale's ``instance_seeds`` (the same instances for every team):
+    ``teams``' columns plus ``n_tasks``, ``n_uavs``, ``episodes``, ``completion``, one row per team and scale."""
+    rows = []
+    for scale in scales:
+        seeds = np.asarray(instance_seeds[scale], dtype=np.int64)
+        for team in teams.to_dict("records"):
+            talents = np.array([team[column] for column in TALENT_COLUMNS], dtype=float)
+            played = evaluate_chunk(policy, scale, talents, seeds, seed=seed, allow_late_arrivals=allow_late_arrivals)
+            rows.append({**team, "n_tasks": scale.n_tasks, "n_uavs": scale.n_uavs, "episodes": len(played),
+                         "completion": float(played["completion_rate"].mean())})
+    return pd.DataFrame(rows, columns=[*teams.columns, "n_tasks", "n_uavs", "episodes", "completion"])
+
+
 def talent_landscape(boundary: TalentBoundary, scales: Sequence[Scale], instance_seeds: dict[Scale, np.ndarray],
                      points: int, policy: str = "nearest", seed: int = 0,
                      allow_late_arrivals: bool = False) -> pd.DataFrame:
     """Mean completion of ``policy`` (a heuristic) flying every grid point of :func:`boundary_grid`, per
-    scale, on that scale's ``instance_seeds`` (the same instances for every point; use the evaluation's).
+    scale, on that scale's ``instance_seeds`` (the same instances for every point; the run plays dev ones).
     One row per grid point and scale (columns :data:`LANDSCAPE_COLUMNS`); ``seed`` is the policy's own
     (a deterministic heuristic ignores it); ``allow_late_arrivals`` as in the evaluation. Cost:
     ``points² x len(scales)`` batched episodes of each scale's instances (nearest-feasible: about 25 ms
     for 100 instances of 50 tasks on one core)."""
-    grid = boundary_grid(boundary, points)
-    rows = []
-    for scale in scales:
-        seeds = np.asarray(instance_seeds[scale], dtype=np.int64)
-        for point in grid.itertuples(index=False):
-            talents = np.array([getattr(point, column) for column in TALENT_COLUMNS], dtype=float)
-            played = evaluate_chunk(policy, scale, talents, seeds, seed=seed, allow_late_arrivals=allow_late_arrivals)
-            rows.append({**point._asdict(), "n_tasks": scale.n_tasks, "n_uavs": scale.n_uavs,
-                         "episodes": len(played), "completion": float(played["completion_rate"].mean())})
-    return pd.DataFrame(rows, columns=list(LANDSCAPE_COLUMNS))
+    table = fly_teams(boundary_grid(boundary, points), scales, instance_seeds, policy, seed, allow_late_arrivals)
+    return table[list(LANDSCAPE_COLUMNS)]
+
+
+def front_teams(front: pd.DataFrame) -> pd.DataFrame:
+    """The distinct teams (talent columns) of a Pareto front table, sorted."""
+    return front[list(TALENT_COLUMNS)].drop_duplicates().sort_values(list(TALENT_COLUMNS)).reset_index(drop=True)
 
 
 def landscape_over_scales(landscape: pd.DataFrame) -> pd.DataFrame:

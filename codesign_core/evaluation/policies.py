@@ -44,6 +44,7 @@ import numpy as np
 
 from codesign_core.evaluation.heuristics import HEURISTICS, make_heuristic
 from codesign_core.evaluation.ortools_planner import PlannerConfig
+from codesign_core.learning.checkpoint import PPO_CHECKPOINT
 
 ORTOOLS = "ortools"
 #: the policies named by a word, and their kinds
@@ -54,6 +55,8 @@ LEARNED_KINDS: tuple[str, ...] = ("codesign", "fixed-talent")
 #: the heuristics that draw at random: the only rules a best-of-K suffix applies to
 STOCHASTIC_HEURISTICS: tuple[str, ...] = ("feas-rnd",)
 MAX_ROLLOUTS = 1024
+#: the label suffix of a training's checkpoint from the end of PPO (``codesign-ppo``: talent-infused PPO alone)
+PPO_ONLY_SUFFIX = "-ppo"
 _SUFFIX = re.compile(r"^(?P<base>.+)@(?:best-of-(?P<k>[0-9]+)|aug-(?P<s>[0-9]+))$")
 
 
@@ -125,7 +128,8 @@ def training_folder_of(path: Path) -> Path:
 
 
 def policy_label(policy: str) -> str:
-    """Table label of a policy: its name, or for a checkpoint its training folder's name.
+    """Table label of a policy: its name, or for a checkpoint its training folder's name (with
+    :data:`PPO_ONLY_SUFFIX` for the checkpoint a training keeps from the end of PPO, before its rounds).
 
     A training folder named like a built-in policy (``feas-rnd``, ``edf``, ``nearest``, ``ortools``) raises
     ``ValueError``: its rows would be taken for the heuristic's. A ``@best-of-K`` suffix stays on the label.
@@ -135,6 +139,8 @@ def policy_label(policy: str) -> str:
         return policy + rollout_suffix(rollouts, symmetries)
     path = Path(policy)
     label = training_folder_of(path).name or str(path)
+    if path.name == PPO_CHECKPOINT:  # the same training at the end of PPO, before its rounds
+        label += PPO_ONLY_SUFFIX
     if label in REGISTRY:
         raise ValueError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
                          f"built-in policy '{label}'; rename the training folder")

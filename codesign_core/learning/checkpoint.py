@@ -32,6 +32,9 @@ RESUME_FIXED_SETTINGS: tuple[str, ...] = ("n_tasks", "n_uavs", "width", "moments
                                           "peer_race_summary")
 #: columns a training history must have for a resume (it is cut back to the checkpoint's update)
 HISTORY_COLUMNS: tuple[str, ...] = ("update", "decisions", "wall_s")
+#: the measured entries of a training's history rows and records (seconds): they differ between two runs of the
+#: same seed, everything else is reproduced bit for bit
+MEASURED_KEYS: tuple[str, ...] = ("wall_s", "cpu_s", "collect_s", "search_s", "search_cpu_s", "planner_s")
 
 
 def checkpoint_path(folder: Path, updates: int) -> Path:

@@ -212,12 +212,14 @@ def warm_start(policy, env: TalentVecEnv, decisions: int, epochs: int, batch_siz
                seed: int = 0, teacher: str = "nearest", ortools_solutions: int = 100) -> dict[str, float]:
     """Collect ``decisions`` of ``teacher``'s decisions on ``env`` and clone them into ``policy``; returns
     what :func:`clone_behaviour` returns plus the teacher, the demonstrations' size, the expert's mean
-    completion and the wall seconds of collecting and of cloning (a record for ``imitation.json``)."""
-    start = time.perf_counter()
+    completion, the wall seconds of collecting and of cloning and the process's CPU seconds (a record for
+    ``imitation.json``)."""
+    start, cpu_start = time.perf_counter(), time.process_time()
     demonstrations = collect_demonstrations(env, decisions, seed=seed,
                                             teacher=make_teacher(teacher, env.num_envs, ortools_solutions))
     collected = time.perf_counter()
     fit = clone_behaviour(policy, demonstrations, epochs, batch_size, learning_rate, seed=seed)
     return {"teacher": teacher, "decisions": len(demonstrations), "episodes": demonstrations.episodes,
             "expert_completion": demonstrations.expert_completion, "epochs": epochs, "learning_rate": learning_rate,
-            **fit, "collect_s": collected - start, "wall_s": time.perf_counter() - start}
+            **fit, "collect_s": collected - start, "wall_s": time.perf_counter() - start,
+            "cpu_s": time.process_time() - cpu_start}

@@ -397,7 +397,7 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
     completion."""
     instances, rollouts, epochs, symmetries = rounds.instances, rounds.rollouts, rounds.epochs, rounds.symmetries
     planner_instances, window = rounds.planner_instances, rounds.window
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     seeds, sampling_seed = round_seeds(seed, round_index, instances)
     policy.set_training_mode(False)
     search = {}
@@ -405,6 +405,8 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
         search = talent_search(policy.net, spec, boundary, seeds, rounds.talent_candidates, rounds.talent_spread,
                                sampling_seed, rounds.front_candidates)
         talents = np.asarray(search["talents"], dtype=float)
+        search |= {"search_episodes": int(search["talent_candidates"]) * int(instances),
+                   "search_s": time.perf_counter() - start, "search_cpu_s": time.process_time() - cpu_start}
     teams = round_teams(talents, rounds.capacity_offsets)
     groups = np.array_split(np.arange(instances), len(teams))  # contiguous: group g flies teams[g]
     kept_by_team, replays, planned = [], [], []
@@ -458,4 +460,6 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
             "improved_instances": int(np.sum(best.n_success > best.greedy_success)),
             "decisions": len(demonstrations), "epochs": int(epochs), "learning_rate": float(rounds.learning_rate),
             **{key: float(value) for key, value in fit.items()}, **search, **planner, **mixed,
-            "collect_s": collected - start, "wall_s": time.perf_counter() - start}
+            "rollout_episodes": int(instances) * int(rollouts),
+            "collect_s": collected - start, "wall_s": time.perf_counter() - start,
+            "cpu_s": time.process_time() - cpu_start}

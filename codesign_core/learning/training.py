@@ -146,6 +146,11 @@ class TrainingRecorder(BaseCallback):
                              "pinned_talents": [float(x) for x in pinned_talents] if pinned_talents is not None else [],
                              "boundary": boundary.to_dict() if boundary is not None else {}}
         self.start = time.perf_counter() - (float(history["wall_s"].iloc[-1]) if len(history) else 0.0)
+        # the process's CPU seconds (all its threads): the training's core-seconds where it has a process of its
+        # own (the Ray and processes executors); a history from before this column resumes from its wall time
+        earlier_cpu = history["cpu_s"].iloc[-1] if len(history) and "cpu_s" in history else np.nan
+        self.cpu_start = time.process_time() - (float(earlier_cpu) if np.isfinite(earlier_cpu) else
+                                                float(history["wall_s"].iloc[-1]) if len(history) else 0.0)
         self.completion: list[float] = []
         self.reward: list[float] = []
         self.rollout_pending = False
@@ -197,6 +202,7 @@ class TrainingRecorder(BaseCallback):
             "entropy_loss": float(logged.get("train/entropy_loss", np.nan)),
             "approx_kl": float(logged.get("train/approx_kl", np.nan)),
             "wall_s": time.perf_counter() - self.start,
+            "cpu_s": time.process_time() - self.cpu_start,
         }
         self.completion, self.reward = [], []
         self.rows.append(row)

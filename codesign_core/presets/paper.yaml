@@ -4,6 +4,12 @@ pareto:
   runs: 6
   pop_size: 120
   generations: 40
+mrta:
+  same_talents_baseline: true  # a fixed-talent policy on the co-design's final team: co-design training vs good talents
+  sequential_baseline: true  # a fixed-talent policy on the team a cheap proxy picks first: sequential design done well
+srta:
+  same_talents_baseline: true
+  sequential_baseline: true
 boundary:
   speed_quantiles: [0.05, 0.95]
   speed_degree: 2

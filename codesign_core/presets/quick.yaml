@@ -18,6 +18,8 @@ mrta:
   # band's lower edge"; docs/ablations.md, `front-reach`)
   capacity_model: front_envelope
   speed_quantiles: [0.005, 0.95]
+  same_talents_baseline: true  # a fixed-talent policy on the co-design's final team: co-design training vs good talents
+  sequential_baseline: true  # a fixed-talent policy on the team a cheap proxy picks first: sequential design done well
 pareto:
   runs: 6
   pop_size: 120
@@ -82,6 +84,8 @@ training:
   peer_arrival_feature: true
   seeds: 3
 srta:
+  same_talents_baseline: true
+  sequential_baseline: true
   # the single robot: the team's warm start cloning OR-Tools' plans (32,768 decisions, 50 solutions, 12 epochs),
   # PPO without the early stop, 24 rounds flown one package lighter, as the team's are. docs/ablations.md,
   # "Probes (session 22)" to "(session 24)": +0.027 [+0.018, +0.037] over nearest-feasible on its own team at 50

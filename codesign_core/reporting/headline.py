@@ -22,9 +22,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from codesign_core.env.instance import instance_split
 from codesign_core.evaluation.statistics import improvement_table, paired_seed_difference
 from codesign_core.io import read_json_file
 from codesign_core.learning.ablation import NEAREST
+from codesign_core.reporting.attribution import attribution_sentence, attribution_table
 from codesign_core.reporting.run_results import CODESIGN, ReportInputError, RunResults
 from codesign_core.reporting.tables import ceiling_table, policy_kinds
 
@@ -99,17 +101,48 @@ def against_baselines(evaluation: pd.DataFrame, case: str, baselines: list[str],
 HEADLINE_VERSION = 1
 
 
-def headline_record(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> dict:
+def headline_record(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]],
+                    attribution: dict[str, pd.DataFrame] | None = None, split: str | None = None) -> dict:
     """``headline.json``'s content: per case, the rows of :func:`greedy_and_ceiling` (``against_nearest``)
-    and of :func:`against_baselines` (``against_baselines``) as lists of records; NaN (no OR-Tools share) is
-    written as null, which strict JSON readers accept."""
+    and of :func:`against_baselines` (``against_baselines``) as lists of records; the split the evaluation
+    played (``split``: dev, test, or mixed); and per case the attribution of
+    :mod:`codesign_core.reporting.attribution` (``attribution``: its rows and its sentence). NaN (no OR-Tools
+    share) is written as null, which strict JSON readers accept."""
     def records(table: pd.DataFrame) -> list[dict]:
-        return [{key: (None if isinstance(value, float) and not np.isfinite(value) else value)
+        return [{key: (None if isinstance(value, float) and not np.isfinite(value) else
+                       value.item() if hasattr(value, "item") else value)
                  for key, value in row.items()} for row in table.astype(object).to_dict("records")]
 
-    return {"version": HEADLINE_VERSION,
+    return {"version": HEADLINE_VERSION, "split": split,
             "cases": {case: {"against_nearest": records(greedy), "against_baselines": records(against)}
-                      for case, (greedy, against) in tables.items()}}
+                      for case, (greedy, against) in tables.items()},
+            "attribution": {case: {"rows": records(table), "sentence": attribution_sentence(table, case)}
+                            for case, table in (attribution or {}).items()}}
+
+
+def evaluation_split(evaluation: pd.DataFrame) -> str:
+    """Which instance stream an evaluation table played (``dev``, ``test``, or ``mixed``), read from its
+    episode seeds (:func:`codesign_core.env.instance.instance_split`)."""
+    splits = set(instance_split(evaluation["episode_seed"].to_numpy()))
+    return splits.pop() if len(splits) == 1 else "mixed"
+
+
+def attribution_tables(run: RunResults) -> dict[str, pd.DataFrame]:
+    """Per case with a co-design: :func:`~codesign_core.reporting.attribution.attribution_table`."""
+    tables = {case: attribution_table(run.evaluation, run.teams, case, CODESIGN) for case in run.cases}
+    return {case: table for case, table in tables.items() if len(table)}
+
+
+def headline_summary_lines(folder: Path) -> list[str]:
+    """What ``codesign run`` prints at its end, from the stored ``headline.json``: the split, the headline's
+    lines (:func:`headline_lines`) and each case's attribution sentence."""
+    path = Path(folder) / HEADLINE_FILE
+    data = read_json_file(path, "headline", error=ReportInputError)
+    lines = [f"evaluated on the {data.get('split') or '?'} split"]
+    lines += headline_lines(read_headline(folder))
+    lines += [part["sentence"] for part in (data.get("attribution") or {}).values()
+              if isinstance(part, dict) and isinstance(part.get("sentence"), str)]
+    return lines
 
 
 def headline_from_record(data: dict) -> dict[str, tuple[pd.DataFrame, pd.DataFrame]]:

@@ -21,6 +21,8 @@ import pandas as pd
 from codesign_core.evaluation.landscape import landscape_over_scales, share_of_grid_below
 from codesign_core.io import atomic_write_text
 from codesign_core.learning.ablation import ablation_folder, baseline_comparison
+from codesign_core.reporting.attribution import STEP_MEANING, attribution_sentence
+from codesign_core.reporting.budget import phase_budget
 from codesign_core.reporting.figures import (
     plot_completion_by_scale,
     plot_talent_front,
@@ -28,7 +30,13 @@ from codesign_core.reporting.figures import (
     plot_training_comparison,
     plot_training_history,
 )
-from codesign_core.reporting.headline import HEADLINE_FILE, headline_record, headline_tables
+from codesign_core.reporting.headline import (
+    HEADLINE_FILE,
+    attribution_tables,
+    evaluation_split,
+    headline_record,
+    headline_tables,
+)
 from codesign_core.reporting.run_results import (
     CODESIGN,
     RunResults,
@@ -273,7 +281,8 @@ def _single_robot_training(cfg: dict) -> str:
 
 
 def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
-                    headline: dict[str, tuple[pd.DataFrame, pd.DataFrame]] | None = None) -> str:
+                    headline: dict[str, tuple[pd.DataFrame, pd.DataFrame]] | None = None,
+                    attribution: dict[str, pd.DataFrame] | None = None) -> str:
     """The report as Markdown; figures are linked relative to the run folder."""
     cfg = run.config
     training, evaluation = cfg.get("training", {}), cfg.get("evaluation", {})
@@ -298,7 +307,9 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
         "instances."),
         "",
     ]
+    lines += _split_markdown(evaluation_split(run.evaluation))
     lines += _headline_markdown(headline_tables(run, seed) if headline is None else headline, run.evaluation)
+    lines += _attribution_markdown(attribution_tables(run) if attribution is None else attribution)
     for case in run.cases:
         title = CASE_TITLES[case]
         lines += [f"## {title}", "", "### Talent Pareto front", "",
@@ -379,7 +390,37 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
                "own time, below, comes from its records (warm start, PPO, self-improvement rounds), whichever "
                "invocation trained it. The paper's workstation: i9-12900K (24 threads), RTX 3080 Ti."),
               "", _cost_markdown(cost_table(run.costs, run.histories, run.folder)), ""]
+    lines += _budget_markdown(phase_budget(run.costs))
     return "\n".join(lines)
+
+
+def _budget_markdown(budget: pd.DataFrame) -> list[str]:
+    """The training budget by phase (:func:`codesign_core.reporting.budget.phase_budget`) beside the paper's."""
+    if budget.empty:
+        return []
+
+    def count(value: float, estimated: bool = False) -> str:
+        return "n/a" if not np.isfinite(value) else ("≈ " if estimated else "") + f"{value:,.0f}"
+
+    shown = pd.DataFrame({
+        "case": budget["case"], "phase": budget["phase"], "trainings": budget["trainings"],
+        "episodes": [count(v) for v in budget["episodes"]],
+        "decisions": [count(v, e) for v, e in zip(budget["decisions"], budget["decisions_estimated"])],
+        "wall time": budget["wall_s"].map(format_duration),
+        "core time": [format_duration(v) if np.isfinite(v) else "n/a" for v in budget["cpu_s"]],
+        "episodes / decisions per training": [
+            f"{count(e)} / {count(d, est)}" for e, d, est in
+            zip(budget["episodes_per_training"], budget["decisions_per_training"], budget["decisions_estimated"])],
+        "paper per training": ["none" if not np.isfinite(e) else f"{count(e)} / {count(d)}"
+                               for e, d in zip(budget["paper_episodes"], budget["paper_decisions"])]})
+    return ["### Training budget by phase", "",
+            ("What every phase of the run's trainings simulated and cost, summed over the trainings of a case, "
+             "from each training's own records: the warm start (the teacher plans every episode it shows), PPO, "
+             "the rounds (K sampled rollouts of every round instance) and the rounds' talent search (a greedy "
+             "episode per candidate team and instance). The paper trains with PPO alone, so a budget compared "
+             "with the paper's counts every phase, not PPO's decisions only. Core time is the training "
+             "processes' CPU time; ≈ marks decisions estimated from the kept rollouts' length."),
+            "", _markdown_table(shown), ""]
 
 
 def _seed_markdown(aggregates: pd.DataFrame, improvements: pd.DataFrame) -> list[str]:
@@ -466,6 +507,51 @@ def teams_by_seed(rows: pd.DataFrame, policy: str) -> str:
         teams.setdefault(team_text(team.to_numpy()), []).append(int(seed))
     return "; ".join(f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}: {text}"
                      for text, seeds in teams.items())
+
+
+SPLIT_TEXT = {
+    "test": ("**Instances: the test split.** Every number below is on held-out test instances that no choice of "
+             "this project saw (levers, presets and candidates are chosen on the dev split), flown by policies "
+             "trained with seeds no selection used."),
+    "dev": ("**Instances: the dev split.** The instances every choice of this project (levers, presets, "
+            "candidates) is made on: these numbers are for choosing, not claims; `codesign run` reports on the "
+            "test split by default."),
+    "mixed": "**Instances: mixed splits.** The evaluation holds instances of more than one split: compare nothing.",
+}
+
+
+def _split_markdown(split: str) -> list[str]:
+    return [SPLIT_TEXT[split], ""]
+
+
+def _attribution_markdown(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The section "What co-design adds": per case, each step's team, completion, lead over nearest-feasible
+    on its own team and the co-design minus it (:mod:`codesign_core.reporting.attribution`), then the sentence."""
+    if not tables:
+        return []
+    lines = ["## What co-design adds", "",
+             ("Which step put the co-design where it is: talent-infused PPO alone (its checkpoint before the "
+              "rounds), the rounds' talent search, or simply good talents? Each row is a learned policy of the "
+              "run, over its training seeds; *minus nearest* is its lead over nearest-feasible flying its own "
+              "team, *co-design minus it* the final co-design's lead over it (both paired by training seed and "
+              "instance, t intervals with the seeds' and the instances' variance), and P(co-design better) "
+              "compares training seeds (runs counted as co-design vs it)."), ""]
+    for case, table in tables.items():
+        shown = pd.DataFrame({
+            "step": [STEP_MEANING[step] for step in table["step"]], "policy": table["policy"],
+            "seeds": table["seeds"],
+            "team (mean over seeds)": [f"({r:.2f} km, {v:.1f} km/h, {c:.3g})"
+                                       for r, v, c in table[list(TALENT_COLUMNS)].to_numpy()],
+            "completion": table["completion"],
+            "minus nearest on its team [95 % CI]": _intervals(table, "minus_nearest", missing="n/a"),
+            "co-design minus it [95 % CI]": _intervals(table, "codesign_minus", missing="—"),
+            "P(co-design better) [95 % CI] (runs)": [
+                "—" if not np.isfinite(p) else f"{p:.2f} [{lo:.2f}, {hi:.2f}] ({int(a)} vs {int(b)})"
+                for p, lo, hi, a, b in zip(table["p_codesign_better"], table["p_low"], table["p_high"],
+                                           table["runs_codesign"].fillna(0), table["runs_other"].fillna(0))]})
+        lines += [f"**{CASE_TITLES[case]}.**", "", _markdown_table(shown, {"completion": ".3f"}), "",
+                  attribution_sentence(table, case), ""]
+    return lines
 
 
 def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]],
@@ -675,9 +761,10 @@ def write_report(run: RunResults, seed: int = 0) -> dict[str, Path]:
     for case, ablations in run.ablations.items():
         check_table(ablations, "ablations", ablation_folder(run.folder, case) / "ablations.parquet")
     figures = write_figures(run)
-    headline = headline_tables(run, seed)
-    text = report_markdown(run, figures, seed, headline)
-    atomic_write_text(run.folder / HEADLINE_FILE, json.dumps(headline_record(headline), indent=2) + "\n")
+    headline, attribution = headline_tables(run, seed), attribution_tables(run)
+    text = report_markdown(run, figures, seed, headline, attribution)
+    record = headline_record(headline, attribution, evaluation_split(run.evaluation))
+    atomic_write_text(run.folder / HEADLINE_FILE, json.dumps(record, indent=2) + "\n")
     atomic_write_text(run.folder / "report.md", text)
     atomic_write_text(run.folder / "report.html", markdown_to_html(text, "Co-design reproduction report"))
     return {"report_md": run.folder / "report.md", "report_html": run.folder / "report.html",

@@ -200,7 +200,8 @@ def cost_table(costs: pd.DataFrame, histories: dict[str, dict[tuple[int, str], p
     of each policy from its own records (warm start, PPO, self-improvement rounds: the same whichever
     invocation trained it), and the paper's."""
     rows = []
-    for stage, group in costs.groupby("stage", sort=False):
+    stages = costs[~costs["stage"].astype(str).str.startswith("train:")]  # phase rows: the budget table's
+    for stage, group in stages.groupby("stage", sort=False):
         per_case = ", ".join(f"{case} {wall:.0f} s" for case, wall in zip(group["case"], group["wall_s"]))
         # a stage that ran both cases side by side has one row, case "mrta+srta"
         rows.append({"stage": stage, "wall_s": float(group["wall_s"].sum()), "detail": per_case,

@@ -5,11 +5,17 @@ and more range. Both are Pareto points, so each is a competitive best trade-off,
 co-design in one or more talents. Among the candidates of each kind we take the one nearest to the
 co-designed talents (range and speed normalized by the front's spans), so the comparison isolates the
 trade-off rather than an extreme design. SRTA (paper section 4.D) uses one baseline with a higher payload.
+Those two are picked *around* the co-design's answer; they say whether its trade-off beats its neighbours'.
 
 A run may add a control that is not in the paper: ``same-talents``, a fixed-talent baseline at the
 co-design's own learned talents. It differs from the co-design only in how the allocation policy was
 trained (with the talents fixed, as every baseline is, instead of learned with them), so the co-design minus
 it measures what learning both together does to the policy.
+
+And a second control, ``sequential``: sequential design done well, the talents a practitioner would fix
+before any co-design with a cheap proxy (nearest-feasible flown over every Pareto design of the front and
+every point of the boundary's landscape grid, on dev instances; :func:`sequential_design`), then a policy
+trained on them. Co-design beats sequential design only if it beats this one.
 """
 
 from __future__ import annotations
@@ -24,12 +30,29 @@ BASELINE_KINDS: dict[str, tuple[str, ...]] = {"mrta": ("more-capacity-more-speed
                                               "srta": ("more-capacity",)}
 #: the optional control at the co-design's own talents (``baseline-same-talents``)
 SAME_TALENTS = "same-talents"
+#: the optional control at the talents a cheap proxy picks before any co-design (``baseline-sequential``)
+SEQUENTIAL = "sequential"
 
 
-def baseline_kinds(case: str, same_talents: bool = False) -> tuple[str, ...]:
+def baseline_kinds(case: str, same_talents: bool = False, sequential: bool = False) -> tuple[str, ...]:
     """The baselines a run trains for ``case``: those of :data:`BASELINE_KINDS`, then :data:`SAME_TALENTS`
-    when the run asks for that control."""
-    return BASELINE_KINDS[case] + ((SAME_TALENTS,) if same_talents else ())
+    and :data:`SEQUENTIAL` when the run asks for those controls."""
+    return BASELINE_KINDS[case] + ((SAME_TALENTS,) if same_talents else ()) + ((SEQUENTIAL,) if sequential else ())
+
+
+def sequential_design(scores: pd.DataFrame) -> dict:
+    """The sequential designer's pick: of ``scores`` (one row per candidate team and scale: the talents
+    columns, ``source`` ("front" or "grid"), ``n_tasks``, ``n_uavs``, ``completion`` of the proxy policy on
+    that scale's dev instances), the team with the best completion averaged over the scales (each scale
+    weighted equally; the first in talent order on ties). Returns ``{"talents": [R km, v km/h, C],
+    "completion", "source", "candidates"}``."""
+    if scores.empty:
+        raise ValueError("a sequential design needs at least one candidate team")
+    keys = [*TALENT_COLUMNS, "source"]
+    means = scores.groupby(keys, sort=True, as_index=False)["completion"].mean()
+    best = means.iloc[int(np.argmax(means["completion"].to_numpy()))]
+    return {"talents": [float(best[c]) for c in TALENT_COLUMNS], "completion": float(best["completion"]),
+            "source": str(best["source"]), "candidates": len(means)}
 
 
 def _nearest(candidates: pd.DataFrame, talents: np.ndarray, front: pd.DataFrame) -> pd.Series:
