@@ -425,10 +425,11 @@ class RunConfig(_Strict):
 
     preset: str = "custom"
     seed: int = Field(0, ge=0, le=2**32 - 1)
-    split: Literal["dev", "test"] = Field("dev", description=(
-        "which held-out instances the run's evaluation plays and which training seeds it uses: dev (every "
-        "selection: ablations, comparisons, tuning) or test (the report's headline; `codesign run` by default). "
-        "Test runs train with seeds of their own, 1000 and up, which no selection uses"))
+    split: Literal["dev", "test"] = Field("test", description=(
+        "which held-out instances the run's evaluation plays and which training seeds it uses: test (a run's "
+        "report: its headline) or dev (every selection: ablations, comparisons, tuning; `codesign evaluate` by "
+        "default, and `codesign ablate` and `nested` always). Test runs train with seeds of their own, 1000 and "
+        "up, which no selection uses"))
     cases: tuple[Literal["mrta", "srta"], ...] = Field(CASES, description=(
         "the cases the run reproduces: mrta (the team), srta (the single robot), or both (the default); "
         "a case's results do not depend on whether the other one runs beside it"))

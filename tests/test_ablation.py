@@ -302,7 +302,7 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
 
 def _fake_run(folder, case: str = "mrta", **training):
     """A run folder with config.yaml and ``case``'s boundary file, but no trained co-design."""
-    cfg = resolve_config("smoke", None, {"training": training})
+    cfg = resolve_config("smoke", None, {"training": training, "split": "dev"})  # a dev run's co-designs are reused
     (folder / case).mkdir(parents=True)
     (folder / "config.yaml").write_text(cfg.to_yaml())
     (folder / case / "boundary.json").write_text("{}")
@@ -448,7 +448,7 @@ def test_ablate_reuses_the_single_robots_codesign_when_its_own_settings_pin_the_
     from flows.command_inputs import ablation_inputs
 
     run = _fake_run(tmp_path / "run", "srta")
-    cfg = resolve_config("smoke", None, {"srta": {"training": {"total_decisions": 4096}}})
+    cfg = resolve_config("smoke", None, {"srta": {"training": {"total_decisions": 4096}}, "split": "dev"})
     (run / "config.yaml").write_text(cfg.to_yaml())
     (run / "mrta").mkdir()
     (run / "mrta" / "boundary.json").write_text("{}")

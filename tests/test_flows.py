@@ -7,6 +7,7 @@ import json
 import pytest
 import yaml
 
+from codesign_core.env.instance import instance_split
 from codesign_core.io import read_table
 from codesign_core.talents.boundary import TalentBoundary
 from codesign_core.talents.pareto import PARETO_COLUMNS
@@ -56,7 +57,8 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     assert main(["run", "--preset", "smoke", "--out", str(out), "--config", str(control)]) == 0
     printed = capsys.readouterr().out  # the report's headline, in the console too
     assert "MRTA co-design minus nearest-feasible on its talents: 50/5" in printed
-    assert printed.count("co-design minus baseline-") == 4 and "P(co-design better)" in printed
+    assert printed.count("co-design minus baseline-") == 5 and "P(co-design better)" in printed
+    assert "evaluated on the test split" in printed and "SRTA: the best completion is" in printed
     from codesign_core.reporting.headline import headline_lines, read_headline  # printed from the stored headline
     assert all(line in printed for line in headline_lines(read_headline(out)))
     mrta = _check_case_folder(out / "mrta", expected_runs=6)
@@ -66,7 +68,10 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     evaluation = read(out / "evaluation.parquet", "evaluation")
     assert set(evaluation["case"]) == {"mrta", "srta"}
     assert (evaluation.loc[evaluation["case"] == "srta", "n_uavs"] == 1).all()
-    assert (evaluation["training_seed"] == 0).all() and (out / "mrta" / "seed-0" / "codesign").is_dir()
+    # a run reports on the test split, flown by trainings with the test runs' own seeds (1000 and up)
+    assert (evaluation["training_seed"] == 1000).all() and (out / "mrta" / "seed-1000" / "codesign").is_dir()
+    assert set(instance_split(evaluation["episode_seed"].to_numpy())) == {"test"}
+    assert "**Instances: the test split.**" in (out / "report.md").read_text()
     kinds = evaluation.drop_duplicates("policy").set_index("policy")["policy_kind"]
     assert kinds["codesign"] == "codesign" and kinds["ortools"] == "planner" and kinds["nearest"] == "heuristic"
     assert (kinds[[p for p in kinds.index if p.startswith("baseline-")]] == "fixed-talent").all()
@@ -137,13 +142,14 @@ def test_a_run_of_one_case_then_of_both_keeps_the_first_cases_trainings(prefect_
     assert {p: p.stat().st_mtime_ns for p in (out / "srta").rglob("checkpoints/*.pt")} == single  # not retrained
     assert set(read_table(out / "evaluation.parquet", "evaluation")["case"]) == {"mrta", "srta"}
     assert main(["progress", str(out)]) == 0
-    assert "6 of 6 trainings finished" in capsys.readouterr().out
+    assert "7 of 7 trainings finished" in capsys.readouterr().out
 
 
 def _control_config(tmp_path):
-    """The end-to-end run's configuration: the single robot also trains the control at its co-design's talents."""
+    """The end-to-end run's configuration: the single robot also trains the controls at its co-design's talents
+    and at the sequential designer's."""
     path = tmp_path / "control.yaml"
-    path.write_text("srta: {same_talents_baseline: true}\n")
+    path.write_text("srta: {same_talents_baseline: true, sequential_baseline: true}\n")
     return path
 
 
@@ -158,6 +164,11 @@ def _check_the_same_talents_control(evaluation, report):
     flown = rows.loc["baseline-same-talents", talents].to_numpy(dtype=float)
     assert flown == pytest.approx(rows.loc["codesign", talents].to_numpy(dtype=float))
     assert "`baseline-same-talents` (the run's control, not in the paper)" in report
+    # the sequential designer's team: picked before any training, the same for every seed, on the front or the grid
+    sequential = rows.loc["baseline-sequential", talents].to_numpy(dtype=float)
+    assert "## What co-design adds" in report and "| baseline-sequential" in report
+    assert sequential[2] == int(sequential[2]) and "baseline-sequential" not in set(
+        evaluation.loc[evaluation["case"] == "mrta", "policy"])
 
 
 def _check_a_run_of_one_case(out, capsys, config):
@@ -166,7 +177,7 @@ def _check_a_run_of_one_case(out, capsys, config):
     (the caller's run of both cases: what it checks holds for a folder that grew). Returns the single robot's
     checkpoints' modification times."""
     assert main(["run", "--preset", "smoke", "--case", "srta", "--out", str(out), "--config", str(config)]) == 0
-    assert (out / "srta" / "seed-0" / "codesign").is_dir() and not (out / "mrta").exists()
+    assert (out / "srta" / "seed-1000" / "codesign").is_dir() and not (out / "mrta").exists()
     assert set(read_table(out / "evaluation.parquet", "evaluation")["case"]) == {"srta"}
     assert set(read_table(out / "costs.parquet", "costs")["case"]) == {"srta"}
     report = (out / "report.md").read_text()
@@ -175,7 +186,7 @@ def _check_a_run_of_one_case(out, capsys, config):
     capsys.readouterr()
     assert main(["progress", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "3 of 3 trainings finished" in printed and "mrta" not in printed
+    assert "4 of 4 trainings finished" in printed and "mrta" not in printed
     assert main(["ablate", "--run", str(out), "--case", "mrta"]) == 2
     assert "reproduced srta only: it has no mrta co-design to ablate" in capsys.readouterr().err
     return {p: p.stat().st_mtime_ns for p in (out / "srta").rglob("checkpoints/*.pt")}

@@ -158,8 +158,10 @@ def test_the_stored_headline_reads_back_as_its_tables_and_a_bad_one_is_refused(t
     )
     from codesign_core.reporting.run_results import ReportInputError
 
-    greedy = pd.DataFrame([[50, 5, 2, 200, 0.9, 0.88, 0.02, 0.01, 0.03, float("nan"), 0],
-                           [100, 10, 2, 200, 0.9, 0.89, 0.01, 0.0, 0.02, 0.4, 40]], columns=list(GREEDY_COLUMNS))
+    nan = float("nan")
+    greedy = pd.DataFrame([[50, 5, 2, 200, 0.9, 0.88, 0.02, 0.01, 0.03, nan, nan, nan, 0],
+                           [100, 10, 2, 200, 0.9, 0.89, 0.01, 0.0, 0.02, 0.4, 0.1, 0.7, 40]],
+                          columns=list(GREEDY_COLUMNS))
     against = pd.DataFrame([["baseline-a", 2, 600, 0.01, 0.0, 0.02, 0.75, 0.5, 1.0]], columns=list(BASELINE_COLUMNS))
     text = json.dumps(headline_record({"mrta": (greedy, against)}))  # strict JSON: the NaN share as null
     assert "NaN" not in text and json.loads(text)["cases"]["mrta"]["against_nearest"][0]["gap_closed"] is None

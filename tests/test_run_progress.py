@@ -18,7 +18,7 @@ def run_folder(tmp_path_factory):
     from codesign_core.learning.training import train
     from tests.test_talent_ppo import BOUNDARY
 
-    cfg = resolve_config("smoke")
+    cfg = resolve_config("smoke", None, {"split": "dev"})  # a dev run: training seed 0
     run = tmp_path_factory.mktemp("progress") / "run"
     run.mkdir()
     (run / "config.yaml").write_text(cfg.to_yaml())

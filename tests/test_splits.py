@@ -96,11 +96,10 @@ def test_a_test_run_trains_with_seeds_no_selection_uses(tmp_path):
     from flows.command_runner import finished_run_config
 
     for seed in (0, 5, 999, 2**32 - 1):
-        test = resolve_config("quick", None, {"seed": seed, "split": "test"}).training_seeds()
-        dev = resolve_config("quick", None, {"seed": seed}).training_seeds()
+        test = resolve_config("quick", None, {"seed": seed}).training_seeds()  # a run's default: the test split
+        dev = resolve_config("quick", None, {"seed": seed, "split": "dev"}).training_seeds()
         assert all(s >= TEST_TRAINING_SEEDS_FROM for s in test) and all(s < TEST_TRAINING_SEEDS_FROM for s in dev)
         assert all(s < TEST_TRAINING_SEEDS_FROM for s in ablation_seeds(seed, 3, 5))
-    assert resolve_config("quick").split == "dev"  # nothing plays the test split unless told to
     test_run = resolve_config("smoke", None, {"split": "test"})
     (tmp_path / "config.yaml").write_text(test_run.to_yaml())
     previous, cfg = finished_run_config(tmp_path, None)  # what ablate and nested train and play beside it

@@ -32,7 +32,8 @@ from codesign_core.reporting.tables import ceiling_table, policy_kinds
 
 #: columns of :func:`greedy_and_ceiling`
 GREEDY_COLUMNS: tuple[str, ...] = ("n_tasks", "n_uavs", "seeds", "pairs", "codesign", "nearest", "minus_nearest",
-                                   "minus_nearest_low", "minus_nearest_high", "gap_closed", "ceiling_instances")
+                                   "minus_nearest_low", "minus_nearest_high", "gap_closed", "gap_closed_low",
+                                   "gap_closed_high", "ceiling_instances")
 #: columns of :func:`against_baselines`
 BASELINE_COLUMNS: tuple[str, ...] = ("baseline", "seeds", "pairs", "minus_baseline", "minus_baseline_low",
                                      "minus_baseline_high", "p_better", "p_better_low", "p_better_high")
@@ -64,7 +65,8 @@ def greedy_and_ceiling(evaluation: pd.DataFrame, ceiling: pd.DataFrame, case: st
                     "pairs": int(difference["pairs"]), "codesign": float(means[codesign]),
                     "nearest": float(means[NEAREST]), "minus_nearest": difference["mean_difference"],
                     "minus_nearest_low": difference["ci_low"], "minus_nearest_high": difference["ci_high"],
-                    "gap_closed": float(solver["gap_closed"].iloc[0]) if len(solver) else np.nan,
+                    **{key: float(solver[key].iloc[0]) if len(solver) else np.nan
+                       for key in ("gap_closed", "gap_closed_low", "gap_closed_high")},
                     "ceiling_instances": int(solver["instances"].iloc[0]) if len(solver) else 0})
     return pd.DataFrame(out, columns=list(GREEDY_COLUMNS))
 
@@ -160,7 +162,8 @@ def headline_from_record(data: dict) -> dict[str, tuple[pd.DataFrame, pd.DataFra
                 raise ValueError
         except (KeyError, TypeError, ValueError):
             raise ValueError(f"the headline record of case {case!r} lacks its tables' columns") from None
-        tables[case] = (greedy.astype({"gap_closed": float}), against)
+        tables[case] = (greedy.astype({"gap_closed": float, "gap_closed_low": float, "gap_closed_high": float}),
+                        against)
     return tables
 
 
@@ -201,7 +204,8 @@ def headline_lines(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]]) -> list
             per_scale = "; ".join(
                 f"{row.n_tasks}/{row.n_uavs} {row.minus_nearest:+.3f} [{row.minus_nearest_low:+.3f}, "
                 f"{row.minus_nearest_high:+.3f}]"
-                + (f", closing {row.gap_closed:+.0%} of the nearest-to-OR-Tools gap" if np.isfinite(row.gap_closed)
+                + (f", closing {row.gap_closed:+.0%} [{row.gap_closed_low:+.0%}, {row.gap_closed_high:+.0%}] of the "
+                   "nearest-to-OR-Tools gap" if np.isfinite(row.gap_closed)
                    else "")
                 for row in greedy.itertuples())
             lines.append(f"{case.upper()} co-design minus nearest-feasible on its talents: {per_scale}")

@@ -338,12 +338,18 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
                 "nearest": ceiling["nearest"].map("{:.3f}".format), "policy completion": ceiling["completion"].map(
                     "{:.3f}".format), "OR-Tools": ceiling["ortools"].map("{:.3f}".format),
                 "bound": ceiling["bound"].map("{:.3f}".format),
-                "share of the nearest-to-OR-Tools gap closed": ceiling["gap_closed"].map(
-                    lambda share: f"{share:+.0%}" if np.isfinite(share)
-                    else f"n/a (OR-Tools < {MIN_CEILING_GAP_TASKS:g} task above nearest)")})
-            lines += [("From the greedy rule to the solver ceiling, on the instances OR-Tools played (every "
-                       "training seed's talents): nearest-feasible, the learned policy, OR-Tools, the "
-                       "reachability bound."), "", _markdown_table(shown), ""]
+                "share of the nearest-to-OR-Tools gap closed [95 % CI]": [
+                    f"{share:+.0%} [{low:+.0%}, {high:+.0%}]" if np.isfinite(share)
+                    else (f"n/a: OR-Tools is no ceiling here ({best} {top:.3f} is above it)" if not ceiling_here
+                          else f"n/a (OR-Tools < {MIN_CEILING_GAP_TASKS:g} task above nearest)")
+                    for share, low, high, ceiling_here, best, top in zip(
+                        ceiling["gap_closed"], ceiling["gap_closed_low"], ceiling["gap_closed_high"],
+                        ceiling["is_ceiling"], ceiling["best_other"], ceiling["best_other_completion"])]})
+            lines += [("From the greedy rule to the solver, on the instances OR-Tools played (every training "
+                       "seed's talents): nearest-feasible, the learned policy, OR-Tools, the reachability bound. "
+                       "The share of the gap closed is given only where OR-Tools is a ceiling, at or above every "
+                       "policy and planner of the report (best-of-K included); elsewhere the reachability bound is "
+                       "the upper reference."), "", _markdown_table(shown), ""]
         advantage = codesign_advantage(run.evaluation, case, seed)
         if len(advantage):
             lines += ["Co-design against every other policy, paired on the same instances:", "",
@@ -571,9 +577,10 @@ def _headline_markdown(tables: dict[str, tuple[pd.DataFrame, pd.DataFrame]],
                 "seeds": greedy["seeds"], "pairs": greedy["pairs"], "co-design": greedy["codesign"],
                 "nearest-feasible on its talents": greedy["nearest"],
                 "co-design minus nearest [95 % CI]": _intervals(greedy, "minus_nearest"),
-                "nearest-to-OR-Tools gap closed": [
-                    f"{share:+.0%} ({n} instances)" if np.isfinite(share) else "n/a"
-                    for share, n in zip(greedy["gap_closed"], greedy["ceiling_instances"])]})
+                "nearest-to-OR-Tools gap closed [95 % CI]": [
+                    f"{share:+.0%} [{low:+.0%}, {high:+.0%}] ({n} instances)" if np.isfinite(share) else "n/a"
+                    for share, low, high, n in zip(greedy["gap_closed"], greedy["gap_closed_low"],
+                                                   greedy["gap_closed_high"], greedy["ceiling_instances"])]})
             lines += [_markdown_table(shown, {"co-design": ".3f", "nearest-feasible on its talents": ".3f"}), ""]
         if len(against):
             shown = pd.DataFrame({

@@ -82,14 +82,26 @@ MIN_CEILING_GAP_TASKS = 0.5
 
 def ceiling_table(evaluation: pd.DataFrame, case: str) -> pd.DataFrame:
     """Per scale, on the instances OR-Tools played (with every training seed's talents): mean completion of
-    nearest-feasible, of each learned policy, of OR-Tools and the reachability bound, and the share of the
-    nearest-to-OR-Tools gap each learned policy closes ((policy - nearest) / (OR-Tools - nearest); below 0:
-    worse than nearest, 1: level with OR-Tools; NaN where OR-Tools is less than
-    :data:`MIN_CEILING_GAP_TASKS` tasks per instance above nearest). Empty without OR-Tools or nearest rows."""
+    nearest-feasible, of each learned policy, of OR-Tools and the reachability bound, whether OR-Tools is a
+    ceiling there, and the share of the nearest-to-OR-Tools gap each learned policy closes ((policy - nearest) /
+    (OR-Tools - nearest); below 0: worse than nearest, 1: level with OR-Tools) with its 95 % interval.
+
+    OR-Tools is a *ceiling* at a scale when no policy or planner of the table (best-of-K and augmented plans
+    included) has a higher mean completion on the same instances; ``best_other`` names the best of them. Where
+    it is not a ceiling, or is less than :data:`MIN_CEILING_GAP_TASKS` tasks per instance above nearest, the
+    share is NaN: the reachability bound is the only upper reference there. The interval linearizes the ratio
+    (the delta method: ``z = (d_policy - share * d_ortools) / mean(d_ortools)`` per training seed and instance)
+    and takes the crossed seeds x instances t interval of ``z``
+    (:func:`~codesign_core.evaluation.statistics.crossed_mean_interval`). Empty without OR-Tools or nearest
+    rows."""
+    from codesign_core.evaluation.statistics import crossed_mean_interval
+
     rows = evaluation[evaluation["case"] == case]
     if not {"ortools", "nearest"} <= set(rows["policy"]):
         return pd.DataFrame()
-    keys = [k for k in ("training_seed", "n_tasks", "n_uavs", "episode_seed") if k in rows]
+    if "training_seed" not in rows:
+        rows = rows.assign(training_seed=0)
+    keys = ["training_seed", "n_tasks", "n_uavs", "episode_seed"]
     played = rows.loc[rows["policy"] == "ortools", keys].drop_duplicates()
     rows = rows.merge(played, on=keys)
     kinds = policy_kinds(rows)
@@ -98,15 +110,31 @@ def ceiling_table(evaluation: pd.DataFrame, case: str) -> pd.DataFrame:
     for (n_tasks, n_uavs), group in rows.groupby(["n_tasks", "n_uavs"], sort=True):
         means = group.groupby("policy")["completion_rate"].mean()
         nearest, ortools = means["nearest"], means["ortools"]
+        others = means.drop("ortools")
+        best_other = str(others.idxmax())
+        is_ceiling = bool(ortools >= others.max())
         gap = ortools - nearest
+        usable = is_ceiling and gap * n_tasks >= MIN_CEILING_GAP_TASKS
+        cells = group.pivot_table(index=["training_seed", "episode_seed"], columns="policy", values="completion_rate")
+        solver = group[group["policy"] == "ortools"]
         for policy in learned:
-            if policy in means:
-                solver = group[group["policy"] == "ortools"]
-                out.append({"n_tasks": n_tasks, "n_uavs": n_uavs, "policy": policy, "instances": len(solver),
-                            "nearest": nearest, "completion": means[policy], "ortools": ortools,
-                            "bound": float((solver["reachability_bound"] / solver["n_tasks"]).mean()),
-                            "gap_closed": ((means[policy] - nearest) / gap if gap * n_tasks >= MIN_CEILING_GAP_TASKS
-                                               else np.nan)})
+            if policy not in means:
+                continue
+            share, low, high = np.nan, np.nan, np.nan
+            if usable:
+                both = cells[[policy, "nearest", "ortools"]].dropna()
+                lead, room = both[policy] - both["nearest"], both["ortools"] - both["nearest"]
+                share = float(lead.mean() / room.mean())
+                z = ((lead - share * room) / room.mean()).unstack("episode_seed")
+                if not z.isna().any().any():
+                    low, high, _, _ = crossed_mean_interval(z.to_numpy(dtype=float))
+                    low, high = share + low, share + high
+            out.append({"n_tasks": n_tasks, "n_uavs": n_uavs, "policy": policy, "instances": len(solver),
+                        "nearest": nearest, "completion": means[policy], "ortools": ortools,
+                        "bound": float((solver["reachability_bound"] / solver["n_tasks"]).mean()),
+                        "is_ceiling": is_ceiling, "best_other": best_other,
+                        "best_other_completion": float(others.max()),
+                        "gap_closed": share, "gap_closed_low": low, "gap_closed_high": high})
     return pd.DataFrame(out)
 
 
