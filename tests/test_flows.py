@@ -209,7 +209,7 @@ def _check_teams(teams, evaluation, report):
     assert report.count("### Talents or policy") == 2 and report.count("### Talent landscape") == 2
     # the headline pairs each case's co-design with the greedy rule and with every fixed-talent baseline
     headline = report.split("## Headline", 1)[1].split("\n## ", 1)[0]
-    assert "co-design minus nearest" in headline and headline.count("| baseline-") == 4
+    assert "co-design minus nearest" in headline and headline.count("| baseline-") == 5
 
 
 def _check_report_published_as_artifacts():
@@ -246,7 +246,7 @@ def _check_rerun_resumes_without_recomputing(out, tmp_path, evaluation, monkeypa
         _forbid(monkeypatch, target)
     in_process = tmp_path / "threads.yaml"  # where work runs may change between the runs; results may not
     in_process.write_text("evaluation: {executor: threads}\ntraining: {executor: threads}\n"
-                          "srta: {same_talents_baseline: true}\n")
+                          "srta: {same_talents_baseline: true, sequential_baseline: true}\n")
     monkeypatch.chdir(tmp_path)
     assert main(["run", "--preset", "smoke", "--out", moved.name, "--config", str(in_process)]) == 0
     assert read_table(moved / "evaluation.parquet", "evaluation").equals(evaluation)
