@@ -22,7 +22,7 @@ from codesign_core.limits import ENCODER_BYTES_PER_TASK_PAIR, MAX_CAPACITY, MAX_
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyBounds, UAVConstants, srta_bounds
 from codesign_core.vocabulary import parse_scales
 
-PRESETS: tuple[str, ...] = ("smoke", "quick", "paper")
+PRESETS: tuple[str, ...] = ("smoke", "quick", "standard", "paper")
 CASES: tuple[str, ...] = ("mrta", "srta")
 
 

@@ -82,6 +82,9 @@ def run(
     split: Annotated[opt.Split, typer.Option(help=opt.SPLIT_HELP + " A test run trains with its own seeds "
                                              "(1000 and up); a dev run's are the ones ablations use.")
                      ] = opt.Split.test,
+    seeds: Annotated[int | None, typer.Option(min=1, max=32, help=(
+        "Training seeds of every learned policy (default: the preset's training.seeds). `--case mrta --seeds 1` "
+        "is the short check of a preset's whole path."))] = None,
     force: opt.ForceOpt = False,
 ) -> None:
     """The paper's reproduction for both cases (MRTA, SRTA) or the one --case names: talent Pareto, co-design
@@ -95,7 +98,8 @@ def run(
     made with another configuration is refused unless --force.
     """
     overrides = {"seed": seed, "execution": runner.execution_overrides(executor, workers, ray_address),
-                 "training": {"device": opt.choice(device)}, "evaluation": {"device": opt.choice(device)},
+                 "training": {"device": opt.choice(device), "seeds": seeds},
+                 "evaluation": {"device": opt.choice(device)},
                  "cases": [c.value for c in case] if case else None, "split": split.value}
     cfg = inputs.check_devices(resolve_config(preset.value, config, overrides))
     runner.run_in_folder(cfg, out, "run", runner.reproduction_flow(cfg, out), force=force,

@@ -17,6 +17,7 @@ from flows.executors import AUTO_RAY_MIN_WORK_S
 class Preset(str, Enum):
     smoke = "smoke"
     quick = "quick"
+    standard = "standard"
     paper = "paper"
 
 
@@ -63,7 +64,9 @@ def choice(option: Enum | None) -> str | None:
 
 
 PresetOpt = Annotated[Preset, typer.Option(
-    help="Budget preset: smoke (every stage, tiny), quick (the paper's effect, about 6 h on 2 cores), paper.")]
+    help="Budget preset: smoke (every stage, tiny, minutes), quick (the paper's comparison over 3 training seeds in "
+         "about 2 h on 2 cores), standard (the same at the budgets its levers were chosen at, several hours), paper "
+         "(the paper's budgets).")]
 ConfigOpt = Annotated[
     Path | None, typer.Option("--config", help="YAML file overriding the preset (see `codesign config`).")
 ]

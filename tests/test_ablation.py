@@ -28,7 +28,7 @@ from codesign_core.learning.ablation import (
 
 
 def test_every_variant_overrides_valid_training_settings_and_changes_the_default():
-    training = resolve_config("quick").training.model_dump(mode="json")
+    training = resolve_config("standard").training.model_dump(mode="json")  # the budgets the levers were chosen at
     assert VARIANTS[DEFAULT].overrides == {} and set(ABLATIONS) == set(VARIANTS) - {DEFAULT}
     for name, variant in VARIANTS.items():
         assert variant.description and "\n" not in variant.description
@@ -47,7 +47,7 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     # take them away
     # the quick preset's team also takes front-reach (the envelope, the Q0.5-Q95 band, 8 Pareto candidates), so
     # front-reach is unchanged at its band; `no-front-reach` takes it away
-    quick = resolve_config("quick")
+    quick = resolve_config("standard")
     band = tuple(quick.boundary_settings("mrta")["speed_quantiles"])
     assert quick.mrta.capacity_model == "front_envelope" and band == (0.005, 0.95)
     assert unchanged_variants(training, list(ABLATIONS), "front_envelope", band) == [

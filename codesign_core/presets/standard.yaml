@@ -1,0 +1,56 @@
+# standard: the comparison at the budgets its levers were chosen at (docs/ablations.md), 3 training seeds of
+# every learned policy, both cases; several hours on 2 CPU cores (docs/reproduction.md). `quick` is the same
+# comparison at a budget that fits two hours.
+seed: 0
+mrta:
+  capacity_model: front_envelope  # capacity = the most packages of a Pareto design with no less range and speed
+  speed_quantiles: [0.005, 0.95]  # the speed band spans the Q0.5-Q95 lines (docs/pareto.md)
+  same_talents_baseline: true  # a fixed-talent policy on the co-design's final team: co-design training vs good talents
+  sequential_baseline: true  # a fixed-talent policy on the team a cheap proxy picks first: sequential design done well
+pareto:
+  runs: 6  # the paper's NSGA-II budget: the stage is cheap
+  pop_size: 120
+  generations: 40
+evaluation:
+  scales: ["50x5", "100x10", "150x15"]
+  episodes: 100  # held-out instances per scale (the paper: 250)
+  ortools_solution_limit: 300  # OR-Tools' search per instance, in solutions (deterministic)
+  ortools_time_limit_s: 30.0  # safety cap of one search
+  ortools_episodes: 20  # the planners (OR-Tools, best-of-K) play the first 20 instances of each scale
+  best_of_rollouts: 64  # codesign@best-of-64 and feas-rnd@best-of-64
+  augmented_symmetries: 8  # codesign@aug-8: its greedy plan on the 8 images of each instance
+  landscape_points: 21  # nearest-feasible on a 21 x 21 grid of the boundary (docs/pareto.md)
+  generalization_scales: ["300x30", "500x50", "1000x100"]  # the co-design far beyond its training scale
+  generalization_episodes: 25
+  generalization_ortools_episodes: 5
+training:
+  n_tasks: 50
+  n_uavs: 5
+  total_decisions: 204800  # PPO decisions per policy (100 updates; the paper: about 20M)
+  n_envs: 16
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 10
+  learning_rate: 0.0003
+  imitation_decisions: 32768  # the warm start clones this many of OR-Tools' decisions before PPO
+  imitation_epochs: 12
+  imitation_teacher: ortools
+  imitation_ortools_solutions: 50  # the teacher's search per episode
+  target_kl: 0.02  # PPO's KL early stop
+  self_improvement_rounds: 32  # after PPO, rounds of cloning the policy's own best sampled rollouts
+  self_improvement_instances: 128  # training instances per round
+  self_improvement_rollouts: 64  # sampled rollouts per instance; the best is kept
+  self_improvement_talent_candidates: 16  # the co-design's rounds fly 16 teams around its own and keep the best
+  self_improvement_front_candidates: 8  # ... and the 8 Pareto designs nearest its team
+  self_improvement_capacity_offsets: [-1]  # the rounds fly each instance one package lighter than the team
+  peer_arrival_feature: true  # the pointer reads the deciding UAV's lead over the first competing peer
+  seeds: 3  # training seeds of every learned policy
+srta:
+  same_talents_baseline: true
+  sequential_baseline: true
+  training:  # the single robot's trainings, where they differ from the team's
+    target_kl: null  # PPO without the early stop
+    self_improvement_rounds: 24
+    self_improvement_instances: 256
+    peer_arrival_feature: false  # a single robot races no peer
+    self_improvement_front_candidates: 0  # its boundary is the floored quartic surface (no envelope)
