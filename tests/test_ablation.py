@@ -228,7 +228,7 @@ def test_report_gains_an_ablation_section_and_refuses_a_bad_table(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(1500)  # its smoke trainings and six ablations: 730 s beside other jobs (session 9)
+@pytest.mark.timeout(1500)  # its smoke trainings and six ablations: 730 s beside other jobs (2026-12-17)
 def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     from codesign_core.io import read_table
     from flows.cli import main

@@ -96,3 +96,19 @@ def test_no_import_cycle_between_modules_at_import_time():
 
     for name in sorted(graph):
         visit(name, [])
+
+
+def test_the_repo_cites_no_work_sittings():
+    """The repo speaks of the project for its users: history by date and commit, never by numbered work
+    sitting (the word "session" and its number)."""
+    import re
+    import subprocess
+
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
+    pattern = re.compile(r"\bsessions? \d+\b|\bsession \d+'s\b", re.IGNORECASE)
+    hits = []
+    for name in tracked or [str(p.relative_to(ROOT)) for p in ROOT.rglob("*") if ".venv" not in p.parts]:
+        path = ROOT / name
+        if path.suffix in {".py", ".md", ".yaml", ".yml", ".toml", ".txt"} and path.is_file():
+            hits += [f"{name}:{n}" for n, line in enumerate(path.read_text().splitlines(), 1) if pattern.search(line)]
+    assert not hits, f"numbered work sittings cited at {hits[:10]}"

@@ -2,7 +2,7 @@
 
 Python runs a signal's handler at the next bytecode; when that is inside a finalizer, the handler's exception is
 reported ("Exception ignored in") and dropped, and the command ran on. A SIGTERM to ``codesign train`` during
-its OR-Tools warm start was lost this way twice in a row (session 22)."""
+its OR-Tools warm start was lost this way twice in a row (2026-12-24, fixed at 9151543)."""
 
 from __future__ import annotations
 
