@@ -279,14 +279,17 @@ def compare(
     """
     import json
 
-    from codesign_core.reporting.comparison import compare_groups, comparison_lines
+    from codesign_core.reporting.comparison import compare_groups, compared_split, comparison_lines
 
-    against_nearest, against_reference = compare_groups(inputs.compared_groups(groups))
+    compared = inputs.compared_groups(groups)
+    against_nearest, against_reference = compare_groups(compared)
+    split = compared_split([p for members in compared.values() for p in members])
     if json_output:
         tables = {"against_nearest": against_nearest, "against_reference": against_reference}
-        typer.echo(json.dumps({k: json.loads(t.to_json(orient="records")) for k, t in tables.items()}, indent=1))
+        typer.echo(json.dumps({"split": split, **{k: json.loads(t.to_json(orient="records"))
+                                                  for k, t in tables.items()}}, indent=1))
     else:
-        typer.echo("\n".join(comparison_lines(against_nearest, against_reference)))
+        typer.echo("\n".join(comparison_lines(against_nearest, against_reference, split)))
 
 
 cli_watch.register(app)  # ui, serve, render, config: after the reproduction's commands in --help

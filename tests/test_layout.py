@@ -104,7 +104,7 @@ def test_the_repo_cites_no_work_sittings():
     import re
     import subprocess
 
-    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=False).stdout.split()
     pattern = re.compile(r"\bsessions? \d+\b|\bsession \d+'s\b", re.IGNORECASE)
     hits = []
     for name in tracked or [str(p.relative_to(ROOT)) for p in ROOT.rglob("*") if ".venv" not in p.parts]:

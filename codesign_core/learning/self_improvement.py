@@ -2,7 +2,8 @@
 
 A lever of docs/ablations.md (``TrainingConfig.self_improvement_rounds``), not part of the paper. Sampling K
 rollouts of the trained policy and keeping the best beats nearest-feasible where the arg-max policy does not
-(docs/experiments-log.md, "Inference: the policy as a planner"): the policy's distribution holds better decisions than its arg-max takes.
+(docs/experiments-log.md, "Inference: the policy as a planner"): the policy's distribution holds better
+decisions than its arg-max takes.
 Self-improvement moves them into the arg-max, as in the self-improvement training of neural combinatorial
 optimization (Pirnay and Grimm 2024; Luo et al. 2023) and expert iteration (Anthony et al. 2017). Each round:
 
@@ -40,7 +41,8 @@ Optionally (``self_improvement_capacity_offsets``, e.g. [-1, 0]) the round's ins
 fly its team with other capacities (:func:`round_teams`): the allocation is cloned on a lighter, harder load
 too, a mix of training teams (domain randomization over the design the policy will fly). A fixed-talent
 policy trained on three packages flew the co-design's four-package team better than the co-design's own
-policy (docs/experiments-log.md, "Probes of 2026-12-17 (4ff3e48)", swapped pilots); this lever asks whether that transfers.
+policy (docs/experiments-log.md, "Probes of 2026-12-17 (4ff3e48)", swapped pilots); this lever asks whether
+that transfers.
 
 Deterministic for a seed and a round: instance seeds and sampling come from generators seeded from them.
 """

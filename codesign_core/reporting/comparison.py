@@ -159,6 +159,7 @@ def compare_groups(groups: dict[str, list[EvaluatedPolicy]], seed: int = 0) -> t
         raise ValueError("give at least one group of evaluation folders")
     everything = [p for members in groups.values() for p in members]
     _check_same_instances(everything)
+    compared_split(everything)  # refuses folders of different splits
     cases = {p.case for p in everything}
     if len(cases) > 1:
         raise ValueError("the folders mix the team (MRTA) and the single robot (SRTA)")
@@ -179,17 +180,34 @@ def compare_groups(groups: dict[str, list[EvaluatedPolicy]], seed: int = 0) -> t
     return against_nearest, against_reference[list(AGAINST_REFERENCE_COLUMNS)]
 
 
+def compared_split(policies: list[EvaluatedPolicy]) -> str:
+    """The instance split (``dev`` or ``test``) every folder of a comparison played; ``ValueError`` if they
+    played different splits (their instances differ by construction)."""
+    from codesign_core.reporting.headline import evaluation_split
+
+    splits = {evaluation_split(p.rows) for p in policies}
+    if len(splits) != 1 or "mixed" in splits:
+        raise ValueError(f"the folders played different instance splits ({', '.join(sorted(splits))}): evaluate "
+                         "each with the same --split")
+    return splits.pop()
+
+
 def _signed(value: float, low: float, high: float) -> str:
     return f"{value:+.4f} [{low:+.4f}, {high:+.4f}]"
 
 
-def comparison_lines(against_nearest: pd.DataFrame, against_reference: pd.DataFrame) -> list[str]:
-    """:func:`compare_groups`' two tables as aligned text lines for a terminal."""
+def comparison_lines(against_nearest: pd.DataFrame, against_reference: pd.DataFrame,
+                     split: str | None = None) -> list[str]:
+    """:func:`compare_groups`' two tables as aligned text lines for a terminal, headed by the instance split
+    they hold."""
     def aligned(header: list[str], rows: list[list[str]]) -> list[str]:
         widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
         return ["  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip() for r in [header, *rows]]
 
-    lines = [("Each group against nearest-feasible flying each seed's own talents (paired on training seed and "
+    lines = [f"Instances: the {split} split" + (" (for choices, not claims)." if split == "dev" else
+                                                " (held out: for a claim, not for a choice)." if split == "test"
+                                                else "."), ""] if split else []
+    lines += [("Each group against nearest-feasible flying each seed's own talents (paired on training seed and "
               "instance, 95 % interval), and the share of the nearest-to-OR-Tools gap it closes:")]
     rows = [[r.group, f"{r.n_tasks}x{r.n_uavs}", str(r.seeds), f"{r.codesign:.4f}", f"{r.nearest:.4f}",
              _signed(r.minus_nearest, r.minus_nearest_low, r.minus_nearest_high),
