@@ -23,9 +23,12 @@ from codesign_core.io import read_yaml_file
 #: sub-folder of a run folder holding Prefect's persisted task results (the resume cache)
 TASK_RESULTS = ".task-results"
 #: what a reproduction writes into its folder (and all that ``discard_run_outputs`` removes)
+#: a run's record of its stages: the estimate made at its start and the time each stage took
+#: (:mod:`codesign_core.run_estimate`)
+STAGES_FILE = "run_stages.json"
 RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.parquet", "teams.parquet",
                                 "morphology.parquet", "costs.parquet", "generalization.parquet", "report.md",
-                                "report.html", "headline.json", "config.yaml")
+                                "report.html", "headline.json", STAGES_FILE, "config.yaml")
 #: settings that say where work runs, not what is computed
 PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"),
                                                ("training", "device"), ("evaluation", "device"))

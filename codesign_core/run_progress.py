@@ -412,6 +412,22 @@ def training_folder_lines(progress: TrainingFolderProgress) -> list[str]:
     return lines
 
 
+def _stage_lines(progress: RunProgress) -> list[str]:
+    """A run's stages against the estimate its command printed at the start (``run_stages.json``), where the
+    folder has that record."""
+    from codesign_core.io import CorruptFileError, read_json_file
+    from codesign_core.run_estimate import STAGES_FILE, stage_lines
+
+    path = progress.folder / STAGES_FILE
+    if progress.command != "run" or not path.is_file():
+        return []
+    try:
+        record = read_json_file(path, "stage record")
+        return ["  stages (this invocation, against the estimate at its start):", *stage_lines(record)]
+    except (CorruptFileError, TypeError, ValueError, AttributeError):
+        return [f"  stages: {path.name} is unreadable"]
+
+
 def progress_lines(progress: RunProgress) -> list[str]:
     """``codesign progress``'s text: a line per training, then the run's totals."""
     what = {"run": "", "ablate": "codesign ablate, ", "nested": "codesign nested, "}[progress.command]
@@ -426,6 +442,7 @@ def progress_lines(progress: RunProgress) -> list[str]:
         lines.append(f"  training left: about {format_duration(left)}, at the pace of the finished trainings, "
                      f"{progress.parallel} side by side" if left is not None else
                      "  training left: estimated once a training has finished")
+    lines += _stage_lines(progress)
     evaluation, last, last_file = {"run": ("evaluation.parquet", "report", "report.md"),
                                    "ablate": ("evaluation/", "comparison", "ablations.parquet"),
                                    "nested": ("evaluation/", "comparison", "nested.parquet")}[progress.command]

@@ -181,8 +181,22 @@ def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
             flow(cfg, str(out))
         for line in headline_summary_lines(out):  # the report's headline, in the console
             typer.echo(line)
+        typer.echo("time per stage:")
+        for line in finished_stage_lines(out):
+            typer.echo(line)
 
     return reproduction
+
+
+def finished_stage_lines(out: Path) -> list[str]:
+    """What each stage of the run just finished took, beside the estimate printed at its start."""
+    from codesign_core.io import CorruptFileError, read_json_file
+    from codesign_core.run_estimate import STAGES_FILE, stage_lines
+
+    try:
+        return stage_lines(read_json_file(out / STAGES_FILE, "stage record"))
+    except (CorruptFileError, TypeError, ValueError, AttributeError):
+        return [f"  ({STAGES_FILE} unreadable)"]
 
 
 def reproduction_executor(cfg: RunConfig) -> str:

@@ -11,6 +11,7 @@ baseline's talents, so the report can tell talents from policy), ``morphology.pa
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -21,12 +22,13 @@ from prefect.futures import as_completed
 from codesign_core.config import RunConfig, resolve_config
 from codesign_core.evaluation.landscape import LANDSCAPE_COLUMNS
 from codesign_core.evaluation.policies import policy_label
-from codesign_core.io import read_table
+from codesign_core.io import atomic_write_text, read_table
 from codesign_core.learning.checkpoint import PPO_CHECKPOINT
 from codesign_core.output_folder import prepared_folder
 from codesign_core.reporting.budget import run_phase_rows
 from codesign_core.reporting.teams import TEAM_HEURISTIC
-from codesign_core.run_folder import TASK_RESULTS, seed_folder
+from codesign_core.run_estimate import STAGE_GROUPS, calibration_factor, estimate_run, record_stage, stage_record
+from codesign_core.run_folder import STAGES_FILE, TASK_RESULTS, seed_folder
 from codesign_core.talents.baselines import SEQUENTIAL
 from codesign_core.talents.boundary import TalentBoundary
 from flows.evaluate import EvaluationJob, evaluate_jobs
@@ -163,12 +165,25 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     training = with_executor(train_policies, cfg.execution, cfg.training.executor)
     seeds = cfg.training_seeds()
 
-    def timed(case: str, stage: str, start: float) -> None:
+    estimate = estimate_run(cfg, calibration_factor())
+    print(estimate.line())
+    stages = stage_record(estimate, time.time())
+
+    def running(group: str | None, stage: str | None = None, wall_s: float | None = None) -> None:
+        # the run's stages as `codesign progress` reads them: the estimate, what each took, what runs now
+        nonlocal stages
+        stages = record_stage(stages, stage or "", wall_s, group)
+        atomic_write_text(out / STAGES_FILE, json.dumps(stages, indent=2) + "\n")
+
+    def timed(case: str, stage: str, start: float, then: str = "") -> None:
         # wall-clock ends too, so a memory sampler's timeline (benchmarks/reproduction_profile.py) can be cut by stage
         wall_s = time.perf_counter() - start
         finished = time.time()
         costs.append({"case": case, "stage": stage, "wall_s": wall_s,
                       "started_unix_s": finished - wall_s, "finished_unix_s": finished})
+        running(then or STAGE_GROUPS[stage], stage, wall_s)  # by default its group goes on
+
+    running("fronts and landscape")
 
     pareto_flow = with_executor(talent_pareto, cfg.execution)
     for case in cfg.cases:
@@ -194,13 +209,14 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
               f"({sequential[case]['source']}, nearest-feasible {sequential[case]['completion']:.3f} on dev, "
               f"best of {sequential[case]['candidates']} teams)")
         timed(case, "sequential-design", start)
+    running("trainings")
 
     start = time.perf_counter()
     trained = training({case: {"settings": case_cfgs[case].training.model_dump(mode="json"), "folder": str(out / case),
                                "seeds": seeds, "same_talents": getattr(cfg, case).same_talents_baseline,
                                "sequential": sequential[case]["talents"] if case in sequential else None}
                         for case in cfg.cases})
-    timed(side_by_side, "train", start)
+    timed(side_by_side, "train", start, then="evaluation")
 
     # every seed of every case (and the generalization scales) as one pool of chunks
     start = time.perf_counter()
@@ -213,7 +229,7 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
         if table_name == "teams":
             table.insert(2, "talents_of", record["talents_of"])
         tables[table_name].append(table)
-    timed(side_by_side, "evaluate", start)
+    timed(side_by_side, "evaluate", start, then="PSO and report")
 
     for case in cfg.cases:
         start = time.perf_counter()
@@ -240,7 +256,9 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     costs_table = pd.concat([pd.DataFrame(costs), run_phase_rows(out, trainings)], ignore_index=True)
     write_run_tables(str(out), pd.concat(tables["evaluation"], ignore_index=True), pd.DataFrame(designs),
                      costs_table, **optional, landscapes=landscapes)
+    start = time.perf_counter()
     paths = report(str(out))
+    running(None, "report", time.perf_counter() - start)
     return {**{name: str(out / f"{name}.parquet") for name in ("evaluation", "morphology", "costs")}, **paths}
 
 

@@ -59,6 +59,7 @@ def test_run_command_reproduces_both_cases_end_to_end(prefect_api, tmp_path, mon
     assert "MRTA co-design minus nearest-feasible on its talents: 50/5" in printed
     assert printed.count("co-design minus baseline-") == 5 and "P(co-design better)" in printed
     assert "evaluated on the test split" in printed and "SRTA: the best completion is" in printed
+    assert "estimated time: about" in printed and "time per stage:" in printed and "  trainings: " in printed
     from codesign_core.reporting.headline import headline_lines, read_headline  # printed from the stored headline
     assert all(line in printed for line in headline_lines(read_headline(out)))
     mrta = _check_case_folder(out / "mrta", expected_runs=6)
