@@ -37,7 +37,7 @@ from flows.pareto import talent_pareto
 from tasks.evaluate import sequential_design_task, talent_landscape_task
 from tasks.report import render_case_episode, report
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables
-from tasks.train import train_policy
+from tasks.train import copy_training, train_policy
 
 HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
 
@@ -59,7 +59,7 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
         one record per case and seed: {"case", "training_seed", "talents": learned talents,
         "baselines": baseline name -> pinned talents}.
     """
-    codesign, baseline_futures = {}, []
+    codesign, baseline_futures, teams = {}, [], {}
     for case, spec in cases.items():
         for seed in spec["seeds"]:
             folder = seed_folder(spec["folder"], seed)
@@ -67,7 +67,7 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
                 spec["settings"], f"{folder}/codesign", f"{spec['folder']}/boundary.json", None, seed)
             codesign[future] = (case, seed)
             if spec.get("sequential") is not None:
-                baseline_futures.append(_train_baseline(spec, case, seed, SEQUENTIAL, spec["sequential"]))
+                baseline_futures.append(_train_baseline(spec, case, seed, SEQUENTIAL, spec["sequential"], teams))
     results = {}
     for future in as_completed(list(codesign)):
         future.result()
@@ -76,19 +76,37 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
         talents = learned_talents(f"{folder}/codesign")
         baselines = pick_baselines(f"{spec['folder']}/pareto.parquet", talents, case, spec.get("same_talents", False))
         for name, pinned in baselines.items():
-            baseline_futures.append(_train_baseline(spec, case, seed, name, pinned))
+            baseline_futures.append(_train_baseline(spec, case, seed, name, pinned, teams))
         if spec.get("sequential") is not None:
             baselines[SEQUENTIAL] = list(spec["sequential"])
         results[case, seed] = {"case": case, "training_seed": seed, "talents": talents, "baselines": baselines}
-    for future in baseline_futures:
+    for future in (f for f in baseline_futures if f is not None):
         future.result()
+    for folders in teams.values():  # a baseline of a team another one of its seed already flies: the same training
+        source, *copies = folders
+        for target in copies:
+            copy_training(source, target)
+    for record in results.values():
+        spec = cases[record["case"]]
+        for name in record["baselines"]:  # each flies the team of the training it is (a copy's source, within 0.01)
+            folder = seed_folder(spec["folder"], record["training_seed"]) / f"baseline-{name}"
+            record["baselines"][name] = learned_talents(str(folder))
     return [results[case, seed] for case, spec in cases.items() for seed in spec["seeds"]]
 
 
-def _train_baseline(spec: dict, case: str, seed: int, name: str, pinned: list[float]):
-    """Submit the training of the fixed-talent baseline ``name`` flying ``pinned`` (its future)."""
+def _train_baseline(spec: dict, case: str, seed: int, name: str, pinned: list[float], teams: dict):
+    """Submit the training of the fixed-talent baseline ``name`` flying ``pinned`` (its future). A baseline of a
+    team that an earlier baseline of the same case and seed already flies (range and speed within 0.01 km and
+    km/h, the same packages) is that training: it is not trained again but copied from it once it has finished
+    (``teams``: (case, seed, team) -> [the trained folder, its copies])."""
+    folder = f"{seed_folder(spec['folder'], seed)}/baseline-{name}"
+    team = (round(float(pinned[0]), 2), round(float(pinned[1]), 2), round(float(pinned[2])))
+    if (case, seed, team) in teams:
+        teams[case, seed, team].append(folder)
+        return None
+    teams[case, seed, team] = [folder]
     return train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-baseline-{name}").submit(
-        spec["settings"], f"{seed_folder(spec['folder'], seed)}/baseline-{name}", None, list(pinned), seed)
+        spec["settings"], folder, None, list(pinned), seed)
 
 
 def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,

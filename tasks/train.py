@@ -9,6 +9,7 @@ from prefect.cache_policies import NO_CACHE
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from codesign_core.config import TrainingConfig
+from codesign_core.learning.checkpoint import copy_training as copy_training_folder
 from codesign_core.learning.checkpoint import latest_checkpoint
 from codesign_core.learning.training import in_process_env, train
 from codesign_core.reporting.figures import plot_training_history
@@ -60,3 +61,10 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
     kind = "co-design" if boundary is not None else f"fixed talents {pinned_talents}"
     plot_training_history(history, Path(out_dir) / "training_history.png", f"Training history ({kind})", boundary)
     return str(Path(out_dir) / "training_history.parquet")
+
+
+@task(name="copy-training", cache_policy=NO_CACHE)
+def copy_training(source: str, target: str) -> bool:
+    """A baseline whose team another baseline of its seed already flies: a copy of that finished training
+    (:func:`codesign_core.learning.checkpoint.copy_training`)."""
+    return copy_training_folder(Path(source), Path(target))

@@ -111,3 +111,20 @@ def test_the_gap_closed_is_dropped_where_the_solver_is_no_ceiling():
     ceiling = ceiling_table(beaten, "mrta").set_index("policy")
     assert not ceiling.loc["codesign", "is_ceiling"] and np.isnan(ceiling.loc["codesign", "gap_closed"])
     assert ceiling.loc["codesign", "best_other"] == "codesign@best-of-64"
+
+
+def test_a_baseline_of_a_team_already_trained_is_a_copy_of_that_training(tmp_path):
+    """Same settings, seed and team: the same training, so the run copies it instead of training it again."""
+    from codesign_core.config import resolve_config
+    from codesign_core.learning.checkpoint import copy_training, latest_checkpoint
+    from codesign_core.learning.training import train
+
+    source, target = tmp_path / "baseline-sequential", tmp_path / "baseline-same-talents"
+    with pytest.raises(ValueError, match="no finished training"):
+        copy_training(source, target)
+    train(resolve_config("smoke").training.model_copy(update={"total_decisions": 512}), source,
+          pinned_talents=[9.54, 30.56, 4.0], seed=3)
+    assert copy_training(source, target)
+    assert latest_checkpoint(target).read_bytes() == latest_checkpoint(source).read_bytes()
+    assert not copy_training(source, target)  # a finished copy is kept
+    assert not list(tmp_path.glob(".*.tmp"))

@@ -310,3 +310,25 @@ def check_resumable(folder: Path, codesign: bool, pinned_talents, settings) -> N
                if saved.get(key, defaults[key].default) != getattr(settings, key)]
     if changed:
         raise ValueError(f"{folder} was trained with other {', '.join(changed)}; use another --out to change them")
+
+
+def copy_training(source: Path, target: Path) -> bool:
+    """Copy the finished training folder ``source`` to ``target`` (a training with the same settings, seed and
+    team is the same training: the run copies it rather than train it again). Written beside ``target`` and
+    renamed into place, so a cut-short copy leaves no half folder; a ``target`` that already holds a finished
+    checkpoint is kept. Returns whether it copied."""
+    import os
+    import shutil
+
+    source, target = Path(source), Path(target)
+    if latest_checkpoint(target) is not None:
+        return False
+    if latest_checkpoint(source) is None:
+        raise ValueError(f"{source} holds no finished training to copy")
+    partial = target.with_name(f".{target.name}.copy.tmp")
+    shutil.rmtree(partial, ignore_errors=True)
+    shutil.copytree(source, partial)
+    if target.exists():  # an earlier start of its own training, cut short: the copy replaces it
+        shutil.rmtree(target)
+    os.replace(partial, target)
+    return True
