@@ -3,7 +3,7 @@
 The unit costs (:data:`REFERENCE_UNITS`) are core-seconds per unit of work, measured from the per-phase records
 of trainings and the evaluation's timing tables on the reference machine (2 CPU cores, no GPU: the machine
 kind this project's CI runs on; docs/reproduction.md names the run they come from). :func:`calibration_factor`
-times a small fixed workload here (nearest-feasible on 100 instances of 50 tasks, about a second) against the
+times a small fixed workload here (nearest-feasible on 1,000 instances of 50 tasks, a quarter of a second) against the
 reference's time for it, so a faster or slower machine scales the estimate. :func:`estimate_run` adds up the
 stages of a :class:`~codesign_core.config.RunConfig` (the trainings side by side on the run's workers, each
 case's co-design before the baselines that wait for it) and returns minutes per stage.
@@ -20,14 +20,15 @@ from dataclasses import dataclass
 
 #: core-seconds per unit on the reference machine (see the module docstring)
 REFERENCE_UNITS: dict[str, float] = {
-    "teacher_decision_solution": 1.6e-4,  # warm start: per teacher decision and OR-Tools solution per episode
-    "ppo_decision": 1.1e-3,  # PPO: per decision at 50 tasks (rollout and update)
-    "rollout_episode": 1.8e-2,  # rounds: per sampled rollout episode of 50 tasks (its replay and cloning included)
-    "search_episode": 8.0e-3,  # talent search: per greedy episode of a candidate team
-    "landscape_episode": 1.2e-3,  # nearest-feasible, per episode of the landscape and the sequential pick
+    "teacher_decision_solution": 1.9e-4,  # warm start: OR-Tools per teacher decision and solution (co-design's)
+    "clone_decision_epoch": 1.3e-4,  # warm start: cloning, per decision and epoch
+    "ppo_decision": 1.2e-3,  # PPO: per decision (rollout and update; 16 envs x 128 steps, 10 epochs)
+    "rollout_episode": 3.5e-3,  # rounds: per sampled rollout episode (its replay and cloning included)
+    "search_episode": 5.3e-3,  # talent search: per greedy episode of a candidate team
+    "landscape_episode": 9.0e-4,  # nearest-feasible, per episode of the landscape and the sequential pick
     "evaluation_case_seed": 300.0,  # the evaluation of one case and training seed at 100 instances per scale
     "generalization_seed": 420.0,  # one seed's generalization scales (OR-Tools capped at 30 s on 5 instances)
-    "calibration": 1.0,  # this module's calibration workload
+    "calibration": 0.176,  # this module's calibration workload (best of 3), seconds
 }
 
 
@@ -59,7 +60,7 @@ def calibration_factor(repeats: int = 3) -> float:
     from codesign_core.evaluation.harness import evaluate_chunk
     from codesign_core.vocabulary import Scale
 
-    seeds = episode_seeds(0, 50, 100, "dev")
+    seeds = episode_seeds(0, 50, 1000, "dev")
     evaluate_chunk("nearest", Scale(50, 5), np.array([9.4, 33.0, 3.0]), seeds[:4])  # compile and warm up
     best = float("inf")
     for _ in range(repeats):
@@ -74,7 +75,8 @@ def training_core_s(settings, codesign: bool, units: dict[str, float] = REFERENC
     reference, scaled by its task count over 50."""
     scale = settings.n_tasks / 50.0
     teacher = settings.imitation_ortools_solutions if settings.imitation_teacher == "ortools" else 1
-    warm = settings.imitation_decisions * teacher * units["teacher_decision_solution"]
+    warm = settings.imitation_decisions * (teacher * units["teacher_decision_solution"]
+                                           + settings.imitation_epochs * units["clone_decision_epoch"])
     ppo = settings.total_decisions * units["ppo_decision"]
     rounds = settings.self_improvement_rounds
     rollouts = rounds * settings.self_improvement_instances * settings.self_improvement_rollouts

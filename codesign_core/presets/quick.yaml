@@ -1,7 +1,7 @@
 # quick: the paper's comparison, co-design against fixed-talent baselines and the controls that tell its steps
 # apart, 3 training seeds of every learned policy, both cases, in about two hours on 2 CPU cores
-# (docs/reproduction.md). The same pipeline as `standard`, with a lighter warm start and a quarter of its
-# rounds' rollouts; `standard` has the budgets the levers were chosen at.
+# (docs/reproduction.md). The same pipeline as `standard` with a lighter warm start, PPO's decisions in 4 epochs
+# a batch (CleanRL's default) and an eighth of the rounds' rollouts; `standard` has the levers' own budgets.
 seed: 0
 mrta:
   capacity_model: front_envelope  # capacity = the most packages of a Pareto design with no less range and speed
@@ -31,7 +31,7 @@ training:
   n_envs: 16
   n_steps: 128
   batch_size: 512
-  n_epochs: 10
+  n_epochs: 4  # passes over each batch of PPO (SB3's default: 10)
   learning_rate: 0.0003
   imitation_decisions: 16384  # the warm start clones this many of OR-Tools' decisions before PPO
   imitation_epochs: 12
@@ -40,7 +40,7 @@ training:
   target_kl: 0.02  # PPO's KL early stop
   self_improvement_rounds: 16  # after PPO, rounds of cloning the policy's own best sampled rollouts
   self_improvement_instances: 128  # training instances per round
-  self_improvement_rollouts: 32  # sampled rollouts per instance; the best is kept
+  self_improvement_rollouts: 16  # sampled rollouts per instance; the best is kept
   self_improvement_talent_candidates: 16  # the co-design's rounds fly 16 teams around its own and keep the best
   self_improvement_front_candidates: 8  # ... and the 8 Pareto designs nearest its team
   self_improvement_capacity_offsets: [-1]  # the rounds fly each instance one package lighter than the team
@@ -51,7 +51,7 @@ srta:
   sequential_baseline: true
   training:  # the single robot's trainings, where they differ from the team's
     target_kl: null  # PPO without the early stop
-    self_improvement_rounds: 12
-    self_improvement_instances: 256
+    self_improvement_rounds: 16
+    self_improvement_instances: 128
     peer_arrival_feature: false  # a single robot races no peer
     self_improvement_front_candidates: 0  # its boundary is the floored quartic surface (no envelope)
