@@ -671,12 +671,12 @@ def _ablation_markdown(table: pd.DataFrame, case: str = "mrta") -> list[str]:
     return [title, "",
             (f"The {case.upper()} co-design retrained with one setting changed, "
              f"{int(table['seeds'].min())} training seed(s) per variant, every variant on the same {instances} "
-             "evaluation instances "
+             "instances of the **dev split** (an ablation is a choice: it never plays the test split) "
              f"({int(table['cells'].iloc[0])} scales). IQM and mean over seeds and scales with stratified-bootstrap "
              "intervals over seeds; *default minus variant* and *minus nearest-feasible* (the greedy rule flying "
-             "the variant's own learned talents) are paired by training seed and instance (bootstrap over "
-             "instances, then seeds); P(default > variant) is the probability of improvement over seeds "
-             "(rliable)."), "",
+             "the variant's own learned talents) are paired by training seed and instance (t intervals with "
+             "the seeds' and the instances' variance); P(default > variant) is the probability of improvement "
+             "over seeds (rliable)."), "",
             _markdown_table(shown), ""]
 
 
