@@ -1,6 +1,6 @@
 # quick: the paper's comparison, co-design against fixed-talent baselines and the controls that tell its steps
-# apart, 3 training seeds of every learned policy, both cases, in about two hours on 2 CPU cores
-# (docs/reproduction.md). The same pipeline as `standard` with a lighter warm start, PPO's decisions in 4 epochs
+# apart, 3 training seeds of every learned policy, both cases, sized for two hours on 2 CPU cores
+# (docs/reproduction.md, "The main job's time"). The same pipeline as `standard` with a lighter warm start, PPO's decisions in 4 epochs
 # a batch (CleanRL's default) and an eighth of the rounds' rollouts; `standard` has the levers' own budgets.
 seed: 0
 mrta:
