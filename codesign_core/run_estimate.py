@@ -20,9 +20,11 @@ from dataclasses import dataclass
 
 #: core-seconds per unit on the reference machine (see the module docstring)
 REFERENCE_UNITS: dict[str, float] = {
-    "teacher_decision_solution": 1.9e-4,  # warm start: OR-Tools per teacher decision and solution (co-design's)
+    "teacher_decision_solution": 1.9e-4,  # warm start: OR-Tools per teacher decision and solution, co-design
+    "teacher_decision_solution_fixed": 4.3e-5,  # the same for a fixed team (one team, the planner's easier case)
     "clone_decision_epoch": 1.3e-4,  # warm start: cloning, per decision and epoch
-    "ppo_decision": 1.2e-3,  # PPO: per decision (rollout and update; 16 envs x 128 steps, 10 epochs)
+    "ppo_decision": 7.9e-4,  # PPO: per decision collected (16 envs x 128 steps: environment and inference)
+    "ppo_decision_epoch": 4.0e-5,  # PPO: per decision and epoch of its update (minibatches of 512)
     "rollout_episode": 3.5e-3,  # rounds: per sampled rollout episode (its replay and cloning included)
     "search_episode": 5.3e-3,  # talent search: per greedy episode of a candidate team
     "landscape_episode": 9.0e-4,  # nearest-feasible, per episode of the landscape and the sequential pick
@@ -75,9 +77,10 @@ def training_core_s(settings, codesign: bool, units: dict[str, float] = REFERENC
     reference, scaled by its task count over 50."""
     scale = settings.n_tasks / 50.0
     teacher = settings.imitation_ortools_solutions if settings.imitation_teacher == "ortools" else 1
-    warm = settings.imitation_decisions * (teacher * units["teacher_decision_solution"]
+    per_solution = units["teacher_decision_solution" if codesign else "teacher_decision_solution_fixed"]
+    warm = settings.imitation_decisions * (teacher * per_solution
                                            + settings.imitation_epochs * units["clone_decision_epoch"])
-    ppo = settings.total_decisions * units["ppo_decision"]
+    ppo = settings.total_decisions * (units["ppo_decision"] + settings.n_epochs * units["ppo_decision_epoch"])
     rounds = settings.self_improvement_rounds
     rollouts = rounds * settings.self_improvement_instances * settings.self_improvement_rollouts
     candidates = (settings.self_improvement_talent_candidates + settings.self_improvement_front_candidates
