@@ -25,8 +25,9 @@ REFERENCE_UNITS: dict[str, float] = {
     "clone_decision_epoch": 1.3e-4,  # warm start: cloning, per decision and epoch
     "ppo_decision": 7.9e-4,  # PPO: per decision collected (16 envs x 128 steps: environment and inference)
     "ppo_decision_epoch": 4.0e-5,  # PPO: per decision and epoch of its update (minibatches of 512)
-    "rollout_episode": 3.5e-3,  # rounds: per sampled rollout episode (its replay and cloning included)
-    "search_episode": 5.3e-3,  # talent search: per greedy episode of a candidate team
+    "rollout_episode": 2.1e-3,  # rounds: per sampled rollout episode
+    "round_instance": 4.4e-2,  # rounds: per round instance, its kept rollout's replay and cloning
+    "search_episode": 5.5e-3,  # talent search: per greedy episode of a candidate team
     "landscape_episode": 9.0e-4,  # nearest-feasible, per episode of the landscape and the sequential pick
     "evaluation_case_seed": 300.0,  # the evaluation of one case and training seed at 100 instances per scale
     "generalization_seed": 420.0,  # one seed's generalization scales (OR-Tools capped at 30 s on 5 instances)
@@ -86,7 +87,8 @@ def training_core_s(settings, codesign: bool, units: dict[str, float] = REFERENC
     candidates = (settings.self_improvement_talent_candidates + settings.self_improvement_front_candidates
                   if codesign and settings.self_improvement_talent_candidates else 0)
     search = rounds * settings.self_improvement_instances * candidates * units["search_episode"]
-    return scale * (warm + ppo + rollouts * units["rollout_episode"] + search)
+    kept = rounds * settings.self_improvement_instances * units["round_instance"]
+    return scale * (warm + ppo + rollouts * units["rollout_episode"] + kept + search)
 
 
 def estimate_run(cfg, factor: float = 1.0, workers: int | None = None,

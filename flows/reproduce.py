@@ -100,13 +100,21 @@ def _train_baseline(spec: dict, case: str, seed: int, name: str, pinned: list[fl
     km/h, the same packages) is that training: it is not trained again but copied from it once it has finished
     (``teams``: (case, seed, team) -> [the trained folder, its copies])."""
     folder = f"{seed_folder(spec['folder'], seed)}/baseline-{name}"
-    team = (round(float(pinned[0]), 2), round(float(pinned[1]), 2), round(float(pinned[2])))
-    if (case, seed, team) in teams:
-        teams[case, seed, team].append(folder)
-        return None
+    team = tuple(float(x) for x in pinned)
+    for (other_case, other_seed, other), folders in teams.items():
+        if (other_case, other_seed) == (case, seed) and same_team(team, other):
+            folders.append(folder)
+            return None
     teams[case, seed, team] = [folder]
     return train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-baseline-{name}").submit(
         spec["settings"], folder, None, list(pinned), seed)
+
+
+def same_team(a, b, tolerance: float = 0.01) -> bool:
+    """Whether teams ``a`` and ``b`` (range km, speed km/h, capacity) are one design: range and speed within
+    ``tolerance``, the same packages (a Pareto design and the co-design's talents just inside its corner)."""
+    return (abs(a[0] - b[0]) <= tolerance and abs(a[1] - b[1]) <= tolerance
+            and round(float(a[2])) == round(float(b[2])))
 
 
 def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,

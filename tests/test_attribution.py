@@ -128,3 +128,11 @@ def test_a_baseline_of_a_team_already_trained_is_a_copy_of_that_training(tmp_pat
     assert latest_checkpoint(target).read_bytes() == latest_checkpoint(source).read_bytes()
     assert not copy_training(source, target)  # a finished copy is kept
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_a_pareto_design_and_the_codesign_just_inside_its_corner_are_one_team():
+    from flows.reproduce import same_team
+
+    assert same_team((9.540087634634473, 30.554997685987423, 4.0), (9.54018785431668, 30.555097333264115, 4.0))
+    assert not same_team((9.54, 30.56, 4.0), (9.54, 30.56, 3.0))
+    assert not same_team((9.54, 30.56, 4.0), (9.56, 30.56, 4.0))
