@@ -490,8 +490,10 @@ def paired_seed_difference(evaluation: pd.DataFrame, reference: str, other: str,
     3 seeds and a large seed effect the interval widens to t(2) = 4.30 standard errors; with seeds that
     agree it is the instances' t interval. Why not a bootstrap: resampling 3 seeds cannot see a seed variance
     larger than the 3 seeds show (the bootstrap variance of a mean of S draws is (S - 1)/S = 2/3 of the
-    unbiased one), so a percentile interval covers about 89 % at nominal 95 %, and the former two-stage
-    bootstrap, which redrew the seeds inside every instance, averaged the seed effect away (about 72 %);
+    unbiased one), so a crossed percentile interval covered 91 % and 78 % at nominal 95 % in two simulated
+    regimes (seed sd 0.012 and 0.03 against instance sd 0.05 and 0.02, noise 0.05, 3 seeds, 100 instances), and
+    the former two-stage bootstrap, which redrew the seeds inside every instance and so averaged the seed effect
+    away, 83 % and 37 %;
     ``tests/test_statistics.py`` simulates seed effects and instance noise and requires >= 90 %.
 
     With one training seed only the instances vary (the interval says nothing of other seeds); with one
