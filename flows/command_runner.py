@@ -176,7 +176,9 @@ def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
 
     def reproduction() -> None:
         from codesign_core.reporting.headline import headline_summary_lines
+        from codesign_core.run_estimate import calibration_factor, estimate_run
 
+        typer.echo(estimate_run(cfg, calibration_factor()).line())  # before any work: what the user waits for
         with task_results_in(out / TASK_RESULTS):
             flow(cfg, str(out))
         for line in headline_summary_lines(out):  # the report's headline, in the console

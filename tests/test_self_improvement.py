@@ -191,7 +191,7 @@ def test_the_report_says_when_the_policies_self_improved():
     from codesign_core.config import resolve_config
     from codesign_core.reporting.report import _network_statement
 
-    quick = resolve_config("quick").training.model_dump(mode="json")
+    quick = resolve_config("standard").training.model_dump(mode="json")  # the levers' own budgets
     assert "self-improved for 32 rounds, cloning its best of 64" in _network_statement(quick)
     assert "self-improved" not in _network_statement({**quick, "self_improvement_rounds": 0})
     # the quick preset's team flies its rounds one package lighter; rounds on the team itself say nothing of it
