@@ -178,9 +178,10 @@ def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
         from codesign_core.reporting.headline import headline_summary_lines
         from codesign_core.run_estimate import calibration_factor, estimate_run
 
-        typer.echo(estimate_run(cfg, calibration_factor()).line())  # before any work: what the user waits for
+        factor = calibration_factor()  # once: the flow records its stages against the same estimate
+        typer.echo(estimate_run(cfg, factor).line())  # before any work: what the user waits for
         with task_results_in(out / TASK_RESULTS):
-            flow(cfg, str(out))
+            flow(cfg, str(out), factor)
         for line in headline_summary_lines(out):  # the report's headline, in the console
             typer.echo(line)
         typer.echo("time per stage:")

@@ -23,13 +23,13 @@ from codesign_core.config import RunConfig, resolve_config
 from codesign_core.evaluation.landscape import LANDSCAPE_COLUMNS
 from codesign_core.evaluation.policies import policy_label
 from codesign_core.io import atomic_write_text, read_table
-from codesign_core.learning.checkpoint import PPO_CHECKPOINT
+from codesign_core.learning.checkpoint import ppo_checkpoint
 from codesign_core.output_folder import prepared_folder
 from codesign_core.reporting.budget import run_phase_rows
 from codesign_core.reporting.teams import TEAM_HEURISTIC
 from codesign_core.run_estimate import STAGE_GROUPS, calibration_factor, estimate_run, record_stage, stage_record
 from codesign_core.run_folder import STAGES_FILE, TASK_RESULTS, seed_folder
-from codesign_core.talents.baselines import SEQUENTIAL
+from codesign_core.talents.baselines import SEQUENTIAL, same_team
 from codesign_core.talents.boundary import TalentBoundary
 from flows.evaluate import EvaluationJob, evaluate_jobs
 from flows.executors import evaluation_jobs_executor, task_results_in, with_executor
@@ -82,39 +82,27 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
         results[case, seed] = {"case": case, "training_seed": seed, "talents": talents, "baselines": baselines}
     for future in (f for f in baseline_futures if f is not None):
         future.result()
-    for folders in teams.values():  # a baseline of a team another one of its seed already flies: the same training
-        source, *copies = folders
-        for target in copies:
-            copy_training(source, target)
-    for record in results.values():
-        spec = cases[record["case"]]
-        for name in record["baselines"]:  # each flies the team of the training it is (a copy's source, within 0.01)
-            folder = seed_folder(spec["folder"], record["training_seed"]) / f"baseline-{name}"
-            record["baselines"][name] = learned_talents(str(folder))
+    for (case, seed), trained in teams.items():  # a team another baseline of its seed flies: the same training
+        for team, source, copies in trained:
+            for name, target in copies:
+                copy_training(source, target)
+                results[case, seed]["baselines"][name] = team  # it flies the team of the training it is
     return [results[case, seed] for case, spec in cases.items() for seed in spec["seeds"]]
 
 
 def _train_baseline(spec: dict, case: str, seed: int, name: str, pinned: list[float], teams: dict):
     """Submit the training of the fixed-talent baseline ``name`` flying ``pinned`` (its future). A baseline of a
-    team that an earlier baseline of the same case and seed already flies (range and speed within 0.01 km and
-    km/h, the same packages) is that training: it is not trained again but copied from it once it has finished
-    (``teams``: (case, seed, team) -> [the trained folder, its copies])."""
+    team that an earlier baseline of the same case and seed already flies (:func:`same_team`) is that training:
+    it is not trained again but copied from it once it has finished, and flies its team (``teams``: (case, seed)
+    -> [(team, trained folder, [(name, copy folder), ...]), ...]); None then."""
     folder = f"{seed_folder(spec['folder'], seed)}/baseline-{name}"
-    team = tuple(float(x) for x in pinned)
-    for (other_case, other_seed, other), folders in teams.items():
-        if (other_case, other_seed) == (case, seed) and same_team(team, other):
-            folders.append(folder)
+    for team, _, copies in teams.setdefault((case, seed), []):
+        if same_team(pinned, team):
+            copies.append((name, folder))
             return None
-    teams[case, seed, team] = [folder]
+    teams[case, seed].append((list(pinned), folder, []))
     return train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-baseline-{name}").submit(
         spec["settings"], folder, None, list(pinned), seed)
-
-
-def same_team(a, b, tolerance: float = 0.01) -> bool:
-    """Whether teams ``a`` and ``b`` (range km, speed km/h, capacity) are one design: range and speed within
-    ``tolerance``, the same packages (a Pareto design and the co-design's talents just inside its corner)."""
-    return (abs(a[0] - b[0]) <= tolerance and abs(a[1] - b[1]) <= tolerance
-            and round(float(a[2])) == round(float(b[2])))
 
 
 def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
@@ -156,14 +144,6 @@ def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
     return jobs
 
 
-def ppo_checkpoint(training: Path) -> Path | None:
-    """The co-design's checkpoint at the end of PPO, before its rounds searched its talents and cloned its best
-    rollouts (None for a training without rounds: its final checkpoint is PPO's): what talent-infused PPO
-    alone reached, the paper's mechanism."""
-    path = Path(training) / "checkpoints" / PPO_CHECKPOINT
-    return path if path.is_file() else None
-
-
 def best_of_rollouts(codesign: Path, evaluation) -> list[str]:
     """The co-design and Feas-RND as best-of-K planners (``evaluation.best_of_rollouts`` K; none when 0), and
     the co-design's greedy plan over S images of each instance (``evaluation.augmented_symmetries`` S)."""
@@ -173,7 +153,7 @@ def best_of_rollouts(codesign: Path, evaluation) -> list[str]:
 
 
 @flow(name="reproduce", log_prints=True)
-def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
+def reproduce(cfg: RunConfig, out_dir: str, calibration: float | None = None) -> dict[str, str]:
     """Every stage for each of the run's cases (``cfg.cases``: both by default) into ``out_dir``; returns the
     paths of the run's tables.
 
@@ -181,7 +161,9 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     (``training.seeds``), in ``<case>/seed-<s>/``; all trainings run side by side on the runner that
     ``training.executor`` names (one training per worker, see :func:`train_policies`). Each seed's
     policies are then evaluated with the heuristics and OR-Tools flying that seed's learned talents, on
-    the same instances for every seed and policy (rows carry ``training_seed``).
+    the same instances for every seed and policy (rows carry ``training_seed``). ``calibration``: this
+    machine's factor for the run's estimate (:func:`~codesign_core.run_estimate.calibration_factor`; measured
+    here when None).
     """
     out = Path(out_dir).absolute()  # the trainings and chunks may run on Ray workers in other working directories
     costs, designs = [], []
@@ -191,7 +173,7 @@ def reproduce(cfg: RunConfig, out_dir: str) -> dict[str, str]:
     training = with_executor(train_policies, cfg.execution, cfg.training.executor)
     seeds = cfg.training_seeds()
 
-    estimate = estimate_run(cfg, calibration_factor())
+    estimate = estimate_run(cfg, calibration_factor() if calibration is None else calibration)
     print(estimate.line())
     stages = stage_record(estimate, time.time())
 

@@ -76,8 +76,9 @@ def test_a_run_plays_the_ppo_checkpoint_and_flies_its_team_greedily(tmp_path):
     """Where the co-design had rounds, the run's evaluation plays its PPO checkpoint too, and nearest-feasible
     flies that checkpoint's talents."""
     from codesign_core.config import resolve_config
+    from codesign_core.learning.checkpoint import ppo_checkpoint
     from codesign_core.learning.training import train
-    from flows.reproduce import evaluation_jobs, ppo_checkpoint
+    from flows.reproduce import evaluation_jobs
     from tests.test_talent_ppo import BOUNDARY
 
     cfg = resolve_config("smoke")
@@ -131,7 +132,7 @@ def test_a_baseline_of_a_team_already_trained_is_a_copy_of_that_training(tmp_pat
 
 
 def test_a_pareto_design_and_the_codesign_just_inside_its_corner_are_one_team():
-    from flows.reproduce import same_team
+    from codesign_core.talents.baselines import same_team
 
     assert same_team((9.540087634634473, 30.554997685987423, 4.0), (9.54018785431668, 30.555097333264115, 4.0))
     assert not same_team((9.54, 30.56, 4.0), (9.54, 30.56, 3.0))

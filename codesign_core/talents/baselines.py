@@ -88,3 +88,10 @@ def select_baselines(front: pd.DataFrame, codesign_talents, case: str = "mrta", 
     if same_talents:
         chosen[SAME_TALENTS] = talents.copy()
     return chosen
+
+
+def same_team(a, b, tolerance: float = 0.01) -> bool:
+    """Whether teams ``a`` and ``b`` (range km, speed km/h, capacity) are one design: range and speed within
+    ``tolerance``, the same packages (a Pareto design and the co-design's talents just inside its corner)."""
+    return (abs(float(a[0]) - float(b[0])) <= tolerance and abs(float(a[1]) - float(b[1])) <= tolerance
+            and round(float(a[2])) == round(float(b[2])))
