@@ -18,6 +18,8 @@ import os
 import time
 from dataclasses import dataclass
 
+from codesign_core.run_folder import STAGES_FILE  # the run folder's record of its stages
+
 #: core-seconds per unit on the reference machine (see the module docstring)
 REFERENCE_UNITS: dict[str, float] = {
     "teacher_decision_solution": 1.9e-4,  # warm start: OR-Tools per teacher decision and solution, co-design
@@ -123,7 +125,6 @@ def estimate_run(cfg, factor: float = 1.0, workers: int | None = None,
     return RunEstimate(stages, trainings, workers, factor)
 
 
-from codesign_core.run_folder import STAGES_FILE
 
 __all__ = ["STAGES_FILE", "RunEstimate", "calibration_factor", "estimate_run", "record_stage", "stage_lines",
            "stage_record"]
