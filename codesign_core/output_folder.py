@@ -10,9 +10,12 @@ in one output folder and claims it first (:func:`claim_folder`):
   or the outputs of another command, is refused; so is a folder inside another command's folder (a
   ``pareto --out`` into a run's ``mrta/`` would replace the front under trained policies).
 * **Same experiment, or refused.** In its own folder, a command resumes only with the same configuration
-  (see :func:`codesign_core.run_folder.check_run_folder`) and the same arguments. ``--force`` removes what
-  the command wrote there (:data:`OUTPUTS`) and nothing else, and never applies to a folder codesign did
-  not make.
+  (see :func:`codesign_core.run_folder.check_run_folder`) and the same arguments.
+* **What it wrote.** The folder's manifest, :data:`MANIFEST`, lists every file the command wrote there: each
+  command adds, when it ends, the files of its outputs (:data:`OUTPUTS`) it created or changed since it
+  started; a command that died (SIGKILL, power loss) is accounted for by the next one. ``--force`` removes
+  exactly the listed files (and the folders they leave empty), says which files it left, and never applies
+  to a folder codesign did not make: a user's notes inside ``RUN/mrta/`` stay.
 * **One writer.** The claim holds an exclusive ``flock`` on :data:`LOCK` while the command runs. A second
   writer is refused with the holder's process id and command line. The kernel releases the lock when
   its process ends, however it ends (SIGKILL included), so a stale lock file never blocks anyone.
@@ -46,10 +49,15 @@ from codesign_core.run_folder import RUN_OUTPUTS, TASK_RESULTS, RunFolderError, 
 MARKER = ".codesign-folder.json"
 #: the lock file a running command holds (``flock``; its content names the holder)
 LOCK = ".codesign.lock"
+#: the files the owning command wrote into the folder (JSON: their paths relative to it)
+MANIFEST = ".codesign-manifest.json"
+#: how far before a command's start a file's modification time may lie and still count as written by it
+#: (file systems keep times at up to 2 s resolution)
+MTIME_SLACK_NS = 2_000_000_000
 MARKER_VERSION = 1
 #: what each command writes into its folder (``fnmatch`` patterns of top-level entries)
 OUTPUTS: dict[str, tuple[str, ...]] = {
-    "run": (*RUN_OUTPUTS, f"{TASK_RESULTS}-refused", "nested", "ablations", "ablations-*"),
+    "run": (*RUN_OUTPUTS, "nested", "ablations", "ablations-*"),
     "pareto": ("pareto.parquet", "boundary.json", "pareto_front.png", ".pareto.outputs.json", "config.yaml"),
     "train": ("training_history.parquet", "training_history.png", "checkpoints", "tensorboard", "boundary",
               IMITATION_RECORD, SELF_IMPROVEMENT_RECORD, TRAINING_STARTED, "kept_rollouts", "config.yaml"),
@@ -64,8 +72,11 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
                "evaluation",
                "ablations.parquet", "summary.json", "config.yaml"),
 }
+#: every command keeps its cached task results in its own folder, foreign records set aside beside them
+OUTPUTS = {command: tuple(dict.fromkeys((*patterns, TASK_RESULTS, f"{TASK_RESULTS}-refused")))
+           for command, patterns in OUTPUTS.items()}
 #: entries of any codesign folder that are bookkeeping, not outputs (``.NAME.*.tmp``: an atomic write cut short)
-BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, ".*.tmp", ".codesign-probe-*")
+BOOKKEEPING: tuple[str, ...] = (MARKER, LOCK, MANIFEST, ".*.tmp", ".codesign-probe-*")
 #: the runs' optional control trainings (``baseline-same-talents``, ``baseline-sequential``): a run may gain or
 #: drop them
 CONTROL_SETTINGS: tuple[str, ...] = ("mrta.same_talents_baseline", "srta.same_talents_baseline",
@@ -202,18 +213,112 @@ def _holder(fd: int) -> str:
         return "holder unknown"
 
 
-def discard_outputs(folder: Path, command: str) -> list[Path]:
-    """Remove what ``command`` writes into ``folder`` (:data:`OUTPUTS`); anything else stays."""
-    removed = []
-    for entry in sorted(Path(folder).iterdir()):
-        if not _matches(entry.name, OUTPUTS[command]):
+def _output_files(folder: Path, command: str, since_ns: int | None = None) -> list[str]:
+    """The files (and symlinks) inside ``folder``'s entries that match ``command``'s :data:`OUTPUTS`, as paths
+    relative to ``folder``; only those modified at or after ``since_ns`` (ns since the epoch) when given. A
+    sub-folder another command owns (its own :data:`MARKER`) is that command's and left out."""
+    folder = Path(folder)
+    found = []
+
+    def consider(path: Path) -> None:
+        if since_ns is None or path.lstat().st_mtime_ns >= since_ns - MTIME_SLACK_NS:
+            found.append(path.relative_to(folder).as_posix())
+
+    for entry in sorted(folder.iterdir()):
+        if not _matches(entry.name, OUTPUTS[command]) or _matches(entry.name, BOOKKEEPING):
             continue
-        if entry.is_dir() and not entry.is_symlink():
-            shutil.rmtree(entry)
-        else:
-            entry.unlink()
-        removed.append(entry)
-    return removed
+        if not entry.is_dir() or entry.is_symlink():
+            consider(entry)
+            continue
+        for root, dirs, files in os.walk(entry):
+            here = Path(root)
+            if (here / MARKER).is_file():  # another command's folder (a run's nested/): its own manifest
+                dirs[:] = []
+                continue
+            for name in files + [d for d in dirs if (here / d).is_symlink()]:
+                consider(here / name)
+    return found
+
+
+def _read_manifest(folder: Path) -> dict[str, Any] | None:
+    """The manifest of ``folder`` (None: none, or unreadable)."""
+    try:
+        data = read_json_file(Path(folder) / MANIFEST, "manifest", error=RunFolderError)
+        files, since = data["files"], data.get("open_since_ns")
+        if not (isinstance(files, list) and all(isinstance(f, str) for f in files)
+                and (since is None or isinstance(since, int))):
+            raise TypeError
+    except (RunFolderError, KeyError, TypeError):
+        return None
+    return {"files": files, "open_since_ns": since}
+
+
+def _write_manifest(folder: Path, files: set[str], open_since_ns: int | None) -> None:
+    atomic_write_text(Path(folder) / MANIFEST, json.dumps({"version": MARKER_VERSION, "files": sorted(files),
+                                                           "open_since_ns": open_since_ns}, indent=1))
+
+
+def written_files(folder: Path, command: str) -> set[str]:
+    """What ``command`` wrote into ``folder`` by its manifest, with the files of a command that died before it
+    could list them (modified since it started). A folder without a manifest (made before manifests
+    existed) counts every file of the command's outputs as its own."""
+    manifest = _read_manifest(folder)
+    if manifest is None:
+        return set(_output_files(folder, command))
+    files = set(manifest["files"])
+    if manifest["open_since_ns"] is not None:
+        files |= set(_output_files(folder, command, manifest["open_since_ns"]))
+    return files
+
+
+def _inside_outputs(folder: Path, relative: str, command: str) -> bool:
+    """Whether ``relative`` (a manifest entry) names a path inside one of ``command``'s outputs in ``folder``."""
+    parts = Path(relative).parts
+    return (bool(parts) and not Path(relative).is_absolute() and ".." not in parts
+            and _matches(parts[0], OUTPUTS[command]) and not _matches(parts[0], BOOKKEEPING))
+
+
+def discard_outputs(folder: Path, command: str) -> tuple[list[Path], list[Path]]:
+    """Remove the files ``command`` wrote into ``folder`` (:func:`written_files`), the folders of commands
+    nested in its outputs (a run's ``nested/``), each by its own manifest, and the folders left empty.
+    Returns (the removed files, the files left: inside the outputs, but not written by codesign)."""
+    folder = Path(folder)
+    removed = []
+    for relative in sorted(written_files(folder, command)):
+        path = folder / relative
+        if _inside_outputs(folder, relative, command) and (path.is_symlink() or path.is_file()):
+            path.unlink()
+            removed.append(path)
+    entries = [p for p in sorted(folder.iterdir()) if _matches(p.name, OUTPUTS[command])
+               and not _matches(p.name, BOOKKEEPING)]
+    folders = [p for p in entries if p.is_dir() and not p.is_symlink()]
+    for entry in folders:
+        for root, dirs, _ in os.walk(entry):
+            here = Path(root)
+            if (owner := _nested_marker(here)) is not None:
+                dirs[:] = []
+                removed += discard_outputs(here, owner)[0]
+                if all(_matches(p.name, BOOKKEEPING) for p in here.iterdir()):  # nothing of a user's is left
+                    for name in (MARKER, LOCK, MANIFEST):
+                        (here / name).unlink(missing_ok=True)
+    left = [p for p in entries if p not in folders and (p.exists() or p.is_symlink())]
+    for entry in folders:
+        for root, dirs, files in os.walk(entry, topdown=False):
+            here = Path(root)
+            left += [here / name for name in files + [d for d in dirs if (here / d).is_symlink()]
+                     if not _matches(name, BOOKKEEPING)]
+            with contextlib.suppress(OSError):
+                here.rmdir()  # only an empty folder
+    return removed, sorted(left)
+
+
+def _nested_marker(folder: Path) -> str | None:
+    """The command owning ``folder`` when ``folder`` is a codesign folder of its own, else None."""
+    try:
+        marker = read_marker(folder)
+    except RunFolderError:
+        return None
+    return None if marker is None else marker["command"]
 
 
 def remove_if_without_results(folder: Path) -> bool:
@@ -302,11 +407,18 @@ def claim_folder(out: Path, command: str, config: RunConfig, arguments: dict[str
     try:
         held.enter_context(folder_lock(out))
         # again, under the lock: another writer may have finished meanwhile
+        files = set() if created else written_files(out, command)
         if _check_contents(out, command, config, arguments, force):
-            removed = discard_outputs(out, command)
+            removed, left = discard_outputs(out, command)
+            files = set()
             if removed:
-                print(f"--force: removed {len(removed)} output(s) of the previous `codesign {command}` from {out}",
+                print(f"--force: removed {len(removed)} file(s) the previous `codesign {command}` wrote in {out}",
                       file=sys.stderr)
+            if left:
+                print(f"--force: left {len(left)} file(s) codesign did not write: "
+                      f"{_listing([p.relative_to(out).as_posix() for p in left])}", file=sys.stderr)
+        started_ns = time.time_ns()
+        _write_manifest(out, files, started_ns)  # open: a command that dies is accounted for by the next
         atomic_write_text(out / MARKER, json.dumps({"version": MARKER_VERSION, "command": command,
                                                     "arguments": arguments}, indent=2, sort_keys=True))
     except BaseException:
@@ -315,7 +427,12 @@ def claim_folder(out: Path, command: str, config: RunConfig, arguments: dict[str
             shutil.rmtree(out, ignore_errors=True)
         raise
     with held:
-        yield created
+        try:
+            yield created
+        finally:
+            if (out / MARKER).is_file():  # not a folder removed for holding no results
+                files |= set(_output_files(out, command, started_ns))
+                _write_manifest(out, {f for f in files if (out / f).is_file() or (out / f).is_symlink()}, None)
 
 
 @contextlib.contextmanager

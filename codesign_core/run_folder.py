@@ -3,15 +3,14 @@
 A reproduction writes its resolved configuration to ``DIR/config.yaml`` before any stage. Rerunning on
 the same folder with the same configuration resumes (finished stages are reused, training continues from
 its checkpoints). A different configuration is refused, because the folder's tables, checkpoints and
-cached results would then describe two experiments; ``discard_run_outputs`` (``--force``) removes the
-previous run's outputs first. Where the work runs (``execution``, the evaluation and training executors)
-does not change results, so it may differ between the runs; so may a setting of a stage the previous run
-left off (self-improvement's instances when it ran no rounds).
+cached results would then describe two experiments; ``--force`` removes the files the previous run
+wrote first (``codesign_core.output_folder.discard_outputs``). Where the work runs (``execution``, the
+evaluation and training executors) does not change results, so it may differ between the runs; so may a
+setting of a stage the previous run left off (self-improvement's instances when it ran no rounds).
 """
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +21,7 @@ from codesign_core.io import read_yaml_file
 
 #: sub-folder of a run folder holding Prefect's persisted task results (the resume cache)
 TASK_RESULTS = ".task-results"
-#: what a reproduction writes into its folder (and all that ``discard_run_outputs`` removes)
+#: what a reproduction writes into its folder
 #: a run's record of its stages: the estimate made at its start and the time each stage took
 #: (:mod:`codesign_core.run_estimate`)
 STAGES_FILE = "run_stages.json"
@@ -106,19 +105,3 @@ def check_run_folder(folder: Path, config: RunConfig, allowed: tuple[str, ...] =
         raise RunFolderError(f"{folder} holds a run made with another configuration ({shown} differ); "
                              "use another --out, a --config file setting them as that run's config.yaml does "
                              "(to resume it after a preset changed), or --force to replace that run")
-
-
-def discard_run_outputs(folder: Path) -> list[Path]:
-    """Remove what a previous reproduction wrote into ``folder`` (only :data:`RUN_OUTPUTS`); returns
-    the removed paths. Anything else in the folder is left alone."""
-    removed = []
-    for name in RUN_OUTPUTS:
-        path = Path(folder) / name
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        elif path.exists() or path.is_symlink():
-            path.unlink()
-        else:
-            continue
-        removed.append(path)
-    return removed

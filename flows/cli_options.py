@@ -58,6 +58,16 @@ class UsageError(ValueError):
     """Bad command-line input (exit code 2)."""
 
 
+def path_argument(value: str | Path) -> Path:
+    """A path given on the command line; an empty one (what an unset shell variable gives) is refused, never
+    taken as the current folder. The ``parser`` of every path option and argument."""
+    if isinstance(value, Path):
+        return value
+    if value == "":
+        raise typer.BadParameter("is empty (an unset shell variable?); name a path")
+    return Path(value)
+
+
 def choice(option: Enum | None) -> str | None:
     """An enum option's value, None when it was not given (a config override of None keeps the config's)."""
     return None if option is None else option.value
@@ -68,7 +78,8 @@ PresetOpt = Annotated[Preset, typer.Option(
          "about 2 h on 2 cores), standard (the same at the budgets its levers were chosen at, several hours), paper "
          "(the paper's budgets).")]
 ConfigOpt = Annotated[
-    Path | None, typer.Option("--config", help="YAML file overriding the preset (see `codesign config`).")
+    Path | None, typer.Option("--config", parser=path_argument,
+                              help="YAML file overriding the preset (see `codesign config`).")
 ]
 class Split(str, Enum):
     dev = "dev"
@@ -96,7 +107,8 @@ DeviceOpt = Annotated[Device | None, typer.Option(
         "cpu, cuda (refused with exit code 2 on a machine without CUDA). The environment stays on the CPU."))]
 WorkersOpt = Annotated[int | None, typer.Option(help="Parallel workers (default: CPU count).")]
 RayOpt = Annotated[str | None, typer.Option(help="Address of an existing Ray cluster (with --executor ray).")]
-RunDirOpt = Annotated[Path, typer.Option("--run", help="A finished run folder (from `codesign run`).")]
+RunDirOpt = Annotated[Path, typer.Option("--run", parser=path_argument,
+                                          help="A finished run folder (from `codesign run`).")]
 ForceOpt = Annotated[bool, typer.Option(
     "--force", help="OUT holds this command's results of another configuration: remove them (only what "
                     "codesign wrote there) and start over.")]

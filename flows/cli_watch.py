@@ -33,7 +33,7 @@ def register(app: typer.Typer) -> None:
         raise typer.Exit(runner.run_prefect_server(host, port))
 
     def serve(
-        runs_root: Annotated[Path, typer.Option(
+        runs_root: Annotated[Path, typer.Option(parser=opt.path_argument, 
             help="Each deployment writes its run folder under this folder.")] = Path("runs"),
         paper_cron: Annotated[str, typer.Option(help="Cron schedule (UTC) of the paper reproduction.")] = "0 2 * * 0",
     ) -> None:
@@ -55,7 +55,8 @@ def register(app: typer.Typer) -> None:
         policy: Annotated[str, typer.Option(help=(
             "Policy to watch: nearest, edf, feas-rnd, ortools, or a trained folder or checkpoint (it flies its "
             "own talents)."))],
-        out: Annotated[Path, typer.Option(help="Animation file: .gif (Pillow) or .mp4 (needs imageio-ffmpeg).")],
+        out: Annotated[Path, typer.Option(parser=opt.path_argument,
+                                          help="Animation file: .gif (Pillow) or .mp4 (needs imageio-ffmpeg).")],
         talents: Annotated[str | None, typer.Option(help=(
             "Team talents for a built-in policy, fixed:RANGE_KM,SPEED_KMH,CAPACITY (e.g. fixed:9.4,33,3)."))] = None,
         scale: Annotated[str, typer.Option(help="TASKSxUAVS of the episode.")] = "50x5",
@@ -79,7 +80,7 @@ def register(app: typer.Typer) -> None:
             written = render_side_by_side(policy, versus, talents, scale, seed, out, fps=fps, n_frames=frames)
         typer.echo(f"animation in {written}")
 
-    def progress(run_dir: Annotated[Path, typer.Argument(
+    def progress(run_dir: Annotated[Path, typer.Argument(parser=opt.path_argument, 
             help="The folder of `codesign run`, `train`, `ablate` (RUN/ablations) or `nested` (RUN/nested), finished "
                  "or not.", show_default=False)]) -> None:
         """How far a run has got, from its files alone (it may be running): per case, training seed and policy,

@@ -220,6 +220,8 @@ def compared_groups(groups: list[str]) -> dict[str, list]:
             folder, at, seed = item.rpartition("@")
             if not (at and seed.isdigit()):
                 folder, seed = item, None
+            if not folder:  # never the current folder (what an unset shell variable gives)
+                raise UsageError(f"group '{name}': an evaluation folder is empty; name it")
             if not Path(folder).is_dir():
                 raise UsageError(f"group '{name}': evaluation folder not found: {folder}")
             members.append(read_evaluated_policy(Path(folder), None if seed is None else int(seed)))

@@ -129,6 +129,8 @@ def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any
     where the results are and the link to the flow run that works after the command
     (:func:`flows.prefect_api.run_link_line`).
     """
+    from codesign_core.run_folder import TASK_RESULTS
+    from flows.executors import task_results_in
     from flows.prefect_api import command_server, run_link_line, started_flow_runs
     from flows.services import check_services
 
@@ -140,7 +142,9 @@ def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any
     server = None
     with prepared_folder(out, command, cfg, arguments, force, inside, check=check) as created:
         try:
-            with command_server(executor or cfg.execution.executor) as server:
+            # every command keeps its cached task results in its own folder, screened before use: no command
+            # reads Prefect's shared store (PREFECT_HOME/storage), where anyone could plant a pickle
+            with command_server(executor or cfg.execution.executor) as server, task_results_in(out / TASK_RESULTS):
                 run()
         except BaseException:
             if created and received_signal() is None:
@@ -166,9 +170,7 @@ def pareto_flow(cfg: RunConfig, case: str, out: Path) -> Callable[[], Any]:
 
 
 def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
-    """The paper's reproduction into the run folder ``out``, its task results kept in the folder."""
-    from codesign_core.run_folder import TASK_RESULTS
-    from flows.executors import task_results_in
+    """The paper's reproduction into the run folder ``out``."""
     from flows.prefect_api import recorded
     from flows.reproduce import reproduce
 
@@ -180,8 +182,7 @@ def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
 
         factor = calibration_factor()  # once: the flow records its stages against the same estimate
         typer.echo(estimate_run(cfg, factor).line())  # before any work: what the user waits for
-        with task_results_in(out / TASK_RESULTS):
-            flow(cfg, str(out), factor)
+        flow(cfg, str(out), factor)  # its task results in the run folder (run_in_folder)
         for line in headline_summary_lines(out):  # the report's headline, in the console
             typer.echo(line)
         typer.echo("time per stage:")

@@ -62,6 +62,22 @@ def test_gymnasium_and_sb3_checkers_pass(n_tasks, n_uavs):
         sb3_check(env)
 
 
+def test_the_registered_env_passes_gymnasiums_checker_as_made():
+    """``gymnasium.make`` gives the mode the checkers expect: a random forbidden action ends the episode."""
+    from gymnasium.utils.env_checker import check_env as gym_check
+
+    env = gym.make("MRTAFlood-v0", talents=MID)
+    gym_check(env.unwrapped, skip_render_check=True)
+    env.reset(seed=3)
+    forbidden = int(np.flatnonzero(env.unwrapped.action_masks() == 0)[0])
+    _, _, terminated, _, info = env.step(forbidden)
+    assert terminated and info["invalid_action"]
+    with pytest.raises(ValueError):
+        strict = gym.make("MRTAFlood-v0", talents=MID, invalid_action="raise")
+        strict.reset(seed=3)
+        strict.step(forbidden)
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [

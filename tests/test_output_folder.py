@@ -17,6 +17,7 @@ import pytest
 from codesign_core.config import resolve_config
 from codesign_core.output_folder import (
     LOCK,
+    MANIFEST,
     MARKER,
     OUTPUTS,
     FolderInUseError,
@@ -44,9 +45,14 @@ def _cli_refuses(argv: list[str], fragment: str, capsys, root: Path) -> str:
     return err
 
 
-def _codesign_folder(folder: Path, command: str, arguments: dict | None = None, config=SMOKE) -> Path:
+def _codesign_folder(folder: Path, command: str, arguments: dict | None = None, config=SMOKE,
+                     outputs: tuple[str, ...] = ()) -> Path:
+    """A folder ``command`` claimed and wrote config.yaml and ``outputs`` (relative paths, text "old") into."""
     with claim_folder(folder, command, config, arguments):
         (folder / "config.yaml").write_text(config.to_yaml())
+        for name in outputs:
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
+            (folder / name).write_text("old")
     return folder
 
 
@@ -104,26 +110,64 @@ def test_a_folder_inside_another_commands_folder_is_refused(tmp_path):
 
 
 def test_force_removes_only_what_the_command_wrote(tmp_path):
-    folder = _codesign_folder(tmp_path / "e", "evaluate", {"policies": ["nearest"]})
-    for name in ("evaluation.parquet", "evaluation_summary.parquet", "completion_50x5.png"):
-        (folder / name).write_text("old")
+    folder = _codesign_folder(tmp_path / "e", "evaluate", {"policies": ["nearest"]},
+                              outputs=("evaluation.parquet", "evaluation_summary.parquet", "completion_50x5.png"))
     with pytest.raises(RunFolderError, match="policies differ"), claim_folder(folder, "evaluate", SMOKE,
                                                                               {"policies": ["edf"]}):
         pass
     with claim_folder(folder, "evaluate", SMOKE, {"policies": ["edf"]}, force=True):
         pass
-    assert sorted(p.name for p in folder.iterdir()) == sorted([MARKER, LOCK])
+    assert sorted(p.name for p in folder.iterdir()) == sorted([MARKER, LOCK, MANIFEST])
     assert json.loads((folder / MARKER).read_text())["arguments"] == {"policies": ["edf"]}
 
 
+def test_force_leaves_a_users_file_inside_the_outputs_and_says_so(tmp_path, capsys):
+    """A user's notes inside a run's case folder or a training's checkpoints survive --force."""
+    run = _codesign_folder(tmp_path / "run", "run", outputs=("mrta/seed-0/codesign/checkpoints/c.pt",
+                                                            "mrta/pareto.parquet", "report.md"))
+    (run / "mrta" / "NOTES.md").write_text("mine")
+    (run / "mrta" / "seed-0" / "codesign" / "checkpoints" / "NOTES.txt").write_text("mine too")
+    with claim_folder(run, "run", SMOKE, force=True):
+        pass
+    left = sorted(p.relative_to(run).as_posix() for p in run.rglob("*") if p.is_file())
+    assert left == sorted([MARKER, LOCK, MANIFEST, "mrta/NOTES.md", "mrta/seed-0/codesign/checkpoints/NOTES.txt"])
+    err = capsys.readouterr().err
+    assert "removed 4 file(s)" in err and "left 2 file(s) codesign did not write: mrta/NOTES.md" in err
+
+
+def test_force_removes_what_a_killed_command_wrote(tmp_path):
+    """A command that died before it could list its files (SIGKILL) is accounted for by the next claim."""
+    folder = _codesign_folder(tmp_path / "t", "train", {"talents": None})
+    manifest = json.loads((folder / MANIFEST).read_text())
+    manifest["open_since_ns"] = time.time_ns()  # as a command leaves it while it runs
+    (folder / MANIFEST).write_text(json.dumps(manifest))
+    (folder / "checkpoints").mkdir()
+    (folder / "checkpoints" / "checkpoint_00001.pt").write_text("half a training")
+    with claim_folder(folder, "train", SMOKE, {"talents": None}, force=True):
+        pass
+    assert not (folder / "checkpoints").exists()
+
+
+def test_force_on_a_run_clears_the_commands_nested_in_it(tmp_path):
+    run = _codesign_folder(tmp_path / "run", "run", outputs=("report.md",))
+    with claim_folder(run / "nested", "nested", SMOKE, {"candidates": 2}, inside=run):
+        (run / "nested" / "nested.parquet").write_text("old")
+    (run / "nested" / "mine.txt").write_text("mine")
+    with claim_folder(run, "run", SMOKE, force=True):
+        pass
+    assert sorted(p.name for p in (run / "nested").iterdir()) == sorted([MARKER, LOCK, MANIFEST, "mine.txt"])
+
+
 def test_discard_outputs_knows_every_commands_outputs(tmp_path):
+    """A folder from before manifests: every file of the command's outputs counts as its own."""
     for command, patterns in OUTPUTS.items():
         folder = tmp_path / command
         folder.mkdir()
         for pattern in patterns:
             (folder / pattern.replace("*", "x")).write_text("x")
         (folder / "notes.txt").write_text("mine")
-        assert len(discard_outputs(folder, command)) == len(patterns)
+        removed, left = discard_outputs(folder, command)
+        assert len(removed) == len(patterns) and left == []
         assert [p.name for p in folder.iterdir()] == ["notes.txt"]
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from codesign_core.config import resolve_config
-from codesign_core.run_folder import RUN_OUTPUTS, RunFolderError, check_run_folder, discard_run_outputs
+from codesign_core.run_folder import RunFolderError, check_run_folder
 
 
 def test_same_configuration_and_other_placement_are_accepted(tmp_path):
@@ -58,19 +58,6 @@ def test_unreadable_saved_configuration_is_refused(tmp_path):
     (tmp_path / "config.yaml").write_text("pareto: [runs: 3\n")
     with pytest.raises(RunFolderError, match="unreadable"):
         check_run_folder(tmp_path, resolve_config("smoke"))
-
-
-def test_discard_removes_only_the_runs_outputs(tmp_path):
-    for name in RUN_OUTPUTS:
-        path = tmp_path / name
-        if "." in name and not name.startswith("."):
-            path.write_text("x")
-        else:
-            (path / "inner").mkdir(parents=True)
-    (tmp_path / "notes.txt").write_text("mine")
-    removed = discard_run_outputs(tmp_path)
-    assert len(removed) == len(RUN_OUTPUTS)
-    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
 
 
 def test_a_setting_of_a_stage_the_run_left_off_may_change(tmp_path):

@@ -7,7 +7,6 @@ import os
 from pathlib import Path
 
 from flows.cli import main
-from flows.executors import task_results_in
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("codesign_core", "tasks", "flows", "benchmarks")
@@ -59,24 +58,31 @@ def _pickle_record(storage_key: str) -> bytes:
     return ResultRecord(metadata=metadata, result=_Exploit()).serialize()
 
 
-def test_planted_pickle_records_in_a_run_folder_are_never_decoded(prefect_api, tmp_path, capsys):
+def test_planted_pickle_records_are_never_decoded_from_any_store(prefect_api, tmp_path, capsys):
+    """Pickle records planted in a command's own result store and in Prefect's shared one
+    (PREFECT_HOME/storage), under the very cache keys the command looks up: nothing runs."""
+    from prefect.settings import PREFECT_LOCAL_STORAGE_PATH
+
     MARKER.unlink(missing_ok=True)
-    results, out = tmp_path / "run" / ".task-results", tmp_path / "run" / "pareto"
+    out = tmp_path / "pareto"
     argv = ["pareto", "--preset", "smoke", "--out", str(out), "--seed", "21"]
-    with task_results_in(results):
-        assert main(argv) == 0
+    assert main(argv) == 0
     front = (out / "pareto.parquet").read_bytes()
+    results = out / ".task-results"
     records = sorted(p for p in results.iterdir() if p.is_file())
     assert records and all(b'"codesign-tables"' in p.read_bytes() for p in records), "results must be JSON/Parquet"
-    for record in records:  # a crafted copy of the run folder: every cached result now runs code when decoded
+    shared = Path(PREFECT_LOCAL_STORAGE_PATH.value())
+    shared.mkdir(parents=True, exist_ok=True)
+    for record in records:  # every cached result, in both stores, now runs code when decoded
         record.write_bytes(_pickle_record(str(record)))
+        (shared / record.name).write_bytes(_pickle_record(str(shared / record.name)))
     capsys.readouterr()
-    with task_results_in(results):
-        assert main(argv) == 0
-    assert not MARKER.exists(), "a planted pickle was decoded"
+    assert main(argv) == 0  # the same folder: its own store is screened
     assert "were not written by codesign" in capsys.readouterr().err
-    assert (out / "pareto.parquet").read_bytes() == front  # recomputed, same result
-    assert len(list((tmp_path / "run" / ".task-results-refused").iterdir())) == len(records)
+    assert main([*argv[:3], "--out", str(tmp_path / "again"), "--seed", "21"]) == 0  # a new folder, same keys
+    assert not MARKER.exists(), "a planted pickle was decoded"
+    assert (out / "pareto.parquet").read_bytes() == front == (tmp_path / "again" / "pareto.parquet").read_bytes()
+    assert len(list((out / ".task-results-refused").iterdir())) == len(records)
 
 
 def test_servers_bind_loopback_by_default():

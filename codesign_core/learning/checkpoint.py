@@ -327,7 +327,7 @@ def copy_training(source: Path, target: Path) -> bool:
         raise ValueError(f"{source} holds no finished training to copy")
     partial = target.with_name(f".{target.name}.copy.tmp")
     shutil.rmtree(partial, ignore_errors=True)
-    shutil.copytree(source, partial)
+    shutil.copytree(source, partial, copy_function=shutil.copy)  # new times: the run's manifest lists the copy
     if target.exists():  # an earlier start of its own training, cut short: the copy replaces it
         shutil.rmtree(target)
     os.replace(partial, target)
