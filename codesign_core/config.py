@@ -1,7 +1,8 @@
 """Typed run configuration (pydantic) and the shipped presets ``smoke``, ``quick``, ``paper``.
 
 A configuration is resolved in layers: preset YAML <- user YAML file (``--config``) <- command-line
-options. Unknown keys, wrong types and out-of-range values are refused with a one-line
+options. Unknown keys, wrong types (a section that is not a mapping, a bool or a string where a number
+belongs: :func:`validated_config`) and out-of-range values are refused with a one-line
 :class:`ConfigError` that names the offending key. Every float must be finite (NaN and infinities are
 refused everywhere, ``uav:`` constants included, which must also be >= 0); evaluation scales and package
 bounds keep to :mod:`codesign_core.limits`; a ``--config`` file must be a regular file of at most 16 MiB,
@@ -11,6 +12,7 @@ nested at most 64 levels. Every run writes the resolved configuration next to it
 
 from __future__ import annotations
 
+import json
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -586,10 +588,27 @@ def resolve_config(
     if config_file is not None:
         data = deep_merge(data, read_yaml_file(config_file))
     data = deep_merge(data, _drop_none(overrides or {}))
+    return validated_config(data)
+
+
+def validated_config(data: Any) -> RunConfig:
+    """``data`` (a configuration as a file holds it) as a :class:`RunConfig`, typed as a file is read: every
+    section a mapping, a whole number neither a bool nor a string, a number not a string (pydantic's strict
+    JSON mode, where a list stands for a tuple and a whole number for a float). Raises :class:`ConfigError`
+    (one line) otherwise."""
     try:
-        return RunConfig.model_validate(data)
+        text = json.dumps(data, default=_not_plain)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"invalid configuration: {exc}") from None
+    try:
+        return RunConfig.model_validate_json(text, strict=True)
     except ValidationError as exc:
         raise ConfigError(format_validation_error(exc)) from None
+
+
+def _not_plain(value: Any) -> Any:
+    raise TypeError(f"a {type(value).__name__} value is no configuration value (write numbers, strings, lists "
+                    "and mappings)")
 
 
 def format_validation_error(exc: ValidationError, what: str = "invalid configuration",
@@ -600,6 +619,8 @@ def format_validation_error(exc: ValidationError, what: str = "invalid configura
     first = errors[0]
     where = ".".join(str(p) for p in first["loc"]) or top
     message = first["msg"].removeprefix("Value error, ")
+    if first["type"] in ("model_type", "dict_type"):  # JSON's word for it is "object"
+        message = "must be a mapping (a section of key: value entries)"
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
     return f"{what}: {where + ': ' if where else ''}{message}{more}"
 

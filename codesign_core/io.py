@@ -186,13 +186,46 @@ def read_yaml_file(path: Path, what: str = "YAML file", error: type[ValueError] 
 
     def parse(text: str) -> Any:
         try:
-            return yaml.safe_load(text)
+            return _core_schema_load(text)
+        except yaml.constructor.ConstructorError as exc:
+            raise error(f"{what} {path} uses a YAML tag codesign does not read ({exc.problem}); write plain "
+                        "numbers, strings, lists and mappings") from None
         except yaml.YAMLError as exc:
             where = getattr(exc, "problem_mark", None)
             line = f" (line {where.line + 1})" if where is not None else ""
             raise error(f"{what} {path} is not valid YAML{line}") from None
 
     return _parse_user_file(Path(path), what, error, parse)
+
+
+#: the tags of YAML's core schema (null, bool, int, float, str, seq, map): what a configuration holds
+CORE_YAML_TAGS = tuple(f"tag:yaml.org,2002:{name}" for name in ("null", "bool", "int", "float", "str", "seq", "map"))
+
+
+def _core_schema_loader() -> type:
+    """PyYAML's SafeLoader reading the core schema only: ``!!binary``, ``!!timestamp``, ``!!set``, ``!!omap``,
+    ``!!pairs`` and any other tag are refused (ConstructorError), and a bare date stays a string."""
+    import yaml
+
+    class CoreSchemaLoader(yaml.SafeLoader):
+        pass
+
+    CoreSchemaLoader.yaml_constructors = {tag: constructor
+                                          for tag, constructor in yaml.SafeLoader.yaml_constructors.items()
+                                          if tag is None or tag in CORE_YAML_TAGS}
+    CoreSchemaLoader.yaml_implicit_resolvers = {
+        first: [(tag, pattern) for tag, pattern in resolvers if tag in CORE_YAML_TAGS]
+        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+    return CoreSchemaLoader
+
+
+def _core_schema_load(text: str) -> Any:
+    """The one YAML document in ``text``, read with :func:`_core_schema_loader`'s loader."""
+    loader = _core_schema_loader()(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
 
 
 def _parse_user_file(path: Path, what: str, error: type[ValueError], parse: Callable[[str], Any]) -> Any:

@@ -14,9 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pydantic import ValidationError
-
-from codesign_core.config import CASES, RunConfig
+from codesign_core.config import CASES, ConfigError, RunConfig, validated_config
 from codesign_core.io import read_yaml_file
 
 #: sub-folder of a run folder holding Prefect's persisted task results (the resume cache)
@@ -71,8 +69,8 @@ def saved_config(folder: Path) -> RunConfig | None:
     if not path.exists() and not path.is_symlink():
         return None
     try:  # a regular file of bounded size only: a FIFO planted as config.yaml must not block
-        return RunConfig.model_validate(read_yaml_file(path, "configuration", error=RunFolderError))
-    except (RunFolderError, ValidationError):
+        return validated_config(read_yaml_file(path, "configuration", error=RunFolderError))
+    except (RunFolderError, ConfigError):
         raise RunFolderError(f"{path} is unreadable or not a codesign configuration; "
                              "use another --out, or --force to replace that run") from None
 

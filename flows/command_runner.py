@@ -16,9 +16,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
-from pydantic import ValidationError
 
-from codesign_core.config import ConfigError, RunConfig, format_validation_error
+from codesign_core.config import RunConfig, validated_config
 from codesign_core.io import CorruptFileError
 from codesign_core.output_folder import folder_lock, prepared_folder, remove_if_without_results
 from flows.cli_options import EvaluationExecutor, Executor, UsageError
@@ -92,10 +91,7 @@ def finished_run_config(run_dir: Path, total_decisions: int | None) -> tuple[Run
     data["split"] = "dev"  # what these commands train and play is a selection: never the test split's
     if total_decisions is not None:
         data["training"]["total_decisions"] = total_decisions
-    try:
-        return previous, RunConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc)) from None
+    return previous, validated_config(data)
 
 
 def check_resumable_training(out: Path, cfg: RunConfig, pinned: list[float] | None) -> None:

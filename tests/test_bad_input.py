@@ -430,6 +430,52 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     }
 
 
+#: configuration files of the wrong shape or type, each (file text, what the message names): every command that
+#: reads --config refuses each the same way
+TYPED_CONFIG_FILES = {
+    "a section that is null": ("training: null\n", "training: must be a mapping"),
+    "a section that is a list": ("training: []\n", "training: must be a mapping"),
+    "a nested section that is a string": ("mrta:\n  bounds: wide\n", "mrta.bounds: must be a mapping"),
+    "a bool as the seed": ("seed: true\n", "seed: Input should be a valid integer"),
+    "a string as a whole number": ("training:\n  total_decisions: '2048'\n", "training.total_decisions"),
+    "a float as a whole number": ("training:\n  total_decisions: 2048.5\n", "training.total_decisions"),
+    "a string as a number": ("training:\n  learning_rate: '3e-4'\n", "training.learning_rate"),
+    "a string in a bound": ("mrta:\n  bounds:\n    arm_length_m: ['0.1', 0.3]\n", "mrta.bounds.arm_length_m.0"),
+    "a date as the seed": ("seed: 2024-01-01\n", "seed: Input should be a valid integer"),
+    "a binary tag": ("preset: !!binary aGVsbG8=\n", "uses a YAML tag codesign does not read"),
+    "a set tag": ("seed: !!set {1: null}\n", "uses a YAML tag codesign does not read"),
+    "a timestamp tag": ("seed: !!timestamp 2024-01-01\n", "uses a YAML tag codesign does not read"),
+    "a python tag": ("seed: !!python/object/apply:os.system ['true']\n", "uses a YAML tag codesign does not read"),
+}
+CONFIG_READERS = {
+    "train": lambda out, config: ["train", "--preset", "smoke", "--out", out, "--config", config],
+    "run": lambda out, config: ["run", "--preset", "smoke", "--out", out, "--config", config],
+    "evaluate": lambda out, config: ["evaluate", "--preset", "smoke", "--out", out, "--config", config,
+                                     "--policy", "edf", "--talents", "fixed:9.4,33,3"],
+    "pareto": lambda out, config: ["pareto", "--preset", "smoke", "--out", out, "--config", config],
+    "config": lambda out, config: ["config", "--preset", "smoke", "--config", config],
+}
+
+
+@pytest.mark.parametrize("command", list(CONFIG_READERS))
+@pytest.mark.parametrize("case", list(TYPED_CONFIG_FILES))
+def test_every_command_refuses_a_mistyped_config_file_alike(case, command, tmp_path, capsys):
+    text, fragment = TYPED_CONFIG_FILES[case]
+    config = _write(tmp_path / "config.yaml", text)
+    before = _snapshot(tmp_path)
+    code = main(CONFIG_READERS[command](str(tmp_path / "out"), str(config)))
+    _assert_refused(code, capsys, fragment, tmp_path, before)
+
+
+def test_strings_as_boundary_coefficients_are_refused(tmp_path, capsys):
+    for where in ("speed_band__lower_coef", "capacity_surface__coef"):
+        boundary = _boundary_json(tmp_path / f"{where}.json", **{where: ["30", -0.5]})
+        before = _snapshot(tmp_path)
+        code = main(["train", "--preset", "smoke", "--out", str(tmp_path / "out"), "--boundary", str(boundary)])
+        _assert_refused(code, capsys, where.replace("__", ".") + ".0: Input should be a valid number", tmp_path,
+                        before)
+
+
 def _snapshot(root: Path) -> dict[str, tuple[int, int] | None]:
     """Every path under ``root``; files with size and mtime (a folder's mtime moves with a write probe)."""
     return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns) if p.is_file() else None

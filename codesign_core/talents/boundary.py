@@ -227,9 +227,12 @@ def _whole(value):
 
 
 Whole = Annotated[int, BeforeValidator(_whole)]
-RangeKm = Annotated[float, Field(gt=0.0, le=MAX_RANGE_KM, description=f"km, in (0, {MAX_RANGE_KM:g}]")]
-Level = Annotated[float, Field(gt=0.0, lt=1.0, description="a quantile level in (0, 1)")]
-Statistic = Annotated[float, Field(allow_inf_nan=True, description="a measured score or share; NaN: not measured")]
+# strict: a number in the file is a number (a string "1.5" or a bool is refused)
+Number = Annotated[float, Field(strict=True)]
+RangeKm = Annotated[float, Field(strict=True, gt=0.0, le=MAX_RANGE_KM, description=f"km, in (0, {MAX_RANGE_KM:g}]")]
+Level = Annotated[float, Field(strict=True, gt=0.0, lt=1.0, description="a quantile level in (0, 1)")]
+Statistic = Annotated[float, Field(strict=True, allow_inf_nan=True,
+                                    description="a measured score or share; NaN: not measured")]
 BEYOND_FRONT_DEFINITION = ("share of decoded talents (uniform y in [0,1]^2) that dominate a Pareto point; "
                            "deeper_than d: that still do with range and speed divided by 1 + d")
 
@@ -253,8 +256,8 @@ class SpeedBandSection(_Section):
     quantiles: Annotated[list[Level], Field(min_length=2, max_length=2, description="[low, high] levels")]
     degree: Annotated[Whole, Field(ge=1, le=3)]
     features: list[str]  # descriptive ("R^0", "R^1", ...): written, not read
-    lower_coef: list[float]
-    upper_coef: list[float]
+    lower_coef: list[Number]
+    upper_coef: list[Number]
 
 
 class CapacitySection(_Section):
@@ -264,7 +267,7 @@ class CapacitySection(_Section):
     fit: str  # descriptive ("least squares" or "quantile q"): written, not read
     quantile: Level | None  # None: least squares (the paper)
     terms: list[str]  # descriptive (capacity_terms(degree)): written, not read
-    coef: list[float]
+    coef: list[Number]
     r2: Statistic
     min: Whole
     max: Whole
@@ -276,7 +279,7 @@ class EnvelopeSection(_Section):
     ``[range km, speed km/h, capacity]`` per point (docs/pareto.md)."""
 
     definition: str  # descriptive: written, not read
-    points: Annotated[list[tuple[RangeKm, Annotated[float, Field(gt=0.0, le=MAX_SPEED_KMH)],
+    points: Annotated[list[tuple[RangeKm, Annotated[float, Field(strict=True, gt=0.0, le=MAX_SPEED_KMH)],
                                  Annotated[Whole, Field(ge=1, le=MAX_CAPACITY)]]], Field(min_length=1)]
 
 
