@@ -13,6 +13,7 @@ checkpoints of at most :data:`~codesign_core.limits.MAX_CHECKPOINT_BYTES` (1 GiB
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import stat
@@ -23,7 +24,14 @@ from typing import Any
 
 import pandas as pd
 
-from codesign_core.limits import MAX_CHECKPOINT_BYTES, MAX_TEXT_FILE_BYTES, check_nesting
+from codesign_core.limits import (
+    MAX_CHECKPOINT_BYTES,
+    MAX_TABLE_FILE_BYTES,
+    MAX_TABLE_ROWS,
+    MAX_TABLE_UNPACKED_BYTES,
+    MAX_TEXT_FILE_BYTES,
+    check_nesting,
+)
 
 SCHEMA_VERSION = 1
 SCHEMA_KEY = b"codesign_schema_version"
@@ -83,14 +91,39 @@ def write_table(frame: pd.DataFrame, path: Path, table: str) -> None:
     atomic_write(Path(path), lambda tmp: pq.write_table(arrow, tmp))
 
 
+def check_table_size(source: Path | io.BytesIO, what: str) -> None:
+    """Refuse (:class:`CorruptFileError`) a Parquet file whose metadata says it holds more than
+    :data:`~codesign_core.limits.MAX_TABLE_ROWS` rows or unpacks to more than
+    :data:`~codesign_core.limits.MAX_TABLE_UNPACKED_BYTES`; reads only the footer, no row."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        metadata = pq.read_metadata(source)
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise CorruptFileError(f"cannot read Parquet file {what}: {exc}") from None
+    unpacked = sum(metadata.row_group(i).total_byte_size for i in range(metadata.num_row_groups))
+    if metadata.num_rows > MAX_TABLE_ROWS:
+        raise CorruptFileError(f"{what} holds {metadata.num_rows:,} rows, more than the {MAX_TABLE_ROWS:,} a codesign "
+                               "table may hold")
+    if unpacked > MAX_TABLE_UNPACKED_BYTES:
+        raise CorruptFileError(f"{what} unpacks to {_size_text(unpacked)}, more than the "
+                               f"{_size_text(MAX_TABLE_UNPACKED_BYTES)} a codesign table may take")
+
+
 def read_table(path: Path, table: str) -> pd.DataFrame:
-    """Read a table written by :func:`write_table`; raise :class:`CorruptFileError` if it is not one."""
+    """Read a table written by :func:`write_table`; raise :class:`CorruptFileError` if it is not one, or if it is
+    larger than a codesign table may be (:func:`check_table_size`, checked before any row is read)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     path = Path(path)
     if not path.is_file():
         raise CorruptFileError(f"table not found: {path}")
+    if (size := path.stat().st_size) > MAX_TABLE_FILE_BYTES:
+        raise CorruptFileError(f"{path} is {_size_text(size)}, more than the {_size_text(MAX_TABLE_FILE_BYTES)} a "
+                               "codesign table may take")
+    check_table_size(path, str(path))
     try:
         arrow = pq.read_table(path)
     except (pa.ArrowException, OSError, ValueError) as exc:  # truncated, foreign or unreadable files

@@ -22,7 +22,10 @@ far less than tasks; 1,000 UAVs is ten times the largest benchmarked team (1000x
 Files: YAML and JSON inputs are read up to :data:`MAX_TEXT_FILE_BYTES` (16 MiB) and may nest at most
 :data:`MAX_NESTING_DEPTH` (64) levels; checkpoints up to :data:`MAX_CHECKPOINT_BYTES` (1 GiB) on disk and
 unpacked (see :func:`codesign_core.io.safe_torch_load`). Only regular files are read (not FIFOs, devices
-or folders).
+or folders). Parquet tables (a run's results, a training history, a cached task result) are checked by their
+metadata before they are read: at most :data:`MAX_TABLE_FILE_BYTES` (256 MiB) on disk,
+:data:`MAX_TABLE_ROWS` (2,000,000) rows and :data:`MAX_TABLE_UNPACKED_BYTES` (512 MiB) unpacked, so a
+compressed "bomb" of millions of rows is refused before any row is materialized.
 """
 
 from __future__ import annotations
@@ -54,6 +57,13 @@ MAX_TEXT_FILE_BYTES: int = 16 * 1024 * 1024
 MAX_NESTING_DEPTH: int = 64
 #: most values (scalars, lists, mappings) in a YAML or JSON input (also stops YAML alias bombs)
 MAX_DOCUMENT_NODES: int = 1_000_000
+#: largest Parquet table a command reads, on disk, bytes (256 MiB; a paper run's evaluation table is about 2 MiB)
+MAX_TABLE_FILE_BYTES: int = 256 * 1024 * 1024
+#: most rows of a Parquet table a command reads (a paper run's evaluation holds about 50,000): about 300 bytes
+#: of memory per row once read, so at most about 0.6 GiB
+MAX_TABLE_ROWS: int = 2_000_000
+#: most bytes a Parquet table may unpack to, by its metadata (512 MiB)
+MAX_TABLE_UNPACKED_BYTES: int = 512 * 1024 * 1024
 #: largest checkpoint, on disk and unpacked (the sum of its archive's uncompressed entries), bytes (1 GiB)
 MAX_CHECKPOINT_BYTES: int = 1024 * 1024 * 1024
 

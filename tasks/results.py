@@ -27,6 +27,8 @@ from prefect.cache_policies import INPUTS, TASK_SOURCE
 from prefect.serializers import Serializer
 from pydantic import Field
 
+from codesign_core.io import check_table_size
+
 SERIALIZER_TYPE = "codesign-tables"
 
 
@@ -54,7 +56,10 @@ class TableSerializer(Serializer):
     def loads(self, blob: bytes) -> Any:
         data = json.loads(blob)
         if "parquet" in data:
-            return pd.read_parquet(io.BytesIO(base64.b64decode(data["parquet"])))
+            table = io.BytesIO(base64.b64decode(data["parquet"]))
+            check_table_size(table, "a cached task result")  # a planted bomb is refused before it is read
+            table.seek(0)
+            return pd.read_parquet(table)
         return data["json"]
 
 

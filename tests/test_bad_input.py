@@ -26,6 +26,7 @@ import pytest
 import torch
 
 from codesign_core.config import resolve_config
+from codesign_core.run_folder import seed_folder
 from flows.cli import main
 
 EXPLOIT_MARKER = Path("/tmp/codesign-bad-input-exploit-marker")
@@ -176,6 +177,23 @@ def _run_tables(tmp: Path, name: str, evaluation: pd.DataFrame) -> Path:
     return folder
 
 
+@functools.lru_cache(maxsize=1)
+def _table_bomb_bytes(rows: int = 30_000_000) -> bytes:
+    """A zstd Parquet file of ``rows`` rows (a few hundred KiB on disk, gigabytes once read), tagged as a
+    codesign table so that only its size can refuse it."""
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    arrow = pa.table({"completion_rate": pa.array(np.zeros(rows, dtype=np.int8)),
+                      "policy": pa.DictionaryArray.from_arrays(pa.array(np.zeros(rows, dtype=np.int8)),
+                                                               pa.array(["edf"]))})
+    arrow = arrow.replace_schema_metadata({b"codesign_schema_version": b"1", b"codesign_table": b"evaluation"})
+    buffer = io.BytesIO()
+    pq.write_table(arrow, buffer, compression="zstd", row_group_size=rows)
+    return buffer.getvalue()
+
+
 EVALUATION_ROW = {"case": "mrta", "policy": "edf", "n_tasks": 50, "n_uavs": 5, "episode_seed": 1,
                   "completion_rate": 0.5, "reachability_bound": 40}
 
@@ -260,6 +278,15 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
                                                                           for k, v in EVALUATION_ROW.items()}))
     no_completion = _run_tables(tmp, "no_completion",
                                 pd.DataFrame([{k: v for k, v in EVALUATION_ROW.items() if k != "completion_rate"}]))
+    # tables larger than a codesign table may be: refused by their metadata, before a row is read
+    bomb_run = _run_folder(tmp, "bomb_run", evaluation=_table_bomb_bytes())
+    bomb_evaluation = tmp / "bomb_evaluation"
+    bomb_evaluation.mkdir()
+    (bomb_evaluation / "evaluation.parquet").write_bytes(_table_bomb_bytes())
+    bomb_history = _training_folder(tmp / "bomb_history", history=_table_bomb_bytes())
+    bomb_progress = _run_folder(tmp, "bomb_progress")
+    _training_folder(seed_folder(bomb_progress / "mrta", resolve_config("smoke").training_seeds()[0]) / "codesign",
+                     history=_table_bomb_bytes())
     # labels: two policies that would share a row label
     twins = [_training_folder(tmp / twin / "codesign") for twin in ("first", "second")]
     edf_folder = _training_folder(tmp / "trained" / "edf")
@@ -409,6 +436,12 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
                                                           "share the label 'codesign'"),
         "evaluate: training folder named like the edf heuristic": ([*ev, "--policy", "edf", "--policy",
                                                                     str(edf_folder)], "built-in policy 'edf'"),
+        "report: a 30M-row evaluation table": (["report", str(bomb_run)], "30,000,000 rows"),
+        "compare: a 30M-row evaluation table": (["compare", f"a={bomb_evaluation}", f"b={bomb_evaluation}"],
+                                                "30,000,000 rows"),
+        "progress: a 30M-row training history": (["progress", str(bomb_progress)], "30,000,000 rows"),
+        "evaluate: a training folder with a 30M-row history": ([*ev, "--policy", str(bomb_history)],
+                                                              "30,000,000 rows"),
         # an empty path (an unset shell variable) is never the current folder
         "run: empty --out": (["run", "--preset", "smoke", "--out", ""], "'--out': is empty"),
         "pareto: empty --out": (["pareto", "--preset", "smoke", "--out", ""], "'--out': is empty"),
@@ -465,6 +498,22 @@ def test_every_command_refuses_a_mistyped_config_file_alike(case, command, tmp_p
     before = _snapshot(tmp_path)
     code = main(CONFIG_READERS[command](str(tmp_path / "out"), str(config)))
     _assert_refused(code, capsys, fragment, tmp_path, before)
+
+
+def test_a_table_bomb_is_refused_in_bounded_memory(tmp_path):
+    """``codesign report`` on a run whose evaluation is a 30M-row bomb: exit 2, and the command's peak memory
+    stays that of a bare command (the rows are never materialized; read whole, they take gigabytes)."""
+    import subprocess
+    import sys
+
+    run = _run_folder(tmp_path, "run", evaluation=_table_bomb_bytes())
+    measure = ("import resource, subprocess, sys; code = subprocess.run(sys.argv[1:]).returncode; "
+               "print(code, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    done = subprocess.run([sys.executable, "-c", measure, sys.executable, "-m", "flows.cli", "report", str(run)],
+                          check=True, capture_output=True, text=True, timeout=120)
+    code, peak_kib = (int(v) for v in done.stdout.split())
+    assert code == 2 and "30,000,000 rows" in done.stderr, done.stderr
+    assert peak_kib < 1024 * 1024, f"peak {peak_kib / 1024:.0f} MiB"
 
 
 def test_strings_as_boundary_coefficients_are_refused(tmp_path, capsys):
