@@ -5,7 +5,7 @@ code that runs is the search's own callback (``AddAtSolutionCallback``), and OR-
 raised in it: the ``KeyboardInterrupt`` of a Ctrl-C, or the exception a SIGTERM handler raises (this project's,
 or Prefect's ``TerminationSignal`` inside a flow run), would vanish and the command would run on. Around such a
 search, :func:`recording_interrupts` wraps whatever SIGINT and SIGTERM handlers are installed so that the
-exception they raise is also recorded: the callback stops the search when :func:`stop_requested`, and the
+exception they raise is also recorded (SIGHUP's too): the callback stops the search when :func:`stop_requested`, and the
 exception is raised again once the search has returned.
 
 A search in a worker thread (an evaluation chunk on the threads executor) runs no handler at all: while an
@@ -24,7 +24,7 @@ from collections.abc import Iterator
 
 #: the interrupt raised during the current native search and not yet raised again (at most one)
 _requested: list[BaseException] = []
-_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: set while an interrupt unwinds the command: every native search of the process stops (:func:`searches_stopped`)
 _stop_every_search = threading.Event()
 

@@ -297,8 +297,8 @@ cli_watch.register(app)  # ui, serve, render, config: after the reproduction's c
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point: bad input -> one line and exit code 2; an interrupt -> 130 (SIGINT) or 143
-    (SIGTERM), with every child process stopped and finished work kept."""
+    """Console entry point: bad input -> one line and exit code 2; an interrupt -> 130 (SIGINT), 143
+    (SIGTERM), 129 (SIGHUP), with every child process stopped and finished work kept."""
     return runner.run_interruptibly(lambda: _dispatch(argv))
 
 

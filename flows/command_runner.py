@@ -44,7 +44,7 @@ def run_interruptibly(dispatch: Callable[[], int]) -> int:
 
     Sets the Prefect and Ray environment defaults first. An interrupt unwinds the command like Ctrl-C
     (finished work is kept), then every child process is stopped and the process exits with 128 + the
-    signal number: 130 (SIGINT) or 143 (SIGTERM). Without one, the previous handlers are restored and an
+    signal number: 130 (SIGINT), 143 (SIGTERM) or 129 (SIGHUP). Without one, the previous handlers are restored and an
     exception from ``dispatch`` propagates.
     """
     for name, value in PREFECT_DEFAULTS.items():
@@ -279,7 +279,7 @@ def run_prefect_server(host: str, port: int) -> int:
     """
     import subprocess
 
-    from flows.prefect_api import announced_ui
+    from flows.prefect_api import announced_ui, stop_with_parent
     from flows.services import check_port_free, is_loopback
 
     if not is_loopback(host):
@@ -293,7 +293,9 @@ def run_prefect_server(host: str, port: int) -> int:
                    f"export PREFECT_API_URL={url}/api)")
         env = {**os.environ, "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
                "PREFECT_UI_API_URL": f"http://{host}:{port}/api"}  # where the browser finds the API
-        code = subprocess.call(command, env=env)  # an interrupt stops the server with the rest of the tree (main)
+        # an interrupt (SIGINT, SIGTERM, SIGHUP) stops the server with the rest of the tree (main); the parent-death
+        # signal stops it when this process is killed outright (SIGKILL)
+        code = subprocess.call(command, env=env, preexec_fn=stop_with_parent)
     if code != 0:
         typer.echo(f"error: the Prefect server stopped with exit code {code}", err=True)
     return code

@@ -1,7 +1,8 @@
-"""Interrupts (Ctrl-C, SIGTERM): keep finished work, stop every child process, exit 130 / 143.
+"""Interrupts (Ctrl-C, SIGTERM, SIGHUP): keep finished work, stop every child process, exit 130 / 143 / 129.
 
-:func:`install_signal_handlers` turns SIGINT into ``KeyboardInterrupt`` and SIGTERM into
-:class:`Terminated` (a ``KeyboardInterrupt``, so Prefect and Ray unwind the same way for both) and
+:func:`install_signal_handlers` turns SIGINT into ``KeyboardInterrupt``, SIGTERM into :class:`Terminated`
+and SIGHUP (a closed terminal) into :class:`HungUp` (both ``KeyboardInterrupt``, so Prefect and Ray unwind
+the same way for all three) and
 records which arrived (Prefect's own SIGTERM bridge inside a flow run re-sends the signal to the handler
 it replaced, so it is recorded too). A signal whose exception is raised inside a finalizer (an object's
 ``__del__`` run by the garbage collector, which Python reports as "Exception ignored in" and goes on)
@@ -26,19 +27,26 @@ import threading
 #: exit codes of a command stopped by a signal (the shell's convention: 128 + signal number)
 EXIT_SIGINT = 128 + signal.SIGINT
 EXIT_SIGTERM = 128 + signal.SIGTERM
+EXIT_SIGHUP = 128 + signal.SIGHUP
+#: the signals that interrupt a command
+INTERRUPTS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 class Terminated(KeyboardInterrupt):
     """The process received SIGTERM."""
 
 
-#: the signals this process received (SIGINT, SIGTERM), in order
+class HungUp(Terminated):
+    """The process received SIGHUP (its terminal closed)."""
+
+
+#: the signals this process received (SIGINT, SIGTERM, SIGHUP), in order
 _received: list[int] = []
 
 
 def _on_signal(signum, frame) -> None:
     _received.append(signum)
-    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+    raise {signal.SIGTERM: Terminated, signal.SIGHUP: HungUp}.get(signum, KeyboardInterrupt)()
 
 
 #: seconds after which a signal swallowed by a finalizer is sent again
@@ -50,6 +58,8 @@ _previous_unraisablehook = None
 def swallowed_signal(exc: BaseException | None) -> int | None:
     """The signal whose handler raised ``exc`` (ours: ``KeyboardInterrupt`` for SIGINT, :class:`Terminated`
     for SIGTERM; Prefect's: ``TerminationSignal``, which names its signal), or None for any other exception."""
+    if isinstance(exc, HungUp):
+        return signal.SIGHUP
     if isinstance(exc, Terminated):
         return signal.SIGTERM
     if isinstance(exc, KeyboardInterrupt):
@@ -74,7 +84,7 @@ def _redeliver_swallowed_signal(unraisable) -> None:
 
 
 def install_signal_handlers() -> dict[int, object]:
-    """Record SIGINT and SIGTERM, and make both unwind the stack like Ctrl-C (``finally`` blocks and
+    """Record SIGINT, SIGTERM and SIGHUP, and make each unwind the stack like Ctrl-C (``finally`` blocks and
     context managers run). Libraries may turn the ``KeyboardInterrupt`` into something else (typer
     returns exit code 130 for both signals); :func:`received_signal` still knows which came. An interrupt
     a finalizer swallowed is sent again (:func:`_redeliver_swallowed_signal`).
@@ -84,7 +94,7 @@ def install_signal_handlers() -> dict[int, object]:
     if sys.unraisablehook is not _redeliver_swallowed_signal:
         _previous_unraisablehook = sys.unraisablehook
         sys.unraisablehook = _redeliver_swallowed_signal
-    return {signum: signal.signal(signum, _on_signal) for signum in (signal.SIGINT, signal.SIGTERM)}
+    return {signum: signal.signal(signum, _on_signal) for signum in INTERRUPTS}
 
 
 def restore_signal_handlers(previous: dict[int, object]) -> None:
@@ -114,7 +124,7 @@ def stop_descendants(grace_s: float = 10.0) -> int:
     Ctrl-C cannot cut the clean-up short."""
     import psutil
 
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in INTERRUPTS:
         signal.signal(signum, signal.SIG_IGN)
     stopped = 0
     for _ in range(3):  # a process may start another while it is being stopped

@@ -205,7 +205,7 @@ def _server_of_its_own():
         _instances: typing.ClassVar[dict] = {}  # not shared with the servers Prefect starts itself
 
         def _run_uvicorn_command(self):
-            with _server_processes_started(start_new_session=True, preexec_fn=_stop_with_parent):
+            with _server_processes_started(start_new_session=True, preexec_fn=stop_with_parent):
                 return super()._run_uvicorn_command()
 
     return OwnSessionServer()
@@ -225,7 +225,7 @@ def _start_prefects_own_server() -> None:
         return
     server = prefect_server.SubprocessASGIServer()
     if not server.running:
-        with _server_processes_started(preexec_fn=_stop_with_parent):
+        with _server_processes_started(preexec_fn=stop_with_parent):
             server.start()
 
 
@@ -246,7 +246,7 @@ def _server_processes_started(**popen_options) -> Iterator[None]:
         prefect_server.subprocess = subprocess
 
 
-def _stop_with_parent() -> None:
+def stop_with_parent() -> None:
     """In a child process before it runs: receive SIGTERM when the parent exits (Linux; elsewhere nothing)."""
     import ctypes
     import signal

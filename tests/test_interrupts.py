@@ -1,5 +1,5 @@
-"""Interrupts (Ctrl-C = SIGINT, SIGTERM) keep finished work, exit 130 / 143, leave no child process behind,
-and the rerun resumes.
+"""Interrupts (Ctrl-C = SIGINT, SIGTERM, SIGHUP) keep finished work, exit 130 / 143 / 129, leave no child
+process behind, and the rerun resumes.
 
 Each command runs as a real ``codesign`` process with a unique tag in its environment; every process it
 starts (Prefect's temporary server, Ray, ``prefect server start``) inherits the tag, so a survivor is
@@ -169,12 +169,17 @@ def _answers(port: int) -> bool:
         return False
 
 
-def test_sigterm_stops_codesign_ui_and_its_prefect_server(tmp_path):
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143),
+                                          pytest.param(signal.SIGHUP, 129, marks=pytest.mark.slow),
+                                          pytest.param(signal.SIGKILL, -9, marks=pytest.mark.slow)])
+def test_a_signal_stops_codesign_ui_and_its_prefect_server(tmp_path, signum, code):
+    """SIGTERM and SIGHUP (a closed terminal) stop the ui cleanly; SIGKILL leaves no chance to, and the server
+    stops by its parent-death signal."""
     port = _free_port()
     process, tag = _start(["ui", "--port", str(port)], tmp_path, "ui.log")
     _wait_for(lambda: _answers(port), 120, process, "the Prefect server to listen")
-    process.send_signal(signal.SIGTERM)
-    assert process.wait(timeout=60) == 143, (tmp_path / "ui.log").read_text()[-2000:]
+    process.send_signal(signum)
+    assert process.wait(timeout=60) == code, (tmp_path / "ui.log").read_text()[-2000:]
     _assert_no_survivors(tag)
     assert not _answers(port)
 
