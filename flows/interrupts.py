@@ -124,8 +124,9 @@ def stop_descendants(grace_s: float = 10.0) -> int:
     Ctrl-C cannot cut the clean-up short."""
     import psutil
 
-    for signum in INTERRUPTS:
-        signal.signal(signum, signal.SIG_IGN)
+    if threading.current_thread() is threading.main_thread():  # only the main thread may set handlers
+        for signum in INTERRUPTS:
+            signal.signal(signum, signal.SIG_IGN)
     stopped = 0
     for _ in range(3):  # a process may start another while it is being stopped
         try:
@@ -151,7 +152,8 @@ def stop_descendants(grace_s: float = 10.0) -> int:
 
 
 def exit_after_interrupt(code: int, message: str) -> None:
-    """Stop the children, print ``message``, and leave now with ``code``.
+    """Stop the children, print ``message``, and leave now with ``code``. Callable from any thread (a watchdog
+    that finds the command's Prefect server gone stops the command with it).
 
     ``os._exit`` rather than ``sys.exit``: a worker thread still inside a task would otherwise keep the
     interpreter alive until the task ends (Python joins non-daemon threads on exit).

@@ -10,6 +10,10 @@ A command reports to the first of:
    processes (a process pool, Ray), so that all workers share it; otherwise the one Prefect starts for an
    in-process flow, started here too so that it stops even when the command is killed outright.
 
+While a command reports to a lasting server (1 or 2), :func:`watching_api` probes it; one that has not
+answered for :data:`API_LOST_AFTER_S` seconds (a stopped ``codesign ui``) stops the command with one
+``error:`` line and exit code 1, its finished work kept, instead of Prefect's client retrying for minutes.
+
 A temporary server writes into the same database (``PREFECT_HOME/prefect.db``) as ``codesign ui``, so the runs
 stay visible there: :func:`run_link_line` prints the command that shows them and the link that then works.
 """
@@ -23,6 +27,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from flows.interrupts import exit_after_interrupt
+
 #: the address ``codesign ui`` binds by default
 UI_HOST = "127.0.0.1"
 UI_PORT = 4200
@@ -30,6 +36,10 @@ UI_PORT = 4200
 UI_FILE_NAME = "codesign-ui.json"
 #: seconds a command waits for an announced ui to answer before it starts a temporary server instead
 UI_PROBE_TIMEOUT_S = 1.0
+#: seconds without an answer after which a lasting server is taken as gone (the command stops, exit 1)
+API_LOST_AFTER_S = 20.0
+#: seconds between two probes of a lasting server's API
+API_PROBE_INTERVAL_S = 2.0
 #: the environment variables that choose the database a Prefect server opens (PREFECT_HOME holds the default one)
 DATABASE_VARIABLES = ("PREFECT_HOME", "PREFECT_API_DATABASE_CONNECTION_URL", "PREFECT_SERVER_DATABASE_CONNECTION_URL")
 
@@ -171,7 +181,7 @@ def command_server(executor: str) -> Iterator[PrefectServer]:
     """Make the command's flow runs, and every worker of ``executor`` (threads, processes, ray, auto), report
     to one Prefect server, chosen as the module docstring says; yields it."""
     if (server := lasting_server()) is not None:
-        with reporting_to_lasting(server):
+        with reporting_to_lasting(server), watching_api(server.exported_api or _configured_api_url()):
             yield server
         return
     if executor == "threads":  # in process: Prefect's own temporary server, shared with the process's later flows
@@ -186,6 +196,50 @@ def command_server(executor: str) -> Iterator[PrefectServer]:
             _drain_prefect_workers()
     finally:
         temporary.stop()
+
+
+def _configured_api_url() -> str:
+    from prefect.settings import PREFECT_API_URL
+
+    return str(PREFECT_API_URL.value())
+
+
+def api_answers(api_url: str, timeout_s: float = 5.0) -> bool:
+    """Whether a Prefect API answers ``GET /health`` at all (any HTTP status: a server is there)."""
+    import httpx
+
+    try:
+        httpx.get(api_url.rstrip("/") + "/health", timeout=timeout_s)
+    except (httpx.HTTPError, ValueError):
+        return False
+    return True
+
+
+@contextlib.contextmanager
+def watching_api(api_url: str) -> Iterator[None]:
+    """While the block runs, probe the API at ``api_url`` every :data:`API_PROBE_INTERVAL_S`; once it has not
+    answered for :data:`API_LOST_AFTER_S`, stop the command from the watching thread (its children stopped,
+    one ``error:`` line, exit code 1; finished work is on disk already, so a rerun resumes)."""
+    import threading
+    import time
+
+    stopped = threading.Event()
+
+    def watch() -> None:
+        answered = time.monotonic()
+        while not stopped.wait(API_PROBE_INTERVAL_S):
+            if api_answers(api_url, timeout_s=API_PROBE_INTERVAL_S):
+                answered = time.monotonic()
+            elif time.monotonic() - answered >= API_LOST_AFTER_S and not stopped.is_set():
+                exit_after_interrupt(1, f"error: the Prefect server at {api_url} stopped answering (was `codesign ui` "
+                                        "stopped?); finished results are kept: rerun the same command to resume")
+
+    thread = threading.Thread(target=watch, name="codesign-api-watch", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stopped.set()
 
 
 def _server_of_its_own():

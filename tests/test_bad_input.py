@@ -284,6 +284,8 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     bomb_evaluation.mkdir()
     (bomb_evaluation / "evaluation.parquet").write_bytes(_table_bomb_bytes())
     bomb_history = _training_folder(tmp / "bomb_history", history=_table_bomb_bytes())
+    no_history = _training_folder(tmp / "no_history")  # checkpoints, and the history removed
+    (no_history / "config.yaml").write_text(_smoke_yaml())
     bomb_progress = _run_folder(tmp, "bomb_progress")
     _training_folder(seed_folder(bomb_progress / "mrta", resolve_config("smoke").training_seeds()[0]) / "codesign",
                      history=_table_bomb_bytes())
@@ -442,6 +444,8 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "progress: a 30M-row training history": (["progress", str(bomb_progress)], "30,000,000 rows"),
         "evaluate: a training folder with a 30M-row history": ([*ev, "--policy", str(bomb_history)],
                                                               "30,000,000 rows"),
+        "train: a resumed folder whose history was removed": ([*tr, "--out", str(no_history), "--talents",
+                                                               "fixed:9,30,3"], "no training_history.parquet"),
         # an empty path (an unset shell variable) is never the current folder
         "run: empty --out": (["run", "--preset", "smoke", "--out", ""], "'--out': is empty"),
         "pareto: empty --out": (["pareto", "--preset", "smoke", "--out", ""], "'--out': is empty"),

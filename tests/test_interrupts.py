@@ -203,6 +203,34 @@ def test_sigterm_during_a_reproduction_keeps_the_fronts_and_stops_ray(tmp_path):
     assert (out / "report.md").is_file()
 
 
+@pytest.mark.slow
+def test_a_training_whose_ui_goes_away_stops_within_30_s_and_resumes(tmp_path):
+    """A training reports to a running ``codesign ui``; the ui is killed (its server with it): the training
+    stops within 30 s with one ``error:`` line last and exit code 1, leaves no process, and a rerun resumes."""
+    port = _free_port()
+    ui, ui_tag = _start(["ui", "--port", str(port)], tmp_path, "ui.log")
+    _wait_for(lambda: _answers(port), 120, ui, "the Prefect server to listen")
+    out = tmp_path / "train"
+    train = [*TRAIN[:-1], "65536", "--out", str(out)]
+    process, tag = _start(train, tmp_path, "train.log")
+    _wait_for(lambda: len(_checkpoints(out)) >= 1, 300, process, "a checkpoint")
+    ui.kill()
+    killed = time.monotonic()
+    assert process.wait(timeout=90) == 1, (tmp_path / "train.log").read_text()[-2000:]
+    assert time.monotonic() - killed <= 30
+    last = (tmp_path / "train.log").read_text().strip().splitlines()[-1]
+    assert last.startswith("error: the Prefect server at ") and "rerun" in last, last
+    _assert_no_survivors(tag)
+    _assert_no_survivors(ui_tag)
+    kept = _checkpoints(out)
+    assert kept, "finished work was lost"
+    rerun, tag = _start(train, tmp_path, "rerun.log")
+    assert rerun.wait(timeout=600) == 0, (tmp_path / "rerun.log").read_text()[-2000:]
+    _assert_no_survivors(tag)
+    history = read_table(out / "training_history.parquet", "training_history")
+    assert history["update"].tolist() == list(range(1, len(history) + 1))
+
+
 def test_the_temporary_server_of_a_command_is_out_of_its_process_group():
     """A terminal's Ctrl-C signals the whole group: the server must outlive the command's last records."""
     import httpx

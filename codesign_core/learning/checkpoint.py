@@ -156,6 +156,15 @@ def _check_layout(data: dict) -> None:
             raise ValueError(f"'pinned_talents': {exc}") from None
 
 
+def check_history_present(folder: Path) -> None:
+    """Refuse (:class:`CorruptFileError`) a training folder with checkpoints but no ``training_history.parquet``:
+    a training writes its history before each checkpoint, so the history was removed and a resume cannot
+    continue it."""
+    if latest_checkpoint(folder) is not None and not (Path(folder) / "training_history.parquet").is_file():
+        raise CorruptFileError(f"{folder} holds checkpoints but no training_history.parquet (removed?): it cannot be "
+                               "resumed; use --force to train it again, or another --out")
+
+
 def _check_history(path: Path) -> None:
     if not path.exists():
         return
@@ -297,6 +306,7 @@ def check_resumable(folder: Path, codesign: bool, pinned_talents, settings) -> N
     if (checkpoint := latest_checkpoint(folder)) is None:
         return
     state = load_checkpoint(checkpoint)
+    check_history_present(folder)
     if state.get("codesign") != codesign:
         raise ValueError(f"{folder} holds a {'co-design' if state.get('codesign') else 'fixed-talent'} run; "
                          "use another --out")

@@ -49,6 +49,7 @@ from codesign_core.learning.checkpoint import (
     PPO_CHECKPOINT,
     SELF_IMPROVEMENT_RECORD,
     TRAINING_STARTED,
+    check_history_present,
     checkpoint_path,
     latest_checkpoint,
     load_checkpoint,
@@ -249,9 +250,9 @@ def train(
     if checkpoint is not None:
         state = load_checkpoint(checkpoint)
         updates = int(state["updates"])
-        if (out_dir / "training_history.parquet").exists():
-            history = read_table(out_dir / "training_history.parquet", HISTORY_TABLE)
-            history = history[history["update"] <= updates].reset_index(drop=True)
+        check_history_present(out_dir)
+        history = read_table(out_dir / "training_history.parquet", HISTORY_TABLE)
+        history = history[history["update"] <= updates].reset_index(drop=True)
     # a checkpoint's rollout state, where it has one, then replaces the env's state (TrainingRecorder)
     env_seed = int(np.random.SeedSequence([seed, updates]).generate_state(1)[0])
     model = make_model(settings, boundary, pinned_talents, env_seed, seed, env_factory)
