@@ -130,6 +130,23 @@ def owning_folder(path: Path) -> Path | None:
     return None
 
 
+#: the longest file name and path the file system takes, bytes (Linux: 255 and 4096, the terminating NUL included)
+NAME_MAX, PATH_MAX = 255, 4096
+
+
+def check_path_length(path: Path, option: str = "--out") -> None:
+    """Refuse a path with a name longer than :data:`NAME_MAX` bytes, or longer than :data:`PATH_MAX` in all
+    (where the system would answer "File name too long")."""
+    whole = os.fsencode(os.path.abspath(path))
+    if len(whole) >= PATH_MAX:
+        raise RunFolderError(f"{option} is {len(whole):,} bytes long as an absolute path, more than the "
+                             f"{PATH_MAX - 1:,} a path may have")
+    for part in Path(path).parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            raise RunFolderError(f"{option} holds a name of {len(os.fsencode(part)):,} bytes ('{part[:24]}...'), more "
+                                 f"than the {NAME_MAX} a file name may have")
+
+
 def check_out_path(out: Path, option: str = "--out") -> bool:
     """Refuse an output path that cannot be a folder of results; returns whether it must be created.
 
@@ -138,6 +155,7 @@ def check_out_path(out: Path, option: str = "--out") -> bool:
     """
     if str(out) == "":
         raise RunFolderError(f"{option} is empty; name a folder")
+    check_path_length(out, option)
     if out.is_symlink() and not out.exists():
         raise RunFolderError(f"{option} {out} is a dangling symlink or a symlink loop")
     if out.exists():
@@ -158,6 +176,19 @@ def check_out_path(out: Path, option: str = "--out") -> bool:
     except OSError as exc:
         raise RunFolderError(f"{option} {out} is not writable ({exc.strerror or exc})") from None
     return created
+
+
+def check_out_file(out: Path, option: str = "--out") -> None:
+    """Refuse an output file's path (``render --out``): a folder, a place inside a folder a codesign command
+    owns (its outputs are that command's alone), or a folder that cannot be written (``/proc``, read-only)."""
+    out = Path(out)
+    check_path_length(out, option)
+    if out.is_dir():
+        raise RunFolderError(f"{option} {out} is a folder; name a file")
+    if (owner := owning_folder(out)) is not None:
+        raise RunFolderError(f"{option} {out} lies inside {owner}, the folder of `codesign "
+                             f"{(read_marker(owner) or {}).get('command', '?')}`; write it outside that folder")
+    check_out_path(out.parent, option)
 
 
 @contextlib.contextmanager

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from codesign_core.config import resolve_config
+from codesign_core.output_folder import check_out_file
 from flows import cli_options as opt
 from flows import command_inputs as inputs
 from flows import command_runner as runner
@@ -72,6 +73,7 @@ def register(app: typer.Typer) -> None:
         with remaining range and load, recharging at the depot, the clock and the running completion rate."""
         from codesign_core.reporting.render import render_episode, render_side_by_side
 
+        check_out_file(out)
         if out.exists() and not force:
             raise UsageError(f"{out} exists; use another --out, or --force to replace it")
         if versus is None:

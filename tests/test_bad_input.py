@@ -284,6 +284,9 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     bomb_evaluation.mkdir()
     (bomb_evaluation / "evaluation.parquet").write_bytes(_table_bomb_bytes())
     bomb_history = _training_folder(tmp / "bomb_history", history=_table_bomb_bytes())
+    marked_training = tmp / "marked_training"  # a folder `codesign train` owns
+    marked_training.mkdir()
+    (marked_training / ".codesign-folder.json").write_text('{"version": 1, "command": "train", "arguments": {}}')
     no_history = _training_folder(tmp / "no_history")  # checkpoints, and the history removed
     (no_history / "config.yaml").write_text(_smoke_yaml())
     bomb_progress = _run_folder(tmp, "bomb_progress")
@@ -444,6 +447,16 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "progress: a 30M-row training history": (["progress", str(bomb_progress)], "30,000,000 rows"),
         "evaluate: a training folder with a 30M-row history": ([*ev, "--policy", str(bomb_history)],
                                                               "30,000,000 rows"),
+        # paths the file system cannot take, and places a command may not write
+        "pareto: a name over 255 bytes": (["pareto", "--out", str(tmp / ("n" * 256))], "more than the 255"),
+        "run: a path over PATH_MAX": (["run", "--out", str(tmp / "/".join(["d" * 200] * 21))], "more than the 4,095"),
+        "train: a config path over 255 bytes": ([*tr, "--out", out, "--config", str(tmp / ("c" * 300))],
+                                                "File name too long"),
+        "render: --out under /proc": (["render", "--policy", "nearest", *team, "--out", "/proc/o.gif"],
+                                      "not writable"),
+        "render: --out inside a training folder": (["render", "--policy", "nearest", *team, "--out",
+                                                    str(marked_training / "fly.gif")], "`codesign train`"),
+        "render: --out a folder": (["render", "--policy", "nearest", *team, "--out", str(tmp)], "is a folder"),
         "train: a resumed folder whose history was removed": ([*tr, "--out", str(no_history), "--talents",
                                                                "fixed:9,30,3"], "no training_history.parquet"),
         # an empty path (an unset shell variable) is never the current folder
@@ -518,6 +531,30 @@ def test_a_table_bomb_is_refused_in_bounded_memory(tmp_path):
     code, peak_kib = (int(v) for v in done.stdout.split())
     assert code == 2 and "30,000,000 rows" in done.stderr, done.stderr
     assert peak_kib < 1024 * 1024, f"peak {peak_kib / 1024:.0f} MiB"
+
+
+@pytest.mark.slow
+def test_a_command_without_room_to_write_ends_on_one_error_line(tmp_path):
+    """Under a 512 KiB file-size limit (``ulimit -f``) Prefect's database cannot be written: the executable
+    exits 1 and its last line is the ``error:`` line, naming the limit (Prefect's and Ray's exit handlers,
+    which print on the way out, run before it)."""
+    import resource
+    import subprocess
+    import sys
+
+    def small_files() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (512 * 1024, resource.RLIM_INFINITY))
+
+    # the server that cannot write its database never answers: give up on it after 30 s
+    env = {**os.environ, "PREFECT_HOME": str(tmp_path / "home"),
+           "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "30"}
+    env.pop("PREFECT_API_URL", None)
+    done = subprocess.run([str(Path(sys.executable).with_name("codesign")), "pareto", "--preset", "smoke", "--out",
+                           str(tmp_path / "p")], env=env, preexec_fn=small_files, capture_output=True, text=True,
+                          timeout=400, check=False)
+    last = done.stderr.strip().splitlines()[-1]
+    assert done.returncode == 1 and last.startswith("error: ") and "ulimit -f" in last, done.stderr[-2000:]
+    assert not done.stdout.strip() or "error" not in done.stdout
 
 
 def test_strings_as_boundary_coefficients_are_refused(tmp_path, capsys):
