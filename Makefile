@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 PRESET ?= quick
 OUT    ?= runs/$(PRESET)
 
-.PHONY: setup run test test-slow test-ui chromium bench lint clean
+.PHONY: setup run publish test test-slow test-ui chromium bench lint clean
 
 # A quiet set-up: one line of progress; pip's full output goes to $(VENV)/setup.log (its tail shows on failure).
 $(BIN)/codesign: pyproject.toml
@@ -21,6 +21,11 @@ setup: $(BIN)/codesign
 
 run: setup
 	$(BIN)/codesign run --preset $(PRESET) --out $(OUT)
+
+# copy a finished run's report into docs/results/PRESET/, stamped with the commit and the machine
+# (TIME_LOG: the output of `/usr/bin/time -v make run`, for the wall time)
+publish: setup
+	$(BIN)/python scripts/publish_run.py $(OUT) docs/results/$(PRESET) $(if $(TIME_LOG),--time-log $(TIME_LOG))
 
 test: setup
 	$(BIN)/python -m pytest -q

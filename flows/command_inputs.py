@@ -14,13 +14,26 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from codesign_core.config import RunConfig, TrainingConfig, format_validation_error
+from codesign_core.config import RunConfig, TrainingConfig, format_validation_error, validated_config
 from codesign_core.output_folder import check_out_path, read_marker
+from codesign_core.run_folder import saved_config
 from flows.cli_options import Rollout, UsageError
-from flows.command_runner import finished_run_config
 
 if TYPE_CHECKING:
     from codesign_core.reporting.run_results import RunResults
+
+
+def finished_run_config(run_dir: Path, total_decisions: int | None) -> tuple[RunConfig, RunConfig]:
+    """(the configuration of the run in ``run_dir``, the same on the dev split and with ``total_decisions`` if
+    given), for the commands that train more policies beside a finished run (``nested``, ``ablate``)."""
+    previous = saved_config(run_dir) if run_dir.is_dir() else None
+    if previous is None:
+        raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
+    data = previous.model_dump(mode="json")
+    data["split"] = "dev"  # what these commands train and play is a selection: never the test split's
+    if total_decisions is not None:
+        data["training"]["total_decisions"] = total_decisions
+    return previous, validated_config(data)
 
 
 def evaluation_policies(policy: list[str], talents: str | None) -> tuple[list[str], list[float]]:

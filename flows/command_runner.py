@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from codesign_core.config import RunConfig, validated_config
+from codesign_core.config import RunConfig
 from codesign_core.io import CorruptFileError
 from codesign_core.output_folder import folder_lock, prepared_folder, remove_if_without_results
 from flows.cli_options import EvaluationExecutor, Executor, UsageError
@@ -77,21 +77,6 @@ def execution_overrides(executor: Executor | EvaluationExecutor | None, workers:
     if ray_address is not None:
         executor = Executor.ray
     return {"executor": executor.value if executor else None, "workers": workers, "ray_address": ray_address}
-
-
-def finished_run_config(run_dir: Path, total_decisions: int | None) -> tuple[RunConfig, RunConfig]:
-    """(the configuration of the run in ``run_dir``, the same on the dev split and with ``total_decisions`` if
-    given), for the commands that train more policies beside a finished run (``nested``, ``ablate``)."""
-    from codesign_core.run_folder import saved_config
-
-    previous = saved_config(run_dir) if run_dir.is_dir() else None
-    if previous is None:
-        raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
-    data = previous.model_dump(mode="json")
-    data["split"] = "dev"  # what these commands train and play is a selection: never the test split's
-    if total_decisions is not None:
-        data["training"]["total_decisions"] = total_decisions
-    return previous, validated_config(data)
 
 
 def check_resumable_training(out: Path, cfg: RunConfig, pinned: list[float] | None) -> None:

@@ -15,12 +15,12 @@ def _module(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _imports(path: Path, top_level_only: bool = False) -> set[str]:
-    """Absolute module names ``path`` imports (``from a.b import c`` counts as ``a.b`` and ``a.b.c``)."""
+def _imports(path: Path) -> set[str]:
+    """Absolute module names ``path`` imports anywhere in it (``from a.b import c`` counts as ``a.b`` and
+    ``a.b.c``)."""
     tree = ast.parse(path.read_text(), filename=str(path))
-    nodes = tree.body if top_level_only else ast.walk(tree)
     found: set[str] = set()
-    for node in nodes:
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -76,11 +76,12 @@ def test_imports_point_down(lower, upper):
     assert not offenders
 
 
-def test_no_import_cycle_between_modules_at_import_time():
-    """Module-level imports of the project form a DAG (lazy imports inside functions may go anywhere)."""
+def test_no_import_cycle_between_modules():
+    """The project's imports form a DAG: those at module level, inside functions and for type checking alike
+    (an import inside a function must not hide a cycle)."""
     modules = {**CORE, **_modules("tasks"), **_modules("flows")}
     # a module's own packages are always being imported around it (Python's rule, not a cycle)
-    graph = {name: {imported for imported in _imports(path, top_level_only=True) if imported in modules and
+    graph = {name: {imported for imported in _imports(path) if imported in modules and
                     imported != name and imported not in _ancestors(name)} for name, path in modules.items()}
     state: dict[str, int] = {}
 

@@ -93,7 +93,7 @@ def test_the_landscape_and_the_rendered_episode_play_dev_instances():
 
 def test_a_test_run_trains_with_seeds_no_selection_uses(tmp_path):
     from codesign_core.learning.ablation import ablation_seeds
-    from flows.command_runner import finished_run_config
+    from flows.command_inputs import finished_run_config
 
     for seed in (0, 5, 999, 2**32 - 1):
         test = resolve_config("quick", None, {"seed": seed}).training_seeds()  # a run's default: the test split

@@ -34,7 +34,6 @@ distances, which a symmetry keeps, so they refuse the suffix.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,54 +41,25 @@ from typing import Any
 
 import numpy as np
 
-from codesign_core.evaluation.heuristics import HEURISTICS, make_heuristic
+from codesign_core.evaluation.heuristics import make_heuristic
 from codesign_core.evaluation.ortools_planner import PlannerConfig
-from codesign_core.learning.checkpoint import PPO_CHECKPOINT
+from codesign_core.evaluation.policy_names import (  # noqa: F401 - re-exported: the names of the policies
+    MAX_ROLLOUTS,
+    ORTOOLS,
+    POLICIES,
+    PPO_ONLY_SUFFIX,
+    REGISTRY,
+    policy_label,
+    rollout_suffix,
+    split_rollouts,
+    split_suffix,
+    training_folder_of,
+)
 
-ORTOOLS = "ortools"
-#: the policies named by a word, and their kinds
-REGISTRY: dict[str, str] = {**dict.fromkeys(HEURISTICS, "heuristic"), ORTOOLS: "planner"}
-POLICIES: tuple[str, ...] = tuple(REGISTRY)
 POLICY_KINDS: tuple[str, ...] = ("heuristic", "planner", "codesign", "fixed-talent")
 LEARNED_KINDS: tuple[str, ...] = ("codesign", "fixed-talent")
 #: the heuristics that draw at random: the only rules a best-of-K suffix applies to
 STOCHASTIC_HEURISTICS: tuple[str, ...] = ("feas-rnd",)
-MAX_ROLLOUTS = 1024
-#: the label suffix of a training's checkpoint from the end of PPO (``codesign-ppo``: talent-infused PPO alone)
-PPO_ONLY_SUFFIX = "-ppo"
-_SUFFIX = re.compile(r"^(?P<base>.+)@(?:best-of-(?P<k>[0-9]+)|aug-(?P<s>[0-9]+))$")
-
-
-def split_suffix(policy: str) -> tuple[str, int, int]:
-    """(the policy without its suffix, episodes per instance, symmetries): ``@best-of-K`` gives (K, 1),
-    ``@aug-S`` (S, S), no suffix (1, 1). K outside 2 .. :data:`MAX_ROLLOUTS` or S outside 2 ..
-    :data:`~codesign_core.env.instance.SQUARE_SYMMETRIES` raises ``ValueError``."""
-    from codesign_core.env.instance import SQUARE_SYMMETRIES
-
-    match = _SUFFIX.match(str(policy))
-    if match is None:
-        return str(policy), 1, 1
-    if match["s"] is not None:
-        s = int(match["s"])
-        if not 2 <= s <= SQUARE_SYMMETRIES:
-            raise ValueError(f"policy {policy}: aug-S needs 2 <= S <= {SQUARE_SYMMETRIES}, got {s}")
-        return match["base"], s, s
-    k = int(match["k"])
-    if not 2 <= k <= MAX_ROLLOUTS:
-        raise ValueError(f"policy {policy}: best-of-K needs 2 <= K <= {MAX_ROLLOUTS}, got {k}")
-    return match["base"], k, 1
-
-
-def split_rollouts(policy: str) -> tuple[str, int]:
-    """(the policy without its ``@best-of-K`` or ``@aug-S`` suffix, the episodes it plays per instance)."""
-    base, rollouts, _ = split_suffix(policy)
-    return base, rollouts
-
-
-def rollout_suffix(rollouts: int, symmetries: int = 1) -> str:
-    if symmetries > 1:
-        return f"@aug-{symmetries}"
-    return f"@best-of-{rollouts}" if rollouts > 1 else ""
 
 
 def plays_planner_instances(kind: str, rollouts: int) -> bool:
@@ -119,32 +89,6 @@ class PolicySpec:
     @property
     def learned(self) -> bool:
         return self.kind in LEARNED_KINDS
-
-
-def training_folder_of(path: Path) -> Path:
-    """The training folder of a trained policy's path: the folder itself, or a checkpoint's
-    (``FOLDER/checkpoints/update_*.pt``, or a file directly in it)."""
-    return path if path.is_dir() else path.parent.parent if path.parent.name == "checkpoints" else path.parent
-
-
-def policy_label(policy: str) -> str:
-    """Table label of a policy: its name, or for a checkpoint its training folder's name (with
-    :data:`PPO_ONLY_SUFFIX` for the checkpoint a training keeps from the end of PPO, before its rounds).
-
-    A training folder named like a built-in policy (``feas-rnd``, ``edf``, ``nearest``, ``ortools``) raises
-    ``ValueError``: its rows would be taken for the heuristic's. A ``@best-of-K`` suffix stays on the label.
-    """
-    policy, rollouts, symmetries = split_suffix(policy)
-    if policy in REGISTRY:
-        return policy + rollout_suffix(rollouts, symmetries)
-    path = Path(policy)
-    label = training_folder_of(path).name or str(path)
-    if path.name == PPO_CHECKPOINT:  # the same training at the end of PPO, before its rounds
-        label += PPO_ONLY_SUFFIX
-    if label in REGISTRY:
-        raise ValueError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
-                         f"built-in policy '{label}'; rename the training folder")
-    return label + rollout_suffix(rollouts, symmetries)
 
 
 def resolve_policy(policy: str | PolicySpec, fingerprint: bool = True) -> PolicySpec:

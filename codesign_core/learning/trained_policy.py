@@ -16,6 +16,7 @@ import torch
 from codesign_core.config import TrainingConfig
 from codesign_core.env.core import BatchedMRTAFlood
 from codesign_core.env.observation import Observer
+from codesign_core.evaluation.policy_names import policy_label
 from codesign_core.io import CorruptFileError, file_digest
 from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
 from codesign_core.policy.network import ActorCritic, PolicyConfig
@@ -52,8 +53,6 @@ class TrainedPolicy:
     """
 
     def __init__(self, path: str | Path, device: str = "cpu"):
-        from codesign_core.evaluation.policies import policy_label
-
         self.label = policy_label(str(path))
         self.path = resolve_checkpoint(path)
         state = load_checkpoint(self.path)
