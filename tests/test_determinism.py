@@ -1,8 +1,8 @@
 """Determinism: the same configuration and seed give bit-identical result files on every run and every
 executor, and identical training histories (but for the measured ``wall_s``) in one process set-up.
 
-Each run below keeps its Prefect task results in a fresh folder, so nothing is served from a cache:
-every file is recomputed.
+Each run below is a command into a new folder, which keeps its Prefect task results in its own
+``.task-results/``, so nothing is served from a cache: every file is recomputed.
 """
 
 from __future__ import annotations
@@ -16,14 +16,13 @@ from codesign_core.io import read_table
 from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
 from codesign_core.learning.training import train
 from flows.cli import main
-from flows.executors import task_results_in
 
 
 def _recompute(tmp_path, name: str, argv: list[str]):
-    out, results = tmp_path / name, tmp_path / f"{name}-results"
-    with task_results_in(results):
-        assert main([*argv, "--out", str(out)]) == 0, name
-    assert any(results.iterdir()), f"{name}: task results went elsewhere (a cache could have served them)"
+    out = tmp_path / name
+    assert main([*argv, "--out", str(out)]) == 0, name
+    results = out / ".task-results"
+    assert results.is_dir() and any(results.iterdir()), f"{name}: task results went elsewhere (a cache?)"
     return out
 
 

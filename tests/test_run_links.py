@@ -117,7 +117,7 @@ def test_codesign_ui_announces_itself_while_its_server_runs(tmp_path, monkeypatc
     monkeypatch.setattr("flows.services.check_port_free", lambda host, port: None)
     seen = {}
 
-    def server(command, env):  # stands in for `prefect server start`
+    def server(command, env, **options):  # stands in for `prefect server start`
         seen["announced"] = json.loads(path.read_text())["url"]
         seen["command"] = command
         return 0

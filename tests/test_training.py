@@ -262,6 +262,7 @@ def test_a_checkpoint_older_than_a_network_setting_resumes_with_its_default_only
     del saved["peer_race_summary"]  # written before the setting existed
     monkeypatch.setattr(checkpoint, "latest_checkpoint", lambda folder: tmp_path / "update_000001.pt")
     monkeypatch.setattr(checkpoint, "load_checkpoint", lambda path: {"codesign": True, "settings": saved})
+    (tmp_path / "training_history.parquet").touch()  # a training writes its history before each checkpoint
     checkpoint.check_resumable(tmp_path, True, None, TrainingConfig())
     with pytest.raises(ValueError, match="other peer_race_summary"):
         checkpoint.check_resumable(tmp_path, True, None, TrainingConfig(peer_race_summary=True))
