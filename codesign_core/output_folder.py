@@ -310,11 +310,17 @@ def _inside_outputs(folder: Path, relative: str, command: str) -> bool:
 
 
 def discard_outputs(folder: Path, command: str) -> tuple[list[Path], list[Path]]:
-    """Remove the files ``command`` wrote into ``folder`` (:func:`written_files`), the folders of commands
-    nested in its outputs (a run's ``nested/``), each by its own manifest, and the folders left empty.
+    """Remove the files ``command`` wrote into ``folder`` (:func:`written_files`), its cached task results
+    (:data:`~codesign_core.run_folder.TASK_RESULTS`, all of them: nested commands add to a run's), the folders
+    of commands nested in its outputs (a run's ``nested/``), each by its own manifest, and the folders left
+    empty.
     Returns (the removed files, the files left: inside the outputs, but not written by codesign)."""
     folder = Path(folder)
     removed = []
+    for store in (folder / TASK_RESULTS, folder / f"{TASK_RESULTS}-refused"):  # Prefect's cache: codesign's alone
+        if store.is_dir() and not store.is_symlink():  # (a nested command adds to a run's, after the run's manifest)
+            removed += [path for path in sorted(store.rglob("*")) if path.is_file()]
+            shutil.rmtree(store)
     for relative in sorted(written_files(folder, command)):
         path = folder / relative
         if _inside_outputs(folder, relative, command) and (path.is_symlink() or path.is_file()):

@@ -55,6 +55,8 @@ def main() -> int:
     parser.add_argument("run", type=Path, help="a finished run folder (it holds report.md)")
     parser.add_argument("target", type=Path, help="where the report goes (replaced)")
     parser.add_argument("--time-log", type=Path, help="the output of `/usr/bin/time -v make run`")
+    parser.add_argument("--command", default="make run", help="the command that made the run")
+    parser.add_argument("--note", default="", help="anything a reader of the stamp must know about the run")
     args = parser.parse_args()
     if not (args.run / "report.md").is_file():
         print(f"error: {args.run} holds no report.md: not a finished run", file=sys.stderr)
@@ -65,7 +67,7 @@ def main() -> int:
         code_dir = code_dir.parent  # the checkout the run was made from
     stamp = {"commit": git("rev-parse", "HEAD", cwd=code_dir),
              "clean_checkout": git("status", "--porcelain", "--untracked-files=no", cwd=code_dir) == "",
-             "command": "make run", "run_folder": str(args.run), "machine": machine(),
+             "command": args.command, "note": args.note, "run_folder": str(args.run), "machine": machine(),
              "report_written": (args.run / "report.md").stat().st_mtime, "stages": stages}
     if args.time_log is not None:
         stamp["time"] = timing(args.time_log)

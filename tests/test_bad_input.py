@@ -587,8 +587,20 @@ def _time_limit(seconds: int):
         signal.signal(signal.SIGALRM, previous)
 
 
-CLI_CASES = list(_cli_cases(Path(__import__("tempfile").mkdtemp(prefix="codesign-case-names-"))))
+@functools.lru_cache(maxsize=1)
+def _shared_cases() -> tuple[Path, dict[str, tuple[list[str], str]]]:
+    """The cases' files, made once for the session (every case is refused without writing anything, which each
+    test checks, so they share one folder), and the cases."""
+    import atexit
+    import shutil
+    import tempfile
 
+    root = Path(tempfile.mkdtemp(prefix="codesign-bad-input-"))
+    atexit.register(shutil.rmtree, root, ignore_errors=True)
+    return root, _cli_cases(root)
+
+
+CLI_CASES = list(_shared_cases()[1])
 
 
 
@@ -602,13 +614,14 @@ def _assert_refused(code: int, capsys, fragment: str, root: Path, before: dict) 
 
 
 @pytest.mark.parametrize("case", CLI_CASES)
-def test_cli_bad_input(case, tmp_path, capsys):
+def test_cli_bad_input(case, capsys):
     EXPLOIT_MARKER.unlink(missing_ok=True)
-    argv, fragment = _cli_cases(tmp_path)[case]
-    before = _snapshot(tmp_path)
+    root, cases = _shared_cases()
+    argv, fragment = cases[case]
+    before = _snapshot(root)
     with _time_limit(60):  # a command that opened a FIFO (or read /dev/zero) would block here forever
         code = main(argv)
-    _assert_refused(code, capsys, fragment, tmp_path, before)
+    _assert_refused(code, capsys, fragment, root, before)
     assert not EXPLOIT_MARKER.exists(), "code from a file was executed"
 
 
