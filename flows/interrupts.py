@@ -94,7 +94,9 @@ def install_signal_handlers() -> dict[int, object]:
     if sys.unraisablehook is not _redeliver_swallowed_signal:
         _previous_unraisablehook = sys.unraisablehook
         sys.unraisablehook = _redeliver_swallowed_signal
-    return {signum: signal.signal(signum, _on_signal) for signum in INTERRUPTS}
+    # a command started under `nohup` ignores SIGHUP on purpose (it must outlive its terminal): left so
+    return {signum: signal.signal(signum, _on_signal) for signum in INTERRUPTS
+            if not (signum == signal.SIGHUP and signal.getsignal(signum) is signal.SIG_IGN)}
 
 
 def restore_signal_handlers(previous: dict[int, object]) -> None:

@@ -83,3 +83,21 @@ def test_any_other_exception_of_a_finalizer_goes_to_the_previous_hook():
         restore_signal_handlers(previous)
         sys.unraisablehook = before
     assert sys.unraisablehook is before
+
+
+def test_sighup_interrupts_a_command_unless_it_runs_under_nohup():
+    """SIGHUP (a closed terminal) unwinds a command like SIGTERM; under `nohup` it stays ignored, so the command
+    outlives its terminal as the user asked."""
+    original = signal.getsignal(signal.SIGHUP)
+    try:
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+        replaced = install_signal_handlers()
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN and signal.SIGHUP not in replaced
+        restore_signal_handlers(replaced)
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+        replaced = install_signal_handlers()
+        assert callable(signal.getsignal(signal.SIGHUP)) and signal.SIGHUP in replaced
+        restore_signal_handlers(replaced)
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGHUP, original)
