@@ -357,6 +357,21 @@ def _environment_failure(exc: BaseException) -> tuple[str, int] | None:
     return None
 
 
+def _traceback_log(exc: BaseException) -> str:
+    """Write ``exc``'s traceback to a new log file in the temporary folder; returns its path (or why not)."""
+    import tempfile
+    import traceback
+
+    try:
+        fd, path = tempfile.mkstemp(prefix="codesign-failure-", suffix=".log")
+        with os.fdopen(fd, "w") as log:
+            log.write(" ".join(["codesign", *sys.argv[1:]]) + "\n\n")
+            traceback.print_exception(exc, file=log)
+    except OSError as error:
+        return f"not written: {error.strerror or error}"
+    return path
+
+
 #: less room to write than this (free disk, file-size limit), bytes, and a failure names it as a likely cause
 LOW_ROOM_BYTES = 64 * 2**20
 
@@ -398,7 +413,8 @@ def _dispatch(argv: list[str] | None) -> int:
         if (failure := _environment_failure(exc)) is not None:
             return _fail(*failure)
         what = f"{type(exc).__name__}: {str(exc).rstrip('.')}{_scarce_room()}"
-        return _fail(f"unexpected failure: {what} (set CODESIGN_DEBUG=1 for details)", 1)
+        return _fail(f"unexpected failure: {what} (the traceback: {_traceback_log(exc)}; CODESIGN_DEBUG=1 raises "
+                     "it)", 1)
     return code if isinstance(code, int) else 0
 
 
