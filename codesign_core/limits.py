@@ -57,10 +57,10 @@ MAX_TEXT_FILE_BYTES: int = 16 * 1024 * 1024
 MAX_NESTING_DEPTH: int = 64
 #: most values (scalars, lists, mappings) in a YAML or JSON input (also stops YAML alias bombs)
 MAX_DOCUMENT_NODES: int = 1_000_000
-#: largest Parquet table a command reads, on disk, bytes (256 MiB; a paper run's evaluation table is about 2 MiB)
+#: largest Parquet table a command reads, on disk, bytes (256 MiB; a quick run's MRTA evaluation table: 50 KiB)
 MAX_TABLE_FILE_BYTES: int = 256 * 1024 * 1024
-#: most rows of a Parquet table a command reads (a paper run's evaluation holds about 50,000): about 300 bytes
-#: of memory per row once read, so at most about 0.6 GiB
+#: most rows of a Parquet table a command reads (a quick run's MRTA evaluation holds 8,820; the paper's budgets
+#: play 2.5 times the episodes with 5 seeds, not 3)
 MAX_TABLE_ROWS: int = 2_000_000
 #: most bytes a Parquet table may unpack to, by its metadata (512 MiB)
 MAX_TABLE_UNPACKED_BYTES: int = 512 * 1024 * 1024

@@ -36,7 +36,7 @@ app = typer.Typer(
 
 @app.command()
 def pareto(
-    out: Annotated[Path, typer.Option(parser=opt.path_argument, 
+    out: Annotated[Path, typer.Option(parser=opt.path_argument,
         help="Output folder: pareto.parquet, boundary.json, pareto_front.png, config.yaml.")],
     case: Annotated[opt.Case, typer.Option(
         help="mrta: multi-robot bounds; srta: single robot, upper bounds x3.5.")] = opt.Case.mrta,
@@ -112,7 +112,7 @@ def run(
 
 @app.command()
 def evaluate(
-    out: Annotated[Path, typer.Option(parser=opt.path_argument, 
+    out: Annotated[Path, typer.Option(parser=opt.path_argument,
         help="Output folder: evaluation.parquet, evaluation_summary.parquet, completion_<scale>.png.")],
     policy: Annotated[list[str], typer.Option(
         help="Policy to evaluate: feas-rnd, edf, nearest, ortools, or a checkpoint or training folder; "
@@ -163,7 +163,7 @@ def evaluate(
 
 @app.command()
 def train(
-    out: Annotated[Path, typer.Option(parser=opt.path_argument, 
+    out: Annotated[Path, typer.Option(parser=opt.path_argument,
         help="Training folder: training_history.parquet, checkpoints/, tensorboard/, config.yaml.")],
     preset: opt.PresetOpt = opt.Preset.quick,
     talents: Annotated[str | None, typer.Option(
@@ -171,7 +171,7 @@ def train(
     ] = None,
     total_decisions: Annotated[int | None, typer.Option(
         help="Training budget in decisions (overrides the preset).")] = None,
-    boundary: Annotated[Path | None, typer.Option(parser=opt.path_argument, 
+    boundary: Annotated[Path | None, typer.Option(parser=opt.path_argument,
         help="boundary.json to co-design against (default: compute or reuse); with --talents, only checked "
              "against.")] = None,
     config: opt.ConfigOpt = None,
@@ -201,7 +201,7 @@ def train(
 
 
 @app.command()
-def report(run_dir: Annotated[Path, typer.Argument(parser=opt.path_argument, 
+def report(run_dir: Annotated[Path, typer.Argument(parser=opt.path_argument,
         help="A finished run folder (from `codesign run`).", show_default=False)]) -> None:
     """Rebuild a run's report from its tables: OUT/figures/*.png, OUT/report.md, OUT/report.html.
 

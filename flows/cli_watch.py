@@ -34,7 +34,7 @@ def register(app: typer.Typer) -> None:
         raise typer.Exit(runner.run_prefect_server(host, port))
 
     def serve(
-        runs_root: Annotated[Path, typer.Option(parser=opt.path_argument, 
+        runs_root: Annotated[Path, typer.Option(parser=opt.path_argument,
             help="Each deployment writes its run folder under this folder.")] = Path("runs"),
         paper_cron: Annotated[str, typer.Option(help="Cron schedule (UTC) of the paper reproduction.")] = "0 2 * * 0",
     ) -> None:
@@ -82,7 +82,7 @@ def register(app: typer.Typer) -> None:
             written = render_side_by_side(policy, versus, talents, scale, seed, out, fps=fps, n_frames=frames)
         typer.echo(f"animation in {written}")
 
-    def progress(run_dir: Annotated[Path, typer.Argument(parser=opt.path_argument, 
+    def progress(run_dir: Annotated[Path, typer.Argument(parser=opt.path_argument,
             help="The folder of `codesign run`, `train`, `ablate` (RUN/ablations) or `nested` (RUN/nested), finished "
                  "or not.", show_default=False)]) -> None:
         """How far a run has got, from its files alone (it may be running): per case, training seed and policy,
