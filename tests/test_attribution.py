@@ -79,7 +79,7 @@ def test_a_run_plays_the_ppo_checkpoint_and_flies_its_team_greedily(tmp_path):
     from codesign_core.learning.checkpoint import ppo_checkpoint
     from codesign_core.learning.training import train
     from flows.reproduce import evaluation_jobs
-    from tests.test_talent_ppo import BOUNDARY
+    from tests.helpers import BOUNDARY
 
     cfg = resolve_config("smoke")
     folder = tmp_path / "mrta" / "seed-1000"

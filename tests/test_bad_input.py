@@ -28,6 +28,7 @@ import torch
 from codesign_core.config import resolve_config
 from codesign_core.run_folder import seed_folder
 from flows.cli import main
+from tests.helpers import assert_refused, snapshot
 
 EXPLOIT_MARKER = Path("/tmp/codesign-bad-input-exploit-marker")
 
@@ -512,9 +513,9 @@ CONFIG_READERS = {
 def test_every_command_refuses_a_mistyped_config_file_alike(case, command, tmp_path, capsys):
     text, fragment = TYPED_CONFIG_FILES[case]
     config = _write(tmp_path / "config.yaml", text)
-    before = _snapshot(tmp_path)
+    before = snapshot(tmp_path)
     code = main(CONFIG_READERS[command](str(tmp_path / "out"), str(config)))
-    _assert_refused(code, capsys, fragment, tmp_path, before)
+    assert_refused(code, capsys, fragment, tmp_path, before)
 
 
 def test_a_table_bomb_is_refused_in_bounded_memory(tmp_path):
@@ -560,16 +561,10 @@ def test_a_command_without_room_to_write_ends_on_one_error_line(tmp_path):
 def test_strings_as_boundary_coefficients_are_refused(tmp_path, capsys):
     for where in ("speed_band__lower_coef", "capacity_surface__coef"):
         boundary = _boundary_json(tmp_path / f"{where}.json", **{where: ["30", -0.5]})
-        before = _snapshot(tmp_path)
+        before = snapshot(tmp_path)
         code = main(["train", "--preset", "smoke", "--out", str(tmp_path / "out"), "--boundary", str(boundary)])
-        _assert_refused(code, capsys, where.replace("__", ".") + ".0: Input should be a valid number", tmp_path,
+        assert_refused(code, capsys, where.replace("__", ".") + ".0: Input should be a valid number", tmp_path,
                         before)
-
-
-def _snapshot(root: Path) -> dict[str, tuple[int, int] | None]:
-    """Every path under ``root``; files with size and mtime (a folder's mtime moves with a write probe)."""
-    return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns) if p.is_file() else None
-            for p in sorted(root.rglob("*"))}
 
 
 @contextlib.contextmanager
@@ -604,24 +599,15 @@ CLI_CASES = list(_shared_cases()[1])
 
 
 
-def _assert_refused(code: int, capsys, fragment: str, root: Path, before: dict) -> None:
-    """Exit code 2, one line ``error: ...`` naming the problem, no traceback, nothing under ``root`` changed."""
-    assert code == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
-    assert fragment in err, f"the message does not name the problem ({fragment!r}): {err}"
-    assert _snapshot(root) == before, "something was created or changed"
-
-
 @pytest.mark.parametrize("case", CLI_CASES)
 def test_cli_bad_input(case, capsys):
     EXPLOIT_MARKER.unlink(missing_ok=True)
     root, cases = _shared_cases()
     argv, fragment = cases[case]
-    before = _snapshot(root)
+    before = snapshot(root)
     with _time_limit(60):  # a command that opened a FIFO (or read /dev/zero) would block here forever
         code = main(argv)
-    _assert_refused(code, capsys, fragment, root, before)
+    assert_refused(code, capsys, fragment, root, before)
     assert not EXPLOIT_MARKER.exists(), "code from a file was executed"
 
 
@@ -1060,9 +1046,9 @@ def test_cli_refuses_unusable_places_and_silent_services(case, tmp_path, capsys,
         monkeypatch.setenv("PREFECT_API_URL", f"http://127.0.0.1:{_closed_port()}/api")
     if "another machine" in case:  # a cluster there would answer: only the Prefect API is missing
         monkeypatch.setattr("flows.services.check_ray_address", lambda address: None)
-    before = _snapshot(tmp_path)
+    before = snapshot(tmp_path)
     start = time.monotonic()
     with listener, _time_limit(60):
         code = main(argv)
-    _assert_refused(code, capsys, fragment, tmp_path, before)
+    assert_refused(code, capsys, fragment, tmp_path, before)
     assert time.monotonic() - start < 30, "a service that does not answer must be refused quickly"

@@ -37,7 +37,7 @@ def test_the_training_model_is_built_on_the_resolved_device(monkeypatch):
 @pytest.mark.parametrize("command", ["train", "evaluate", "run", "run-config"])
 def test_cuda_on_a_machine_without_it_is_one_line_exit_2_and_writes_nothing(command, tmp_path, monkeypatch, capsys):
     from flows.cli import main
-    from tests.test_bad_input import _assert_refused, _snapshot
+    from tests.helpers import assert_refused, snapshot
 
     monkeypatch.setattr(device, "cuda_available", lambda: False)  # whatever this machine has
     out = str(tmp_path / "out")
@@ -48,9 +48,9 @@ def test_cuda_on_a_machine_without_it_is_one_line_exit_2_and_writes_nothing(comm
                          "--episodes", "2", "--out", out, "--device", "cuda"],
             "run": ["run", "--preset", "smoke", "--out", out, "--device", "cuda"],
             "run-config": ["run", "--preset", "smoke", "--config", str(config), "--out", out]}[command]
-    before = _snapshot(tmp_path)
+    before = snapshot(tmp_path)
     code = main(argv)
-    _assert_refused(code, capsys, "PyTorch sees no CUDA device", tmp_path, before)
+    assert_refused(code, capsys, "PyTorch sees no CUDA device", tmp_path, before)
 
 
 def test_the_device_option_reaches_the_configuration(monkeypatch):

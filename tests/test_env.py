@@ -278,7 +278,7 @@ def test_vec_env_state_restores_the_episodes_in_flight(codesign):
     """``get_state`` / ``set_state`` (exact resume of training): an env given another env's state steps on
     exactly as that one does, through episode ends and restarts; a state that does not fit changes nothing."""
     from codesign_core.env.codesign_vec_env import TalentVecEnv
-    from tests.test_talent_ppo import BOUNDARY
+    from tests.helpers import BOUNDARY
 
     spec = EnvSpec(InstanceSpec(12, 2))
     talents = {"boundary": BOUNDARY} if codesign else {"pinned_talents": (9.4, 33.0, 3)}

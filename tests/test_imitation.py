@@ -12,7 +12,7 @@ from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.learning.imitation import clone_behaviour, collect_demonstrations, episode_minibatches
-from tests.test_talent_ppo import BOUNDARY, make_model
+from tests.helpers import BOUNDARY, make_model
 
 SPEC = EnvSpec(InstanceSpec(12, 2))
 TALENTS = (9.4, 33.0, 3)

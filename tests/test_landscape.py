@@ -14,7 +14,7 @@ from codesign_core.evaluation.landscape import (
     talent_landscape,
 )
 from codesign_core.vocabulary import Scale
-from tests.test_pareto_and_boundary import HAND_MADE
+from tests.helpers import HAND_MADE
 
 
 def test_the_grid_covers_the_unit_square_and_decodes_like_the_boundary():

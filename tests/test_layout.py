@@ -113,3 +113,11 @@ def test_the_repo_cites_no_work_sittings():
         if path.suffix in {".py", ".md", ".yaml", ".yml", ".toml", ".txt"} and path.is_file():
             hits += [f"{name}:{n}" for n, line in enumerate(path.read_text().splitlines(), 1) if pattern.search(line)]
     assert not hits, f"numbered work sittings cited at {hits[:10]}"
+
+
+def test_no_test_module_imports_another_test_module():
+    """What tests share lives in tests/helpers.py (or conftest.py, processes.py, browser.py): importing a test
+    module would collect its tests twice and tie unrelated tests together."""
+    offenders = [f"{name} imports {imported}" for name, path in _modules("tests").items()
+                 for imported in sorted(_imports(path)) if imported.startswith("tests.test_")]
+    assert not offenders, offenders

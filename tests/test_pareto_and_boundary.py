@@ -21,6 +21,7 @@ from codesign_core.talents.pareto import (
 )
 from codesign_core.talents.uav_model import MRTA_BOUNDS, evaluate
 from codesign_core.vocabulary import TALENT_COLUMNS
+from tests.helpers import HAND_MADE
 
 
 def test_run_seeds_are_deterministic_and_distinct():
@@ -69,22 +70,6 @@ def test_merge_refuses_when_nothing_is_feasible():
 
 
 # ---------------------------------------------------------------- boundary model
-HAND_MADE = TalentBoundary(
-    range_min_km=4.0,
-    range_max_km=14.0,
-    speed_quantiles=(0.05, 0.95),
-    speed_degree=1,
-    speed_lower_coef=(30.0, -0.5),  # Q05(R) = 30 - 0.5 R
-    speed_upper_coef=(44.0, -1.0),  # Q95(R) = 44 - R
-    capacity_coef=(12.0, -0.5, 0.0, 0.0, 0.0, 0.0),  # f_S = 12 - 0.5 R
-    capacity_r2=1.0,
-    capacity_min=2,
-    capacity_max=7,
-    beyond_front_fraction=0.0,
-    beyond_front_deep=(0.0, 0.0),
-)
-
-
 def test_decode_is_exactly_paper_equations_7_and_8():
     y = np.array([[0.0, 0.0], [1.0, 1.0], [0.5, 0.25], [0.3, 0.9]])
     out = HAND_MADE.decode(y)

@@ -16,7 +16,7 @@ from flows.cli import main
 def run_folder(tmp_path_factory):
     """A smoke run folder whose MRTA seed-0 co-design has finished and nothing else has started."""
     from codesign_core.learning.training import train
-    from tests.test_talent_ppo import BOUNDARY
+    from tests.helpers import BOUNDARY
 
     cfg = resolve_config("smoke", None, {"split": "dev"})  # a dev run: training seed 0
     run = tmp_path_factory.mktemp("progress") / "run"
@@ -166,7 +166,7 @@ def test_a_run_training_in_its_warm_start_has_its_folder_so_progress_sees_it(tmp
     ``codesign progress`` shows the training in its warm start instead of a baseline not yet picked."""
     from codesign_core.learning import training
     from codesign_core.run_progress import training_progress
-    from tests.test_talent_ppo import BOUNDARY
+    from tests.helpers import BOUNDARY
 
     seen = []
 

@@ -24,7 +24,7 @@ from codesign_core.learning.self_improvement import (
     self_improvement_round,
 )
 from codesign_core.learning.trained_policy import TrainedPolicy
-from tests.test_talent_ppo import BOUNDARY, make_model
+from tests.helpers import BOUNDARY, make_model
 
 SPEC = EnvSpec(InstanceSpec(12, 2))
 TALENTS = np.array([9.4, 33.0, 3.0])

@@ -10,7 +10,7 @@ import pytest
 from codesign_core.config import TEST_TRAINING_SEEDS_FROM, resolve_config
 from codesign_core.env.instance import SPLITS, TRAINING_SEED_LIMIT, episode_seeds, instance_split
 from codesign_core.io import read_table
-from tests.test_talent_ppo import BOUNDARY
+from tests.helpers import BOUNDARY
 
 
 def test_held_out_streams_are_tagged_and_disjoint_from_each_other_and_from_training():

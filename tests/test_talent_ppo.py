@@ -5,32 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from stable_baselines3 import PPO
 
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.policy.network import PolicyConfig
-from codesign_core.policy.sb3_policy import TalentInfusedPolicy
-from codesign_core.talents.boundary import TalentBoundary
-
-BOUNDARY = TalentBoundary(
-    range_min_km=6.7, range_max_km=12.2, speed_quantiles=(0.05, 0.95), speed_degree=1,
-    speed_lower_coef=(40.0, -1.2), speed_upper_coef=(50.0, -1.8),
-    capacity_coef=(13.0, -0.9, 0.0, 0.0, 0.0, 0.0), capacity_r2=1.0, capacity_min=2, capacity_max=7,
-)
-SMALL = PolicyConfig(width=32, heads=4)
-
-
-def make_model(codesign=True, every=False, n_envs=4, seed=0, grouped=True):
-    from codesign_core.policy.buffer import InstanceRolloutBuffer
-
-    spec = EnvSpec(InstanceSpec(12, 2))
-    env = (TalentVecEnv(spec, n_envs, boundary=BOUNDARY, seed=seed) if codesign
-           else TalentVecEnv(spec, n_envs, pinned_talents=(9.4, 33.0, 3), seed=seed))
-    kwargs = {"policy_config": SMALL, "codesign": codesign, "talent_log_prob_every_decision": every}
-    return PPO(TalentInfusedPolicy, env, n_steps=32, batch_size=64, n_epochs=1, gamma=1.0, seed=seed,
-               policy_kwargs=kwargs, verbose=0, rollout_buffer_class=InstanceRolloutBuffer if grouped else None)
+from tests.helpers import BOUNDARY, make_model
 
 
 def test_rollout_log_probs_equal_re_evaluated_ones_before_an_update():

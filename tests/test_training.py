@@ -126,7 +126,7 @@ def test_trained_checkpoints_evaluate_with_their_learned_talents(prefect_api, tm
 
 
 def test_pinned_talents_off_the_boundary_warn(prefect_api, tmp_path, capsys):
-    from tests.test_pareto_and_boundary import HAND_MADE
+    from tests.helpers import HAND_MADE
 
     boundary = tmp_path / "boundary.json"
     HAND_MADE.save(boundary)
@@ -191,7 +191,7 @@ def test_resume_is_exact_at_every_interruption_point(tmp_path, codesign):
 
     from codesign_core.config import resolve_config
     from codesign_core.learning.training import train
-    from tests.test_talent_ppo import BOUNDARY
+    from tests.helpers import BOUNDARY
 
     settings = resolve_config("smoke").training.model_copy(
         update={"total_decisions": 6 * 512, "checkpoint_every": 1, "keep_checkpoints": 10})
