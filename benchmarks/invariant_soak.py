@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from codesign_core.evaluation.soak import run_invariant_soak
+from tests.soak import run_invariant_soak
 
 
 def main() -> None:

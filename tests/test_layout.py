@@ -116,7 +116,7 @@ def test_the_repo_cites_no_work_sittings():
 
 
 def test_no_test_module_imports_another_test_module():
-    """What tests share lives in tests/helpers.py (or conftest.py, processes.py, browser.py): importing a test
+    """What tests share lives in tests/helpers.py (or conftest.py, processes.py, browser.py, soak.py): importing a test
     module would collect its tests twice and tie unrelated tests together."""
     offenders = [f"{name} imports {imported}" for name, path in _modules("tests").items()
                  for imported in sorted(_imports(path)) if imported.startswith("tests.test_")]

@@ -1,11 +1,11 @@
 """Invariant soak (slow, `make test-slow`): 10,000+ random and heuristic episodes across scales, checking
-every invariant of docs/design.md §5 after every step (codesign_core/evaluation/soak.py)."""
+every invariant of docs/design.md §5 after every step (tests/soak.py)."""
 
 from __future__ import annotations
 
 import pytest
 
-from codesign_core.evaluation.soak import run_invariant_soak
+from tests.soak import run_invariant_soak
 
 
 @pytest.mark.slow

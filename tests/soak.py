@@ -1,5 +1,5 @@
 """Invariant soak: many random and heuristic episodes across scales and talents, every docs/design.md §5
-invariant checked after every step. Used by the slow test (tests/test_soak.py) and by
+invariant checked after every step. A test helper: used by the slow test (tests/test_soak.py) and by
 benchmarks/invariant_soak.py, which reports what was checked."""
 
 from __future__ import annotations
