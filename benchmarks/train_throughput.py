@@ -81,7 +81,7 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=10)
     parser.add_argument("--updates", type=int, default=2)
     parser.add_argument("--rollout", choices=["inprocess", "ray"], default="inprocess",
-                        help="where the episodes live: this process, or Ray actors (tasks.ray_rollouts)")
+                        help="where the episodes live: this process, or Ray actors (orchestration.ray_rollouts)")
     parser.add_argument("--rollout-workers", type=int, default=2)
     parser.add_argument("--device", choices=DEVICES, default="cpu", help="where the network runs")
     args = parser.parse_args()
@@ -92,7 +92,7 @@ def main() -> None:
     torch.set_num_threads(1)
     spec = EnvSpec(InstanceSpec(50, 5))
     if args.rollout == "ray":
-        from tasks.ray_rollouts import RayTalentVecEnv
+        from orchestration.ray_rollouts import RayTalentVecEnv
 
         env = RayTalentVecEnv(spec, args.n_envs, args.rollout_workers, boundary=BOUNDARY, seed=0)
     else:

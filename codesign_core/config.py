@@ -197,7 +197,7 @@ class EvaluationConfig(_Strict):
     allow_late_arrivals: bool = False
     executor: Literal["auto", "threads", "processes", "ray"] = Field("auto", description=(
         "where the chunks run; auto: in process (threads) for a small evaluation, Ray for a large one or when a "
-        "Ray address is given (flows/executors.py: evaluation_executor)"))
+        "Ray address is given (orchestration/executors.py: evaluation_executor)"))
     device: Literal["auto", "cpu", "cuda"] = Field("auto", description=(
         "where a trained policy's network infers: auto = CUDA when present, else the CPU"))
     generalization_scales: list[str] = Field(default_factory=list, description=(

@@ -12,6 +12,7 @@ WORKDIR /opt/codesign
 RUN pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
 COPY pyproject.toml README.md ./
 COPY codesign_core ./codesign_core
+COPY orchestration ./orchestration
 COPY tasks ./tasks
 COPY flows ./flows
 COPY deployments ./deployments

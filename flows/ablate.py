@@ -29,7 +29,7 @@ from codesign_core.learning.ablation import (
 from codesign_core.reporting.run_results import ReportInputError, load_run, self_improvement_records
 from codesign_core.talents.boundary import TalentBoundary
 from flows.evaluate import evaluate_policies
-from flows.executors import on_evaluation_executor
+from orchestration.executors import on_evaluation_executor
 from tasks.pareto import fit_talent_boundary
 from tasks.report import report
 from tasks.reproduce import learned_talents

@@ -26,7 +26,7 @@ from flows import cli_watch
 from flows import command_inputs as inputs
 from flows import command_runner as runner
 from flows.cli_options import UsageError  # re-exported: `from flows.cli import UsageError`
-from flows.interrupts import received_signal
+from orchestration.interrupts import received_signal
 
 app = typer.Typer(
     name="codesign", help="Co-design of UAV morphology and learned task allocation (talent-infused policy gradient).",

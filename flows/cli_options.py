@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from flows.executors import AUTO_RAY_MIN_WORK_S
+from orchestration.executors import AUTO_RAY_MIN_WORK_S
 
 
 class Preset(str, Enum):
@@ -33,7 +33,8 @@ class Executor(str, Enum):
 
 
 class EvaluationExecutor(str, Enum):
-    """Where an evaluation's chunks run: ``auto`` picks threads or ray (``flows.executors.evaluation_executor``)."""
+    """Where an evaluation's chunks run: ``auto`` picks threads or ray
+    (``orchestration.executors.evaluation_executor``)."""
 
     auto = "auto"
     threads = "threads"

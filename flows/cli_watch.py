@@ -14,7 +14,7 @@ from flows import cli_options as opt
 from flows import command_inputs as inputs
 from flows import command_runner as runner
 from flows.cli_options import UsageError
-from flows.prefect_api import UI_HOST, UI_PORT
+from orchestration.prefect_api import UI_HOST, UI_PORT
 
 
 def register(app: typer.Typer) -> None:

@@ -244,11 +244,11 @@ def compared_groups(groups: list[str]) -> dict[str, list]:
 
 def check_serve_inputs(runs_root: Path, paper_cron: str) -> None:
     """Refuse a bad ``serve --paper-cron``, an unusable ``--runs-root``, and a missing Prefect server (neither
-    ``PREFECT_API_URL`` nor a running ``codesign ui``: :func:`flows.prefect_api.lasting_server`)."""
+    ``PREFECT_API_URL`` nor a running ``codesign ui``: :func:`orchestration.prefect_api.lasting_server`)."""
     from prefect.client.schemas.schedules import CronSchedule
     from pydantic import ValidationError
 
-    from flows.prefect_api import lasting_server
+    from orchestration.prefect_api import lasting_server
 
     try:
         CronSchedule(cron=paper_cron)

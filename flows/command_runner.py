@@ -21,7 +21,7 @@ from codesign_core.config import RunConfig
 from codesign_core.io import CorruptFileError
 from codesign_core.output_folder import folder_lock, prepared_folder, remove_if_without_results
 from flows.cli_options import EvaluationExecutor, Executor, UsageError
-from flows.interrupts import (
+from orchestration.interrupts import (
     exit_after_interrupt,
     install_signal_handlers,
     note_foreign_sigterm,
@@ -100,7 +100,7 @@ def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any
     ``arguments`` are the command's inputs that identify its results beside ``cfg`` (a rerun with others
     is refused unless ``force``); ``inside`` is the one codesign folder ``out`` may lie in (a run folder);
     ``executor`` is where the flow's tasks run (default: ``cfg.execution.executor``), so that its workers
-    share one Prefect API (:func:`flows.prefect_api.command_server`: ``PREFECT_API_URL``, a running
+    share one Prefect API (:func:`orchestration.prefect_api.command_server`: ``PREFECT_API_URL``, a running
     ``codesign ui``, or a temporary server); ``check`` is a read-only check of an existing ``out``, run before
     the claim and again under its lock.
 
@@ -108,12 +108,12 @@ def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any
     failure before any result leaves no folder behind that this command created; an interrupt (and any
     failure after results exist) keeps everything, so rerunning the command resumes. At the end it prints
     where the results are and the link to the flow run that works after the command
-    (:func:`flows.prefect_api.run_link_line`).
+    (:func:`orchestration.prefect_api.run_link_line`).
     """
     from codesign_core.run_folder import TASK_RESULTS
-    from flows.executors import task_results_in
-    from flows.prefect_api import command_server, run_link_line, started_flow_runs
-    from flows.services import check_services
+    from orchestration.executors import task_results_in
+    from orchestration.prefect_api import command_server, run_link_line, started_flow_runs
+    from orchestration.services import check_services
 
     check_services(cfg, ray_address)
     if check is not None and out.is_dir():
@@ -142,9 +142,9 @@ def run_in_folder(cfg: RunConfig, out: Path, command: str, run: Callable[[], Any
 # the flows of the commands, each a callable for run_in_folder ------------------------------------------
 def pareto_flow(cfg: RunConfig, case: str, out: Path) -> Callable[[], Any]:
     """The talent Pareto front and boundary model of ``case`` into ``out`` (NSGA-II on ``cfg.execution``)."""
-    from flows.executors import with_executor
     from flows.pareto import talent_pareto
-    from flows.prefect_api import recorded
+    from orchestration.executors import with_executor
+    from orchestration.prefect_api import recorded
 
     flow = recorded(with_executor(talent_pareto, cfg.execution))
     return lambda: flow(cfg, case, str(out))
@@ -152,8 +152,8 @@ def pareto_flow(cfg: RunConfig, case: str, out: Path) -> Callable[[], Any]:
 
 def reproduction_flow(cfg: RunConfig, out: Path) -> Callable[[], Any]:
     """The paper's reproduction into the run folder ``out``."""
-    from flows.prefect_api import recorded
     from flows.reproduce import reproduce
+    from orchestration.prefect_api import recorded
 
     flow = recorded(reproduce)
 
@@ -194,8 +194,8 @@ def reproduction_executor(cfg: RunConfig) -> str:
 
 def evaluation_executor(cfg: RunConfig, policies: list[str]) -> str:
     """Where the chunks of the evaluation of ``policies`` run: ``cfg.evaluation.executor``, ``auto`` resolved to
-    threads or ray (:func:`flows.executors.evaluation_executor`)."""
-    from flows.executors import evaluation_executor as resolve
+    threads or ray (:func:`orchestration.executors.evaluation_executor`)."""
+    from orchestration.executors import evaluation_executor as resolve
 
     return resolve(cfg.evaluation, cfg.execution, policies)
 
@@ -205,8 +205,8 @@ def evaluation_flow(cfg: RunConfig, policies: list[str], team: list[float], out:
     """The evaluation of ``policies`` flying ``team`` into ``out``, its chunks on ``executor`` (threads,
     processes or ray)."""
     from flows.evaluate import evaluate_policies
-    from flows.executors import with_executor
-    from flows.prefect_api import recorded
+    from orchestration.executors import with_executor
+    from orchestration.prefect_api import recorded
 
     flow = recorded(with_executor(evaluate_policies, cfg.execution, executor))
     return lambda: flow(cfg, policies, team, str(out))
@@ -216,8 +216,8 @@ def training_flow(cfg: RunConfig, out: Path, boundary: Path | None, pinned: list
                   rollouts: dict[str, Any] | None) -> Callable[[], Any]:
     """One training into ``out``: co-design against ``boundary`` (None: the preset's), or with the
     ``pinned`` talents; episodes in-process, or in the Ray actors of ``rollouts``."""
-    from flows.prefect_api import recorded
     from flows.train import train_flow
+    from orchestration.prefect_api import recorded
 
     flow = recorded(train_flow)
     return lambda: flow(cfg, str(out), str(boundary) if boundary else None, pinned, rollouts)
@@ -226,9 +226,9 @@ def training_flow(cfg: RunConfig, out: Path, boundary: Path | None, pinned: list
 def nested_flow(cfg: RunConfig, run_dir: Path, candidates: int) -> Callable[[], Any]:
     """The nested co-design of ``candidates`` Pareto designs beside the run in ``run_dir``."""
     from codesign_core.run_folder import TASK_RESULTS
-    from flows.executors import task_results_in, with_executor
     from flows.nested import nested_codesign
-    from flows.prefect_api import recorded
+    from orchestration.executors import task_results_in, with_executor
+    from orchestration.prefect_api import recorded
 
     flow = recorded(with_executor(nested_codesign, cfg.execution, cfg.training.executor))
 
@@ -243,8 +243,8 @@ def ablation_flow(plan: AblationInputs, run_dir: Path) -> Callable[[], Any]:
     """The ablations of ``plan`` beside the run in ``run_dir``."""
     from codesign_core.run_folder import TASK_RESULTS
     from flows.ablate import ablate
-    from flows.executors import task_results_in, with_executor
-    from flows.prefect_api import recorded
+    from orchestration.executors import task_results_in, with_executor
+    from orchestration.prefect_api import recorded
 
     cfg = plan.cfg
     flow = recorded(with_executor(ablate, cfg.execution, cfg.training.executor))
@@ -260,12 +260,12 @@ def run_prefect_server(host: str, port: int) -> int:
     """Run a Prefect server (UI + API) on ``host:port`` until it stops; returns its exit code.
 
     Warns when ``host`` exposes it to the network, refuses a port already in use, and announces the server
-    (:func:`flows.prefect_api.announced_ui`), so that the commands of this PREFECT_HOME report to it.
+    (:func:`orchestration.prefect_api.announced_ui`), so that the commands of this PREFECT_HOME report to it.
     """
     import subprocess
 
-    from flows.prefect_api import announced_ui, stop_with_parent
-    from flows.services import check_port_free, is_loopback
+    from orchestration.prefect_api import announced_ui, stop_with_parent
+    from orchestration.services import check_port_free, is_loopback
 
     if not is_loopback(host):
         typer.echo(f"warning: binding {host} makes the Prefect UI and API reachable from the network, "
@@ -302,7 +302,7 @@ def serve_deployments(runs_root: Path, paper_cron: str) -> None:
     from prefect import serve
 
     from flows.deployments import reproduction_deployments
-    from flows.prefect_api import lasting_server, reporting_to_lasting
+    from orchestration.prefect_api import lasting_server, reporting_to_lasting
 
     if (server := lasting_server()) is None:
         raise UsageError("no Prefect server: start one with `codesign ui` (or export PREFECT_API_URL)")

@@ -14,7 +14,7 @@ from codesign_core.learning.nested import nested_comparison, spread_designs
 from codesign_core.run_folder import saved_config, seed_folder
 from codesign_core.vocabulary import TALENT_COLUMNS
 from flows.evaluate import evaluate_policies
-from flows.executors import on_evaluation_executor
+from orchestration.executors import on_evaluation_executor
 from tasks.report import report
 from tasks.reproduce import learned_talents
 from tasks.train import train_policy

@@ -32,8 +32,8 @@ from codesign_core.run_folder import STAGES_FILE, TASK_RESULTS, seed_folder
 from codesign_core.talents.baselines import SEQUENTIAL, same_team
 from codesign_core.talents.boundary import TalentBoundary
 from flows.evaluate import EvaluationJob, evaluate_jobs
-from flows.executors import evaluation_jobs_executor, task_results_in, with_executor
 from flows.pareto import talent_pareto
+from orchestration.executors import evaluation_jobs_executor, task_results_in, with_executor
 from tasks.evaluate import sequential_design_task, talent_landscape_task
 from tasks.report import render_case_episode, report
 from tasks.reproduce import finalize, learned_talents, pick_baselines, write_run_tables

@@ -14,7 +14,7 @@ from codesign_core.evaluation.ortools_planner import PlannerConfig
 from codesign_core.io import write_table
 from codesign_core.reporting.figures import plot_completion_boxes
 from codesign_core.vocabulary import Scale
-from tasks.results import CACHED, cached_without
+from orchestration.task_results import CACHED, cached_without
 from tasks.unchanged_outputs import outputs_are_current, outputs_key, record_outputs
 
 

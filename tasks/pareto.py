@@ -1,6 +1,6 @@
 """Prefect tasks of the talent-Pareto stage (paper stage b).
 
-Cached on their inputs and their source code with persisted results (:data:`tasks.results.CACHED`:
+Cached on their inputs and their source code with persisted results (:data:`orchestration.task_results.CACHED`:
 JSON/Parquet, never pickle), so a rerun of the same stage recomputes nothing that finished. Arguments
 are plain dicts and numbers so that they hash stably and travel to Ray workers without Prefect-specific
 types.
@@ -19,7 +19,7 @@ from codesign_core.reporting.figures import plot_talent_front
 from codesign_core.talents.boundary import TalentBoundary, fit_boundary
 from codesign_core.talents.pareto import merge_fronts, run_nsga2
 from codesign_core.talents.uav_model import MorphologyBounds, UAVConstants
-from tasks.results import CACHED
+from orchestration.task_results import CACHED
 from tasks.unchanged_outputs import outputs_are_current, outputs_key, record_outputs
 
 

@@ -14,7 +14,7 @@ from codesign_core.learning.trained_policy import TrainedPolicy
 from codesign_core.talents.baselines import select_baselines
 from codesign_core.talents.finalization import finalize_morphology
 from codesign_core.talents.uav_model import MorphologyBounds, UAVConstants
-from tasks.results import CACHED
+from orchestration.task_results import CACHED
 
 
 @task(name="learned-talents", cache_policy=NO_CACHE)

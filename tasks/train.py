@@ -43,7 +43,7 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
 
         factory = in_process_env
         if ray_rollouts:
-            from tasks.ray_rollouts import ray_env_factory
+            from orchestration.ray_rollouts import ray_env_factory
 
             factory = ray_env_factory(ray_rollouts["workers"], ray_rollouts.get("ray_address"))
         def report_round(record: dict) -> None:

@@ -1045,7 +1045,7 @@ def test_cli_refuses_unusable_places_and_silent_services(case, tmp_path, capsys,
     if "PREFECT_API_URL" in case:
         monkeypatch.setenv("PREFECT_API_URL", f"http://127.0.0.1:{_closed_port()}/api")
     if "another machine" in case:  # a cluster there would answer: only the Prefect API is missing
-        monkeypatch.setattr("flows.services.check_ray_address", lambda address: None)
+        monkeypatch.setattr("orchestration.services.check_ray_address", lambda address: None)
     before = snapshot(tmp_path)
     start = time.monotonic()
     with listener, _time_limit(60):

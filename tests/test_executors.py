@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from tasks.ray_cluster import WORKER_ENV, ray_init_arguments
+from orchestration.ray_cluster import WORKER_ENV, ray_init_arguments
 
 
 def test_local_cluster_is_sized_and_quiet(monkeypatch):
@@ -39,7 +39,7 @@ def test_every_preset_evaluates_on_auto_by_default():
 
 
 def test_auto_keeps_a_small_evaluation_in_process(monkeypatch):
-    from flows.executors import AUTO_RAY_MIN_WORK_S, estimated_evaluation_work_s, evaluation_executor
+    from orchestration.executors import AUTO_RAY_MIN_WORK_S, estimated_evaluation_work_s, evaluation_executor
 
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     issue = _evaluation(scales=["50x5"], episodes=20)  # the issue's `evaluate --policy nearest` (well under 1 s)
@@ -60,7 +60,7 @@ def test_auto_keeps_a_small_evaluation_in_process(monkeypatch):
 def test_evaluations_run_together_are_judged_on_their_summed_work(monkeypatch):
     from codesign_core.config import resolve_config
     from flows.evaluate import EvaluationJob
-    from flows.executors import AUTO_RAY_MIN_WORK_S, estimated_evaluation_work_s, evaluation_jobs_executor
+    from orchestration.executors import AUTO_RAY_MIN_WORK_S, estimated_evaluation_work_s, evaluation_jobs_executor
 
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     cfg = resolve_config("quick", overrides={"evaluation": {"scales": ["50x5"], "episodes": 40}})
@@ -73,7 +73,7 @@ def test_evaluations_run_together_are_judged_on_their_summed_work(monkeypatch):
 
 
 def test_auto_sends_a_large_evaluation_or_one_with_a_cluster_to_ray(monkeypatch):
-    from flows.executors import evaluation_executor
+    from orchestration.executors import evaluation_executor
 
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     assert evaluation_executor(*_evaluation(), ["nearest", "ortools"]) == "ray"  # OR-Tools: minutes at quick
@@ -87,7 +87,7 @@ def test_auto_sends_a_large_evaluation_or_one_with_a_cluster_to_ray(monkeypatch)
 
 
 def test_an_explicit_executor_is_kept(monkeypatch):
-    from flows.executors import evaluation_executor
+    from orchestration.executors import evaluation_executor
 
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     for executor in ("threads", "processes", "ray"):
@@ -121,7 +121,7 @@ def test_the_evaluation_flow_gets_the_task_runner_of_its_executor(monkeypatch):
 
     from codesign_core.config import resolve_config
     from flows.evaluate import evaluate_policies
-    from flows.executors import on_evaluation_executor
+    from orchestration.executors import on_evaluation_executor
 
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     small = resolve_config("quick", overrides={"evaluation": {"scales": ["50x5"], "episodes": 20}})

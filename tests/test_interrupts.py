@@ -122,7 +122,7 @@ def test_sigterm_to_the_command_alone_stops_its_pool_at_once(tmp_path, monkeypat
     """SIGTERM sent to the command's process only (as a scheduler or ``kill`` sends it; Ctrl-C reaches the
     whole group) while a pool runs a long OR-Tools chunk: Prefect's pools wait for the chunk to end (minutes);
     the command must stop its worker processes, or the searches of its worker threads, and leave with 143 at
-    once (flows/interruptible_runners.py)."""
+    once (orchestration/interruptible_runners.py)."""
     config = tmp_path / "long-search.yaml"
     config.write_text("evaluation:\n  ortools_solution_limit: 100000\n  ortools_time_limit_s: 600\n")
     monkeypatch.setenv("PYTHONUNBUFFERED", "1")  # its log tells when the flow run begins
@@ -235,7 +235,7 @@ def test_the_temporary_server_of_a_command_is_out_of_its_process_group():
     """A terminal's Ctrl-C signals the whole group: the server must outlive the command's last records."""
     import httpx
 
-    from flows.prefect_api import _server_of_its_own
+    from orchestration.prefect_api import _server_of_its_own
 
     server = _server_of_its_own()
     server.start()

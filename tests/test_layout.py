@@ -47,11 +47,19 @@ def _offenders(modules: dict[str, Path], forbidden: tuple[str, ...]) -> list[str
 
 
 def test_the_science_imports_neither_prefect_nor_ray_nor_the_orchestration():
-    assert not _offenders(CORE, ("prefect", "prefect_ray", "ray", "flows", "tasks"))
+    assert not _offenders(CORE, ("prefect", "prefect_ray", "ray", "orchestration", "tasks", "flows", "codesign_cli"))
+
+
+def test_the_plumbing_imports_no_task_flow_or_command():
+    assert not _offenders(_modules("orchestration"), ("tasks", "flows", "codesign_cli"))
 
 
 def test_tasks_never_import_flows():
-    assert not _offenders(_modules("tasks"), ("flows",))
+    assert not _offenders(_modules("tasks"), ("flows", "codesign_cli"))
+
+
+def test_flows_never_import_the_command_line():
+    assert not _offenders(_modules("flows"), ("codesign_cli",))
 
 
 @pytest.mark.parametrize(("lower", "upper"), [
@@ -79,7 +87,8 @@ def test_imports_point_down(lower, upper):
 def test_no_import_cycle_between_modules():
     """The project's imports form a DAG: those at module level, inside functions and for type checking alike
     (an import inside a function must not hide a cycle)."""
-    modules = {**CORE, **_modules("tasks"), **_modules("flows")}
+    packages = ("orchestration", "tasks", "flows", "codesign_cli")
+    modules = {**CORE, **{name: path for package in packages for name, path in _modules(package).items()}}
     # a module's own packages are always being imported around it (Python's rule, not a cycle)
     graph = {name: {imported for imported in _imports(path) if imported in modules and
                     imported != name and imported not in _ancestors(name)} for name, path in modules.items()}

@@ -1,12 +1,12 @@
 """A process pool's forwarding of its workers' logs and events reports to the command's server
-(flows/interruptible_runners.py), not to a second temporary server of its own."""
+(orchestration/interruptible_runners.py), not to a second temporary server of its own."""
 
 from __future__ import annotations
 
 from prefect.settings import PREFECT_API_URL, temporary_settings
 from prefect.task_runners import ProcessPoolTaskRunner
 
-from flows.interruptible_runners import InterruptibleProcessPoolTaskRunner
+from orchestration.interruptible_runners import InterruptibleProcessPoolTaskRunner
 
 
 def test_the_forwarding_thread_sees_the_server_of_the_flow_run_that_entered_the_pool(monkeypatch):

@@ -1,5 +1,5 @@
 """Which Prefect server a command reports to, and the line it ends with: a link to its flow run that still works
-after the command (flows/prefect_api.py).
+after the command (orchestration/prefect_api.py).
 
 The commands run in process against the session's Prefect test server; what differs between the cases is only
 which server the command believes it has (configured, a running ``codesign ui``, or a temporary one).
@@ -13,8 +13,8 @@ import shlex
 
 import pytest
 
-from flows import prefect_api as servers
 from flows.cli import main
+from orchestration import prefect_api as servers
 
 EVALUATE = ["evaluate", "--preset", "smoke", "--policy", "nearest", "--talents", "fixed:10,23,4", "--scales", "20x2",
             "--episodes", "2", "--executor", "threads"]
@@ -114,7 +114,7 @@ def test_codesign_ui_announces_itself_while_its_server_runs(tmp_path, monkeypatc
 
     path = tmp_path / servers.UI_FILE_NAME
     monkeypatch.setattr(servers, "ui_file", lambda: path)
-    monkeypatch.setattr("flows.services.check_port_free", lambda host, port: None)
+    monkeypatch.setattr("orchestration.services.check_port_free", lambda host, port: None)
     seen = {}
 
     def server(command, env, **options):  # stands in for `prefect server start`

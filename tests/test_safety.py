@@ -88,7 +88,7 @@ def test_planted_pickle_records_are_never_decoded_from_any_store(prefect_api, tm
 def test_servers_bind_loopback_by_default():
     from prefect.settings import get_current_settings
 
-    from tasks.ray_cluster import ray_init_arguments
+    from orchestration.ray_cluster import ray_init_arguments
 
     assert get_current_settings().server.api.host == "127.0.0.1"  # Prefect's temporary server
     assert ray_init_arguments(2, None)[1]["include_dashboard"] is False

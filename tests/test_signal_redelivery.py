@@ -1,4 +1,4 @@
-"""An interrupt that arrives while a finalizer runs (an object's ``__del__``) is not lost (flows/interrupts.py).
+"""An interrupt that arrives while a finalizer runs (an object's ``__del__``) is not lost (orchestration/interrupts.py).
 
 Python runs a signal's handler at the next bytecode; when that is inside a finalizer, the handler's exception is
 reported ("Exception ignored in") and dropped, and the command ran on. A SIGTERM to ``codesign train`` during
@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from flows.interrupts import Terminated, install_signal_handlers, restore_signal_handlers
+from orchestration.interrupts import Terminated, install_signal_handlers, restore_signal_handlers
 
 
 class _SignalledInItsFinalizer:
@@ -65,7 +65,7 @@ def test_prefects_sigterm_bridge_swallowed_by_a_finalizer_is_sent_again():
 def test_any_other_exception_of_a_finalizer_goes_to_the_previous_hook():
     import sys
 
-    from flows.interrupts import swallowed_signal
+    from orchestration.interrupts import swallowed_signal
 
     seen = []
     before = sys.unraisablehook

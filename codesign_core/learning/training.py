@@ -16,7 +16,7 @@ checkpoints (:mod:`codesign_core.learning.checkpoint`), and restores a checkpoin
   the episodes in flight and the instance-seed stream, SB3's last observations, the torch / numpy /
   Python RNG states, SB3's counters), so the run resumed from the checkpoint of update k continues as the
   uninterrupted run would: the same history after k (but ``wall_s``) and bit-identical weights. This holds
-  for the in-process env and for Ray rollout actors (``tasks.ray_rollouts``), resumed with the same
+  for the in-process env and for Ray rollout actors (``orchestration.ray_rollouts``), resumed with the same
   ``n_envs`` and rollout mode (in process, or Ray with as many actors). A checkpoint without a rollout state
   that fits (written before it existed, by an ``env_factory`` without ``get_state``, or with another
   ``n_envs`` / rollout mode) still resumes, not exactly: the weights, optimizer and counters are restored
@@ -99,7 +99,7 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
     """The PPO model (policy, algorithm, VecEnv) for co-design or fixed talents.
 
     ``env_factory(spec, n_envs, boundary, pinned_talents, seed)`` builds the rollout VecEnv (default: in
-    process; the orchestration layer offers Ray actors, ``tasks.ray_rollouts``). The network lives on
+    process; the orchestration layer offers Ray actors, ``orchestration.ray_rollouts``). The network lives on
     ``settings.device`` (:func:`codesign_core.policy.device.resolve_device`); the environment stays in NumPy.
     """
     from stable_baselines3 import PPO

@@ -83,7 +83,7 @@ def check_workers_reach_the_prefect_api(address: str) -> None:
         return
     from prefect.settings import PREFECT_API_URL
 
-    from flows.prefect_api import lasting_server
+    from orchestration.prefect_api import lasting_server
 
     server = lasting_server()
     api = None if server is None else (server.exported_api or PREFECT_API_URL.value())

@@ -1,5 +1,5 @@
-"""How Ray starts, for the task runners (``flows/executors.py``) and the rollout actors
-(``tasks/ray_rollouts.py``) alike."""
+"""How Ray starts, for the task runners (``orchestration/executors.py``) and the rollout actors
+(``orchestration/ray_rollouts.py``) alike."""
 
 from __future__ import annotations
 

@@ -56,7 +56,7 @@ class RayTalentVecEnv(VecEnv):
         if workers < 1 or num_envs % workers:
             raise ValueError("num_envs must be a positive multiple of workers")
         if not ray.is_initialized():
-            from tasks.ray_cluster import ray_init_arguments
+            from orchestration.ray_cluster import ray_init_arguments
 
             address, kwargs = ray_init_arguments(workers, ray_address)
             ray.init(**({"address": address} if address else {}), **kwargs)

@@ -27,7 +27,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from flows.interrupts import exit_after_interrupt
+from orchestration.interrupts import exit_after_interrupt
 
 #: the address ``codesign ui`` binds by default
 UI_HOST = "127.0.0.1"

@@ -3,7 +3,7 @@
 An evaluation may also say ``auto`` (the default of ``evaluation.executor``): :func:`evaluation_executor` then
 picks in-process threads for a small evaluation and Ray for a large one, or whenever a Ray cluster's address
 is given. Workers in other processes (a process pool, Ray) must all talk to *one* Prefect API: see
-:func:`flows.prefect_api.command_server`.
+:func:`orchestration.prefect_api.command_server`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from tasks.ray_cluster import WORKER_ENV, ray_init_arguments  # noqa: F401  (WORKER_ENV: the workers' environment)
+from orchestration.ray_cluster import WORKER_ENV, ray_init_arguments  # noqa: F401  (WORKER_ENV: the workers' environment)
 
 #: ``auto`` runs an evaluation on Ray from this much estimated work, in seconds of one core. Starting a local
 #: Ray cluster and its workers costs about 10-15 s on 2 cores, and spreading the chunks over W workers saves at
@@ -32,11 +32,11 @@ def make_task_runner(executor: str, workers: int | None = None, ray_address: str
     """A Prefect task runner for ``executor`` in {'threads', 'processes', 'ray'}."""
     workers = workers or os.cpu_count() or 1
     if executor == "threads":
-        from flows.interruptible_runners import InterruptibleThreadPoolTaskRunner
+        from orchestration.interruptible_runners import InterruptibleThreadPoolTaskRunner
 
         return InterruptibleThreadPoolTaskRunner(max_workers=workers)
     if executor == "processes":
-        from flows.interruptible_runners import InterruptibleProcessPoolTaskRunner
+        from orchestration.interruptible_runners import InterruptibleProcessPoolTaskRunner
 
         return InterruptibleProcessPoolTaskRunner(max_workers=workers)
     if executor == "ray":
@@ -117,7 +117,7 @@ def task_results_in(folder: Path) -> Iterator[None]:
     ``folder`` that are not codesign's JSON/Parquet records are set aside first (never decoded)."""
     from prefect.settings import PREFECT_LOCAL_STORAGE_PATH, temporary_settings
 
-    from tasks.results import set_aside_foreign_records
+    from orchestration.task_results import set_aside_foreign_records
 
     refused = set_aside_foreign_records(folder)
     if refused:

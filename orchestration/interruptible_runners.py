@@ -36,7 +36,7 @@ from prefect.exceptions import TerminationSignal
 from prefect.task_runners import ProcessPoolTaskRunner, ThreadPoolTaskRunner
 
 from codesign_core.interruption import searches_stopped
-from flows.interrupts import received_signal
+from orchestration.interrupts import received_signal
 
 
 class _StopsOnInterrupt:
@@ -92,5 +92,5 @@ class InterruptibleProcessPoolTaskRunner(_StopsOnInterrupt, ProcessPoolTaskRunne
 
 def is_interrupt(exc: BaseException | None) -> bool:
     """Whether ``exc`` (the exception being handled, or None) is an interrupt's, or the command has received
-    one (:func:`flows.interrupts.received_signal`)."""
+    one (:func:`orchestration.interrupts.received_signal`)."""
     return isinstance(exc, (KeyboardInterrupt, TerminationSignal)) or received_signal() is not None
