@@ -30,7 +30,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from flows.command_runner import PREFECT_DEFAULTS  # what the CLI sets before any flow runs
+from codesign_cli.runner import PREFECT_DEFAULTS  # what the CLI sets before any flow runs
 
 #: a trivial flow, run as a script in a fresh process
 BARE_FLOW = """

@@ -82,7 +82,7 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=2)
     parser.add_argument("--rollout", choices=["inprocess", "ray"], default="inprocess",
                         help="where the episodes live: this process, or Ray actors (orchestration.ray_rollouts)")
-    parser.add_argument("--rollout-workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=2, help="Ray rollout actors (with --rollout ray)")
     parser.add_argument("--device", choices=DEVICES, default="cpu", help="where the network runs")
     args = parser.parse_args()
     try:
@@ -94,7 +94,7 @@ def main() -> None:
     if args.rollout == "ray":
         from orchestration.ray_rollouts import RayTalentVecEnv
 
-        env = RayTalentVecEnv(spec, args.n_envs, args.rollout_workers, boundary=BOUNDARY, seed=0)
+        env = RayTalentVecEnv(spec, args.n_envs, args.workers, boundary=BOUNDARY, seed=0)
     else:
         env = TalentVecEnv(spec, args.n_envs, boundary=BOUNDARY, seed=0)
     model = PPO(TalentInfusedPolicy, env, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.epochs,

@@ -282,7 +282,7 @@ class TrainingConfig(_Strict):
     gamma: float = Field(1.0, gt=0.0, le=1.0)
     gae_lambda: float = Field(1.0, gt=0.0, le=1.0, description=(
         "GAE lambda; 1.0 = Monte-Carlo returns minus the critic's baseline (the reward comes at the episode's "
-        "end, gamma 1); `codesign ablate` compares 0.95"))
+        "end, gamma 1); `codesign lab ablate` compares 0.95"))
     clip_range: float = Field(0.2, gt=0.0, le=1.0)
     target_kl: float | None = Field(None, gt=0.0, le=10.0, description=(
         "SB3's early stop: an update's epochs stop once the approximate KL to the rollout's policy exceeds "
@@ -430,7 +430,7 @@ class RunConfig(_Strict):
     split: Literal["dev", "test"] = Field("test", description=(
         "which held-out instances the run's evaluation plays and which training seeds it uses: test (a run's "
         "report: its headline) or dev (every selection: ablations, comparisons, tuning; `codesign evaluate` by "
-        "default, and `codesign ablate` and `nested` always). Test runs train with seeds of their own, 1000 and "
+        "default, and `codesign lab ablate` and `nested` always). Test runs train with seeds of their own, 1000 and "
         "up, which no selection uses"))
     cases: tuple[Literal["mrta", "srta"], ...] = Field(CASES, description=(
         "the cases the run reproduces: mrta (the team), srta (the single robot), or both (the default); "

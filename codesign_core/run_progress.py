@@ -136,7 +136,7 @@ class RunProgress:
     writer: str | None = None
     parallel: int = 1
     command: str = "run"
-    #: the folders of ``codesign ablate`` and ``nested`` inside a run (each has a progress of its own)
+    #: the folders of ``codesign lab ablate`` and ``nested`` inside a run (each has a progress of its own)
     inside: tuple[Path, ...] = ()
 
     @property
@@ -275,7 +275,7 @@ def run_progress(folder: Path) -> RunProgress:
 
 
 def ablation_progress(folder: Path) -> RunProgress:
-    """Every training the ``codesign ablate`` folder ``folder`` (``RUN/ablations`` or ``RUN/ablations-srta``)
+    """Every training the ``codesign lab ablate`` folder ``folder`` (``RUN/ablations`` or ``RUN/ablations-srta``)
     plans, per variant and training seed, the default variant's reused ones in the run's own folder; its marker
     names the variants and seeds. "Evaluated": its evaluation of the last seed is written; "reported": its
     comparison (``ablations.parquet``)."""
@@ -291,11 +291,11 @@ def ablation_progress(folder: Path) -> RunProgress:
     folder = Path(folder)
     cfg, run_cfg = saved_config(folder), saved_config(folder.parent)
     if cfg is None or run_cfg is None:
-        raise RunFolderError(f"{folder} and its run folder must both hold a config.yaml (from `codesign ablate`)")
+        raise RunFolderError(f"{folder} and its run folder must both hold a config.yaml (from `codesign lab ablate`)")
     arguments = (read_marker(folder) or {}).get("arguments", {})
     variants, seeds = arguments.get("variants"), arguments.get("seeds")
     if not (isinstance(variants, list) and isinstance(seeds, list) and all(isinstance(v, int) for v in seeds)):
-        raise RunFolderError(f"{folder / MARKER} names no variants and seeds of `codesign ablate`")
+        raise RunFolderError(f"{folder / MARKER} names no variants and seeds of `codesign lab ablate`")
     case = "srta" if folder.name == ablation_folder(folder.parent, "srta").name else "mrta"
     same_budget = trains_as_run(cfg.training, run_cfg, case)
     plan = training_plan(folder.parent, variants, seeds, run_cfg.training_seeds(), same_budget, case)
@@ -313,16 +313,16 @@ def ablation_progress(folder: Path) -> RunProgress:
 
 
 def nested_progress(folder: Path) -> RunProgress:
-    """The candidate trainings of the ``codesign nested`` folder ``folder`` (``RUN/nested``): its marker's
+    """The candidate trainings of the ``codesign lab nested`` folder ``folder`` (``RUN/nested``): its marker's
     ``candidates``, fixed-talent trainings with its config's settings and seed. "Evaluated": its evaluation is
     written; "reported": its comparison (``nested.parquet``)."""
     folder = Path(folder)
     cfg = saved_config(folder)
     if cfg is None:
-        raise RunFolderError(f"{folder} holds no config.yaml: not a `codesign nested` folder")
+        raise RunFolderError(f"{folder} holds no config.yaml: not a `codesign lab nested` folder")
     candidates = (read_marker(folder) or {}).get("arguments", {}).get("candidates")
     if not isinstance(candidates, int) or candidates < 1:
-        raise RunFolderError(f"{folder / MARKER} names no candidates of `codesign nested`")
+        raise RunFolderError(f"{folder / MARKER} names no candidates of `codesign lab nested`")
     writer, writer_since = _writer(folder)
     trainings = [training_progress(folder / f"candidate-{i}", cfg.training, "mrta", cfg.seed, writer_since)
                  for i in range(candidates)]
@@ -428,9 +428,13 @@ def _stage_lines(progress: RunProgress) -> list[str]:
         return [f"  stages: {path.name} is unreadable"]
 
 
+#: how a folder's command is typed: ``codesign run``, ``codesign lab ablate``, ``codesign lab nested``
+COMMAND_LINE = {"run": "run", "ablate": "lab ablate", "nested": "lab nested"}
+
+
 def progress_lines(progress: RunProgress) -> list[str]:
     """``codesign progress``'s text: a line per training, then the run's totals."""
-    what = {"run": "", "ablate": "codesign ablate, ", "nested": "codesign nested, "}[progress.command]
+    what = "" if progress.command == "run" else f"codesign {COMMAND_LINE[progress.command]}, "
     lines = [(f"{progress.folder} ({what}{progress.preset} preset): {progress.finished} of {progress.planned} "
               "trainings finished")]
     lines += [f"  {t.case} seed {t.training_seed} {t.policy}: {training_state(t)}" for t in progress.trainings]
@@ -451,7 +455,8 @@ def progress_lines(progress: RunProgress) -> list[str]:
     if progress.writer is not None:
         lines.append(f"  running: {progress.writer}")
     elif not progress.reported:
-        lines.append(f"  not running: no command writes this folder now; give its `codesign {progress.command}` "
-                     "command again to resume it (finished work is kept)")
+        again = f"codesign {COMMAND_LINE[progress.command]}"
+        lines.append(f"  not running: no command writes this folder now; give its `{again}` command again to resume "
+                     "it (finished work is kept)")
     lines += [f"  {path.name}: its own trainings, `codesign progress {path}`" for path in progress.inside]
     return lines

@@ -15,6 +15,7 @@ COPY codesign_core ./codesign_core
 COPY orchestration ./orchestration
 COPY tasks ./tasks
 COPY flows ./flows
+COPY codesign_cli ./codesign_cli
 COPY deployments ./deployments
 RUN pip install .
 

@@ -230,12 +230,12 @@ def test_report_gains_an_ablation_section_and_refuses_a_bad_table(tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(1500)  # its smoke trainings and six ablations: 730 s beside other jobs (2026-12-17)
 def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
+    from codesign_cli.app import main
     from codesign_core.io import read_table
-    from flows.cli import main
 
     run = tmp_path / "run"
     assert main(["run", "--preset", "smoke", "--out", str(run)]) == 0
-    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95"]) == 0
+    assert main(["lab", "ablate", str(run), "--variants", "gae-0.95"]) == 0
     table = read_table(run / "ablations" / "ablations.parquet", "ablations")
     # the run's own baselines join on the seed the run trained them for (seed 0), flying their talents
     baselines = {p for p in set(table["policy"]) if p.startswith("baseline-")}
@@ -258,16 +258,16 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     assert all(v["minus_nearest"] is not None for v in summary["variants"])
     assert "## Ablations" in (run / "report.md").read_text()
     # a rerun with other variants is refused without --force; one that adds variants extends the ablation
-    assert main(["ablate", "--run", str(run), "--variants", "paper-network"]) == 2
+    assert main(["lab", "ablate", str(run), "--variants", "paper-network"]) == 2
     trained = (run / "ablations" / "gae-0.95" / "seed-0" / "gae-0.95" / "training_history.parquet").stat().st_mtime_ns
-    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95,paper-network"]) == 0
+    assert main(["lab", "ablate", str(run), "--variants", "gae-0.95,paper-network"]) == 0
     table = read_table(run / "ablations" / "ablations.parquet", "ablations")
     assert set(table["policy"]) - baselines == {DEFAULT, "gae-0.95", "paper-network", "nearest"}
     assert (run / "ablations" / "gae-0.95" / "seed-0" / "gae-0.95" / "training_history.parquet").stat().st_mtime_ns \
         == trained  # reused, not retrained
-    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95"]) == 2  # dropping one is not extending
+    assert main(["lab", "ablate", str(run), "--variants", "gae-0.95"]) == 2  # dropping one is not extending
     # a variant acting after PPO continues the default's PPO training of its seed: the same history, then rounds
-    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95,paper-network,self-improvement"]) == 0
+    assert main(["lab", "ablate", str(run), "--variants", "gae-0.95,paper-network,self-improvement"]) == 0
     for seed, default in ((0, run / "mrta" / "seed-0" / "codesign"),
                           (1, run / "ablations" / "default" / "seed-1" / "codesign")):
         folder = run / "ablations" / "self-improvement" / f"seed-{seed}" / "self-improvement"
@@ -278,7 +278,7 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     assert set(table["policy"]) - baselines == {DEFAULT, "gae-0.95", "paper-network", "self-improvement", "nearest"}
     # the single robot's co-design: its own folder, its boundary, one UAV, the MRTA ablation left alone
     before = (run / "ablations" / "ablations.parquet").stat().st_mtime_ns
-    assert main(["ablate", "--run", str(run), "--case", "srta", "--variants", "gae-0.95", "--seeds", "2"]) == 0
+    assert main(["lab", "ablate", str(run), "--case", "srta", "--variants", "gae-0.95", "--seeds", "2"]) == 0
     single = read_table(run / "ablations-srta" / "ablations.parquet", "ablations")
     assert set(single["policy"]) == {DEFAULT, "gae-0.95", "nearest", "baseline-more-capacity"}
     assert set(single["n_uavs"]) == {1}
@@ -291,7 +291,7 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
     from codesign_core.talents.boundary import TalentBoundary
 
     variants = "gae-0.95,paper-network,self-improvement,front-envelope"
-    assert main(["ablate", "--run", str(run), "--variants", variants]) == 0
+    assert main(["lab", "ablate", str(run), "--variants", variants]) == 0
     refitted = TalentBoundary.load(run / "ablations" / "front-envelope" / "boundary.json")
     assert refitted.capacity_model == "front_envelope"
     assert refitted.capacity_coef == TalentBoundary.load(run / "mrta" / "boundary.json").capacity_coef
@@ -310,37 +310,37 @@ def _fake_run(folder, case: str = "mrta", **training):
 
 
 def test_ablate_refuses_a_run_without_codesign_or_a_variant_that_changes_nothing(tmp_path, capsys):
-    from flows.cli import main
+    from codesign_cli.app import main
 
     run = _fake_run(tmp_path / "run")
-    assert main(["ablate", "--run", str(run)]) == 2
+    assert main(["lab", "ablate", str(run)]) == 2
     assert "no co-design training in" in capsys.readouterr().err
-    assert main(["ablate", "--run", str(run), "--total-decisions", "0"]) == 2
+    assert main(["lab", "ablate", str(run), "--total-decisions", "0"]) == 2
     assert "training.total_decisions" in capsys.readouterr().err
     tuned = _fake_run(tmp_path / "tuned", gae_lambda=0.95)
-    assert main(["ablate", "--run", str(tuned), "--variants", "gae-0.95,paper-network"]) == 2
+    assert main(["lab", "ablate", str(tuned), "--variants", "gae-0.95,paper-network"]) == 2
     assert "gae-0.95 change nothing" in capsys.readouterr().err
     improved = _fake_run(tmp_path / "improved", self_improvement_rounds=8, self_improvement_instances=256,
                          self_improvement_rollouts=64)
-    assert main(["ablate", "--run", str(improved), "--variants", "self-improvement-k64"]) == 2
+    assert main(["lab", "ablate", str(improved), "--variants", "self-improvement-k64"]) == 2
     assert "self-improvement-k64 change nothing" in capsys.readouterr().err
-    assert main(["ablate", "--run", str(improved)]) == 2  # all variants: the one it holds is left out
+    assert main(["lab", "ablate", str(improved)]) == 2  # all variants: the one it holds is left out
     assert "no co-design training in" in capsys.readouterr().err
     # a setting of rounds the run does not have changes nothing (the smoke preset plays no rounds)
-    assert main(["ablate", "--run", str(run), "--variants", "gae-0.95,capacity-lighter"]) == 2
+    assert main(["lab", "ablate", str(run), "--variants", "gae-0.95,capacity-lighter"]) == 2
     assert "capacity-lighter change nothing" in capsys.readouterr().err
     # nor may a variant's settings contradict the run's (capacity offsets need a window of 1)
     windowed = _fake_run(tmp_path / "windowed", self_improvement_rounds=2, self_improvement_window=2)
-    assert main(["ablate", "--run", str(windowed), "--variants", "capacity-mix"]) == 2
+    assert main(["lab", "ablate", str(windowed), "--variants", "capacity-mix"]) == 2
     assert "variant capacity-mix does not fit" in capsys.readouterr().err
-    assert main(["ablate", "--run", str(windowed)]) == 2  # all variants: those that fit
+    assert main(["lab", "ablate", str(windowed)]) == 2  # all variants: those that fit
     assert "no co-design training in" in capsys.readouterr().err
     assert not any((folder / "ablations").exists() for folder in (run, tuned, improved, windowed))
     # the single robot's ablation reads its own boundary and trainings
-    assert main(["ablate", "--run", str(run), "--case", "srta"]) == 2
+    assert main(["lab", "ablate", str(run), "--case", "srta"]) == 2
     assert "no SRTA boundary yet" in capsys.readouterr().err
     single = _fake_run(tmp_path / "single", "srta")
-    assert main(["ablate", "--run", str(single), "--case", "srta", "--variants", "gae-0.95"]) == 2
+    assert main(["lab", "ablate", str(single), "--case", "srta", "--variants", "gae-0.95"]) == 2
     assert f"{single / 'srta' / 'seed-0' / 'codesign'}" in capsys.readouterr().err
     assert not (single / "ablations-srta").exists()
 
@@ -444,8 +444,8 @@ def test_a_variant_with_its_own_speed_band_refits_the_runs_front_once(tmp_path, 
 def test_ablate_reuses_the_single_robots_codesign_when_its_own_settings_pin_the_budget(tmp_path):
     """--total-decisions changes the team's budget; a budget that srta.training pins stays the run's, so the
     run's own SRTA co-design is the default (reused), as `codesign progress` reads the ablation folder."""
-    from flows.cli_options import UsageError
-    from flows.command_inputs import ablation_inputs
+    from codesign_cli.inputs import ablation_inputs
+    from codesign_cli.options import UsageError
 
     run = _fake_run(tmp_path / "run", "srta")
     cfg = resolve_config("smoke", None, {"srta": {"training": {"total_decisions": 4096}}, "split": "dev"})

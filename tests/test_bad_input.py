@@ -25,9 +25,9 @@ import pandas as pd
 import pytest
 import torch
 
+from codesign_cli.app import main
 from codesign_core.config import resolve_config
 from codesign_core.run_folder import seed_folder
-from flows.cli import main
 from tests.helpers import assert_refused, snapshot
 
 EXPLOIT_MARKER = Path("/tmp/codesign-bad-input-exploit-marker")
@@ -366,16 +366,16 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "report: truncated Parquet": (["report", str(truncated_table)], "evaluation.parquet"),
         "report: Parquet of another table": (["report", str(foreign_table)], "is not a 'evaluation' table"),
         # nested
-        "nested: not a run folder": (["nested", "--run", str(tmp / "no_run")], "not a run folder"),
-        "nested: run without a co-design": (["nested", "--run", str(unfinished)], "no MRTA front"),
-        "nested: zero candidates": (["nested", "--run", str(unfinished), "--candidates", "0"], "--candidates"),
+        "nested: not a run folder": (["lab", "nested", str(tmp / "no_run")], "not a run folder"),
+        "nested: run without a co-design": (["lab", "nested", str(unfinished)], "no MRTA front"),
+        "nested: zero candidates": (["lab", "nested", str(unfinished), "--candidates", "0"], "--candidates"),
         # ablate
-        "ablate: unknown variant": (["ablate", "--run", str(unfinished), "--variants", "paper-network,gae-0.9"],
+        "ablate: unknown variant": (["lab", "ablate", str(unfinished), "--variants", "paper-network,gae-0.9"],
                                     "choose from paper-network, talent-logprob-every-decision, gae-0.95"),
-        "ablate: one seed": (["ablate", "--run", str(unfinished), "--seeds", "1"], "--seeds"),
-        "ablate: run without a boundary": (["ablate", "--run", str(unfinished)], "no MRTA boundary"),
-        "ablate: a case the run left out": (["ablate", "--run", str(srta_only)], "reproduced srta only"),
-        "nested: a run without the team": (["nested", "--run", str(srta_only)], "no mrta co-design to nest"),
+        "ablate: one seed": (["lab", "ablate", str(unfinished), "--seeds", "1"], "--seeds"),
+        "ablate: run without a boundary": (["lab", "ablate", str(unfinished)], "no MRTA boundary"),
+        "ablate: a case the run left out": (["lab", "ablate", str(srta_only)], "reproduced srta only"),
+        "nested: a run without the team": (["lab", "nested", str(srta_only)], "no mrta co-design to nest"),
         # cases
         "run: unknown case": (["run", "--out", out, "--case", "vtol"], "--case"),
         "run: a case twice": (["run", "--out", out, "--case", "srta", "--case", "srta"], "named twice"),
@@ -398,7 +398,7 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
                                                     "'1001x100' is too large"),
         "evaluate: 10,000 tasks (a chunk would need 130 GiB)": ([*ev, "--policy", "nearest", *team, "--scales",
                                                                  "10000x1000"], "at most 1,000 tasks"),
-        "render: scale over the limit": (["render", "--policy", "nearest", *team, "--versus", "edf", "--scale",
+        "render: scale over the limit": (["render", "--policy", "nearest", *team, "--versus", "edf", "--scales",
                                           "2000x5", "--out", str(tmp / "fly.gif")], "'2000x5' is too large"),
         "evaluate: 5000 UAVs in a scale": ([*ev, "--policy", "edf", *team, "--scales", "50x5000"], "1,000 UAVs"),
         "run: too many tasks in the config's scales": (["run", "--out", out, "--config", str(huge_scale)],
@@ -443,7 +443,7 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "evaluate: training folder named like the edf heuristic": ([*ev, "--policy", "edf", "--policy",
                                                                     str(edf_folder)], "built-in policy 'edf'"),
         "report: a 30M-row evaluation table": (["report", str(bomb_run)], "30,000,000 rows"),
-        "compare: a 30M-row evaluation table": (["compare", f"a={bomb_evaluation}", f"b={bomb_evaluation}"],
+        "compare: a 30M-row evaluation table": (["lab", "compare", f"a={bomb_evaluation}", f"b={bomb_evaluation}"],
                                                 "30,000,000 rows"),
         "progress: a 30M-row training history": (["progress", str(bomb_progress)], "30,000,000 rows"),
         "evaluate: a training folder with a 30M-row history": ([*ev, "--policy", str(bomb_history)],
@@ -468,11 +468,11 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "render: empty --out": (["render", "--policy", "nearest", *team, "--out", ""], "'--out': is empty"),
         "report: empty run folder": (["report", ""], "is empty"),
         "progress: empty run folder": (["progress", ""], "is empty"),
-        "nested: empty --run": (["nested", "--run", ""], "'--run': is empty"),
-        "ablate: empty --run": (["ablate", "--run", ""], "'--run': is empty"),
+        "nested: empty run folder": (["lab", "nested", ""], "is empty"),
+        "ablate: empty run folder": (["lab", "ablate", ""], "is empty"),
         "pareto: empty --config": (["pareto", "--out", out, "--config", ""], "'--config': is empty"),
-        "compare: empty evaluation folder": (["compare", "a=", "b=x"], "NAME=FOLDER"),
-        "compare: an empty folder in a group": (["compare", f"a=,{tmp}", f"b={tmp}"], "is empty"),
+        "compare: empty evaluation folder": (["lab", "compare", "a=", "b=x"], "NAME=FOLDER"),
+        "compare: an empty folder in a group": (["lab", "compare", f"a=,{tmp}", f"b={tmp}"], "is empty"),
         # serve, ui, config
         "serve: invalid cron": (["serve", "--runs-root", str(tmp / "runs"), "--paper-cron", "every sunday"], "cron"),
         "serve: runs root is a file": (["serve", "--runs-root", str(a_file)], "not a folder"),
@@ -527,7 +527,7 @@ def test_a_table_bomb_is_refused_in_bounded_memory(tmp_path):
     run = _run_folder(tmp_path, "run", evaluation=_table_bomb_bytes())
     measure = ("import resource, subprocess, sys; code = subprocess.run(sys.argv[1:]).returncode; "
                "print(code, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
-    done = subprocess.run([sys.executable, "-c", measure, sys.executable, "-m", "flows.cli", "report", str(run)],
+    done = subprocess.run([sys.executable, "-c", measure, sys.executable, "-m", "codesign_cli", "report", str(run)],
                           check=True, capture_output=True, text=True, timeout=120)
     code, peak_kib = (int(v) for v in done.stdout.split())
     assert code == 2 and "30,000,000 rows" in done.stderr, done.stderr

@@ -9,11 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from flows.cli import main
+from codesign_cli.app import main
 
 
-@pytest.mark.parametrize("command", [[], ["pareto"], ["run"], ["evaluate"], ["train"], ["report"], ["nested"],
-                                     ["ablate"], ["ui"], ["serve"], ["config"]])
+@pytest.mark.parametrize("command", [[], ["run"], ["progress"], ["report"], ["evaluate"], ["train"], ["pareto"],
+                                     ["render"], ["ui"], ["serve"], ["config"], ["lab"], ["lab", "ablate"],
+                                     ["lab", "nested"], ["lab", "compare"]])
 def test_every_command_has_help(command, capsys):
     assert main([*command, "--help"]) == 0
     out = capsys.readouterr().out
@@ -42,10 +43,44 @@ def test_an_unexpected_failure_exits_1_with_one_line_and_its_traceback_in_a_log(
     def broken(*args, **kwargs):
         raise RuntimeError("an internal bug.")
 
-    monkeypatch.setattr("flows.cli_watch.resolve_config", broken)
+    monkeypatch.setattr("codesign_cli.watch.resolve_config", broken)
     assert main(["config", "--preset", "smoke"]) == 1
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: unexpected failure: RuntimeError: an internal bug") and "\n" not in err, err
     log = Path(err.split("the traceback: ", 1)[1].split(";", 1)[0])
     assert "Traceback" in log.read_text() and "an internal bug" in log.read_text()
     log.unlink()
+
+
+def _commands(group, prefix=()):
+    """(command path, click command) of every leaf command under ``group``."""
+    for name, command in group.commands.items():
+        if hasattr(command, "commands"):
+            yield from _commands(command, (*prefix, name))
+        else:
+            yield (*prefix, name), command
+
+
+def test_one_grammar_across_the_commands():
+    """A folder a command reads is positional; one name per kind of option (--scales, --workers, --seed with the
+    configuration's default, --force with one meaning); the research tools under `codesign lab`."""
+    import typer
+
+    from codesign_cli.app import app
+
+    commands = dict(_commands(typer.main.get_command(app)))
+    assert {path[0] for path in commands if len(path) == 1} == {
+        "run", "progress", "report", "evaluate", "train", "pareto", "render", "ui", "serve", "config"}
+    assert {path for path in commands if len(path) == 2} == {("lab", "ablate"), ("lab", "nested"), ("lab", "compare")}
+    forces = set()
+    for path, command in commands.items():
+        names = {name for param in command.params for name in param.opts}
+        assert not names & {"--run", "--scale", "--rollout-workers"}, path
+        for param in command.params:
+            if "--seed" in param.opts:
+                assert param.default is None, path
+            if "--force" in param.opts:
+                forces.add(param.help)
+        if path in {("report",), ("progress",), ("lab", "ablate"), ("lab", "nested")}:
+            assert command.params[0].param_type_name == "argument", path
+    assert len(forces) == 1, forces

@@ -7,10 +7,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from codesign_cli.app import main
 from codesign_core.config import resolve_config
 from codesign_core.io import write_table
 from codesign_core.reporting.comparison import compare_groups, read_evaluated_policy
-from flows.cli import main
 
 SCALES = ((50, 5), (100, 10))
 EPISODES = 20
@@ -76,10 +76,10 @@ def test_the_command_prints_both_tables_and_json_and_writes_nothing(tmp_path, ca
     b = [_evaluation_folder(tmp_path, f"b-s{s}", s, 0.91, 0.90, train_folder=False) for s in (0, 1)]
     before = sorted(p for p in tmp_path.rglob("*"))
     b_args = ",".join(f"{f}@{s}" for s, f in enumerate(b))  # b's training folders are gone: seeds given
-    assert main(["compare", f"a={a[0]},{a[1]}", f"b={b_args}"]) == 0
+    assert main(["lab", "compare", f"a={a[0]},{a[1]}", f"b={b_args}"]) == 0
     text = capsys.readouterr().out
     assert "minus nearest" in text and "P(a better)" in text and "50x5" in text
-    assert main(["compare", f"a={a[0]},{a[1]}", f"b={b_args}", "--json"]) == 0
+    assert main(["lab", "compare", f"a={a[0]},{a[1]}", f"b={b_args}", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert {r["group"] for r in data["against_nearest"]} == {"a", "b"}
     assert data["against_reference"][0]["baseline"] == "b"
@@ -107,6 +107,6 @@ def test_bad_groups_get_one_line_and_exit_code_2(tmp_path, capsys):
         "a built-in name": [f"nearest={a[0]}"],
     }
     for what, args in cases.items():
-        assert main(["compare", *args]) == 2, what
+        assert main(["lab", "compare", *args]) == 2, what
         err = capsys.readouterr().err.strip()
         assert err.startswith("error: ") and "\n" not in err, (what, err)

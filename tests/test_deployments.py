@@ -53,7 +53,7 @@ def prefect_server(tmp_path_factory):
     env |= {"PREFECT_HOME": str(home), "PREFECT_SERVER_ANALYTICS_ENABLED": "false", "PREFECT_LOGGING_LEVEL": "INFO"}
     log = home / "server.log"
     with log.open("w") as sink:
-        proc = subprocess.Popen([sys.executable, "-m", "flows.cli", "ui", "--port", str(port)], cwd=ROOT, env=env,
+        proc = subprocess.Popen([sys.executable, "-m", "codesign_cli", "ui", "--port", str(port)], cwd=ROOT, env=env,
                                 stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
     api = f"http://127.0.0.1:{port}/api"
     try:
@@ -88,7 +88,7 @@ def served(prefect_server, tmp_path_factory):
     folder = tmp_path_factory.mktemp("serve")
     runs, log = folder / "runs", folder / "serve.log"
     with log.open("w") as sink:
-        proc = subprocess.Popen([sys.executable, "-m", "flows.cli", "serve", "--runs-root", str(runs)], cwd=ROOT,
+        proc = subprocess.Popen([sys.executable, "-m", "codesign_cli", "serve", "--runs-root", str(runs)], cwd=ROOT,
                                 env=env, stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         def deployments():

@@ -11,11 +11,11 @@ import pandas as pd
 import pytest
 import torch
 
+from codesign_cli.app import main
 from codesign_core.config import resolve_config
 from codesign_core.io import read_table
 from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
 from codesign_core.learning.training import train
-from flows.cli import main
 
 
 def _recompute(tmp_path, name: str, argv: list[str]):

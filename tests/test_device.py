@@ -36,7 +36,7 @@ def test_the_training_model_is_built_on_the_resolved_device(monkeypatch):
 
 @pytest.mark.parametrize("command", ["train", "evaluate", "run", "run-config"])
 def test_cuda_on_a_machine_without_it_is_one_line_exit_2_and_writes_nothing(command, tmp_path, monkeypatch, capsys):
-    from flows.cli import main
+    from codesign_cli.app import main
     from tests.helpers import assert_refused, snapshot
 
     monkeypatch.setattr(device, "cuda_available", lambda: False)  # whatever this machine has
@@ -54,8 +54,8 @@ def test_cuda_on_a_machine_without_it_is_one_line_exit_2_and_writes_nothing(comm
 
 
 def test_the_device_option_reaches_the_configuration(monkeypatch):
+    from codesign_cli import inputs as command_inputs
     from codesign_core.config import resolve_config
-    from flows import command_inputs
 
     monkeypatch.setattr(device, "cuda_available", lambda: True)
     cfg = resolve_config("smoke", None, {"training": {"device": "cuda"}, "evaluation": {"device": "cpu"}})

@@ -103,8 +103,8 @@ def test_an_explicit_executor_is_kept(monkeypatch):
 ])
 def test_the_evaluate_command_runs_where_its_options_say(options, expected, tmp_path, monkeypatch):
     """The small evaluation of the issue: in process by default; an explicit --executor ray still uses Ray."""
-    from flows import command_runner
-    from flows.cli import main
+    from codesign_cli import runner as command_runner
+    from codesign_cli.app import main
 
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     seen = {}

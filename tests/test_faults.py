@@ -15,8 +15,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from codesign_cli.app import main
 from codesign_core.io import read_table
-from flows.cli import main
 
 CHUNKS = 8
 EVAL_ARGS = ["--preset", "smoke", "--policy", "ortools", "--policy", "nearest", "--talents", "fixed:9.4,33,3",
@@ -33,7 +33,7 @@ def _evaluate(out: Path, storage: Path, config: Path) -> subprocess.Popen:
     """`codesign evaluate` on Ray in its own session, its task results kept in ``storage``."""
     env = {**os.environ, "PREFECT_LOCAL_STORAGE_PATH": str(storage)}
     env.pop("PREFECT_API_URL", None)
-    argv = [sys.executable, "-m", "flows.cli", "evaluate", "--out", str(out), "--config", str(config),
+    argv = [sys.executable, "-m", "codesign_cli", "evaluate", "--out", str(out), "--config", str(config),
             "--executor", "ray", *EVAL_ARGS]
     return subprocess.Popen(argv, env=env, cwd=Path(__file__).resolve().parents[1], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)

@@ -7,11 +7,11 @@ import json
 import pytest
 import yaml
 
+from codesign_cli.app import main
 from codesign_core.env.instance import instance_split
 from codesign_core.io import read_table
 from codesign_core.talents.boundary import TalentBoundary
 from codesign_core.talents.pareto import PARETO_COLUMNS
-from flows.cli import main
 
 
 def _check_case_folder(folder, expected_runs):
@@ -188,7 +188,7 @@ def _check_a_run_of_one_case(out, capsys, config):
     assert main(["progress", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "4 of 4 trainings finished" in printed and "mrta" not in printed
-    assert main(["ablate", "--run", str(out), "--case", "mrta"]) == 2
+    assert main(["lab", "ablate", str(out), "--case", "mrta"]) == 2
     assert "reproduced srta only: it has no mrta co-design to ablate" in capsys.readouterr().err
     return {p: p.stat().st_mtime_ns for p in (out / "srta").rglob("checkpoints/*.pt")}
 

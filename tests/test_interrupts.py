@@ -31,7 +31,7 @@ def _start(args: list[str], tmp_path: Path, log: str, own_group: bool = False) -
     env = {**os.environ, TAG: tag, "PREFECT_HOME": str(prefect_home(tmp_path / "prefect-home"))}
     env.pop("PREFECT_API_URL", None)  # the command starts (and must stop) its own temporary server
     with open(tmp_path / log, "w") as handle:  # the child keeps its own copy of the descriptor
-        process = subprocess.Popen([sys.executable, "-m", "flows.cli", *args], env=env, stdout=handle,
+        process = subprocess.Popen([sys.executable, "-m", "codesign_cli", *args], env=env, stdout=handle,
                                    stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parents[1],
                                    start_new_session=own_group)
     return process, tag

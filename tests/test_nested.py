@@ -52,12 +52,12 @@ def test_comparison_ranks_candidates_and_measures_cost():
 
 @pytest.mark.slow
 def test_nested_command_on_a_smoke_run(prefect_api, tmp_path):
+    from codesign_cli.app import main
     from codesign_core.io import read_table
-    from flows.cli import main
 
     run = tmp_path / "run"
     assert main(["run", "--preset", "smoke", "--out", str(run)]) == 0
-    assert main(["nested", "--run", str(run), "--candidates", "2"]) == 0
+    assert main(["lab", "nested", str(run), "--candidates", "2"]) == 0
     table = read_table(run / "nested" / "nested.parquet", "nested")
     assert set(table["policy"]) == {"codesign", "candidate-0", "candidate-1"}
     summary = json.loads((run / "nested" / "summary.json").read_text())

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from codesign_cli.app import main
 from codesign_core.config import resolve_config
 from codesign_core.output_folder import (
     LOCK,
@@ -26,7 +27,6 @@ from codesign_core.output_folder import (
     folder_lock,
 )
 from codesign_core.run_folder import RunFolderError
-from flows.cli import main
 
 SMOKE = resolve_config("smoke")
 

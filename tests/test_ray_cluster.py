@@ -181,7 +181,7 @@ def test_smoke_run_on_a_two_node_ray_cluster(ray_cluster, tmp_path):
 
     env = {**cluster["env"], "PREFECT_HOME": str(prefect_home(tmp_path / "prefect-home"))}
     env.pop("PREFECT_API_URL", None)  # the command starts (and stops) its own temporary Prefect server
-    argv = [sys.executable, "-m", "flows.cli", "run", "--preset", "smoke", "--out", str(out),
+    argv = [sys.executable, "-m", "codesign_cli", "run", "--preset", "smoke", "--out", str(out),
             "--ray-address", cluster["address"]]
     with open(tmp_path / "run.log", "w") as log:
         command = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,

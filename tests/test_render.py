@@ -289,16 +289,16 @@ def test_an_episode_without_any_reachable_task_records_no_decision(tmp_path):
 
 
 def test_render_command_writes_an_animation_and_keeps_an_existing_file(tmp_path, capsys):
-    from flows.cli import main
+    from codesign_cli.app import main
 
     out = tmp_path / "nearest.gif"
-    args = ["render", "--policy", "nearest", "--talents", "fixed:9.4,33,3", "--scale", "12x2", "--frames", "20",
+    args = ["render", "--policy", "nearest", "--talents", "fixed:9.4,33,3", "--scales", "12x2", "--frames", "20",
             "--out", str(out)]
     assert main(args) == 0 and out.is_file()
     before = out.read_bytes()
     assert main([*args, "--versus", "edf"]) == 2  # OUT exists: refused, untouched
     assert "exists" in capsys.readouterr().err and out.read_bytes() == before
     assert main([*args, "--versus", "edf", "--force"]) == 0 and out.read_bytes() != before
-    assert main(["render", "--policy", "nearest", "--scale", "12x2", "--out", str(tmp_path / "x.gif")]) == 2
+    assert main(["render", "--policy", "nearest", "--scales", "12x2", "--out", str(tmp_path / "x.gif")]) == 2
     assert main(["render", "--policy", "nowhere/at/all", "--out", str(tmp_path / "y.gif")]) == 2
     assert not (tmp_path / "x.gif").exists() and not (tmp_path / "y.gif").exists()

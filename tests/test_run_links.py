@@ -13,7 +13,7 @@ import shlex
 
 import pytest
 
-from flows.cli import main
+from codesign_cli.app import main
 from orchestration import prefect_api as servers
 
 EVALUATE = ["evaluate", "--preset", "smoke", "--policy", "nearest", "--talents", "fixed:10,23,4", "--scales", "20x2",
@@ -110,7 +110,7 @@ def test_a_ui_removes_only_its_own_announcement(tmp_path, monkeypatch):
 
 
 def test_codesign_ui_announces_itself_while_its_server_runs(tmp_path, monkeypatch, capsys):
-    from flows import command_runner
+    from codesign_cli import runner as command_runner
 
     path = tmp_path / servers.UI_FILE_NAME
     monkeypatch.setattr(servers, "ui_file", lambda: path)

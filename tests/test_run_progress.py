@@ -8,8 +8,8 @@ import shutil
 
 import pytest
 
+from codesign_cli.app import main
 from codesign_core.config import resolve_config
-from flows.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -252,8 +252,8 @@ def test_progress_reads_a_training_folder_as_its_one_training_and_refuses_anothe
 
 
 def test_progress_reads_an_ablation_and_a_nested_folder_as_their_planned_trainings(run_folder, tmp_path, capsys):
-    """``codesign ablate``'s folder plans each variant for each seed (the default's reused from the run where the
-    run trained that seed); ``codesign nested``'s plans its candidates."""
+    """``codesign lab ablate``'s folder plans each variant for each seed (the default's reused from the run where the
+    run trained that seed); ``codesign lab nested``'s plans its candidates."""
     from codesign_core.output_folder import MARKER
 
     run = tmp_path / "run"
@@ -267,13 +267,13 @@ def test_progress_reads_an_ablation_and_a_nested_folder_as_their_planned_trainin
     shutil.copytree(trained, ablations / "paper-network" / "seed-0" / "paper-network")
     assert main(["progress", str(ablations)]) == 0
     printed = capsys.readouterr().out.splitlines()
-    assert printed[0] == f"{ablations} (codesign ablate, smoke preset): 2 of 4 trainings finished"
+    assert printed[0] == f"{ablations} (codesign lab ablate, smoke preset): 2 of 4 trainings finished"
     assert printed[1].startswith("  mrta seed 0 codesign: finished, PPO 2/2")  # the run's own, reused
     assert printed[2] == "  mrta seed 1 codesign: not started"  # a seed the run lacks: the ablation trains it
     assert printed[3].startswith("  mrta seed 0 paper-network: finished, PPO 2/2")
     assert printed[4] == "  mrta seed 1 paper-network: not started"
     assert "  evaluation: not yet written; comparison: not yet written" in printed
-    assert "give its `codesign ablate` command again" in printed[-1]
+    assert "give its `codesign lab ablate` command again" in printed[-1]
     assert main(["progress", str(run)]) == 0
     last = capsys.readouterr().out.splitlines()[-1]
     assert last == f"  ablations: its own trainings, `codesign progress {ablations}`"
@@ -285,7 +285,7 @@ def test_progress_reads_an_ablation_and_a_nested_folder_as_their_planned_trainin
     shutil.copytree(trained, nested / "candidate-0")
     assert main(["progress", str(nested)]) == 0
     printed = capsys.readouterr().out.splitlines()
-    assert printed[0] == f"{nested} (codesign nested, smoke preset): 1 of 2 trainings finished"
+    assert printed[0] == f"{nested} (codesign lab nested, smoke preset): 1 of 2 trainings finished"
     assert printed[1].startswith("  mrta seed 0 candidate-0: finished") and printed[2] == (
         "  mrta seed 0 candidate-1: not started")
     assert printed[3].startswith("  training left: about ")  # at the finished candidate's pace

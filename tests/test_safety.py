@@ -6,7 +6,7 @@ import ast
 import os
 from pathlib import Path
 
-from flows.cli import main
+from codesign_cli.app import main
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("codesign_core", "tasks", "flows", "benchmarks")
@@ -94,7 +94,7 @@ def test_servers_bind_loopback_by_default():
     assert ray_init_arguments(2, None)[1]["include_dashboard"] is False
     import typer
 
-    from flows.cli import app
+    from codesign_cli.app import app
 
     ui = typer.main.get_command(app).commands["ui"]
     assert next(p for p in ui.params if p.name == "host").default == "127.0.0.1"  # `codesign ui`

@@ -252,7 +252,7 @@ def test_codesign_train_adds_rounds_to_a_finished_training_with_a_warm_start(pre
     continues the folder instead of refusing it."""
     import yaml
 
-    from flows.cli import main
+    from codesign_cli.app import main
 
     out, config = tmp_path / "policy", tmp_path / "more.yaml"
     settings = {"imitation_decisions": 1024, "imitation_epochs": 1, "self_improvement_rounds": 1,

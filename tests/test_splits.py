@@ -69,7 +69,7 @@ def test_the_gym_env_draws_training_instances(instances_made):
 
 @pytest.mark.parametrize("split", [None, "dev", "test"])
 def test_codesign_evaluate_plays_the_split_it_is_given_dev_by_default(tmp_path, prefect_api, split):
-    from flows.cli import main
+    from codesign_cli.app import main
 
     out = tmp_path / "evaluation"
     argv = ["evaluate", "--preset", "smoke", "--policy", "nearest", "--talents", "fixed:9.4,33,3", "--scales", "20x2",
@@ -92,8 +92,8 @@ def test_the_landscape_and_the_rendered_episode_play_dev_instances():
 
 
 def test_a_test_run_trains_with_seeds_no_selection_uses(tmp_path):
+    from codesign_cli.inputs import finished_run_config
     from codesign_core.learning.ablation import ablation_seeds
-    from flows.command_inputs import finished_run_config
 
     for seed in (0, 5, 999, 2**32 - 1):
         test = resolve_config("quick", None, {"seed": seed}).training_seeds()  # a run's default: the test split

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from codesign_cli.app import main
 from codesign_core.io import CorruptFileError, read_table
 from codesign_core.learning.checkpoint import load_checkpoint
-from flows.cli import main
 
 HISTORY_COLUMNS = {"update", "decisions", "episodes", "mean_reward", "completion_rate", "talent_range_km",
                    "talent_speed_kmh", "talent_capacity", "talent_std_y1", "talent_std_y2", "policy_loss",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from flows.cli import main
+from codesign_cli.app import main
 from tasks.unchanged_outputs import outputs_are_current, outputs_key, record_outputs
 
 

@@ -80,9 +80,9 @@ class RunResults:
     morphology: pd.DataFrame
     costs: pd.DataFrame
     cases: list[str] = field(default_factory=list)
-    nested: pd.DataFrame | None = None  # from `codesign nested`, if it ran
+    nested: pd.DataFrame | None = None  # from `codesign lab nested`, if it ran
     nested_summary: dict | None = None
-    # from `codesign ablate`, per case it ran for: its evaluation rows, and their comparison
+    # from `codesign lab ablate`, per case it ran for: its evaluation rows, and their comparison
     # (codesign_core.learning.ablation)
     ablations: dict[str, pd.DataFrame] = field(default_factory=dict)
     ablation_comparison: dict[str, pd.DataFrame] = field(default_factory=dict)
@@ -170,7 +170,7 @@ def load_run(folder: Path) -> RunResults:
 
 
 def load_ablations(folder: Path, case: str = "mrta") -> tuple[pd.DataFrame, pd.DataFrame]:
-    """``ablations.parquet`` of ``case`` (from `codesign ablate`, in ``RUN/ablations`` for MRTA,
+    """``ablations.parquet`` of ``case`` (from `codesign lab ablate`, in ``RUN/ablations`` for MRTA,
     ``RUN/ablations-srta`` for SRTA) and its comparison
     (:func:`codesign_core.learning.ablation.ablation_comparison`); :class:`ReportInputError` for a table that lacks
     a column or cannot be compared (a variant on other seeds or instances than the default's)."""

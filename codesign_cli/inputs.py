@@ -1,6 +1,6 @@
 """Checks and resolves each ``codesign`` command's own input before anything is written.
 
-Every function here only reads: bad input raises :class:`~flows.cli_options.UsageError` (or the
+Every function here only reads: bad input raises :class:`~codesign_cli.options.UsageError` (or the
 ``ValueError`` of a parser, e.g. ``parse_talents``), which the CLI prints as one line with exit code 2,
 before the command creates anything. Heavy modules are imported inside the functions that need them.
 """
@@ -14,10 +14,10 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from codesign_cli.options import Rollout, UsageError
 from codesign_core.config import RunConfig, TrainingConfig, format_validation_error, validated_config
 from codesign_core.output_folder import check_out_path, read_marker
 from codesign_core.run_folder import saved_config
-from flows.cli_options import Rollout, UsageError
 
 if TYPE_CHECKING:
     from codesign_core.reporting.run_results import RunResults
@@ -28,7 +28,7 @@ def finished_run_config(run_dir: Path, total_decisions: int | None) -> tuple[Run
     given), for the commands that train more policies beside a finished run (``nested``, ``ablate``)."""
     previous = saved_config(run_dir) if run_dir.is_dir() else None
     if previous is None:
-        raise UsageError(f"--run {run_dir} is not a run folder (no config.yaml)")
+        raise UsageError(f"{run_dir} is not a run folder (no config.yaml)")
     data = previous.model_dump(mode="json")
     data["split"] = "dev"  # what these commands train and play is a selection: never the test split's
     if total_decisions is not None:
@@ -108,7 +108,7 @@ def rollout_spec(rollout: Rollout, workers: int, ray_address: str | None, n_envs
     must divide the ``n_envs`` training envs) and the cluster they join."""
     if rollout == Rollout.ray:
         if workers < 1 or n_envs % workers:
-            raise UsageError(f"--rollout-workers must divide the {n_envs} training envs")
+            raise UsageError(f"--workers must divide the {n_envs} training envs (training.n_envs)")
         return {"workers": workers, "ray_address": ray_address}
     if ray_address is not None:
         raise UsageError("--ray-address needs --rollout ray")
@@ -118,7 +118,7 @@ def rollout_spec(rollout: Rollout, workers: int, ray_address: str | None, n_envs
 def require_case(run: RunConfig, run_dir: Path, case: str, purpose: str) -> None:
     """Refuse (:class:`UsageError`) a run whose configuration leaves ``case`` out (``codesign run --case``)."""
     if case not in run.cases:
-        raise UsageError(f"--run {run_dir} reproduced {' and '.join(run.cases)} only: it has no {case} co-design "
+        raise UsageError(f"{run_dir} reproduced {' and '.join(run.cases)} only: it has no {case} co-design "
                          f"{purpose} (`codesign run --case {case}` reproduces it)")
 
 
@@ -132,7 +132,7 @@ def nested_config(run_dir: Path, total_decisions: int | None) -> RunConfig:
     require_case(previous, run_dir, "mrta", "to nest")
     codesign_dir = seed_folder(run_dir / "mrta", previous.training_seeds()[0]) / "codesign"
     if not (run_dir / "mrta" / "pareto.parquet").is_file() or latest_checkpoint(codesign_dir) is None:
-        raise UsageError(f"--run {run_dir} has no MRTA front and co-design training yet; finish `codesign run` first")
+        raise UsageError(f"{run_dir} has no MRTA front and co-design training yet; finish `codesign run` first")
     return cfg
 
 
@@ -172,7 +172,7 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
     previous, cfg = finished_run_config(run_dir, total_decisions)
     require_case(previous, run_dir, case, "to ablate")
     if not (run_dir / case / "boundary.json").is_file():
-        raise UsageError(f"--run {run_dir} has no {case.upper()} boundary yet; finish `codesign run` first")
+        raise UsageError(f"{run_dir} has no {case.upper()} boundary yet; finish `codesign run` first")
     run_training = previous.for_case(case).training.model_dump(mode="json")
     misfits = {}  # variants whose settings do not hold together with the run's (before anything is trained)
     for name in names:
@@ -197,7 +197,7 @@ def ablation_inputs(run_dir: Path, variants: str | None, seeds: int | None,
     plan = training_plan(run_dir, names, seed_list, previous.training_seeds(), same_budget, case)
     missing = [str(item.folder) for item in plan if item.reused and latest_checkpoint(item.folder) is None]
     if missing:
-        raise UsageError(f"--run {run_dir} has no co-design training in {missing[0]} yet; finish `codesign run` first")
+        raise UsageError(f"{run_dir} has no co-design training in {missing[0]} yet; finish `codesign run` first")
     return AblationInputs(names, cfg, seed_list, previous.training_seeds(), same_budget, case)
 
 
@@ -215,7 +215,7 @@ def finished_run(run_dir: Path) -> RunResults:
 
 
 def compared_groups(groups: list[str]) -> dict[str, list]:
-    """``codesign compare``'s GROUP arguments (``NAME=FOLDER[@SEED][,FOLDER[@SEED]...]``) read into
+    """``codesign lab compare``'s GROUP arguments (``NAME=FOLDER[@SEED][,FOLDER[@SEED]...]``) read into
     :func:`codesign_core.reporting.comparison.read_evaluated_policy` records, every folder checked first."""
     from codesign_core.reporting.comparison import read_evaluated_policy
 

@@ -90,7 +90,8 @@ class Split(str, Enum):
 SPLIT_HELP = ("Which held-out instances to play: dev (for every choice: tuning, ablations, comparisons) or test "
               "(for the claim a report makes, and nothing else). The two never share an instance, nor an instance "
               "with training.")
-SeedOpt = Annotated[int | None, typer.Option(help="Master seed; every stage derives its seeds from it.")]
+SeedOpt = Annotated[int | None, typer.Option(min=0, max=2**32 - 1, help=(
+    "Master seed; every stage derives its seeds from it (default: the configuration's seed, 0)."))]
 ExecutorOpt = Annotated[
     Executor | None,
     typer.Option(help="Where parallel tasks run: threads (default, fastest on small machines), processes, ray."),
@@ -106,10 +107,11 @@ DeviceOpt = Annotated[Device | None, typer.Option(
     "--device", help=(
         "Where the network trains and infers: auto (the default: CUDA when PyTorch sees a GPU, else the CPU), "
         "cpu, cuda (refused with exit code 2 on a machine without CUDA). The environment stays on the CPU."))]
-WorkersOpt = Annotated[int | None, typer.Option(help="Parallel workers (default: CPU count).")]
+WorkersOpt = Annotated[int | None, typer.Option(min=1, help="Parallel workers (default: the CPU count).")]
 RayOpt = Annotated[str | None, typer.Option(help="Address of an existing Ray cluster (with --executor ray).")]
-RunDirOpt = Annotated[Path, typer.Option("--run", parser=path_argument,
-                                          help="A finished run folder (from `codesign run`).")]
+RunDirArg = Annotated[Path, typer.Argument(parser=path_argument, show_default=False,
+                                           help="A finished run folder (from `codesign run`).")]
 ForceOpt = Annotated[bool, typer.Option(
-    "--force", help="OUT holds this command's results of another configuration: remove them (only what "
-                    "codesign wrote there) and start over.")]
+    "--force", help="Start over: remove what an earlier codesign command wrote at OUT (only that) first. Without it, "
+                    "an OUT of other inputs (or an existing animation file) is refused, and a folder of the same "
+                    "inputs resumes.")]

@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from codesign_cli.options import EvaluationExecutor, Executor, UsageError
 from codesign_core.config import RunConfig
 from codesign_core.io import CorruptFileError
 from codesign_core.output_folder import folder_lock, prepared_folder, remove_if_without_results
-from flows.cli_options import EvaluationExecutor, Executor, UsageError
 from orchestration.interrupts import (
     exit_after_interrupt,
     install_signal_handlers,
@@ -30,8 +30,8 @@ from orchestration.interrupts import (
 )
 
 if TYPE_CHECKING:
+    from codesign_cli.inputs import AblationInputs
     from codesign_core.reporting.run_results import RunResults
-    from flows.command_inputs import AblationInputs
 
 #: the Prefect settings every command starts with, unless the environment sets them (benchmarks/small_command.py
 #: runs its bare flow under the same): no analytics, and up to 120 s for a temporary server to start on a busy machine
