@@ -19,9 +19,7 @@ from pathlib import Path
 import typer
 
 from codesign_cli import lab, reproduction, runner, watch
-from codesign_cli.options import UsageError
-from codesign_core.config import ConfigError
-from codesign_core.io import CorruptFileError
+from codesign_core.errors import InputError
 from orchestration.interrupts import received_signal
 
 app = typer.Typer(
@@ -139,15 +137,16 @@ def _scarce_room() -> str:
 
 
 def _dispatch(argv: list[str] | None) -> int:
-    """Run the command of ``argv``; map bad input to one ``error:`` line and exit code 2, a failure of the
-    environment (:func:`_environment_failure`) to one line and exit code 2 or 1, other failures to exit code 1
-    (re-raised when interrupted or with ``CODESIGN_DEBUG`` set)."""
+    """Run the command of ``argv``; map bad input (:class:`InputError`) to one ``error:`` line and exit code 2, a
+    failure of the environment (:func:`_environment_failure`) to one line and exit code 2 or 1, other failures
+    (a ``ValueError`` from inside included) to exit code 1 (re-raised when interrupted or with ``CODESIGN_DEBUG``
+    set)."""
     command = typer.main.get_command(app)
     try:
         code = command.main(args=argv, prog_name="codesign", standalone_mode=False)
     except typer.Exit as exc:
         return exc.exit_code
-    except (UsageError, ConfigError, CorruptFileError, ValueError) as exc:
+    except InputError as exc:  # UsageError, ConfigError, CorruptFileError, RunFolderError, ServiceError, ...
         return _fail(str(exc), 2)
     except Exception as exc:
         # typer vendors click as the private typer._click: its usage errors are the TyperExceptions of exit code 2

@@ -11,6 +11,7 @@ from typing import Annotated
 
 import typer
 
+from codesign_core.errors import InputError
 from orchestration.executors import AUTO_RAY_MIN_WORK_S
 
 
@@ -55,7 +56,7 @@ class Rollout(str, Enum):
     ray = "ray"
 
 
-class UsageError(ValueError):
+class UsageError(InputError):
     """Bad command-line input (exit code 2)."""
 
 

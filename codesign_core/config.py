@@ -20,6 +20,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from codesign_core.errors import InputError
 from codesign_core.limits import ENCODER_BYTES_PER_TASK_PAIR, MAX_CAPACITY, MAX_CHUNK_ENCODER_BYTES
 from codesign_core.talents.uav_model import MORPHOLOGY_COLUMNS, MRTA_BOUNDS, MorphologyBounds, UAVConstants, srta_bounds
 from codesign_core.vocabulary import parse_scales
@@ -40,7 +41,7 @@ def training_seed_numbers(seed: int, count: int, split: str = "dev") -> list[int
     return [base + (int(seed) + k) % TEST_TRAINING_SEEDS_FROM for k in range(int(count))]
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A configuration value, file or preset is invalid; the message is one line, fit for a user."""
 
 

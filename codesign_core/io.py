@@ -24,6 +24,7 @@ from typing import Any
 
 import pandas as pd
 
+from codesign_core.errors import InputError
 from codesign_core.limits import (
     MAX_CHECKPOINT_BYTES,
     MAX_TABLE_FILE_BYTES,
@@ -45,7 +46,7 @@ def _file_mode() -> int:
     return 0o666 & ~umask
 
 
-class CorruptFileError(ValueError):
+class CorruptFileError(InputError):
     """A result file is missing, truncated or not what it claims to be."""
 
 

@@ -34,6 +34,8 @@ import math
 
 import numpy as np
 
+from codesign_core.errors import InputError
+
 #: largest flight range of a team, km
 MAX_RANGE_KM: float = 1000.0
 #: largest nominal speed of a team, km/h
@@ -80,21 +82,21 @@ def check_talents(talents) -> np.ndarray:
     try:
         values = np.asarray(talents, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"talents must be numbers (range_km, speed_kmh, capacity), got {talents!r}") from None
+        raise InputError(f"talents must be numbers (range_km, speed_kmh, capacity), got {talents!r}") from None
     rows = np.atleast_2d(values)
     if rows.ndim != 2 or rows.shape[1] != 3:
-        raise ValueError("talents must have shape (3,) or (B, 3) = (range_km, speed_kmh, capacity), "
+        raise InputError("talents must have shape (3,) or (B, 3) = (range_km, speed_kmh, capacity), "
                          f"got {values.shape}")
     checks = (("range_km", MAX_RANGE_KM, "km"), ("speed_kmh", MAX_SPEED_KMH, "km/h"))
     for column, (name, limit, unit) in enumerate(checks):
         bad = ~(np.isfinite(rows[:, column]) & (rows[:, column] > 0) & (rows[:, column] <= limit))
         if bad.any():
-            raise ValueError(f"{name} must be a finite number in (0, {limit:g}] {unit}, "
+            raise InputError(f"{name} must be a finite number in (0, {limit:g}] {unit}, "
                              f"got {float(rows[bad, column][0])!r}")
     capacity = rows[:, 2]
     bad = ~(np.isfinite(capacity) & (capacity >= 1) & (capacity <= MAX_CAPACITY) & (capacity == np.round(capacity)))
     if bad.any():
-        raise ValueError(f"capacity must be a whole number of packages in [1, {MAX_CAPACITY}], "
+        raise InputError(f"capacity must be a whole number of packages in [1, {MAX_CAPACITY}], "
                          f"got {float(capacity[bad][0])!r}")
     return values
 
@@ -103,7 +105,7 @@ def check_scale(n_tasks: int, n_uavs: int) -> None:
     """Tasks in [1, :data:`MAX_TASKS`] and UAVs in [1, :data:`MAX_UAVS`] per episode, whole numbers."""
     for name, value, limit in (("tasks", n_tasks, MAX_TASKS), ("UAVs", n_uavs, MAX_UAVS)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= limit:
-            raise ValueError(f"the number of {name} must be a whole number in [1, {limit:,}], got {value!r}")
+            raise InputError(f"the number of {name} must be a whole number in [1, {limit:,}], got {value!r}")
 
 
 def check_nesting(data, source: str) -> None:
@@ -116,7 +118,7 @@ def check_nesting(data, source: str) -> None:
         value, depth = stack.pop()
         nodes += 1
         if nodes > MAX_DOCUMENT_NODES:
-            raise ValueError(f"{source} holds more than {MAX_DOCUMENT_NODES:,} values")
+            raise InputError(f"{source} holds more than {MAX_DOCUMENT_NODES:,} values")
         if isinstance(value, dict):
             children = list(value.keys()) + list(value.values())
         elif isinstance(value, (list, tuple)):
@@ -124,7 +126,7 @@ def check_nesting(data, source: str) -> None:
         else:
             continue
         if depth > MAX_NESTING_DEPTH:
-            raise ValueError(f"{source} is nested more than {MAX_NESTING_DEPTH} levels deep")
+            raise InputError(f"{source} is nested more than {MAX_NESTING_DEPTH} levels deep")
         stack.extend((child, depth + 1) for child in children)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from codesign_core.config import CASES, ConfigError, RunConfig, validated_config
+from codesign_core.errors import InputError
 from codesign_core.io import read_yaml_file
 
 #: sub-folder of a run folder holding Prefect's persisted task results (the resume cache)
@@ -37,7 +38,7 @@ def seed_folder(case_folder: Path | str, training_seed: int) -> Path:
     return Path(case_folder) / f"seed-{int(training_seed)}"
 
 
-class RunFolderError(ValueError):
+class RunFolderError(InputError):
     """The folder holds a run of another configuration, or an unreadable one (one-line message)."""
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from codesign_core.errors import InputError
 from codesign_core.limits import MAX_TASKS, MAX_UAVS, check_scale, check_talents
 
 #: the talent columns of every table, in the order of the array form
@@ -51,13 +52,13 @@ def parse_scales(text: str) -> list[Scale]:
     for part in str(text).split(","):
         match = re.fullmatch(r"\s*([0-9]+)\s*x\s*([0-9]+)\s*", part)
         if not match or int(match[1]) < 1 or int(match[2]) < 1:
-            raise ValueError(f"malformed scale '{part.strip()}': expected TASKSxUAVS with both >= 1, e.g. 50x5")
+            raise InputError(f"malformed scale '{part.strip()}': expected TASKSxUAVS with both >= 1, e.g. 50x5")
         if int(match[1]) > MAX_TASKS or int(match[2]) > MAX_UAVS:
-            raise ValueError(f"scale '{part.strip()}' is too large: at most {MAX_TASKS:,} tasks and "
+            raise InputError(f"scale '{part.strip()}' is too large: at most {MAX_TASKS:,} tasks and "
                              f"{MAX_UAVS:,} UAVs per scale (memory grows with tasks squared; docs/environment.md)")
         scales.append(Scale(int(match[1]), int(match[2])))
     if len(set(scales)) != len(scales):
-        raise ValueError(f"duplicate scale in '{text}'")
+        raise InputError(f"duplicate scale in '{text}'")
     return scales
 
 
@@ -69,15 +70,15 @@ def parse_talents(text: str) -> np.ndarray:
     """
     match = re.fullmatch(r"fixed:([^,]+),([^,]+),([^,]+)", str(text).strip())
     if not match:
-        raise ValueError(f"malformed talents '{text}': expected fixed:RANGE_KM,SPEED_KMH,CAPACITY, e.g. fixed:9.4,33,3")
+        raise InputError(f"malformed talents '{text}': expected fixed:RANGE_KM,SPEED_KMH,CAPACITY, e.g. fixed:9.4,33,3")
     try:
         values = np.array([float(match[1]), float(match[2]), float(match[3])])
     except ValueError:
-        raise ValueError(f"malformed talents '{text}': RANGE_KM, SPEED_KMH and CAPACITY must be numbers") from None
+        raise InputError(f"malformed talents '{text}': RANGE_KM, SPEED_KMH and CAPACITY must be numbers") from None
     try:
         return check_talents(values)
     except ValueError as exc:
-        raise ValueError(f"talents '{text}': {exc}") from None
+        raise InputError(f"talents '{text}': {exc}") from None
 
 
 def talent_array(talents: Mapping[str, np.ndarray]) -> np.ndarray:

@@ -16,11 +16,13 @@ import os
 import socket
 from urllib.parse import urlsplit
 
+from codesign_core.errors import InputError
+
 #: seconds each probe waits for an answer
 PROBE_TIMEOUT_S = 5.0
 
 
-class ServiceError(ValueError):
+class ServiceError(InputError):
     """A service the command needs does not answer (one-line message)."""
 
 

@@ -320,7 +320,7 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "run: unknown preset": (["run", "--out", out, "--preset", "huge"], "--preset"),
         "run: invalid value in the config file": (["run", "--out", out, "--config", str(no_episodes)],
                                                   "evaluation.episodes"),
-        "run: zero workers": (["run", "--out", out, "--workers", "0"], "execution.workers"),
+        "run: zero workers": (["run", "--out", out, "--workers", "0"], "'--workers'"),
         "run: unknown key in srta.training": (["run", "--out", out, "--config", str(srta_unknown)],
                                               "srta.training.n_robots"),
         "run: folder of another configuration": (["run", "--preset", "smoke", "--out", str(other_run), "--seed", "5"],

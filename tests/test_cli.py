@@ -37,16 +37,17 @@ def test_config_command_prints_the_resolved_preset(capsys):
     assert "pop_size: 120" in out and "generations: 40" in out and "runs: 6" in out
 
 
-def test_an_unexpected_failure_exits_1_with_one_line_and_its_traceback_in_a_log(monkeypatch, capsys):
-    """A bug inside a command is not the user's bad input: exit 1, one ``error:`` line naming the log that holds
-    the traceback."""
+@pytest.mark.parametrize("error", [RuntimeError, ValueError, KeyError])
+def test_an_unexpected_failure_exits_1_with_one_line_and_its_traceback_in_a_log(error, monkeypatch, capsys):
+    """A bug inside a command is not the user's bad input, whatever its class (only ``InputError`` is): exit 1,
+    one ``error:`` line naming the log that holds the traceback."""
     def broken(*args, **kwargs):
-        raise RuntimeError("an internal bug.")
+        raise error("an internal bug.")
 
     monkeypatch.setattr("codesign_cli.watch.resolve_config", broken)
     assert main(["config", "--preset", "smoke"]) == 1
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: unexpected failure: RuntimeError: an internal bug") and "\n" not in err, err
+    assert err.startswith(f"error: unexpected failure: {error.__name__}: ") and "\n" not in err, err
     log = Path(err.split("the traceback: ", 1)[1].split(";", 1)[0])
     assert "Traceback" in log.read_text() and "an internal bug" in log.read_text()
     log.unlink()

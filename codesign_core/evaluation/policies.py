@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from codesign_core.errors import InputError
 from codesign_core.evaluation.heuristics import make_heuristic
 from codesign_core.evaluation.ortools_planner import PlannerConfig
 from codesign_core.evaluation.policy_names import (  # noqa: F401 - re-exported: the names of the policies
@@ -105,14 +106,14 @@ def resolve_policy(policy: str | PolicySpec, fingerprint: bool = True) -> Policy
     suffix = rollout_suffix(rollouts, symmetries)
     if base in REGISTRY:
         if symmetries > 1:
-            raise ValueError(f"policy {text}: '{base}' reads only distances and deadlines, which a symmetry keeps, "
+            raise InputError(f"policy {text}: '{base}' reads only distances and deadlines, which a symmetry keeps, "
                              "so every image gives it the same plan (aug-S applies to trained policies)")
         if rollouts > 1 and base not in STOCHASTIC_HEURISTICS:
-            raise ValueError(f"policy {text}: '{base}' is deterministic, so its best of {rollouts} rollouts is its one "
+            raise InputError(f"policy {text}: '{base}' is deterministic, so its best of {rollouts} rollouts is its one "
                              f"rollout (best-of-K applies to trained policies and {', '.join(STOCHASTIC_HEURISTICS)})")
         return PolicySpec(REGISTRY[base], base, base + suffix, rollouts=rollouts)
     if not Path(base).exists():
-        raise ValueError(f"unknown policy '{text}' (choose from {', '.join(POLICIES)}, or a checkpoint path, "
+        raise InputError(f"unknown policy '{text}' (choose from {', '.join(POLICIES)}, or a checkpoint path, "
                          "either with an optional @best-of-K suffix, or a checkpoint path with @aug-S)")
     from codesign_core.learning.trained_policy import TrainedPolicy, checkpoint_fingerprint
 
@@ -129,7 +130,7 @@ def check_policy_labels(policies: Sequence[str]) -> list[str]:
     for policy in dict.fromkeys(str(p) for p in policies):
         label = policy_label(policy)
         if label in seen:
-            raise ValueError(f"policies {seen[label]} and {policy} would share the label '{label}' in the "
+            raise InputError(f"policies {seen[label]} and {policy} would share the label '{label}' in the "
                              "evaluation table; give their training folders different names")
         seen[label] = policy
     return list(seen)
@@ -162,10 +163,10 @@ def build_actor(spec: PolicySpec, env_spec, talents, instances: Sequence, *, see
         trained.set_rollouts(spec.rollouts // spec.symmetries, seed)  # each image's rollouts share its encoding
         return Actor(trained, check_talents(np.asarray(trained.talents, dtype=float)))
     if talents is None:
-        raise ValueError(f"policy '{spec.name}' needs talents (range_km, speed_kmh, capacity), e.g. fixed:9.4,33,3")
+        raise InputError(f"policy '{spec.name}' needs talents (range_km, speed_kmh, capacity), e.g. fixed:9.4,33,3")
     talents = check_talents(np.asarray(talents, dtype=float))
     if talents.shape != (3,):
-        raise ValueError(f"talents must be (range_km, speed_kmh, capacity), got shape {talents.shape}")
+        raise InputError(f"talents must be (range_km, speed_kmh, capacity), got shape {talents.shape}")
     if spec.kind == "planner":
         from codesign_core.evaluation.ortools_planner import PlanPolicy, plan_instance
 

@@ -11,6 +11,7 @@ import re
 from pathlib import Path
 
 from codesign_core.env.instance import SQUARE_SYMMETRIES
+from codesign_core.errors import InputError
 from codesign_core.evaluation.heuristics import HEURISTICS
 from codesign_core.learning.checkpoint import PPO_CHECKPOINT
 
@@ -34,11 +35,11 @@ def split_suffix(policy: str) -> tuple[str, int, int]:
     if match["s"] is not None:
         s = int(match["s"])
         if not 2 <= s <= SQUARE_SYMMETRIES:
-            raise ValueError(f"policy {policy}: aug-S needs 2 <= S <= {SQUARE_SYMMETRIES}, got {s}")
+            raise InputError(f"policy {policy}: aug-S needs 2 <= S <= {SQUARE_SYMMETRIES}, got {s}")
         return match["base"], s, s
     k = int(match["k"])
     if not 2 <= k <= MAX_ROLLOUTS:
-        raise ValueError(f"policy {policy}: best-of-K needs 2 <= K <= {MAX_ROLLOUTS}, got {k}")
+        raise InputError(f"policy {policy}: best-of-K needs 2 <= K <= {MAX_ROLLOUTS}, got {k}")
     return match["base"], k, 1
 
 
@@ -75,6 +76,6 @@ def policy_label(policy: str) -> str:
     if path.name == PPO_CHECKPOINT:  # the same training at the end of PPO, before its rounds
         label += PPO_ONLY_SUFFIX
     if label in REGISTRY:
-        raise ValueError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
+        raise InputError(f"policy {policy} would be labelled '{label}' (its training folder's name), like the "
                          f"built-in policy '{label}'; rename the training folder")
     return label + rollout_suffix(rollouts, symmetries)

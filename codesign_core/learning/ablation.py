@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from codesign_core.config import RunConfig, TrainingConfig
+from codesign_core.errors import InputError
 from codesign_core.evaluation.statistics import paired_seed_difference
 from codesign_core.learning.checkpoint import IMITATION_RECORD
 from codesign_core.run_folder import seed_folder
@@ -232,7 +233,7 @@ def parse_variants(text: str | None) -> list[str]:
     unknown = [name for name in names if name not in ABLATIONS]
     if unknown or not names:
         shown = ", ".join(repr(name) for name in unknown) or "''"
-        raise ValueError(f"unknown variant(s) {shown} (choose from {', '.join(ABLATIONS)}; the default variant, "
+        raise InputError(f"unknown variant(s) {shown} (choose from {', '.join(ABLATIONS)}; the default variant, "
                          "the run's own co-design, is always compared)")
     return [name for name in ABLATIONS if name in names]
 
@@ -276,7 +277,7 @@ def ablation_seeds(run_seed: int, run_seeds: int, seeds: int | None = None) -> l
 
     count = max(2, run_seeds) if seeds is None else int(seeds)
     if count < 2:
-        raise ValueError("an ablation needs at least 2 training seeds")
+        raise InputError("an ablation needs at least 2 training seeds")
     return training_seed_numbers(run_seed, count, "dev")
 
 
@@ -356,7 +357,7 @@ def continue_training(source_folder: Path, folder: Path) -> bool:
         return False
     checkpoint = latest_checkpoint(source_folder)
     if checkpoint is None:
-        raise ValueError(f"{source_folder} holds no checkpoint to continue")
+        raise InputError(f"{source_folder} holds no checkpoint to continue")
     # a source that self-improved itself (a run configured with rounds) is continued from before its rounds
     source = ppo_checkpoint(source_folder) or checkpoint
     for name in CONTINUED_FILES:  # history first, then the checkpoint: the folder resumes only once both are in

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codesign_core.errors import InputError
 from codesign_core.io import CorruptFileError, atomic_write_bytes, read_table, safe_torch_load
 from codesign_core.limits import check_talents
 
@@ -308,18 +309,18 @@ def check_resumable(folder: Path, codesign: bool, pinned_talents, settings) -> N
     state = load_checkpoint(checkpoint)
     check_history_present(folder)
     if state.get("codesign") != codesign:
-        raise ValueError(f"{folder} holds a {'co-design' if state.get('codesign') else 'fixed-talent'} run; "
+        raise InputError(f"{folder} holds a {'co-design' if state.get('codesign') else 'fixed-talent'} run; "
                          "use another --out")
     if not codesign and [round(x, 9) for x in state.get("pinned_talents", [])] != [round(float(x), 9)
                                                                                for x in pinned_talents]:
-        raise ValueError(f"{folder} was trained with talents {state.get('pinned_talents')}; use another --out")
+        raise InputError(f"{folder} was trained with talents {state.get('pinned_talents')}; use another --out")
     saved = state.get("settings", {})
     # a checkpoint older than a setting trained with its default (the setting did not exist, so was off)
     defaults = type(settings).model_fields
     changed = [key for key in RESUME_FIXED_SETTINGS
                if saved.get(key, defaults[key].default) != getattr(settings, key)]
     if changed:
-        raise ValueError(f"{folder} was trained with other {', '.join(changed)}; use another --out to change them")
+        raise InputError(f"{folder} was trained with other {', '.join(changed)}; use another --out to change them")
 
 
 def copy_training(source: Path, target: Path) -> bool:
@@ -334,7 +335,7 @@ def copy_training(source: Path, target: Path) -> bool:
     if latest_checkpoint(target) is not None:
         return False
     if latest_checkpoint(source) is None:
-        raise ValueError(f"{source} holds no finished training to copy")
+        raise InputError(f"{source} holds no finished training to copy")
     partial = target.with_name(f".{target.name}.copy.tmp")
     shutil.rmtree(partial, ignore_errors=True)
     shutil.copytree(source, partial, copy_function=shutil.copy)  # new times: the run's manifest lists the copy

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from codesign_core.errors import InputError
 from codesign_core.evaluation.harness import paired_difference, summarize
 from codesign_core.vocabulary import TALENT_COLUMNS
 
@@ -33,10 +34,10 @@ def spread_designs(front: pd.DataFrame, k: int) -> pd.DataFrame:
     """``k`` Pareto designs spread over the front: farthest-point sampling in the talent space
     normalized by the front's spans, from the design nearest the front's centre (deterministic)."""
     if k < 1:
-        raise ValueError("the nested search needs at least one candidate design")
+        raise InputError("the nested search needs at least one candidate design")
     unique = front.drop_duplicates(subset=list(TALENT_COLUMNS)).reset_index(drop=True)
     if k > len(unique):
-        raise ValueError(f"the front has {len(unique)} distinct designs, fewer than the {k} candidates asked for")
+        raise InputError(f"the front has {len(unique)} distinct designs, fewer than the {k} candidates asked for")
     points = _normalized(unique, unique[list(TALENT_COLUMNS)].to_numpy(dtype=float))
     chosen = [int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))]
     distance = np.linalg.norm(points - points[chosen[0]], axis=1)

@@ -8,6 +8,8 @@ only the network (rollout inference, PPO's update, evaluation inference) moves.
 
 from __future__ import annotations
 
+from codesign_core.errors import InputError
+
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda")
 
 
@@ -21,9 +23,9 @@ def resolve_device(name: str) -> str:
     """The torch device string for ``name`` (one of :data:`DEVICES`); ``ValueError`` (one line) for an unknown
     name, or for ``cuda`` on a machine without a CUDA device."""
     if name not in DEVICES:
-        raise ValueError(f"unknown device '{name}' (choose from {', '.join(DEVICES)})")
+        raise InputError(f"unknown device '{name}' (choose from {', '.join(DEVICES)})")
     if name == "auto":
         return "cuda" if cuda_available() else "cpu"
     if name == "cuda" and not cuda_available():
-        raise ValueError("PyTorch sees no CUDA device on this machine (use the device cpu or auto)")
+        raise InputError("PyTorch sees no CUDA device on this machine (use the device cpu or auto)")
     return name

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from codesign_core.errors import InputError
 from codesign_core.evaluation.policies import LEARNED_KINDS, split_suffix, training_folder_of
 from codesign_core.io import CorruptFileError, read_json_file, read_table, read_yaml_file
 from codesign_core.learning.ablation import NEAREST
@@ -91,7 +92,7 @@ def _training_seed(folder: Path, label: str) -> int:
         seed = _config_seed(training / "config.yaml")
         if seed is not None:
             return seed
-    raise ValueError(f"{folder}: cannot tell which training seed its policy '{label}' was trained with (its "
+    raise InputError(f"{folder}: cannot tell which training seed its policy '{label}' was trained with (its "
                      "training folder is gone or not a `codesign train` folder); give it as FOLDER@SEED")
 
 
@@ -106,14 +107,14 @@ def read_evaluated_policy(folder: Path | str, training_seed: int | None = None) 
     learned = sorted(set(table.loc[table["policy_kind"].isin(LEARNED_KINDS), "policy"]))
     if len(learned) != 1:
         found = ", ".join(learned) if learned else "none"
-        raise ValueError(f"{folder}: a compared evaluation holds exactly one trained policy (found: {found})")
+        raise InputError(f"{folder}: a compared evaluation holds exactly one trained policy (found: {found})")
     label = learned[0]
     rows = table[table["policy"].isin([label, NEAREST, ORTOOLS])]
     talents = ["range_km", "speed_kmh", "capacity"]
     own = rows.loc[rows["policy"] == label, talents].drop_duplicates()
     others = rows.loc[rows["policy"] != label, talents].drop_duplicates()
     if len(others) and not others.merge(own, how="left", indicator=True)["_merge"].eq("both").all():
-        raise ValueError(f"{folder}: nearest-feasible or OR-Tools flies other talents than '{label}' (evaluated "
+        raise InputError(f"{folder}: nearest-feasible or OR-Tools flies other talents than '{label}' (evaluated "
                          "with --talents?); compare folders whose heuristics fly the policy's own team")
     seed = _training_seed(folder, label) if training_seed is None else int(training_seed)
     return EvaluatedPolicy(folder, label, seed, rows.assign(training_seed=seed).reset_index(drop=True))
@@ -126,11 +127,11 @@ def _check_same_instances(policies: list[EvaluatedPolicy]) -> None:
                         ignore_index=True)
     mismatched = digests.groupby(list(INSTANCE_KEYS))["instance_digest"].nunique()
     if (mismatched > 1).any():
-        raise ValueError("the folders did not play the same instances (evaluate each with the same --seed, "
+        raise InputError("the folders did not play the same instances (evaluate each with the same --seed, "
                          "--episodes and --scales)")
     scales = {p.folder: set(zip(p.rows["n_tasks"], p.rows["n_uavs"])) for p in policies}
     if len({frozenset(s) for s in scales.values()}) > 1:
-        raise ValueError("the folders were evaluated at different scales: "
+        raise InputError("the folders were evaluated at different scales: "
                          + "; ".join(f"{f}: {', '.join(f'{t}x{u}' for t, u in sorted(s))}" for f, s in scales.items()))
 
 
@@ -139,9 +140,9 @@ def group_rows(name: str, policies: list[EvaluatedPolicy]) -> pd.DataFrame:
     ``training_seed`` columns. ``ValueError`` if two of its folders share a training seed or a case differs."""
     seeds = [p.training_seed for p in policies]
     if len(set(seeds)) != len(seeds):
-        raise ValueError(f"group '{name}' has two folders of the same training seed ({sorted(seeds)})")
+        raise InputError(f"group '{name}' has two folders of the same training seed ({sorted(seeds)})")
     if name in (NEAREST, ORTOOLS):
-        raise ValueError(f"group name '{name}' is the label of a built-in policy; choose another")
+        raise InputError(f"group name '{name}' is the label of a built-in policy; choose another")
     frames = []
     for policy in policies:
         rows = policy.rows
@@ -156,13 +157,13 @@ def compare_groups(groups: dict[str, list[EvaluatedPolicy]], seed: int = 0) -> t
     :data:`AGAINST_NEAREST_COLUMNS`; the reference against each other group, columns
     :data:`AGAINST_REFERENCE_COLUMNS`). ``seed``: the bootstrap's (the report's is 0)."""
     if len(groups) < 1 or any(not members for members in groups.values()):
-        raise ValueError("give at least one group of evaluation folders")
+        raise InputError("give at least one group of evaluation folders")
     everything = [p for members in groups.values() for p in members]
     _check_same_instances(everything)
     compared_split(everything)  # refuses folders of different splits
     cases = {p.case for p in everything}
     if len(cases) > 1:
-        raise ValueError("the folders mix the team (MRTA) and the single robot (SRTA)")
+        raise InputError("the folders mix the team (MRTA) and the single robot (SRTA)")
     case = cases.pop()
     per_group = {name: group_rows(name, members) for name, members in groups.items()}
     nearest = []
@@ -187,7 +188,7 @@ def compared_split(policies: list[EvaluatedPolicy]) -> str:
 
     splits = {evaluation_split(p.rows) for p in policies}
     if len(splits) != 1 or "mixed" in splits:
-        raise ValueError(f"the folders played different instance splits ({', '.join(sorted(splits))}): evaluate "
+        raise InputError(f"the folders played different instance splits ({', '.join(sorted(splits))}): evaluate "
                          "each with the same --split")
     return splits.pop()
 

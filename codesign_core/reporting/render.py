@@ -26,6 +26,7 @@ import numpy as np
 
 from codesign_core.env.core import LATE, MISSED, SUCCESS, BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, episode_seeds, generate_instances
+from codesign_core.errors import InputError
 from codesign_core.evaluation.ortools_planner import PlannerConfig
 from codesign_core.io import atomic_write
 from codesign_core.limits import check_talents
@@ -161,7 +162,7 @@ def record_episode(act: Actor, spec: EnvSpec, talents, instance_seed: int) -> Ep
     """
     talents = check_talents(np.asarray(talents, dtype=float))
     if talents.shape != (3,):
-        raise ValueError(f"talents must be (range_km, speed_kmh, capacity), got shape {talents.shape}")
+        raise InputError(f"talents must be (range_km, speed_kmh, capacity), got shape {talents.shape}")
     core = BatchedMRTAFlood(spec, 1)
     core.reset(np.array([instance_seed], dtype=np.int64), talents)
     inst = core.instances[0]
@@ -279,7 +280,7 @@ class FrameState:
 def frame_times(recording: EpisodeRecording, n_frames: int) -> np.ndarray:
     """``n_frames`` (>= 2) evenly spaced clock times (h), from 0 to :attr:`EpisodeRecording.last_h`."""
     if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or not 2 <= n_frames <= MAX_FRAMES:
-        raise ValueError(f"n_frames must be an integer in [2, {MAX_FRAMES}], got {n_frames!r}")
+        raise InputError(f"n_frames must be an integer in [2, {MAX_FRAMES}], got {n_frames!r}")
     return np.linspace(0.0, recording.last_h, int(n_frames))
 
 
@@ -370,7 +371,7 @@ def _scale(scale: Scale | str) -> Scale:
         return scale
     scales = parse_scales(str(scale))
     if len(scales) != 1:
-        raise ValueError(f"render needs one scale, got '{scale}'")
+        raise InputError(f"render needs one scale, got '{scale}'")
     return scales[0]
 
 
@@ -379,19 +380,19 @@ def _check_output(out: str | Path, fps: float, n_frames: int) -> Path:
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in FORMATS:
-        raise ValueError(f"cannot write '{out.name}': unknown animation format '{suffix or '(none)'}'; "
+        raise InputError(f"cannot write '{out.name}': unknown animation format '{suffix or '(none)'}'; "
                          "use .gif or .mp4")
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
-            raise ValueError(MP4_MISSING) from None
+            raise InputError(MP4_MISSING) from None
     if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not 0 < fps <= MAX_FPS:
-        raise ValueError(f"fps must be a number in (0, {MAX_FPS:g}], got {fps!r}")
+        raise InputError(f"fps must be a number in (0, {MAX_FPS:g}], got {fps!r}")
     if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or not 2 <= n_frames <= MAX_FRAMES:
-        raise ValueError(f"n_frames must be an integer in [2, {MAX_FRAMES}], got {n_frames!r}")
+        raise InputError(f"n_frames must be an integer in [2, {MAX_FRAMES}], got {n_frames!r}")
     if out.exists() and not out.is_file():
-        raise ValueError(f"cannot write {out}: it exists and is not a regular file")
+        raise InputError(f"cannot write {out}: it exists and is not a regular file")
     return out
 
 
@@ -534,7 +535,7 @@ def _write_mp4(path: Path, frames, fps: float) -> None:
     try:
         import imageio_ffmpeg
     except ImportError:
-        raise ValueError(MP4_MISSING) from None
+        raise InputError(MP4_MISSING) from None
 
     def write(tmp: Path) -> None:
         writer = None
