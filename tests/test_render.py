@@ -14,21 +14,19 @@ from PIL import Image, ImageSequence
 
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec, episode_seeds
-from codesign_core.evaluation.harness import evaluate_chunk
-from codesign_core.evaluation.heuristics import make_heuristic
-from codesign_core.reporting.render import (
+from codesign_core.evaluation.episode_recorder import (
     CLAIMED,
     EXPIRED,
-    MP4_MISSING,
     OPEN,
     SERVED,
     episode_instance_seed,
     frame_times,
     interpolate,
     record_episode,
-    render_episode,
-    render_side_by_side,
 )
+from codesign_core.evaluation.harness import evaluate_chunk
+from codesign_core.evaluation.heuristics import make_heuristic
+from codesign_core.reporting.render import MP4_MISSING, render_episode, render_side_by_side
 from codesign_core.vocabulary import Scale
 
 TALENTS = np.array([9.4, 33.0, 3.0])
@@ -246,8 +244,8 @@ def test_a_trained_policy_flies_its_own_talents(tmp_path):
     """A training folder renders; its pinned talents are flown, not the ones given."""
     torch = pytest.importorskip("torch")
     from codesign_core.config import TrainingConfig
+    from codesign_core.evaluation.episode_recorder import make_actor
     from codesign_core.policy.network import ActorCritic, PolicyConfig
-    from codesign_core.reporting.render import make_actor
 
     settings = TrainingConfig(width=8, moments=1, hops=0, encoder_layers=1)
     torch.manual_seed(0)

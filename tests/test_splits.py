@@ -80,7 +80,7 @@ def test_codesign_evaluate_plays_the_split_it_is_given_dev_by_default(tmp_path, 
 
 
 def test_the_landscape_and_the_rendered_episode_play_dev_instances():
-    from codesign_core.reporting.render import episode_instance_seed
+    from codesign_core.evaluation.episode_recorder import episode_instance_seed
     from codesign_core.vocabulary import Scale
     from tasks.evaluate import talent_landscape_task
 
