@@ -203,12 +203,12 @@ def test_comparison_refuses_tables_it_cannot_pair():
 
 def test_report_gains_an_ablation_section_and_refuses_a_bad_table(tmp_path):
     from codesign_core.io import write_table
-    from codesign_core.reporting.report import _ablation_markdown
+    from codesign_core.reporting.report_sections import ablation_markdown
     from codesign_core.reporting.run_results import ReportInputError, load_ablations
 
     table = _table({DEFAULT: {0: [0.8, 0.6, 0.7, 0.9], 1: [0.6, 0.8, 0.9, 0.7]},
                     "gae-0.95": {0: [0.7, 0.5, 0.6, 0.8], 1: [0.5, 0.7, 0.8, 0.6]}})
-    lines = "\n".join(_ablation_markdown(ablation_comparison(table, n_resamples=200)))
+    lines = "\n".join(ablation_markdown(ablation_comparison(table, n_resamples=200)))
     rows = [[cell.strip() for cell in line.strip("|").split("|")]
             for line in lines.splitlines() if line.startswith("|")]
     assert "## Ablations" in lines and ["gae-0.95", "GAE lambda 0.95 instead of 1.0", "2"] in [r[:3] for r in rows]

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from codesign_core.config import ConfigError, resolve_config
-from codesign_core.reporting.report import _generalization_markdown
+from codesign_core.reporting.report_sections import generalization_markdown
 from codesign_core.reporting.tables import generalization_table
 
 
@@ -41,6 +41,6 @@ def test_the_table_pairs_codesign_and_nearest_and_shows_ortools_on_its_instances
     assert np.isclose(row["difference"], 0.025) and row["difference_low"] <= 0.025 <= row["difference_high"]
     assert row["ortools_instances"] == 1 and row["ortools_capped"] == 1 and np.isclose(row["ortools"], 0.90)
     assert np.isclose(row["codesign_on_ortools_instances"], 0.80) and np.isclose(row["bound"], 0.9)
-    text = "\n".join(_generalization_markdown(generalization_table(table, resamples=200)))
+    text = "\n".join(generalization_markdown(generalization_table(table, resamples=200)))
     assert "## Generalization beyond the training scale" in text and "300/30" in text
     assert "0.900 vs co-design 0.800 on 1, 1 time-capped" in text

@@ -131,11 +131,11 @@ def test_the_front_envelope_decodes_every_pareto_point_exactly_and_only_achievab
     with pytest.raises(ValueError, match="capacity model"):
         fit_boundary(front, capacity_model="convex-hull")
     # the report's front summary names the band and the decoder a run's talents were decoded with
-    from codesign_core.reporting.report import _front_summary
+    from codesign_core.reporting.report_sections import front_summary
 
-    assert "Q5 and Q95 lines" in _front_summary(front, surface) and "envelope" not in _front_summary(front, surface)
-    assert "from the front's envelope instead" in _front_summary(front, envelope)
-    assert f"{len(envelope.capacity_envelope)} corners" in _front_summary(front, envelope)
+    assert "Q5 and Q95 lines" in front_summary(front, surface) and "envelope" not in front_summary(front, surface)
+    assert "from the front's envelope instead" in front_summary(front, envelope)
+    assert f"{len(envelope.capacity_envelope)} corners" in front_summary(front, envelope)
 
 
 def test_srta_boundary_with_its_lower_quartile_quartic_surface(paper_budget_fronts):

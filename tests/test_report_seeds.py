@@ -70,12 +70,12 @@ def test_improvement_over_a_policy_that_played_fewer_instances_pairs_on_those():
 def test_markdown_tables_keep_the_cell_text():
     import markdown
 
-    from codesign_core.reporting.report import _markdown_table
+    from codesign_core.reporting.report_sections import markdown_table
 
     frame = pd.DataFrame({"stage": ["train", "  training mrta/seed-0/codesign", "a|b"],
                           "mean [95 % CI]": ["0.882 [0.873, 0.891]", "0.100 [0.100, 0.100]", ""],
                           "error": [1.23e-4, np.nan, 0.5], "n": [3, 40, 500]})
-    text = _markdown_table(frame, {"error": ".1e"})
+    text = markdown_table(frame, {"error": ".1e"})
     lines = text.splitlines()
     assert len(lines) == 2 + len(frame) and all(line.startswith("|") and line.endswith("|") for line in lines)
     # cells as written: numbers not re-read (0.100 stays 0.100), formats applied, NaN kept, '|' escaped
@@ -179,7 +179,7 @@ def test_the_stored_headline_reads_back_as_its_tables_and_a_bad_one_is_refused(t
 def test_the_headline_says_which_team_each_seed_of_a_baseline_flew():
     """A run picks each seed's baselines around that seed's own team: one label, several teams."""
     from codesign_core.reporting.headline import against_baselines, greedy_and_ceiling
-    from codesign_core.reporting.report import _headline_markdown, teams_by_seed
+    from codesign_core.reporting.report_sections import headline_markdown, teams_by_seed
     from codesign_core.reporting.tables import ceiling_table
 
     def rows(policy, seed, rates, team):
@@ -197,8 +197,8 @@ def test_the_headline_says_which_team_each_seed_of_a_baseline_flew():
     assert teams_by_seed(table, "absent") == ""
     tables = {"mrta": (greedy_and_ceiling(table, ceiling_table(table, "mrta"), "mrta"),
                        against_baselines(table, "mrta", ["baseline-m"]))}
-    text = "\n".join(_headline_markdown(tables, table))
+    text = "\n".join(headline_markdown(tables, table))
     assert "The co-design's learned team: seeds 0, 2: (9.36 km, 31.3 km/h, 4); seed 1: (10.53" in text
     row = next(line for line in text.splitlines() if line.startswith("| baseline-m"))
     assert "seeds 0, 2: (8.54 km, 32.3 km/h, 5); seed 1: (9.54 km, 30.6 km/h, 4)" in row
-    assert "its team per training seed" not in "\n".join(_headline_markdown(tables))  # no table, no column
+    assert "its team per training seed" not in "\n".join(headline_markdown(tables))  # no table, no column

@@ -189,22 +189,22 @@ def test_the_static_parts_of_k_rollouts_are_computed_once_per_instance_and_equal
 
 def test_the_report_says_when_the_policies_self_improved():
     from codesign_core.config import resolve_config
-    from codesign_core.reporting.report import _network_statement
+    from codesign_core.reporting.report_sections import network_statement
 
     quick = resolve_config("standard").training.model_dump(mode="json")  # the levers' own budgets
-    assert "self-improved for 32 rounds, cloning its best of 64" in _network_statement(quick)
-    assert "self-improved" not in _network_statement({**quick, "self_improvement_rounds": 0})
+    assert "self-improved for 32 rounds, cloning its best of 64" in network_statement(quick)
+    assert "self-improved" not in network_statement({**quick, "self_improvement_rounds": 0})
     # the quick preset's team flies its rounds one package lighter; rounds on the team itself say nothing of it
-    assert "instances per round, flown by its team with 1 package less (not" in _network_statement(quick)
-    assert "package" not in _network_statement({**quick, "self_improvement_capacity_offsets": [0]})
-    mixed = _network_statement({**quick, "self_improvement_capacity_offsets": [-1, 0]})
+    assert "instances per round, flown by its team with 1 package less (not" in network_statement(quick)
+    assert "package" not in network_statement({**quick, "self_improvement_capacity_offsets": [0]})
+    mixed = network_statement({**quick, "self_improvement_capacity_offsets": [-1, 0]})
     assert "128 training instances per round, split evenly over its team with 1 package less and its own team" in mixed
-    lighter = _network_statement({**quick, "self_improvement_capacity_offsets": [-2]})
+    lighter = network_statement({**quick, "self_improvement_capacity_offsets": [-2]})
     assert "instances per round, flown by its team with 2 packages less (not" in lighter
 
 
 def test_the_report_reads_a_trainings_rounds_and_refuses_a_corrupt_record(tmp_path):
-    from codesign_core.reporting.report import _self_improvement_text
+    from codesign_core.reporting.report_sections import self_improvement_text
     from codesign_core.reporting.run_results import ReportInputError, self_improvement_records, training_folder
 
     folder = training_folder(tmp_path, "mrta", 0, "codesign")
@@ -214,7 +214,7 @@ def test_the_report_reads_a_trainings_rounds_and_refuses_a_corrupt_record(tmp_pa
               for r in (1, 2)]
     (folder / "self_improvement.json").write_text(json.dumps(rounds))
     assert self_improvement_records(folder) == rounds
-    assert "2 rounds" in _self_improvement_text(rounds) and "0.860 to 0.870" in _self_improvement_text(rounds)
+    assert "2 rounds" in self_improvement_text(rounds) and "0.860 to 0.870" in self_improvement_text(rounds)
     for bad in ("{", "[1, 2]", '[{"round": 1}]'):
         (folder / "self_improvement.json").write_text(bad)
         with pytest.raises(ReportInputError, match="self_improvement.json"):
@@ -266,13 +266,13 @@ def test_codesign_train_adds_rounds_to_a_finished_training_with_a_warm_start(pre
 
 def test_the_single_robot_may_train_with_settings_of_its_own_and_the_report_says_so():
     from codesign_core.config import resolve_config
-    from codesign_core.reporting.report import _single_robot_training
+    from codesign_core.reporting.report_sections import single_robot_training
 
     cfg = resolve_config("smoke", overrides={"srta": {"training": {"self_improvement_rounds": 3, "n_uavs": 4}}})
     srta, mrta = cfg.for_case("srta").training, cfg.for_case("mrta").training
     assert (srta.self_improvement_rounds, srta.n_uavs) == (3, 1) and mrta.self_improvement_rounds == 0
-    assert "`self_improvement_rounds: 3`" in _single_robot_training(cfg.model_dump(mode="json"))
-    assert _single_robot_training(resolve_config("smoke").model_dump(mode="json")) == ""
+    assert "`self_improvement_rounds: 3`" in single_robot_training(cfg.model_dump(mode="json"))
+    assert single_robot_training(resolve_config("smoke").model_dump(mode="json")) == ""
 
 
 def test_the_talent_mean_can_be_set_exactly_and_nothing_else_moves():
