@@ -28,6 +28,20 @@ def tagged_processes(variable: str, tag: str) -> list[int]:
     return found
 
 
+def cpu_seconds(pids: list[int]) -> float:
+    """CPU time (user + system, s) the processes ``pids`` have used so far; a process that has ended counts 0.
+    Waiting on it, not on the clock, tells that a process has worked for a while however loaded the machine is."""
+    ticks = os.sysconf("SC_CLK_TCK")
+    total = 0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])  # utime, stime: fields 14 and 15 of proc(5)
+    return total / ticks
+
+
 def stop_group(process: subprocess.Popen, first: signal.Signals = signal.SIGTERM, grace_s: float = 30.0) -> None:
     """Send ``first`` to the process group of ``process`` (started with its own session), SIGKILL after
     ``grace_s`` seconds; nothing if it has already ended."""

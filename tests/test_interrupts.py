@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from codesign_core.io import read_table
-from tests.processes import prefect_home, tagged_processes
+from tests.processes import cpu_seconds, prefect_home, tagged_processes
 
 TAG = "CODESIGN_TEST_TAG"
 
@@ -105,7 +105,9 @@ def test_sigterm_during_an_ortools_search_stops_the_command(tmp_path, monkeypatc
     monkeypatch.setenv("PREFECT_LOGGING_LEVEL", "INFO")
     process, tag = _start([*TRAIN, "--config", str(config), "--out", str(out)], tmp_path, "teacher.log")
     _wait_for(lambda: "warm start, cloning" in (tmp_path / "teacher.log").read_text(), 180, process, "the warm start")
-    time.sleep(3)  # well inside the planning of the teacher's plans
+    planning_from = cpu_seconds([process.pid])
+    _wait_for(lambda: cpu_seconds([process.pid]) - planning_from >= 2.0, 60, process,
+              "2 CPU seconds inside the planning of the teacher's plans")
     process.send_signal(signal.SIGTERM)
     try:
         code = process.wait(timeout=60)
@@ -133,13 +135,15 @@ def test_sigterm_to_the_command_alone_stops_its_pool_at_once(tmp_path, monkeypat
                            "--executor", executor, "--workers", "1", "--out", str(tmp_path / "ev")],
                           tmp_path, log.name)
 
-    def chunk_submitted() -> bool:
-        worker = executor == "threads" or any(b"multiprocessing" in _command_line(pid)
-                                              for pid in tagged_processes(TAG, tag))
-        return worker and "Beginning flow run" in log.read_text()
+    def workers() -> list[int]:
+        if executor == "threads":
+            return [process.pid]
+        return [pid for pid in tagged_processes(TAG, tag) if b"multiprocessing" in _command_line(pid)]
 
-    _wait_for(chunk_submitted, 120, process, "the evaluation's flow run")
-    time.sleep(8)  # the worker (a process: it imports the project first) is inside the search
+    _wait_for(lambda: workers() and "Beginning flow run" in log.read_text(), 120, process, "the evaluation's flow run")
+    # inside the search: a worker process imports the project first (about 4 CPU seconds), then searches
+    busy_from = 0.0 if executor == "processes" else cpu_seconds(workers())
+    _wait_for(lambda: cpu_seconds(workers()) - busy_from >= 7.0, 120, process, "7 CPU seconds of the worker")
     started = time.monotonic()
     process.send_signal(signal.SIGTERM)
     try:

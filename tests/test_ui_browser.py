@@ -103,9 +103,11 @@ def test_the_ui_shows_the_smoke_reproductions_task_graph_in_a_browser(ui_server,
     with HeadlessChromium() as browser:
         browser.navigate(f"{ui}/runs/flow-run/{reproduce['id']}")
         browser.wait_for_text(reproduce["name"], "Completed", "Subflow Runs")
-        time.sleep(3)  # the task graph is drawn on a canvas after the page's text is there
-        shot = browser.screenshot(tmp_path / "ui_reproduce.png")
-        assert shot.stat().st_size > 20_000  # a drawn page, not a blank one
+        # the task graph is drawn on a canvas after the page's text is there: a drawn page, not a blank one
+        deadline = time.monotonic() + 30
+        while (shot := browser.screenshot(tmp_path / "ui_reproduce.png")).stat().st_size <= 20_000:
+            assert time.monotonic() < deadline, "the flow run's page stayed blank for 30 s"
+            time.sleep(0.5)
         if keep := os.environ.get("CODESIGN_UI_SCREENSHOT"):
             shutil.copyfile(shot, keep)
         browser.click_text("Subflow Runs")
