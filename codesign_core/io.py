@@ -253,6 +253,11 @@ def _core_schema_loader() -> type:
     return CoreSchemaLoader
 
 
+def read_yaml_text(text: str) -> Any:
+    """The one YAML document in ``text`` (a file the project ships), read with the core-schema loader."""
+    return _core_schema_load(text)
+
+
 def _core_schema_load(text: str) -> Any:
     """The one YAML document in ``text``, read with :func:`_core_schema_loader`'s loader."""
     loader = _core_schema_loader()(text)

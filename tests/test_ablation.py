@@ -456,3 +456,34 @@ def test_ablate_reuses_the_single_robots_codesign_when_its_own_settings_pin_the_
         ablation_inputs(run, "gae-0.95", 2, 8192, "srta")
     team = ablation_inputs(run, "gae-0.95", 2, 8192, "mrta")  # the team's budget did change: retrained
     assert not team.same_budget and team.cfg.training.total_decisions == 8192
+
+
+BAD_VARIANTS = {
+    "unknown key": {"x": {"description": "d", "overrides": {}, "continue": "default"}},
+    "unknown setting": {"x": {"description": "d", "overrides": {"gae_lamda": 0.9}}},
+    "bad value": {"x": {"description": "d", "overrides": {"gae_lambda": "high"}}},
+    "no description": {"x": {"overrides": {}}},
+    "continues a later variant": {"x": {"description": "d", "continues": "y"}, "y": {"description": "d"}},
+    "continues a continuing variant": {"y": {"description": "d", "continues": "default"},
+                                       "x": {"description": "d", "continues": "y"}},
+    "unknown capacity model": {"x": {"description": "d", "capacity_model": "cubic"}},
+    "a default that overrides": {"default": {"description": "d", "overrides": {"gae_lambda": 0.9}}},
+}
+
+
+def test_the_variants_are_data_read_from_the_presets_folder():
+    from codesign_core.learning.ablation import DEFAULT, VARIANTS, load_variants, variants_from
+
+    assert load_variants() == VARIANTS and next(iter(VARIANTS)) == DEFAULT and len(VARIANTS) > 30
+    extra = {"x": {"description": "d", "continues": DEFAULT}}
+    assert variants_from({DEFAULT: {"description": "own"}, **extra})["x"].continues == DEFAULT
+
+
+@pytest.mark.parametrize("case", BAD_VARIANTS)
+def test_a_bad_variant_is_refused_with_its_name(case):
+    """A variant naming an unknown key or setting, a bad value, a default that overrides something or a
+    ``continues`` that does not name an earlier scratch variant is refused with a message naming it."""
+    from codesign_core.learning.ablation import variants_from
+
+    with pytest.raises(ValueError, match="'x'|gae_lambda|'default'"):
+        variants_from({"default": {"description": "the run's own", "overrides": {}}, **BAD_VARIANTS[case]})

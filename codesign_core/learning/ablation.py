@@ -2,9 +2,9 @@
 the paper and the authors' code, measured over training seeds on the same evaluation instances.
 
 A *variant* is the run's training configuration with a few :class:`~codesign_core.config.TrainingConfig`
-settings overridden (:data:`VARIANTS`); the ``default`` variant is the run's own co-design. Every variant
-is trained for the same training seeds and evaluated on the same instances, and :func:`ablation_comparison`
-compares each with the default:
+settings overridden (:data:`VARIANTS`, read from ``codesign_core/presets/ablations.yaml``); the ``default``
+variant is the run's own co-design. Every variant is trained for the same training seeds and evaluated on the
+same instances, and :func:`ablation_comparison` compares each with the default:
 
 * IQM and mean completion over training seeds x evaluation cells, with stratified-bootstrap intervals over
   training seeds (:func:`codesign_core.evaluation.statistics.aggregate_table`);
@@ -86,139 +86,56 @@ class Variant:
         return self.capacity_model is not None or self.speed_quantiles is not None
 
 
-_IMITATION_WARM_START = {"imitation_decisions": 65536, "imitation_epochs": 8}
-_IMITATION_ORTOOLS = {"imitation_decisions": 32768, "imitation_epochs": 12, "imitation_teacher": "ortools",
-                      "imitation_ortools_solutions": 50, "target_kl": 0.02}
-_SELF_IMPROVEMENT_K64 = {"self_improvement_rounds": 8, "self_improvement_instances": 256,
-                         "self_improvement_rollouts": 64}
+#: the variants' file, beside the presets
+VARIANTS_FILE = "presets/ablations.yaml"
+#: the boundary decoders a variant may refit the run's front with
+CAPACITY_MODELS = ("surface", "front_envelope")
 
-#: the registry: variant name -> what it overrides in the run's training settings
-VARIANTS: dict[str, Variant] = {v.name: v for v in (
-    Variant(DEFAULT, {}, "the run's own co-design (this project's defaults: decision-feature MLP in the pointer, "
-                         "talent log-prob at the design step only, GAE lambda 1.0)"),
-    Variant("paper-network", {"decision_features": False, "peer_arrival_feature": False,
-                              "task_density_feature": False, "peer_race_summary": False},
-            "the paper's network: GCAPCN encoder and attention decoder only, without the decision-feature MLP "
-            "(distance, deadline slack, range margin)"),
-    Variant("talent-logprob-every-decision", {"talent_log_prob_every_decision": True},
-            "talent log-prob and entropy counted at every decision (the authors' code), not at the design "
-            "step only (the paper)"),
-    Variant("gae-0.95", {"gae_lambda": 0.95}, "GAE lambda 0.95 instead of 1.0"),
-    Variant("reward-per-success", {"reward_timing": "per_success"},
-            "the reward 10/N_T paid at each success instead of 10 x completion at the episode's end (the same "
-            "return at gamma 1)"),
-    Variant("imitation-warm-start", _IMITATION_WARM_START,
-            "behaviour cloning of nearest-feasible (65,536 expert decisions, 8 epochs, talents uniform over "
-            "the boundary) before PPO, at the same PPO budget"),
-    Variant("imitation-long", {"imitation_decisions": 131072, "imitation_epochs": 12},
-            "the warm start with twice the expert decisions (131,072) and 12 epochs: a closer clone of "
-            "nearest-feasible before PPO"),
-    Variant("imitation-lr-1e-4", {"imitation_decisions": 65536, "imitation_epochs": 8, "learning_rate": 1e-4},
-            "the warm start, then PPO at learning rate 1e-4 instead of 3e-4, to refine the clone rather "
-            "than move away from it"),
-    Variant("target-kl-0.02", {"target_kl": 0.02},
-            "PPO's epochs stop early once the approximate KL to the rollout policy exceeds 0.03 (SB3's "
-            "target_kl 0.02)"),
-    Variant("imitation-target-kl", {"imitation_decisions": 65536, "imitation_epochs": 8, "target_kl": 0.02},
-            "the warm start, then PPO with target_kl 0.02, so that no update moves far from the clone"),
-    Variant("imitation-ortools", _IMITATION_ORTOOLS,
-            "imitation-target-kl with the OR-Tools planner as the teacher (50 solutions per instance; 32,768 "
-            "decisions and 12 epochs, as its plans cost 0.6-1.6 s per episode)"),
-    Variant("imitation-ortools-no-kl", {k: v for k, v in _IMITATION_ORTOOLS.items() if k != "target_kl"},
-            "imitation-ortools without the KL early stop (PPO as in the default after the clone)"),
-    Variant("no-warm-start", {"imitation_decisions": 0, "target_kl": None},
-            "PPO from scratch without the KL early stop (the paper), then the run's own self-improvement (for a "
-            "run that warm-starts, as the quick preset does)"),
-    Variant("no-self-improvement", {"self_improvement_rounds": 0},
-            "the default's PPO alone, without the self-improvement rounds after it (for a run that has them, "
-            "as the quick preset does)", continues=DEFAULT),
-    Variant("self-improvement", {"self_improvement_rounds": 8, "self_improvement_instances": 512,
-                                 "self_improvement_rollouts": 32},
-            "after the default's PPO, 8 rounds in which the policy clones the best of its own 32 sampled "
-            "rollouts on 512 training instances (its learned talents; 4 epochs)", continues=DEFAULT),
-    Variant("self-improvement-256", {"self_improvement_rounds": 8, "self_improvement_instances": 256,
-                                     "self_improvement_rollouts": 32},
-            "self-improvement at half the cost: 8 rounds of 256 instances x 32 rollouts", continues=DEFAULT),
-    Variant("self-improvement-k64", _SELF_IMPROVEMENT_K64,
-            "self-improvement-256 with the best of 64 rollouts per instance instead of 32", continues=DEFAULT),
-    Variant("self-improvement-short", {"self_improvement_rounds": 4, "self_improvement_instances": 256,
-                                       "self_improvement_rollouts": 32},
-            "self-improvement at a quarter of the cost: 4 rounds of 256 instances x 32 rollouts",
-            continues=DEFAULT),
-    Variant("self-improvement-k128", {**_SELF_IMPROVEMENT_K64, "self_improvement_rollouts": 128},
-            "self-improvement-k64 with the best of 128 rollouts per instance", continues=DEFAULT),
-    Variant("self-improvement-k64-long", {**_SELF_IMPROVEMENT_K64, "self_improvement_rounds": 16},
-            "self-improvement-k64 for 16 rounds instead of 8", continues=DEFAULT),
-    Variant("self-improvement-k64-d8", {**_SELF_IMPROVEMENT_K64, "self_improvement_symmetries": 8},
-            "self-improvement-k64 with the 64 rollouts split over the 8 symmetries of the square (8 each, the "
-            "first arg-max; POMO's augmentation), the best replayed and cloned on its image", continues=DEFAULT),
-    Variant("imitation-warm-start-k64", {**_IMITATION_WARM_START, **_SELF_IMPROVEMENT_K64},
-            "imitation-warm-start, then self-improvement-k64 after its PPO", continues="imitation-warm-start"),
-    Variant("imitation-ortools-k64", {**_IMITATION_ORTOOLS, **_SELF_IMPROVEMENT_K64},
-            "imitation-ortools, then self-improvement-k64 after its PPO", continues="imitation-ortools"),
-    Variant("imitation-ortools-k64-long", {**_IMITATION_ORTOOLS, **_SELF_IMPROVEMENT_K64,
-                                           "self_improvement_rounds": 16},
-            "imitation-ortools-k64 with 16 rounds instead of 8", continues="imitation-ortools"),
-    Variant("self-improvement-k64-e12", {**_SELF_IMPROVEMENT_K64, "self_improvement_epochs": 12},
-            "self-improvement-k64 with 12 cloning epochs per round instead of 4", continues=DEFAULT),
-    Variant("talent-search", {"self_improvement_talent_candidates": 16},
-            "the default's PPO, then its self-improvement rounds each opening with a talent search: the policy "
-            "flies 16 teams around its talents (y std 0.1) greedily on the round's instances and keeps the best "
-            "(for a run whose preset self-improves)", continues=DEFAULT),
-    Variant("no-talent-search", {"self_improvement_talent_candidates": 0},
-            "the default's PPO, then its self-improvement rounds keeping the talents PPO learned (for a run whose "
-            "rounds search them, as the quick preset's do)", continues=DEFAULT),
-    Variant("capacity-mix", {"self_improvement_capacity_offsets": [-1, 0]},
-            "the default's PPO, then its self-improvement rounds with half of each round's instances flown one "
-            "package lighter, a harder load the allocation also clones on (for a run whose preset self-improves)",
-            continues=DEFAULT),
-    Variant("capacity-lighter", {"self_improvement_capacity_offsets": [-1]},
-            "the default's PPO, then its self-improvement rounds flown one package lighter on every instance (the "
-            "talent search and the evaluation stay on the team itself; for a run whose preset self-improves)",
-            continues=DEFAULT),
-    Variant("no-capacity-lighter", {"self_improvement_capacity_offsets": [0]},
-            "the default's PPO, then its self-improvement rounds flown on the team itself (for a run whose rounds "
-            "fly one package lighter, as the quick preset's team's do)", continues=DEFAULT),
-    Variant("rounds-32x128", {"self_improvement_rounds": 32, "self_improvement_instances": 128},
-            "the default's PPO, then 32 self-improvement rounds of 128 instances: the rollouts of 16 rounds of 256, "
-            "the policy refreshed twice as often, each talent search on half the instances (for a run whose preset "
-            "self-improves; the quick preset's team takes it)", continues=DEFAULT),
-    Variant("rounds-16x256", {"self_improvement_rounds": 16, "self_improvement_instances": 256},
-            "the default's PPO, then 16 self-improvement rounds of 256 instances, as the quick preset's team played "
-            "them before it took rounds-32x128 (for a run whose preset self-improves)", continues=DEFAULT),
-    Variant("peer-lead", {"peer_arrival_feature": True},
-            "the network with a fourth pointer feature: per task, the deciding UAV's lead over the first "
-            "competing peer to get there (trained from scratch with the run's settings)"),
-    Variant("task-density", {"peer_arrival_feature": True, "task_density_feature": True},
-            "peer-lead's network with a fifth pointer feature: per task, the tasks the deciding UAV may still "
-            "take within 0.15 area sides of it (trained from scratch with the run's settings)"),
-    Variant("peer-race", {"peer_arrival_feature": True, "peer_race_summary": True},
-            "peer-lead's network with a learned race summary per task: every competing peer's lead, packages, "
-            "range margin and time until free, embedded and pooled over the peers by mean and max (trained from "
-            "scratch with the run's settings)"),
-    Variant("no-peer-lead", {"peer_arrival_feature": False},
-            "the network without the peer-lead pointer feature (for a run that has it, as the quick preset's "
-            "team does; trained from scratch)"),
-    Variant("encoder-3-layers", {"encoder_layers": 3},
-            "the GCAPCN encoder three layers deep instead of two (trained from scratch with the run's settings)"),
-    Variant("front-envelope", {},
-            "the run's training against a boundary that decodes capacity from the front's envelope (the most "
-            "packages of a Pareto design with no less range and speed) instead of the floored surface "
-            "(docs/pareto.md)", capacity_model="front_envelope"),
-    Variant("front-envelope-rounds", {},
-            "the default's PPO, then its self-improvement rounds, whose talent search moves the team, against the "
-            "front-envelope boundary: the search may reach every Pareto point's capacity (for a run whose rounds "
-            "search the talents)", continues=DEFAULT, capacity_model="front_envelope"),
-    Variant("front-reach", {"self_improvement_front_candidates": 8},
-            "front-envelope-rounds with the speed band widened to the Q0.5-Q95 lines and the talent search also "
-            "flying the 8 Pareto designs nearest the team: the co-design may fly the slow long-range designs a run "
-            "picks as baselines (for a run whose rounds search the talents)", continues=DEFAULT,
-            capacity_model="front_envelope", speed_quantiles=(0.005, 0.95)),
-    Variant("no-front-reach", {"self_improvement_front_candidates": 0},
-            "the default's PPO, then its self-improvement rounds against the floored surface's Q05-Q95 band, the "
-            "talent search flying only the teams around its own (for a run that takes front-reach, as the quick "
-            "preset's team does)", continues=DEFAULT, capacity_model="surface", speed_quantiles=(0.05, 0.95)),
-)}
+
+def variants_from(data: Any, source: str = VARIANTS_FILE) -> dict[str, Variant]:
+    """The variants of ``data`` (the mapping of :data:`VARIANTS_FILE`: name -> description, overrides,
+    continues, capacity_model, speed_quantiles), checked: a :data:`DEFAULT` variant without overrides, only
+    known keys, overrides that name TrainingConfig settings and validate as one, a ``continues`` that names a
+    variant trained from scratch. Raises ``ValueError`` naming the variant otherwise."""
+    if not isinstance(data, dict) or DEFAULT not in data:
+        raise ValueError(f"{source} must map variant names to their settings, the '{DEFAULT}' variant first")
+    fields = set(TrainingConfig.model_fields)
+    variants: dict[str, Variant] = {}
+    for name, entry in data.items():
+        if not isinstance(entry, dict) or not isinstance(entry.get("description"), str):
+            raise ValueError(f"{source}: variant '{name}' needs a description")  # noqa: TRY004 - one error type
+        unknown = set(entry) - {"description", "overrides", "continues", "capacity_model", "speed_quantiles"}
+        overrides = entry.get("overrides") or {}
+        if unknown or not isinstance(overrides, dict) or set(overrides) - fields:
+            wrong = sorted(unknown | (set(overrides) - fields if isinstance(overrides, dict) else {"overrides"}))
+            raise ValueError(f"{source}: variant '{name}' has unknown key(s) {', '.join(wrong)}")
+        TrainingConfig(**overrides)  # every value valid on its own (pydantic's message names it)
+        quantiles = entry.get("speed_quantiles")
+        variant = Variant(str(name), dict(overrides), entry["description"], entry.get("continues"),
+                          entry.get("capacity_model"), tuple(quantiles) if quantiles is not None else None)
+        if variant.capacity_model not in (None, *CAPACITY_MODELS):
+            raise ValueError(f"{source}: variant '{name}': capacity_model must be one of {', '.join(CAPACITY_MODELS)}")
+        if variant.continues is not None and (variant.continues not in variants
+                                              or variants[variant.continues].continues is not None):
+            raise ValueError(f"{source}: variant '{name}' continues '{variant.continues}', which is not a variant "
+                             "listed before it and trained from scratch")
+        variants[variant.name] = variant
+    if variants[DEFAULT].overrides:
+        raise ValueError(f"{source}: the '{DEFAULT}' variant is the run's own training: it overrides nothing")
+    return variants
+
+
+def load_variants() -> dict[str, Variant]:
+    """The shipped variants (:data:`VARIANTS_FILE`), read with the core-schema YAML loader and checked."""
+    from importlib import resources
+
+    from codesign_core.io import read_yaml_text
+
+    return variants_from(read_yaml_text(resources.files("codesign_core").joinpath(VARIANTS_FILE).read_text()))
+
+
+#: the registry: variant name -> what it overrides in the run's training settings (docs/ablations.md)
+VARIANTS: dict[str, Variant] = load_variants()
 #: the ablations a user may ask for (the default variant is always trained and compared)
 ABLATIONS: tuple[str, ...] = tuple(name for name in VARIANTS if name != DEFAULT)
 
