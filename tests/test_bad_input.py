@@ -359,7 +359,7 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "train: JSON that is not a boundary": ([*tr, "--out", out, "--boundary", str(foreign_json)], "foreign.json"),
         "train: folder with a corrupt checkpoint": ([*tr, "--out", str(corrupt_run)], "update_000001.pt"),
         "train: rollout workers not dividing the envs": ([*tr, "--out", out, "--rollout", "ray",
-                                                          "--rollout-workers", "3"], "--rollout-workers"),
+                                                          "--workers", "3"], "--workers must divide"),
         # report
         "report: missing folder": (["report", str(tmp / "no_run")], "not found"),
         "report: unfinished run": (["report", str(unfinished)], "has not finished"),

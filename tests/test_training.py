@@ -139,13 +139,13 @@ def test_pinned_talents_off_the_boundary_warn(prefect_api, tmp_path, capsys):
 
 def test_ray_rollout_workers_train_too(prefect_api, tmp_path):
     out = tmp_path / "ray"
-    argv = ["train", "--preset", "smoke", "--out", str(out), "--rollout", "ray", "--rollout-workers", "2",
+    argv = ["train", "--preset", "smoke", "--out", str(out), "--rollout", "ray", "--workers", "2",
             "--total-decisions", "1024"]
     assert main(argv) == 0
     history = read_table(out / "training_history.parquet", "training_history")
     assert history["decisions"].tolist() == [512, 1024] and (history["episodes"] > 0).all()
     assert main(["train", "--preset", "smoke", "--out", str(tmp_path / "x"), "--rollout", "ray",
-                 "--rollout-workers", "3"]) == 2  # 8 envs do not split over 3 workers
+                 "--workers", "3"]) == 2  # 8 envs do not split over 3 workers
 
 
 def test_cli_refuses_code_running_checkpoints(tmp_path, capsys):
