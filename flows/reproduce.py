@@ -45,7 +45,7 @@ HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
 @flow(name="train-policies", log_prints=True)
 def train_policies(cases: dict[str, dict]) -> list[dict]:
     """Every training of the reproduction, as soon as it can start: each case's co-design for every
-    training seed first, with the sequential-design baseline of every seed where the run has one (its talents
+    training seed first, then the sequential-design baseline of every seed where the run has one (its talents
     are fixed before any co-design), and the moment a co-design finishes, the baselines of that case and seed
     (picked from the case's front around the talents that seed learned), trained with the same seed.
 
@@ -60,14 +60,18 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
         "baselines": baseline name -> pinned talents}.
     """
     codesign, baseline_futures, teams = {}, [], {}
+    # every co-design is submitted before any baseline: the workers take trainings in the order they are
+    # submitted, and the baselines a co-design's talents pick wait for it, so the run ends sooner when the
+    # co-designs (the longest trainings) run first and the baselines fill in behind them
     for case, spec in cases.items():
         for seed in spec["seeds"]:
             folder = seed_folder(spec["folder"], seed)
             future = train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-codesign").submit(
                 spec["settings"], f"{folder}/codesign", f"{spec['folder']}/boundary.json", None, seed)
             codesign[future] = (case, seed)
-            if spec.get("sequential") is not None:
-                baseline_futures.append(_train_baseline(spec, case, seed, SEQUENTIAL, spec["sequential"], teams))
+    for case, spec in cases.items():
+        for seed in spec["seeds"] if spec.get("sequential") is not None else ():
+            baseline_futures.append(_train_baseline(spec, case, seed, SEQUENTIAL, spec["sequential"], teams))
     results = {}
     for future in as_completed(list(codesign)):
         future.result()
