@@ -27,9 +27,11 @@ STAGES_FILE = "run_stages.json"
 RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.parquet", "teams.parquet",
                                 "morphology.parquet", "costs.parquet", "generalization.parquet", "report.md",
                                 "report.html", "headline.json", STAGES_FILE, "config.yaml")
-#: settings that say where work runs, not what is computed
+#: settings that say where work runs or how often a training saves itself, not what is computed (a training
+#: resumed from any checkpoint ends as an uninterrupted one does)
 PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"),
-                                               ("training", "device"), ("evaluation", "device"))
+                                               ("training", "device"), ("evaluation", "device"),
+                                               ("training", "checkpoint_every"), ("training", "keep_checkpoints"))
 
 
 def seed_folder(case_folder: Path | str, training_seed: int) -> Path:

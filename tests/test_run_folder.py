@@ -14,7 +14,9 @@ def test_same_configuration_and_other_placement_are_accepted(tmp_path):
     (tmp_path / "config.yaml").write_text(cfg.to_yaml())
     check_run_folder(tmp_path, cfg)
     elsewhere = resolve_config("smoke", overrides={"execution": {"executor": "ray", "workers": 7},
-                                                   "evaluation": {"executor": "threads"}})
+                                                   "evaluation": {"executor": "threads"},
+                                                   "training": {"checkpoint_every": 5, "keep_checkpoints": 9},
+                                                   "srta": {"training": {"keep_checkpoints": 2}}})
     check_run_folder(tmp_path, elsewhere)
 
 
