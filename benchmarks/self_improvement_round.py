@@ -26,7 +26,7 @@ import torch
 from codesign_core.config import TrainingConfig
 from codesign_core.env.core import EnvSpec
 from codesign_core.env.instance import InstanceSpec
-from codesign_core.learning.self_improvement import RoundSettings, self_improvement_round
+from codesign_core.learning.self_improvement import self_improvement_round
 from codesign_core.learning.training import make_model
 
 TALENTS = np.array([9.0, 32.0, 4.0])
@@ -48,12 +48,12 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    settings = TrainingConfig(n_tasks=args.tasks, n_uavs=args.uavs, device="cpu", **NETWORKS[args.network])
+    settings = TrainingConfig(n_tasks=args.tasks, n_uavs=args.uavs, network=NETWORKS[args.network],
+                              execution={"device": "cpu"}, self_improvement={
+                                  "instances": args.instances, "rollouts": args.rollouts, "epochs": args.epochs})
     model = make_model(settings, None, TALENTS, env_seed=0, seed=0)
     spec = EnvSpec(InstanceSpec(args.tasks, args.uavs))
-    rounds = RoundSettings(instances=args.instances, rollouts=args.rollouts, epochs=args.epochs,
-                           batch_size=settings.batch_size, learning_rate=settings.learning_rate)
-    record = self_improvement_round(model.policy, spec, TALENTS, 0, rounds, seed=0)
+    record = self_improvement_round(model.policy, spec, TALENTS, 0, settings, seed=0)
     clone_s = record["wall_s"] - record["collect_s"]
     episodes = args.instances * args.rollouts
     print(json.dumps({

@@ -32,7 +32,7 @@ def finished_run_config(run_dir: Path, total_decisions: int | None) -> tuple[Run
     data = previous.model_dump(mode="json")
     data["split"] = "dev"  # what these commands train and play is a selection: never the test split's
     if total_decisions is not None:
-        data["training"]["total_decisions"] = total_decisions
+        data["training"]["ppo"]["total_decisions"] = total_decisions
     return previous, validated_config(data)
 
 
@@ -108,7 +108,7 @@ def rollout_spec(rollout: Rollout, workers: int, ray_address: str | None, n_envs
     must divide the ``n_envs`` training envs) and the cluster they join."""
     if rollout == Rollout.ray:
         if workers < 1 or n_envs % workers:
-            raise UsageError(f"--workers must divide the {n_envs} training envs (training.n_envs)")
+            raise UsageError(f"--workers must divide the {n_envs} training envs (training.ppo.n_envs)")
         return {"workers": workers, "ray_address": ray_address}
     if ray_address is not None:
         raise UsageError("--ray-address needs --rollout ray")
@@ -264,7 +264,8 @@ def check_devices(cfg: RunConfig) -> RunConfig:
     a CUDA device), from an option or a --config file alike, before anything is written; returns ``cfg``."""
     from codesign_core.policy.device import resolve_device
 
-    for name, device in (("training.device", cfg.training.device), ("evaluation.device", cfg.evaluation.device)):
+    for name, device in (("training.execution.device", cfg.training.execution.device),
+                         ("evaluation.device", cfg.evaluation.device)):
         try:
             resolve_device(device)
         except ValueError as exc:

@@ -30,7 +30,7 @@ def nested(
     cfg = inputs.nested_config(run_dir, total_decisions)
     runner.run_in_folder(cfg, run_dir / "nested", "nested", runner.nested_flow(cfg, run_dir, candidates),
                          arguments={"candidates": candidates}, force=force, inside=run_dir,
-                         executor=cfg.training.executor)
+                         executor=cfg.training.execution.executor)
 
 
 def ablate(
@@ -62,7 +62,7 @@ def ablate(
     plan = inputs.ablation_inputs(run_dir, variants, seeds, total_decisions, case.value)
     runner.run_in_folder(plan.cfg, ablation_folder(run_dir, case.value), "ablate", runner.ablation_flow(plan, run_dir),
                          arguments={"variants": plan.names, "seeds": plan.seeds}, force=force, inside=run_dir,
-                         executor=plan.cfg.training.executor)
+                         executor=plan.cfg.training.execution.executor)
 
 
 def compare(

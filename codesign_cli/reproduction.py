@@ -51,7 +51,7 @@ def run(
     config: opt.ConfigOpt = None,
     seed: opt.SeedOpt = None,
     executor: Annotated[opt.Executor | None, typer.Option(
-        help="Where the NSGA-II runs go: threads (default), processes, ray. Trainings use training.executor "
+        help="Where the NSGA-II runs go: threads (default), processes, ray. Trainings use training.execution.executor "
              "(Ray by default), evaluations evaluation.executor (auto by default: see `codesign evaluate --help`).")
     ] = None,
     workers: opt.WorkersOpt = None,
@@ -81,7 +81,7 @@ def run(
     made with another configuration is refused unless --force.
     """
     overrides = {"seed": seed, "execution": runner.execution_overrides(executor, workers, ray_address),
-                 "training": {"device": opt.choice(device), "seeds": seeds},
+                 "training": {"execution": {"device": opt.choice(device)}, "seeds": seeds},
                  "evaluation": {"device": opt.choice(device)},
                  "cases": [c.value for c in case] if case else None, "split": split.value}
     cfg = inputs.check_devices(resolve_config(preset.value, config, overrides))
@@ -157,7 +157,7 @@ def train(
         help="Where episodes live during rollouts: inprocess (fastest on one machine) or ray actors.")
     ] = opt.Rollout.inprocess,
     workers: Annotated[int | None, typer.Option(min=1, help=(
-        "Ray rollout actors, with --rollout ray (default 2); they must divide training.n_envs."))] = None,
+        "Ray rollout actors, with --rollout ray (default 2); they must divide training.ppo.n_envs."))] = None,
     ray_address: opt.RayOpt = None,
     device: opt.DeviceOpt = None,
     force: opt.ForceOpt = False,
@@ -170,8 +170,9 @@ def train(
     """
     pinned, boundary = inputs.training_talents(talents, boundary)
     cfg = inputs.check_devices(resolve_config(preset.value, config, {
-        "seed": seed, "training": {"total_decisions": total_decisions, "device": opt.choice(device)}}))
-    rollouts = inputs.rollout_spec(rollout, 2 if workers is None else workers, ray_address, cfg.training.n_envs)
+        "seed": seed, "training": {"ppo": {"total_decisions": total_decisions},
+                                   "execution": {"device": opt.choice(device)}}}))
+    rollouts = inputs.rollout_spec(rollout, 2 if workers is None else workers, ray_address, cfg.training.ppo.n_envs)
     identity = {"talents": pinned, "boundary": file_digest(boundary) if boundary is not None else None}
     runner.run_in_folder(cfg, out, "train", runner.training_flow(cfg, out, boundary, pinned, rollouts),
                          arguments=identity, force=force, ray_address=ray_address,

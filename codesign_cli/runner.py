@@ -188,7 +188,7 @@ def reproduction_executor(cfg: RunConfig) -> str:
     """The executor a reproduction shares its Prefect API for: the first of its stages' executors that is
     not in-process threads (NSGA-II, evaluation, training), else threads. An evaluation's ``auto`` counts:
     it may run on Ray."""
-    runners = {cfg.execution.executor, cfg.evaluation.executor, cfg.training.executor} - {"threads"}
+    runners = {cfg.execution.executor, cfg.evaluation.executor, cfg.training.execution.executor} - {"threads"}
     return next(iter(sorted(runners)), "threads")
 
 
@@ -230,7 +230,7 @@ def nested_flow(cfg: RunConfig, run_dir: Path, candidates: int) -> Callable[[], 
     from orchestration.executors import task_results_in, with_executor
     from orchestration.prefect_api import recorded
 
-    flow = recorded(with_executor(nested_codesign, cfg.execution, cfg.training.executor))
+    flow = recorded(with_executor(nested_codesign, cfg.execution, cfg.training.execution.executor))
 
     def nested_search() -> None:
         with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results
@@ -247,7 +247,7 @@ def ablation_flow(plan: AblationInputs, run_dir: Path) -> Callable[[], Any]:
     from orchestration.prefect_api import recorded
 
     cfg = plan.cfg
-    flow = recorded(with_executor(ablate, cfg.execution, cfg.training.executor))
+    flow = recorded(with_executor(ablate, cfg.execution, cfg.training.execution.executor))
 
     def ablations() -> None:
         with folder_lock(run_dir), task_results_in(run_dir / TASK_RESULTS):  # it writes the run's task results

@@ -145,6 +145,11 @@ class SrtaCaseConfig(_Strict):
         "settings of the training section that differ for the single robot's trainings (its n_uavs is 1 "
         "regardless), e.g. more self-improvement rounds; checked as the training section is"))
 
+    @field_validator("training", mode="before")
+    @classmethod
+    def _grouped(cls, value: Any) -> Any:
+        return grouped_training(value)
+
 
 def capacity_surface_settings(case: MrtaCaseConfig | SrtaCaseConfig) -> dict[str, Any]:
     """The capacity-surface settings of a case section, as the boundary fit takes them
@@ -267,36 +272,46 @@ class EvaluationConfig(_Strict):
         return self
 
 
-class TrainingConfig(_Strict):
-    """Talent-infused PPO (docs/design.md §7). The paper: lr 5e-5, 15 envs x 2000 steps, batch 500, 10 epochs,
-    gamma 1, about 20M decisions. Every float must be finite (``ent_coef``, ``vf_coef``, ``max_grad_norm``
-    included); at most 10^12 decisions."""
+class PPOConfig(_Strict):
+    """Talent-infused PPO's budget and update (SB3's ``PPO`` arguments; docs/design.md §7). The paper: lr 5e-5,
+    15 envs x 2000 steps, batch 500, 10 epochs, gamma 1, about 20M decisions."""
 
-    n_tasks: int = Field(50, ge=1, le=1000)
-    n_uavs: int = Field(5, ge=1, le=100)
-    total_decisions: int = Field(1_000_000, ge=1, le=10**12)
-    n_envs: int = Field(16, ge=1, le=4096)
-    n_steps: int = Field(128, ge=2, le=100_000)
-    batch_size: int = Field(512, ge=2, le=10**7)
-    n_epochs: int = Field(10, ge=1, le=100)
-    learning_rate: float = Field(3e-4, gt=0.0, le=1.0)
-    gamma: float = Field(1.0, gt=0.0, le=1.0)
+    total_decisions: int = Field(1_000_000, ge=1, le=10**12, description="PPO's budget in decisions (UAV choices)")
+    n_envs: int = Field(16, ge=1, le=4096, description="parallel episodes of a rollout")
+    n_steps: int = Field(128, ge=2, le=100_000, description="decisions per episode slot and update")
+    batch_size: int = Field(512, ge=2, le=10**7, description="decisions per minibatch (also the cloning's)")
+    n_epochs: int = Field(10, ge=1, le=100, description="passes over a rollout per update")
+    learning_rate: float = Field(3e-4, gt=0.0, le=1.0, description="Adam's learning rate")
+    gamma: float = Field(1.0, gt=0.0, le=1.0, description="discount per decision")
     gae_lambda: float = Field(1.0, gt=0.0, le=1.0, description=(
         "GAE lambda; 1.0 = Monte-Carlo returns minus the critic's baseline (the reward comes at the episode's "
         "end, gamma 1); `codesign lab ablate` compares 0.95"))
-    clip_range: float = Field(0.2, gt=0.0, le=1.0)
+    clip_range: float = Field(0.2, gt=0.0, le=1.0, description="PPO's ratio clip")
     target_kl: float | None = Field(None, gt=0.0, le=10.0, description=(
         "SB3's early stop: an update's epochs stop once the approximate KL to the rollout's policy exceeds "
         "1.5 x target_kl; null = no limit (the paper)"))
-    ent_coef: float = Field(0.0, ge=0.0)
-    vf_coef: float = Field(0.5, ge=0.0)
-    max_grad_norm: float = Field(0.5, gt=0.0)
-    talent_initial_log_std: float = Field(-1.0, ge=-10.0, le=2.0)
+    ent_coef: float = Field(0.0, ge=0.0, description="entropy bonus weight")
+    vf_coef: float = Field(0.5, ge=0.0, description="value loss weight")
+    max_grad_norm: float = Field(0.5, gt=0.0, description="gradient clip (L2 norm)")
     talent_log_prob_every_decision: bool = Field(False, description="the authors' code; the paper: first only")
-    width: int = Field(128, ge=8, le=1024)
-    moments: int = Field(3, ge=1, le=6)
-    hops: int = Field(3, ge=0, le=6)
-    encoder_layers: int = Field(2, ge=1, le=8)
+    reward_timing: Literal["episode_end", "per_success"] = Field("episode_end", description=(
+        "when the reward 10 x completion is paid: all at the episode's end (the paper) or 10/N_T at each "
+        "success (the same return at gamma 1, earlier credit)"))
+
+    @property
+    def decisions_per_update(self) -> int:
+        return self.n_envs * self.n_steps
+
+
+class NetworkConfig(_Strict):
+    """The policy's network (codesign_core/policy/network.py: ``PolicyConfig.from_network``)."""
+
+    width: int = Field(128, ge=8, le=1024, description="embedding width")
+    moments: int = Field(3, ge=1, le=6, description="GCAPCN capsule moments")
+    hops: int = Field(3, ge=0, le=6, description="GCAPCN graph-convolution hops")
+    encoder_layers: int = Field(2, ge=1, le=8, description="GCAPCN layers")
+    talent_initial_log_std: float = Field(-1.0, ge=-10.0, le=2.0, description=(
+        "the talent network's initial log standard deviation (in y, the unit square of the boundary)"))
     decision_features: bool = Field(True, description="distance/slack/range-margin features in the pointer")
     peer_arrival_feature: bool = Field(False, description=(
         "with decision_features: a fourth pointer feature, per task the deciding UAV's lead over the first "
@@ -308,118 +323,197 @@ class TrainingConfig(_Strict):
         "with decision_features: a learned summary of every competing peer's race to each task (its lead, "
         "packages, range margin and time until free, embedded and pooled over the peers) joins the pointer's "
         "features (codesign_core/policy/network.py: peer_race_summary)"))
-    reward_timing: Literal["episode_end", "per_success"] = Field("episode_end", description=(
-        "when the reward 10 x completion is paid: all at the episode's end (the paper) or 10/N_T at each "
-        "success (the same return at gamma 1, earlier credit)"))
-    imitation_decisions: int = Field(0, ge=0, le=10**8, description=(
-        "behaviour cloning of a teacher before PPO (codesign_core/learning/imitation.py): this many expert "
-        "decisions, talents drawn uniformly over the boundary; 0 = none (the paper)"))
-    imitation_epochs: int = Field(8, ge=1, le=100, description="passes over the expert decisions")
-    imitation_teacher: Literal["nearest", "ortools"] = Field("nearest", description=(
+
+    @model_validator(mode="after")
+    def _features_need_decision_features(self) -> NetworkConfig:
+        for name in ("peer_arrival_feature", "task_density_feature", "peer_race_summary"):
+            if getattr(self, name) and not self.decision_features:
+                raise ValueError(f"{name} is a decision feature: it needs decision_features true")
+        return self
+
+
+class ImitationConfig(_Strict):
+    """Behaviour cloning of a teacher before PPO (codesign_core/learning/imitation.py); off by default (the
+    paper)."""
+
+    decisions: int = Field(0, ge=0, le=10**8, description=(
+        "expert decisions cloned, talents drawn uniformly over the boundary; 0 = no warm start (the paper)"))
+    epochs: int = Field(8, ge=1, le=100, description="passes over the expert decisions")
+    teacher: Literal["nearest", "ortools"] = Field("nearest", description=(
         "whom the warm start clones: nearest-feasible, or the OR-Tools planner's plans (replayed in the "
-        "environment, `imitation_ortools_solutions` solutions per instance)"))
-    imitation_ortools_solutions: int = Field(100, ge=1, le=100_000, description=(
+        "environment, `ortools_solutions` solutions per instance)"))
+    ortools_solutions: int = Field(100, ge=1, le=100_000, description=(
         "the OR-Tools teacher's search budget per instance (deterministic)"))
-    imitation_learning_rate: float | None = Field(None, gt=0.0, le=1.0, description=(
-        "the cloning's Adam learning rate; null = learning_rate"))
-    self_improvement_rounds: int = Field(0, ge=0, le=1000, description=(
-        "rounds after PPO in which the policy clones the best of its own sampled rollouts "
-        "(codesign_core/learning/self_improvement.py); 0 = none (the paper)"))
-    self_improvement_instances: int = Field(256, ge=1, le=10**6, description="training instances per round")
-    self_improvement_rollouts: int = Field(32, ge=2, le=1024, description=(
+    learning_rate: float | None = Field(None, gt=0.0, le=1.0, description=(
+        "the cloning's Adam learning rate; null = ppo.learning_rate"))
+
+
+class SelfImprovementConfig(_Strict):
+    """Rounds after PPO in which the policy clones the best of its own sampled rollouts
+    (codesign_core/learning/self_improvement.py); off by default (the paper)."""
+
+    rounds: int = Field(0, ge=0, le=1000, description="rounds after PPO; 0 = none (the paper)")
+    instances: int = Field(256, ge=1, le=10**6, description="training instances per round")
+    rollouts: int = Field(32, ge=2, le=1024, description=(
         "rollouts per instance (the arg-max one and K - 1 sampled); the best one is cloned"))
-    self_improvement_symmetries: int = Field(1, ge=1, le=8, description=(
+    symmetries: int = Field(1, ge=1, le=8, description=(
         "split each instance's rollouts over its images under this many symmetries of the square, each "
         "image's first rollout arg-max (POMO's augmentation); 1 = the instance alone; must divide the rollouts"))
-    self_improvement_epochs: int = Field(4, ge=1, le=100, description="passes over each round's kept rollouts")
-    self_improvement_talent_candidates: int = Field(0, ge=0, le=256, description=(
+    epochs: int = Field(4, ge=1, le=100, description="passes over each round's kept rollouts")
+    learning_rate: float | None = Field(None, gt=0.0, le=1.0, description=(
+        "the cloning's Adam learning rate; null = ppo.learning_rate"))
+    talent_candidates: int = Field(0, ge=0, le=256, description=(
         "co-design only: at the start of each round, the policy flies this many talent candidates greedily on "
         "the round's instances (its current talents and draws around them in y), and the talent network's "
         "mean moves to the best one (codesign_core/learning/self_improvement.py: talent_search); 0 = the "
         "rounds keep the talents PPO learned"))
-    self_improvement_front_candidates: int = Field(0, ge=0, le=64, description=(
+    front_candidates: int = Field(0, ge=0, le=64, description=(
         "with the talent search and a front-envelope boundary: each round's search also flies the Pareto "
         "designs of the front nearest the current team (in y), this many, decoded exactly by the envelope, so "
         "the team may jump to a design the local draws cannot reach; 0 = the local draws alone"))
-    self_improvement_talent_spread: float = Field(0.1, gt=0.0, le=1.0, description=(
+    talent_spread: float = Field(0.1, gt=0.0, le=1.0, description=(
         "the standard deviation in y (the unit square of the boundary) of the talent candidates around the "
         "current mean, or the talent network's own std where larger"))
-    self_improvement_learning_rate: float | None = Field(None, gt=0.0, le=1.0, description=(
-        "the cloning's Adam learning rate; null = learning_rate"))
-    self_improvement_window: int = Field(1, ge=1, le=64, description=(
+    window: int = Field(1, ge=1, le=64, description=(
         "each round clones its kept rollouts together with those of this many - 1 rounds before it (stored in "
         "the training folder's kept_rollouts/); 1 = the round's own alone"))
-    self_improvement_planner_instances: int = Field(0, ge=0, le=10**6, description=(
+    planner_instances: int = Field(0, ge=0, le=10**6, description=(
         "the OR-Tools planner also plans this many of each round's instances on the round's team, and its plan "
         "is cloned where it serves more tasks than the policy's best rollout "
         "(codesign_core/learning/self_improvement.py: keep_planner_plans); 0 = the policy's own rollouts only"))
-    self_improvement_planner_solutions: int = Field(300, ge=1, le=100_000, description=(
+    planner_solutions: int = Field(300, ge=1, le=100_000, description=(
         "the rounds' planner's search budget per instance (deterministic)"))
-    self_improvement_capacity_offsets: list[int] = Field(default_factory=lambda: [0], min_length=1, max_length=8,
-                                                          description=(
+    capacity_offsets: list[int] = Field(default_factory=lambda: [0], min_length=1, max_length=8, description=(
         "the package offsets of the teams each round flies: its instances are split evenly into one contiguous "
         "group per offset, and a group flies the round's team with that many packages more (at least 1 package; "
         "range and speed unchanged): [0] = the round's own team alone, [-1, 0] = half the instances one package "
         "lighter, a harder load the allocation also learns on (codesign_core/learning/self_improvement.py: "
         "round_teams); the talent search and the evaluation fly the team itself"))
-    checkpoint_every: int = Field(1, ge=1, le=10**6, description="updates between checkpoints")
-    keep_checkpoints: int = Field(3, ge=1, le=1000, description="most recent checkpoints kept on disk")
-    seeds: int = Field(1, ge=1, le=32, description="independent training seeds of every learned policy "
-                                                  "of a reproduction (co-design and baselines, both cases)")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SelfImprovementConfig:
+        if self.rollouts % self.symmetries:
+            raise ValueError(f"symmetries {self.symmetries} must divide rollouts {self.rollouts}")
+        if self.talent_candidates == 1:
+            raise ValueError("talent_candidates 1 is the current team alone: use 0 (off) or >= 2")
+        offsets = self.capacity_offsets
+        if len(set(offsets)) != len(offsets) or any(abs(o) > 8 for o in offsets):
+            raise ValueError(f"capacity_offsets {offsets} must be distinct, each in -8..8")
+        if offsets != [0] and self.window > 1:
+            raise ValueError("capacity_offsets other than [0] need window 1 (a window replays each earlier round "
+                             "on one team)")
+        if len(offsets) > self.instances:
+            raise ValueError(f"{len(offsets)} capacity_offsets need at least as many instances, got {self.instances}")
+        if self.planner_instances > self.instances:
+            raise ValueError(f"planner_instances {self.planner_instances} must not exceed instances {self.instances}")
+        return self
+
+
+class TrainingExecutionConfig(_Strict):
+    """Where a training runs and how often it saves itself: settings that change no result."""
+
     executor: Literal["threads", "processes", "ray"] = Field(
         "ray", description="where the reproduction's trainings run side by side (one training per core)")
     device: Literal["auto", "cpu", "cuda"] = Field("auto", description=(
         "where the network trains: auto = CUDA when present, else the CPU (codesign_core/policy/device.py)"))
+    checkpoint_every: int = Field(1, ge=1, le=10**6, description="PPO updates between checkpoints")
+    keep_checkpoints: int = Field(3, ge=1, le=1000, description="most recent checkpoints kept on disk")
 
-    @model_validator(mode="after")
-    def _symmetries_divide_rollouts(self) -> TrainingConfig:
-        if self.self_improvement_rollouts % self.self_improvement_symmetries:
-            raise ValueError(f"self_improvement_symmetries {self.self_improvement_symmetries} must divide "
-                             f"self_improvement_rollouts {self.self_improvement_rollouts}")
-        if self.self_improvement_talent_candidates == 1:
-            raise ValueError("self_improvement_talent_candidates 1 is the current team alone: use 0 (off) or >= 2")
-        for name in ("peer_arrival_feature", "task_density_feature", "peer_race_summary"):
-            if getattr(self, name) and not self.decision_features:
-                raise ValueError(f"{name} is a decision feature: it needs decision_features true")
-        offsets = self.self_improvement_capacity_offsets
-        if len(set(offsets)) != len(offsets) or any(abs(o) > 8 for o in offsets):
-            raise ValueError(f"self_improvement_capacity_offsets {offsets} must be distinct, each in -8..8")
-        if offsets != [0] and self.self_improvement_window > 1:
-            raise ValueError("self_improvement_capacity_offsets other than [0] need self_improvement_window 1 "
-                             "(a window replays each earlier round on one team)")
-        if len(offsets) > self.self_improvement_instances:
-            raise ValueError(f"{len(offsets)} self_improvement_capacity_offsets need at least as many "
-                             f"self_improvement_instances, got {self.self_improvement_instances}")
-        if self.self_improvement_planner_instances > self.self_improvement_instances:
-            raise ValueError(f"self_improvement_planner_instances {self.self_improvement_planner_instances} must "
-                             f"not exceed self_improvement_instances {self.self_improvement_instances}")
-        return self
+
+#: the groups of the training section, by name
+TRAINING_GROUPS: dict[str, type[_Strict]] = {"ppo": PPOConfig, "network": NetworkConfig, "imitation": ImitationConfig,
+                                             "self_improvement": SelfImprovementConfig,
+                                             "execution": TrainingExecutionConfig}
+#: the groups' own prefixes in the flat training section of configurations written before the groups
+#: (``imitation_decisions`` is ``imitation.decisions``); the other groups' keys kept their names
+_FLAT_PREFIXES: dict[str, str] = {"imitation": "imitation_", "self_improvement": "self_improvement_"}
+
+
+def _flat_training_keys() -> dict[str, tuple[str, str]]:
+    keys: dict[str, tuple[str, str]] = {}
+    for group, model in TRAINING_GROUPS.items():
+        for name in model.model_fields:
+            keys[f"{_FLAT_PREFIXES.get(group, '')}{name}"] = (group, name)
+    return keys
+
+
+#: flat key of the training section before the groups -> (group, key) today
+FLAT_TRAINING_KEYS: dict[str, tuple[str, str]] = _flat_training_keys()
+
+
+def grouped_training(section: Any) -> Any:
+    """A training section (a mapping) with the flat keys of configurations written before the groups
+    (``n_envs``, ``self_improvement_rounds``, ...) moved into their groups (``ppo.n_envs``,
+    ``self_improvement.rounds``): how old ``config.yaml`` files, checkpoints and ``--config`` files are read.
+    A key set both ways is refused. Anything else is returned as it is, for the model to judge."""
+    if not isinstance(section, dict) or not any(key in FLAT_TRAINING_KEYS for key in section):
+        return section
+    grouped = {key: value for key, value in section.items() if key not in FLAT_TRAINING_KEYS}
+    for key, value in section.items():
+        if key in FLAT_TRAINING_KEYS:
+            group, name = FLAT_TRAINING_KEYS[key]
+            holder = grouped.setdefault(group, {})
+            if not isinstance(holder, dict):
+                continue  # the model names the group that is not a mapping
+            if name in holder:
+                raise ValueError(f"{key} and {group}.{name} are the same setting: set it once")
+            grouped[group] = {**holder, name: value}
+    return grouped
+
+
+class TrainingConfig(_Strict):
+    """A training: the problem it learns (``n_tasks`` tasks, ``n_uavs`` UAVs), how many training seeds a
+    reproduction trains, and its groups: ``ppo``, ``network``, ``imitation`` (the warm start before PPO),
+    ``self_improvement`` (the rounds after it) and ``execution`` (where it runs). Every float must be finite;
+    at most 10^12 decisions. A flat section of an older configuration is read through :func:`grouped_training`."""
+
+    n_tasks: int = Field(50, ge=1, le=1000, description="tasks of a training instance")
+    n_uavs: int = Field(5, ge=1, le=100, description="UAVs of the team")
+    seeds: int = Field(1, ge=1, le=32, description="independent training seeds of every learned policy "
+                                                  "of a reproduction (co-design and baselines, both cases)")
+    ppo: PPOConfig = PPOConfig()
+    network: NetworkConfig = NetworkConfig()
+    imitation: ImitationConfig = ImitationConfig()
+    self_improvement: SelfImprovementConfig = SelfImprovementConfig()
+    execution: TrainingExecutionConfig = TrainingExecutionConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _read_flat_keys(cls, data: Any) -> Any:
+        return grouped_training(data)
+
+    def updated(self, changes: dict[str, Any]) -> TrainingConfig:
+        """This training with ``changes`` (grouped settings, e.g. ``{"ppo": {"total_decisions": 512}}``)
+        merged in and checked as a configuration's training section is."""
+        return TrainingConfig.model_validate(deep_merge(self.model_dump(), grouped_training(changes)))
 
     @property
-    def decisions_per_update(self) -> int:
-        return self.n_envs * self.n_steps
+    def warm_start_learning_rate(self) -> float:
+        """The warm start's Adam learning rate (``imitation.learning_rate``, else PPO's)."""
+        return self.imitation.learning_rate or self.ppo.learning_rate
+
+    @property
+    def rounds_learning_rate(self) -> float:
+        """The rounds' Adam learning rate (``self_improvement.learning_rate``, else PPO's)."""
+        return self.self_improvement.learning_rate or self.ppo.learning_rate
 
     def inert_settings(self) -> tuple[str, ...]:
-        """The settings that change nothing here because the stage they tune is off: imitation's when
-        ``imitation_decisions`` is 0 (its OR-Tools budget also under the nearest teacher), self-improvement's
-        when ``self_improvement_rounds`` is 0. A run folder made with them resumes under other values."""
+        """The settings (dotted, inside this section) that change nothing here because the stage they tune
+        is off: the warm start's when ``imitation.decisions`` is 0 (its OR-Tools budget also under the nearest
+        teacher), the rounds' when ``self_improvement.rounds`` is 0. A run folder made with them resumes under
+        other values."""
         inert: list[str] = []
-        if self.imitation_decisions == 0:
-            inert += ["imitation_epochs", "imitation_teacher", "imitation_ortools_solutions", "imitation_learning_rate"]
-        elif self.imitation_teacher != "ortools":
-            inert.append("imitation_ortools_solutions")
-        if self.self_improvement_rounds == 0:
-            inert += ["self_improvement_instances", "self_improvement_rollouts", "self_improvement_symmetries",
-                      "self_improvement_epochs", "self_improvement_learning_rate",
-                      "self_improvement_talent_candidates", "self_improvement_talent_spread",
-                      "self_improvement_front_candidates", "self_improvement_planner_instances",
-                      "self_improvement_planner_solutions", "self_improvement_window",
-                      "self_improvement_capacity_offsets"]
+        if self.imitation.decisions == 0:
+            inert += [f"imitation.{key}" for key in ImitationConfig.model_fields if key != "decisions"]
+        elif self.imitation.teacher != "ortools":
+            inert.append("imitation.ortools_solutions")
+        if self.self_improvement.rounds == 0:
+            inert += [f"self_improvement.{key}" for key in SelfImprovementConfig.model_fields if key != "rounds"]
         else:
-            if self.self_improvement_talent_candidates == 0:
-                inert += ["self_improvement_talent_spread", "self_improvement_front_candidates"]
-            if self.self_improvement_planner_instances == 0:
-                inert.append("self_improvement_planner_solutions")
+            if self.self_improvement.talent_candidates == 0:
+                inert += ["self_improvement.talent_spread", "self_improvement.front_candidates"]
+            if self.self_improvement.planner_instances == 0:
+                inert.append("self_improvement.planner_solutions")
         return tuple(inert)
 
 
@@ -471,10 +565,10 @@ class RunConfig(_Strict):
         self.case_training("srta")  # unknown keys and bad values are refused here, as in the training section
         for case in self.cases:  # the search's Pareto candidates are the envelope's points
             training = self.case_training(case)
-            if (training.self_improvement_front_candidates and "self_improvement_front_candidates"
+            if (training.self_improvement.front_candidates and "self_improvement.front_candidates"
                     not in training.inert_settings() and getattr(self, case).capacity_model != "front_envelope"):
                 where = "srta.training" if case == "srta" else "training"
-                raise ValueError(f"{where}.self_improvement_front_candidates needs {case}.capacity_model: "
+                raise ValueError(f"{where}.self_improvement.front_candidates needs {case}.capacity_model: "
                                  "front_envelope (the talent search flies the envelope's Pareto designs)")
         return self
 
@@ -484,7 +578,8 @@ class RunConfig(_Strict):
         if case != "srta":
             return self.training
         try:
-            return TrainingConfig.model_validate({**self.training.model_dump(), **self.srta.training, "n_uavs": 1})
+            return TrainingConfig.model_validate(deep_merge(self.training.model_dump(), {**self.srta.training,
+                                                                                         "n_uavs": 1}))
         except ValidationError as exc:
             first = exc.errors()[0]
             where = "".join(f".{part}" for part in first["loc"])
@@ -585,11 +680,32 @@ def resolve_config(
     preset: str = "quick", config_file: Path | None = None, overrides: dict[str, Any] | None = None
 ) -> RunConfig:
     """Preset <- file <- overrides (nested dicts, ``None`` values ignored) -> validated :class:`RunConfig`."""
-    data = deep_merge(preset_dict(preset), {"preset": preset})
+    data = deep_merge(grouped_config(preset_dict(preset)), {"preset": preset})
     if config_file is not None:
-        data = deep_merge(data, read_yaml_file(config_file))
-    data = deep_merge(data, _drop_none(overrides or {}))
+        data = deep_merge(data, grouped_config(read_yaml_file(config_file)))
+    data = deep_merge(data, grouped_config(_drop_none(overrides or {})))
     return validated_config(data)
+
+
+def dotted_items(overrides: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """``overrides`` (grouped settings) as (dotted key, value) pairs: ``network.decision_features``, False."""
+    return [item for key, value in overrides.items()
+            for item in (dotted_items(value, f"{prefix}{key}.") if isinstance(value, dict)
+                         else [(f"{prefix}{key}", value)])]
+
+
+def grouped_config(data: dict[str, Any]) -> dict[str, Any]:
+    """A configuration mapping with its training sections (``training``, ``srta.training``) grouped
+    (:func:`grouped_training`), so that an older flat layer merges with a grouped one key by key."""
+    data = dict(data)
+    try:
+        if "training" in data:
+            data["training"] = grouped_training(data["training"])
+        if isinstance(data.get("srta"), dict) and "training" in data["srta"]:
+            data["srta"] = {**data["srta"], "training": grouped_training(data["srta"]["training"])}
+    except ValueError as exc:
+        raise ConfigError(f"invalid configuration: {exc}") from None
+    return data
 
 
 def validated_config(data: Any) -> RunConfig:

@@ -83,7 +83,7 @@ CONTROL_SETTINGS: tuple[str, ...] = ("mrta.same_talents_baseline", "srta.same_ta
                                      "mrta.sequential_baseline", "srta.sequential_baseline")
 #: settings a command may change on resume without changing what it computes so far: budgets a training
 #: may raise, and the controls a run may add (their trainings come on top of the others)
-EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.total_decisions", "training.self_improvement_rounds"),
+EXTENSIBLE: dict[str, tuple[str, ...]] = {"train": ("training.ppo.total_decisions", "training.self_improvement.rounds"),
                                           "run": CONTROL_SETTINGS}
 #: configuration sections a command does not read, so they may differ on resume (a preset's evaluation
 #: settings changed after a training started do not refuse the training's folder)

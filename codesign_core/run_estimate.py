@@ -79,18 +79,17 @@ def training_core_s(settings, codesign: bool, units: dict[str, float] = REFERENC
     """Core-seconds of one training of ``settings`` (a :class:`~codesign_core.config.TrainingConfig`) at the
     reference, scaled by its task count over 50."""
     scale = settings.n_tasks / 50.0
-    teacher = settings.imitation_ortools_solutions if settings.imitation_teacher == "ortools" else 1
+    imitation, ppo, rounds = settings.imitation, settings.ppo, settings.self_improvement
+    teacher = imitation.ortools_solutions if imitation.teacher == "ortools" else 1
     per_solution = units["teacher_decision_solution" if codesign else "teacher_decision_solution_fixed"]
-    warm = settings.imitation_decisions * (teacher * per_solution
-                                           + settings.imitation_epochs * units["clone_decision_epoch"])
-    ppo = settings.total_decisions * (units["ppo_decision"] + settings.n_epochs * units["ppo_decision_epoch"])
-    rounds = settings.self_improvement_rounds
-    rollouts = rounds * settings.self_improvement_instances * settings.self_improvement_rollouts
-    candidates = (settings.self_improvement_talent_candidates + settings.self_improvement_front_candidates
-                  if codesign and settings.self_improvement_talent_candidates else 0)
-    search = rounds * settings.self_improvement_instances * candidates * units["search_episode"]
-    kept = rounds * settings.self_improvement_instances * units["round_instance"]
-    return scale * (warm + ppo + rollouts * units["rollout_episode"] + kept + search)
+    warm = imitation.decisions * (teacher * per_solution + imitation.epochs * units["clone_decision_epoch"])
+    learning = ppo.total_decisions * (units["ppo_decision"] + ppo.n_epochs * units["ppo_decision_epoch"])
+    rollouts = rounds.rounds * rounds.instances * rounds.rollouts
+    candidates = (rounds.talent_candidates + rounds.front_candidates
+                  if codesign and rounds.talent_candidates else 0)
+    search = rounds.rounds * rounds.instances * candidates * units["search_episode"]
+    kept = rounds.rounds * rounds.instances * units["round_instance"]
+    return scale * (warm + learning + rollouts * units["rollout_episode"] + kept + search)
 
 
 def estimate_run(cfg, factor: float = 1.0, workers: int | None = None,

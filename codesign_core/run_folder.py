@@ -29,9 +29,8 @@ RUN_OUTPUTS: tuple[str, ...] = (*CASES, "figures", TASK_RESULTS, "evaluation.par
                                 "report.html", "headline.json", STAGES_FILE, "config.yaml")
 #: settings that say where work runs or how often a training saves itself, not what is computed (a training
 #: resumed from any checkpoint ends as an uninterrupted one does)
-PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("training", "executor"),
-                                               ("training", "device"), ("evaluation", "device"),
-                                               ("training", "checkpoint_every"), ("training", "keep_checkpoints"))
+PLACEMENT_KEYS: tuple[tuple[str, ...], ...] = (("execution",), ("evaluation", "executor"), ("evaluation", "device"),
+                                               ("training", "execution"))
 
 
 def seed_folder(case_folder: Path | str, training_seed: int) -> Path:

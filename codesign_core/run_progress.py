@@ -178,7 +178,7 @@ class RunProgress:
 
 def total_updates(settings: TrainingConfig) -> int:
     """PPO updates of a training with ``settings``: its decision budget in whole updates."""
-    return math.ceil(settings.total_decisions / settings.decisions_per_update)
+    return math.ceil(settings.ppo.total_decisions / settings.ppo.decisions_per_update)
 
 
 def training_progress(folder: Path, settings: TrainingConfig, case: str, training_seed: int,
@@ -214,10 +214,10 @@ def training_progress(folder: Path, settings: TrainingConfig, case: str, trainin
         raise RunFolderError(f"{folder / IMITATION_RECORD} is not a warm-start record (a JSON object)")
     return TrainingProgress(
         case, training_seed, folder.name, updates, total_updates(settings), len(rounds),
-        settings.self_improvement_rounds, talents, wall_s, sum(float(r.get("wall_s", 0.0)) for r in rounds),
+        settings.self_improvement.rounds, talents, wall_s, sum(float(r.get("wall_s", 0.0)) for r in rounds),
         float(last["greedy_completion"]) if "greedy_completion" in last else None,
         float(last["best_completion"]) if "best_completion" in last else None,
-        started=folder.is_dir(), warm_start=settings.imitation_teacher if settings.imitation_decisions else None,
+        started=folder.is_dir(), warm_start=settings.imitation.teacher if settings.imitation.decisions else None,
         warmed=warm is not None, warm_start_s=float(warm.get("wall_s", 0.0)) if warm else 0.0,
         running=_trained_since(folder, writer_since))
 

@@ -118,7 +118,7 @@ def ablate(cfg: RunConfig, run_dir: str, variants: list[str], seeds: list[int], 
             r["wall_s"] for r in rounds)
     comparison = ablation_comparison(evaluation)  # the report's bootstrap seed (0): the same intervals
     against = baseline_comparison(evaluation)
-    summary = ablation_summary(comparison, wall, cfg.training.total_decisions)
+    summary = ablation_summary(comparison, wall, cfg.training.ppo.total_decisions)
     summary["against_baselines"] = ablation_summary(against)["variants"]
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     for row in comparison.itertuples():

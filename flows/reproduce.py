@@ -163,7 +163,7 @@ def reproduce(cfg: RunConfig, out_dir: str, calibration: float | None = None) ->
 
     Every learned policy (co-design and baselines) is trained once per training seed
     (``training.seeds``), in ``<case>/seed-<s>/``; all trainings run side by side on the runner that
-    ``training.executor`` names (one training per worker, see :func:`train_policies`). Each seed's
+    ``training.execution.executor`` names (one training per worker, see :func:`train_policies`). Each seed's
     policies are then evaluated with the heuristics and OR-Tools flying that seed's learned talents, on
     the same instances for every seed and policy (rows carry ``training_seed``). ``calibration``: this
     machine's factor for the run's estimate (:func:`~codesign_core.run_estimate.calibration_factor`; measured
@@ -174,7 +174,7 @@ def reproduce(cfg: RunConfig, out_dir: str, calibration: float | None = None) ->
     tables: dict[str, list[pd.DataFrame]] = {"evaluation": [], "teams": [], "generalization": []}
     case_cfgs = {case: cfg.for_case(case) for case in cfg.cases}
     side_by_side = "+".join(cfg.cases)  # the case of a cost row whose stage ran the cases side by side
-    training = with_executor(train_policies, cfg.execution, cfg.training.executor)
+    training = with_executor(train_policies, cfg.execution, cfg.training.execution.executor)
     seeds = cfg.training_seeds()
 
     estimate = estimate_run(cfg, calibration_factor() if calibration is None else calibration)

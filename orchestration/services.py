@@ -68,7 +68,7 @@ def check_services(config, ray_address: str | None = None) -> None:
 
     if url := os.environ.get("PREFECT_API_URL") or PREFECT_API_URL.value():  # the environment, or a profile
         check_prefect_api(url)
-    executors = {config.execution.executor, config.evaluation.executor, config.training.executor}
+    executors = {config.execution.executor, config.evaluation.executor, config.training.execution.executor}
     uses_ray = bool(executors & {"ray", "auto"})  # auto goes to the cluster of RAY_ADDRESS when it is set
     for address in (ray_address, config.execution.ray_address, os.environ.get("RAY_ADDRESS") if uses_ray else None):
         if address:

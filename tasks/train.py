@@ -26,7 +26,7 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
                TimeElapsedColumn(), TimeRemainingColumn()]
     logger = get_run_logger()
     with Progress(*columns) as progress:
-        bar = progress.add_task("training", total=cfg.total_decisions)
+        bar = progress.add_task("training", total=cfg.ppo.total_decisions)
         next_log = [0.0]  # without a terminal (a Ray or pool worker) the bar is silent: log every 10 % instead
 
         def report(row: dict) -> None:
@@ -34,10 +34,10 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
                       f"R {row['talent_range_km']:.1f} km v {row['talent_speed_kmh']:.1f} km/h "
                       f"C {row['talent_capacity']:.0f}")
             progress.update(bar, completed=row["decisions"], description=status)
-            done = row["decisions"] / cfg.total_decisions
+            done = row["decisions"] / cfg.ppo.total_decisions
             if not progress.console.is_terminal and done >= next_log[0]:
                 logger.info(f"{Path(out_dir).parent.name}/{Path(out_dir).name}: "
-                            f"{row['decisions']:,}/{cfg.total_decisions:,} decisions "
+                            f"{row['decisions']:,}/{cfg.ppo.total_decisions:,} decisions "
                             f"({100 * min(done, 1):.0f} %), {status}")
                 next_log[0] = done + 0.1
 
@@ -48,14 +48,14 @@ def train_policy(settings: dict, out_dir: str, boundary_path: str | None, pinned
             factory = ray_env_factory(ray_rollouts["workers"], ray_rollouts.get("ray_address"))
         def report_round(record: dict) -> None:
             logger.info(f"{Path(out_dir).parent.name}/{Path(out_dir).name}: self-improvement round "
-                        f"{record['round']}/{cfg.self_improvement_rounds}: greedy completion "
+                        f"{record['round']}/{cfg.self_improvement.rounds}: greedy completion "
                         f"{record['greedy_completion']:.3f}, best of {record['rollouts']} "
                         f"{record['best_completion']:.3f} on {record['instances']} instances "
                         f"({record['wall_s']:.0f} s)")
 
-        if cfg.imitation_decisions > 0 and latest_checkpoint(Path(out_dir)) is None:  # its warm start logs nothing
+        if cfg.imitation.decisions > 0 and latest_checkpoint(Path(out_dir)) is None:  # its warm start logs nothing
             logger.info(f"{Path(out_dir).parent.name}/{Path(out_dir).name}: warm start, cloning "
-                        f"{cfg.imitation_decisions:,} decisions of {cfg.imitation_teacher} before PPO")
+                        f"{cfg.imitation.decisions:,} decisions of {cfg.imitation.teacher} before PPO")
         history = train(cfg, Path(out_dir), boundary=boundary, pinned_talents=pinned_talents, seed=seed,
                         on_update=report, env_factory=factory, on_round=report_round)
     kind = "co-design" if boundary is not None else f"fixed talents {pinned_talents}"

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from codesign_core.config import TrainingConfig, resolve_config
+from codesign_core.config import TrainingConfig, deep_merge, dotted_items, resolve_config
 from codesign_core.learning.ablation import (
     ABLATIONS,
     DEFAULT,
@@ -33,14 +33,16 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     for name, variant in VARIANTS.items():
         assert variant.description and "\n" not in variant.description
         settings = TrainingConfig.model_validate(variant_settings(training, name))  # refuses unknown keys
-        for key, value in variant.overrides.items():
-            assert getattr(settings, key) == value
-    assert VARIANTS["paper-network"].overrides == {"decision_features": False, "peer_arrival_feature": False,
-                                                    "task_density_feature": False, "peer_race_summary": False}
-    assert VARIANTS["talent-logprob-every-decision"].overrides == {"talent_log_prob_every_decision": True}
-    assert VARIANTS["gae-0.95"].overrides == {"gae_lambda": 0.95}
-    assert VARIANTS["reward-per-success"].overrides == {"reward_timing": "per_success"}
-    assert VARIANTS["imitation-warm-start"].overrides["imitation_decisions"] > 0
+        for key, value in dotted_items(variant.overrides):
+            group, name = key.split(".")
+            assert getattr(getattr(settings, group), name) == value
+    assert VARIANTS["paper-network"].overrides == {"network": {
+        "decision_features": False, "peer_arrival_feature": False, "task_density_feature": False,
+        "peer_race_summary": False}}
+    assert VARIANTS["talent-logprob-every-decision"].overrides == {"ppo": {"talent_log_prob_every_decision": True}}
+    assert VARIANTS["gae-0.95"].overrides == {"ppo": {"gae_lambda": 0.95}}
+    assert VARIANTS["reward-per-success"].overrides == {"ppo": {"reward_timing": "per_success"}}
+    assert VARIANTS["imitation-warm-start"].overrides["imitation"]["decisions"] > 0
     # the quick preset's defaults are what the ablations change, but the warm start, the KL early stop, the
     # rounds (with their talent search, flown one package lighter) and the peer lead it already takes;
     # `no-warm-start`, `no-self-improvement`, `no-talent-search`, `no-capacity-lighter` and `no-peer-lead`
@@ -54,20 +56,21 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
         "target-kl-0.02", "imitation-ortools", "imitation-ortools-no-kl", "talent-search", "capacity-lighter",
         "rounds-32x128", "peer-lead", "front-envelope", "front-envelope-rounds", "front-reach"]
     # the quick team's rounds are 32 of 128 (the variants of 16 rounds of 256 now differ from it)
-    assert (quick.case_training("mrta").self_improvement_rounds, quick.case_training("mrta").self_improvement_instances,
-            quick.case_training("srta").self_improvement_instances) == (32, 128, 256)
-    sixteen = {**training, "self_improvement_rounds": 16, "self_improvement_instances": 256}
+    assert (quick.case_training("mrta").self_improvement.rounds, quick.case_training("mrta").self_improvement.instances,
+            quick.case_training("srta").self_improvement.instances) == (32, 128, 256)
+    sixteen = deep_merge(training, {"self_improvement": {"rounds": 16, "instances": 256}})
     assert {"rounds-16x256", "self-improvement-k64-long", "imitation-ortools-k64-long"} <= set(
         unchanged_variants(sixteen, list(ABLATIONS), "front_envelope", band))
-    assert "no-front-reach" in unchanged_variants({**training, "self_improvement_front_candidates": 0},
+    assert "no-front-reach" in unchanged_variants(deep_merge(training, {"self_improvement": {"front_candidates": 0}}),
                                                   ["no-front-reach"], "surface", (0.05, 0.95))
-    assert unchanged_variants({**training, "gae_lambda": 0.95}, ["gae-0.95", "paper-network"]) == ["gae-0.95"]
+    assert unchanged_variants(deep_merge(training, {"ppo": {"gae_lambda": 0.95}}),
+                              ["gae-0.95", "paper-network"]) == ["gae-0.95"]
     # the front-envelope variant changes the boundary, not the training settings
     assert unchanged_variants(training, ["front-envelope"]) == []
     assert unchanged_variants(training, ["front-envelope"], capacity_model="front_envelope") == ["front-envelope"]
     # front-reach widens the speed band too: only a run with both that band and the envelope holds it
     assert unchanged_variants(training, ["front-reach"], "front_envelope", (0.05, 0.95)) == []
-    reach = {**training, "self_improvement_front_candidates": 8}
+    reach = deep_merge(training, {"self_improvement": {"front_candidates": 8}})
     assert unchanged_variants(reach, ["front-reach"], "front_envelope", (0.005, 0.95)) == ["front-reach"]
     # a training without rounds is unchanged by what only the rounds read, not by what turns them on
     smoke = resolve_config("smoke").training.model_dump(mode="json")
@@ -81,7 +84,7 @@ def test_a_continuing_variant_changes_only_what_acts_after_the_ppo_it_continues_
             continue
         source = VARIANTS[variant.continues]
         assert source.continues is None, name  # one level: the source trains from scratch
-        before_rounds = {k: v for k, v in variant.overrides.items() if not k.startswith("self_improvement_")}
+        before_rounds = {k: v for k, v in variant.overrides.items() if k != "self_improvement"}
         # it differs in its rounds' settings, or in the boundary that decodes its talents from the rounds on
         differs = variant.overrides != source.overrides or variant.own_boundary
         assert before_rounds == source.overrides and differs, name
@@ -301,7 +304,8 @@ def test_ablate_command_on_a_smoke_run(prefect_api, tmp_path):
 
 
 def _fake_run(folder, case: str = "mrta", **training):
-    """A run folder with config.yaml and ``case``'s boundary file, but no trained co-design."""
+    """A run folder with config.yaml and ``case``'s boundary file, but no trained co-design; ``training``: its
+    training section's groups (``ppo={"gae_lambda": 0.95}``)."""
     cfg = resolve_config("smoke", None, {"training": training, "split": "dev"})  # a dev run's co-designs are reused
     (folder / case).mkdir(parents=True)
     (folder / "config.yaml").write_text(cfg.to_yaml())
@@ -316,12 +320,11 @@ def test_ablate_refuses_a_run_without_codesign_or_a_variant_that_changes_nothing
     assert main(["lab", "ablate", str(run)]) == 2
     assert "no co-design training in" in capsys.readouterr().err
     assert main(["lab", "ablate", str(run), "--total-decisions", "0"]) == 2
-    assert "training.total_decisions" in capsys.readouterr().err
-    tuned = _fake_run(tmp_path / "tuned", gae_lambda=0.95)
+    assert "training.ppo.total_decisions" in capsys.readouterr().err
+    tuned = _fake_run(tmp_path / "tuned", ppo={"gae_lambda": 0.95})
     assert main(["lab", "ablate", str(tuned), "--variants", "gae-0.95,paper-network"]) == 2
     assert "gae-0.95 change nothing" in capsys.readouterr().err
-    improved = _fake_run(tmp_path / "improved", self_improvement_rounds=8, self_improvement_instances=256,
-                         self_improvement_rollouts=64)
+    improved = _fake_run(tmp_path / "improved", self_improvement={"rounds": 8, "instances": 256, "rollouts": 64})
     assert main(["lab", "ablate", str(improved), "--variants", "self-improvement-k64"]) == 2
     assert "self-improvement-k64 change nothing" in capsys.readouterr().err
     assert main(["lab", "ablate", str(improved)]) == 2  # all variants: the one it holds is left out
@@ -330,7 +333,7 @@ def test_ablate_refuses_a_run_without_codesign_or_a_variant_that_changes_nothing
     assert main(["lab", "ablate", str(run), "--variants", "gae-0.95,capacity-lighter"]) == 2
     assert "capacity-lighter change nothing" in capsys.readouterr().err
     # nor may a variant's settings contradict the run's (capacity offsets need a window of 1)
-    windowed = _fake_run(tmp_path / "windowed", self_improvement_rounds=2, self_improvement_window=2)
+    windowed = _fake_run(tmp_path / "windowed", self_improvement={"rounds": 2, "window": 2})
     assert main(["lab", "ablate", str(windowed), "--variants", "capacity-mix"]) == 2
     assert "variant capacity-mix does not fit" in capsys.readouterr().err
     assert main(["lab", "ablate", str(windowed)]) == 2  # all variants: those that fit
@@ -404,15 +407,15 @@ def test_only_finished_baselines_of_the_run_are_compared(tmp_path):
     from codesign_core.learning.ablation import finished_baselines
     from codesign_core.learning.training import train
 
-    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 1024})  # 2 updates
+    settings = resolve_config("smoke").training.updated({"ppo": {"total_decisions": 1024}})  # 2 updates
     seed_dir = tmp_path / "mrta" / "seed-0"
     train(settings, seed_dir / "baseline-more-capacity", pinned_talents=(8.0, 35.0, 5), seed=0)
-    train(settings.model_copy(update={"total_decisions": 512}), seed_dir / "baseline-less-capacity",
+    train(settings.updated({"ppo": {"total_decisions": 512}}), seed_dir / "baseline-less-capacity",
           pinned_talents=(9.4, 33.0, 2), seed=0)  # half of the budget: an interrupted training
     (seed_dir / "baseline-empty").mkdir()
     assert finished_baselines(tmp_path, "mrta", 0, settings.model_dump(mode="json")) == [
         seed_dir / "baseline-more-capacity"]
-    more_rounds = settings.model_copy(update={"self_improvement_rounds": 2}).model_dump(mode="json")
+    more_rounds = settings.updated({"self_improvement": {"rounds": 2}}).model_dump(mode="json")
     assert finished_baselines(tmp_path, "mrta", 0, more_rounds) == []
     assert finished_baselines(tmp_path, "mrta", 1, settings.model_dump(mode="json")) == []
 
@@ -448,26 +451,27 @@ def test_ablate_reuses_the_single_robots_codesign_when_its_own_settings_pin_the_
     from codesign_cli.options import UsageError
 
     run = _fake_run(tmp_path / "run", "srta")
-    cfg = resolve_config("smoke", None, {"srta": {"training": {"total_decisions": 4096}}, "split": "dev"})
+    cfg = resolve_config("smoke", None, {"srta": {"training": {"ppo": {"total_decisions": 4096}}}, "split": "dev"})
     (run / "config.yaml").write_text(cfg.to_yaml())
     (run / "mrta").mkdir()
     (run / "mrta" / "boundary.json").write_text("{}")
     with pytest.raises(UsageError, match="no co-design training in .*srta"):  # it would reuse the run's
         ablation_inputs(run, "gae-0.95", 2, 8192, "srta")
     team = ablation_inputs(run, "gae-0.95", 2, 8192, "mrta")  # the team's budget did change: retrained
-    assert not team.same_budget and team.cfg.training.total_decisions == 8192
+    assert not team.same_budget and team.cfg.training.ppo.total_decisions == 8192
 
 
 BAD_VARIANTS = {
     "unknown key": {"x": {"description": "d", "overrides": {}, "continue": "default"}},
-    "unknown setting": {"x": {"description": "d", "overrides": {"gae_lamda": 0.9}}},
-    "bad value": {"x": {"description": "d", "overrides": {"gae_lambda": "high"}}},
+    "unknown setting": {"x": {"description": "d", "overrides": {"ppo": {"gae_lamda": 0.9}}}},
+    "unknown group": {"x": {"description": "d", "overrides": {"optimizer": {"gae_lambda": 0.9}}}},
+    "bad value": {"x": {"description": "d", "overrides": {"ppo": {"gae_lambda": "high"}}}},
     "no description": {"x": {"overrides": {}}},
     "continues a later variant": {"x": {"description": "d", "continues": "y"}, "y": {"description": "d"}},
     "continues a continuing variant": {"y": {"description": "d", "continues": "default"},
                                        "x": {"description": "d", "continues": "y"}},
     "unknown capacity model": {"x": {"description": "d", "capacity_model": "cubic"}},
-    "a default that overrides": {"default": {"description": "d", "overrides": {"gae_lambda": 0.9}}},
+    "a default that overrides": {"default": {"description": "d", "overrides": {"ppo": {"gae_lambda": 0.9}}}},
 }
 
 

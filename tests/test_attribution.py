@@ -83,8 +83,8 @@ def test_a_run_plays_the_ppo_checkpoint_and_flies_its_team_greedily(tmp_path):
 
     cfg = resolve_config("smoke")
     folder = tmp_path / "mrta" / "seed-1000"
-    settings = cfg.training.model_copy(update={"total_decisions": 512, "self_improvement_rounds": 1,
-                                               "self_improvement_instances": 4, "self_improvement_rollouts": 2})
+    settings = cfg.training.updated({"ppo": {"total_decisions": 512},
+                                     "self_improvement": {"rounds": 1, "instances": 4, "rollouts": 2}})
     train(settings, folder / "codesign", boundary=BOUNDARY, seed=1000)
     assert ppo_checkpoint(folder / "codesign") is not None
     record = {"case": "mrta", "training_seed": 1000, "talents": [9.0, 31.0, 4.0], "baselines": {}}
@@ -123,7 +123,7 @@ def test_a_baseline_of_a_team_already_trained_is_a_copy_of_that_training(tmp_pat
     source, target = tmp_path / "baseline-sequential", tmp_path / "baseline-same-talents"
     with pytest.raises(ValueError, match="no finished training"):
         copy_training(source, target)
-    train(resolve_config("smoke").training.model_copy(update={"total_decisions": 512}), source,
+    train(resolve_config("smoke").training.updated({"ppo": {"total_decisions": 512}}), source,
           pinned_talents=[9.54, 30.56, 4.0], seed=3)
     assert copy_training(source, target)
     assert latest_checkpoint(target).read_bytes() == latest_checkpoint(source).read_bytes()

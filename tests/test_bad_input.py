@@ -108,9 +108,9 @@ def _tiny_network() -> tuple[dict, dict]:
     from codesign_core.config import TrainingConfig
     from codesign_core.policy.network import ActorCritic, PolicyConfig
 
-    settings = TrainingConfig(width=8, moments=1, hops=0, encoder_layers=1)
+    settings = TrainingConfig(network={"width": 8, "moments": 1, "hops": 0, "encoder_layers": 1})
     torch.manual_seed(0)
-    net = ActorCritic(PolicyConfig.from_settings(settings))
+    net = ActorCritic(PolicyConfig.from_network(settings.network))
     return {f"net.{k}": v for k, v in net.state_dict().items()}, settings.model_dump(mode="json")
 
 
@@ -387,9 +387,9 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
         "train: speed beyond 500 km/h": ([*tr, "--out", out, "--talents", "fixed:9.4,900,3"], "(0, 500] km/h"),
         "pareto: NaN UAV constant": (["pareto", "--out", out, "--config", str(nan_uav)], "uav.air_density_kgm3"),
         "run: infinite UAV constant": (["run", "--out", out, "--config", str(inf_uav)], "uav.package_mass_kg"),
-        "train: infinite ent_coef": ([*tr, "--out", out, "--config", str(inf_ent)], "training.ent_coef"),
-        "train: NaN vf_coef": ([*tr, "--out", out, "--config", str(nan_vf)], "training.vf_coef"),
-        "train: infinite max_grad_norm": ([*tr, "--out", out, "--config", str(inf_grad)], "training.max_grad_norm"),
+        "train: infinite ent_coef": ([*tr, "--out", out, "--config", str(inf_ent)], "training.ppo.ent_coef"),
+        "train: NaN vf_coef": ([*tr, "--out", out, "--config", str(nan_vf)], "training.ppo.vf_coef"),
+        "train: infinite max_grad_norm": ([*tr, "--out", out, "--config", str(inf_grad)], "training.ppo.max_grad_norm"),
         "pareto: infinite morphology bound": (["pareto", "--out", out, "--config", str(inf_bound)],
                                               "mrta.bounds.motor_power_w"),
         "evaluate: 10**8 tasks in a scale": ([*ev, "--policy", "edf", *team, "--scales", "100000000x5"],
@@ -488,9 +488,9 @@ TYPED_CONFIG_FILES = {
     "a section that is a list": ("training: []\n", "training: must be a mapping"),
     "a nested section that is a string": ("mrta:\n  bounds: wide\n", "mrta.bounds: must be a mapping"),
     "a bool as the seed": ("seed: true\n", "seed: Input should be a valid integer"),
-    "a string as a whole number": ("training:\n  total_decisions: '2048'\n", "training.total_decisions"),
-    "a float as a whole number": ("training:\n  total_decisions: 2048.5\n", "training.total_decisions"),
-    "a string as a number": ("training:\n  learning_rate: '3e-4'\n", "training.learning_rate"),
+    "a string as a whole number": ("training:\n  total_decisions: '2048'\n", "training.ppo.total_decisions"),
+    "a float as a whole number": ("training:\n  total_decisions: 2048.5\n", "training.ppo.total_decisions"),
+    "a string as a number": ("training:\n  learning_rate: '3e-4'\n", "training.ppo.learning_rate"),
     "a string in a bound": ("mrta:\n  bounds:\n    arm_length_m: ['0.1', 0.3]\n", "mrta.bounds.arm_length_m.0"),
     "a date as the seed": ("seed: 2024-01-01\n", "seed: Input should be a valid integer"),
     "a binary tag": ("preset: !!binary aGVsbG8=\n", "uses a YAML tag codesign does not read"),
@@ -650,7 +650,7 @@ def _api_checkpoint_plain_pickle(tmp: Path):
 
 
 def _api_config_invalid(tmp: Path):
-    resolve_config("smoke", overrides={"training": {"n_envs": 0}})
+    resolve_config("smoke", overrides={"training": {"ppo": {"n_envs": 0}}})
 
 
 def _api_config_unknown_preset(tmp: Path):
@@ -871,7 +871,7 @@ API_CASES = {
     "TalentBoundary.load: truncated JSON": (_api_boundary_truncated, "CorruptFileError", "b.json"),
     "load_checkpoint: code-running pickle": (_api_checkpoint_malicious, "CorruptFileError", "m.pt"),
     "TrainedPolicy: plain pickle": (_api_checkpoint_plain_pickle, "CorruptFileError", "p.pt"),
-    "resolve_config: invalid value": (_api_config_invalid, "ConfigError", "training.n_envs"),
+    "resolve_config: invalid value": (_api_config_invalid, "ConfigError", "training.ppo.n_envs"),
     "resolve_config: unknown preset": (_api_config_unknown_preset, "ConfigError", "enormous"),
     "parse_scales: malformed": (_api_scales, "ValueError", "100"),
     "parse_talents: zero capacity": (_api_talents, "ValueError", "capacity"),
@@ -895,8 +895,8 @@ API_CASES = {
                                          "uav.air_density_kgm3"),
     "resolve_config: negative UAV constant": (_api_config({"uav": {"figure_of_merit": -0.5}}), "ConfigError",
                                               "figure_of_merit"),
-    "resolve_config: infinite ent_coef": (_api_config({"training": {"ent_coef": float("inf")}}), "ConfigError",
-                                          "training.ent_coef"),
+    "resolve_config: infinite ent_coef": (_api_config({"training": {"ppo": {"ent_coef": float("inf")}}}), "ConfigError",
+                                          "training.ppo.ent_coef"),
     "resolve_config: infinite OR-Tools cap": (_api_config({"evaluation": {"ortools_time_limit_s": float("inf")}}),
                                               "ConfigError", "evaluation.ortools_time_limit_s"),
     "resolve_config: NaN speed quantile": (_api_config({"boundary": {"speed_quantiles": [float("nan"), 0.9]}}),
@@ -932,7 +932,7 @@ API_CASES = {
     "load_checkpoint: no updates": (_api_checkpoint(updates=_DROP), "CorruptFileError", "missing 'updates'"),
     "load_checkpoint: no settings, no policy": (_api_checkpoint(settings=_DROP, policy=_DROP), "CorruptFileError",
                                                 "missing 'policy', 'settings'"),
-    "load_checkpoint: invalid settings": (_api_checkpoint(settings={"width": 0}), "CorruptFileError", "settings"),
+    "load_checkpoint: invalid settings": (_api_checkpoint(settings={"network": {"width": 0}}), "CorruptFileError", "settings"),
     "load_checkpoint: NaN talents": (_api_checkpoint(pinned_talents=[float("nan"), 33.0, 3.0]), "CorruptFileError",
                                      "pinned_talents"),
     "load_checkpoint: co-design without boundary": (_api_checkpoint(codesign=True), "CorruptFileError", "boundary"),

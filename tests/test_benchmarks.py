@@ -74,7 +74,7 @@ def test_team_swap_flies_every_policy_on_every_team(tmp_path):
     from codesign_core.config import resolve_config
     from codesign_core.learning.training import train
 
-    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 512})
+    settings = resolve_config("smoke").training.updated({"ppo": {"total_decisions": 512}})
     train(settings, tmp_path / "a", pinned_talents=(9.4, 33.0, 3), seed=1)
     train(settings, tmp_path / "b", pinned_talents=(8.0, 35.0, 5), seed=2)
     rows = team_swap([str(tmp_path / "a"), str(tmp_path / "b")], "12x2", episodes=4)

@@ -62,7 +62,7 @@ def test_evaluation_file_is_identical_across_runs_and_executors(prefect_api, tmp
 
 
 def test_training_histories_and_weights_are_identical_in_one_process(tmp_path):
-    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 1024})
+    settings = resolve_config("smoke").training.updated({"ppo": {"total_decisions": 1024}})
     histories, weights = [], []
     for name in ("first", "second"):
         out = tmp_path / name

@@ -24,14 +24,15 @@ def test_auto_takes_cuda_only_when_there_is_one(monkeypatch):
 def test_the_training_model_is_built_on_the_resolved_device(monkeypatch):
     from codesign_core.learning.training import make_model
 
-    settings = TrainingConfig(n_tasks=6, n_uavs=2, n_envs=2, n_steps=8, batch_size=8, width=16)
+    settings = TrainingConfig(n_tasks=6, n_uavs=2, ppo={"n_envs": 2, "n_steps": 8, "batch_size": 8},
+                              network={"width": 16})
     model = make_model(settings, None, (9.4, 33.0, 3), env_seed=0)
     assert model.device.type == "cpu" and next(model.policy.parameters()).device.type == "cpu"
     monkeypatch.setattr(device, "cuda_available", lambda: False)
     with pytest.raises(ValueError, match="no CUDA device"):
-        make_model(settings.model_copy(update={"device": "cuda"}), None, (9.4, 33.0, 3), env_seed=0)
+        make_model(settings.updated({"execution": {"device": "cuda"}}), None, (9.4, 33.0, 3), env_seed=0)
     with pytest.raises(ValueError):
-        TrainingConfig(device="gpu")
+        TrainingConfig(execution={"device": "gpu"})
 
 
 @pytest.mark.parametrize("command", ["train", "evaluate", "run", "run-config"])
@@ -58,6 +59,7 @@ def test_the_device_option_reaches_the_configuration(monkeypatch):
     from codesign_core.config import resolve_config
 
     monkeypatch.setattr(device, "cuda_available", lambda: True)
-    cfg = resolve_config("smoke", None, {"training": {"device": "cuda"}, "evaluation": {"device": "cpu"}})
+    cfg = resolve_config("smoke", None, {"training": {"execution": {"device": "cuda"}},
+                                         "evaluation": {"device": "cpu"}})
     assert command_inputs.check_devices(cfg) is cfg
-    assert resolve_config("smoke").training.device == "auto" == resolve_config("smoke").evaluation.device
+    assert resolve_config("smoke").training.execution.device == "auto" == resolve_config("smoke").evaluation.device

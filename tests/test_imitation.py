@@ -67,15 +67,15 @@ def test_training_with_a_warm_start_records_it_and_does_not_redo_it_on_resume(tm
     from codesign_core.config import resolve_config
     from codesign_core.learning.training import train
 
-    settings = resolve_config("smoke").training.model_copy(
-        update={"total_decisions": 2 * 512, "imitation_decisions": 1024, "imitation_epochs": 2})
+    settings = resolve_config("smoke").training.updated(
+        {"ppo": {"total_decisions": 2 * 512}, "imitation": {"decisions": 1024, "epochs": 2}})
     out = tmp_path / "warm"
     train(settings, out, boundary=BOUNDARY, seed=1)
     record = json.loads((out / "imitation.json").read_text())
     assert record["decisions"] > 0 and record["episodes"] > 0 and 0 < record["task_accuracy"] <= 1
     assert 0 < record["expert_completion"] <= 1
     stamp = (out / "imitation.json").stat().st_mtime_ns
-    history = train(settings.model_copy(update={"total_decisions": 3 * 512}), out, boundary=BOUNDARY, seed=1)
+    history = train(settings.updated({"ppo": {"total_decisions": 3 * 512}}), out, boundary=BOUNDARY, seed=1)
     assert history["update"].tolist() == [1, 2, 3]
     assert (out / "imitation.json").stat().st_mtime_ns == stamp  # resumed from the checkpoint, no second cloning
 

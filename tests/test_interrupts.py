@@ -98,8 +98,8 @@ def test_sigterm_during_an_ortools_search_stops_the_command(tmp_path, monkeypatc
     where OR-Tools swallows the exception: the planner must still stop (here in a warm start cloning OR-Tools
     plans, which spends most of its time in the search)."""
     config = tmp_path / "teacher.yaml"
-    config.write_text("training:\n  imitation_decisions: 100000\n  imitation_teacher: ortools\n"
-                      "  imitation_ortools_solutions: 500\n")
+    config.write_text("training:\n  imitation:\n    decisions: 100000\n    teacher: ortools\n"
+                      "    ortools_solutions: 500\n")
     out = tmp_path / "train"
     monkeypatch.setenv("PYTHONUNBUFFERED", "1")  # its log tells when the warm start begins
     monkeypatch.setenv("PREFECT_LOGGING_LEVEL", "INFO")

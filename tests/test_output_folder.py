@@ -183,7 +183,7 @@ def test_a_folder_from_before_markers_is_adopted(tmp_path):
 
 def test_a_training_may_extend_its_budget_but_not_change_its_seed(tmp_path):
     folder = _codesign_folder(tmp_path / "t", "train", {"talents": [9.0, 30.0, 3.0]})
-    longer = resolve_config("smoke", overrides={"training": {"total_decisions": 4096}})
+    longer = resolve_config("smoke", overrides={"training": {"ppo": {"total_decisions": 4096}}})
     with claim_folder(folder, "train", longer, {"talents": [9.0, 30.0, 3.0]}):
         pass
     reseeded = resolve_config("smoke", overrides={"seed": 3})

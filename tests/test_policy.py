@@ -139,11 +139,11 @@ def test_the_peer_lead_needs_the_decision_features_and_the_quick_team_takes_it()
     from codesign_core.config import TrainingConfig, resolve_config
 
     with pytest.raises(ValidationError, match="needs decision_features"):
-        TrainingConfig(decision_features=False, peer_arrival_feature=True)
+        TrainingConfig(network={"decision_features": False, "peer_arrival_feature": True})
     quick = resolve_config("quick")
-    assert quick.for_case("mrta").training.peer_arrival_feature
-    assert not quick.for_case("srta").training.peer_arrival_feature  # a single robot races no peer
-    assert not resolve_config("paper").training.peer_arrival_feature  # the paper's network
+    assert quick.for_case("mrta").training.network.peer_arrival_feature
+    assert not quick.for_case("srta").training.network.peer_arrival_feature  # a single robot races no peer
+    assert not resolve_config("paper").training.network.peer_arrival_feature  # the paper's network
 
 
 def test_the_task_density_counts_the_tasks_the_decider_may_take_near_each_node():

@@ -247,9 +247,9 @@ def test_a_trained_policy_flies_its_own_talents(tmp_path):
     from codesign_core.evaluation.episode_recorder import make_actor
     from codesign_core.policy.network import ActorCritic, PolicyConfig
 
-    settings = TrainingConfig(width=8, moments=1, hops=0, encoder_layers=1)
+    settings = TrainingConfig(network={"width": 8, "moments": 1, "hops": 0, "encoder_layers": 1})
     torch.manual_seed(0)
-    net = ActorCritic(PolicyConfig.from_settings(settings))
+    net = ActorCritic(PolicyConfig.from_network(settings.network))
     state = {"kind": "codesign_checkpoint", "updates": 1, "num_timesteps": 64,
              "policy": {f"net.{k}": v for k, v in net.state_dict().items()},
              "optimizer": {"state": {}, "param_groups": []}, "settings": settings.model_dump(mode="json"),

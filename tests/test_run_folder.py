@@ -15,13 +15,14 @@ def test_same_configuration_and_other_placement_are_accepted(tmp_path):
     check_run_folder(tmp_path, cfg)
     elsewhere = resolve_config("smoke", overrides={"execution": {"executor": "ray", "workers": 7},
                                                    "evaluation": {"executor": "threads"},
-                                                   "training": {"checkpoint_every": 5, "keep_checkpoints": 9},
-                                                   "srta": {"training": {"keep_checkpoints": 2}}})
+                                                   "training": {"execution": {"checkpoint_every": 5,
+                                                                              "keep_checkpoints": 9}},
+                                                   "srta": {"training": {"execution": {"keep_checkpoints": 2}}}})
     check_run_folder(tmp_path, elsewhere)
 
 
-@pytest.mark.parametrize("overrides, named", [({"seed": 3}, "seed"), ({"training": {"total_decisions": 9}},
-                                                                     "training.total_decisions")])
+@pytest.mark.parametrize("overrides, named", [({"seed": 3}, "seed"), ({"training": {"ppo": {"total_decisions": 9}}},
+                                                                     "training.ppo.total_decisions")])
 def test_other_configuration_is_refused_by_name(tmp_path, overrides, named):
     (tmp_path / "config.yaml").write_text(resolve_config("smoke").to_yaml())
     with pytest.raises(RunFolderError, match=f"another configuration \\({named} differ\\)"):
@@ -32,11 +33,12 @@ def test_the_single_robots_training_is_compared_as_it_trains(tmp_path):
     """An ``srta.training`` override equal to what the section inherits changes nothing; one that changes
     the single robot's training is named."""
     (tmp_path / "config.yaml").write_text(resolve_config("smoke").to_yaml())
-    same = resolve_config("smoke", overrides={"srta": {"training": {"gae_lambda": 1.0}}})
-    assert same.srta.training == {"gae_lambda": 1.0}
+    same = resolve_config("smoke", overrides={"srta": {"training": {"ppo": {"gae_lambda": 1.0}}}})
+    assert same.srta.training == {"ppo": {"gae_lambda": 1.0}}
     check_run_folder(tmp_path, same)
-    with pytest.raises(RunFolderError, match=r"another configuration \(srta.training.gae_lambda differ\)"):
-        check_run_folder(tmp_path, resolve_config("smoke", overrides={"srta": {"training": {"gae_lambda": 0.9}}}))
+    with pytest.raises(RunFolderError, match=r"another configuration \(srta.training.ppo.gae_lambda differ\)"):
+        check_run_folder(tmp_path, resolve_config("smoke",
+                                                  overrides={"srta": {"training": {"ppo": {"gae_lambda": 0.9}}}}))
 
 
 def test_a_run_of_one_case_may_gain_the_other_but_not_lose_one(tmp_path):
@@ -66,22 +68,20 @@ def test_a_setting_of_a_stage_the_run_left_off_may_change(tmp_path):
     """A changed default of self-improvement does not refuse a folder whose run did no rounds; once it did
     rounds, the same change is refused."""
     (tmp_path / "config.yaml").write_text(resolve_config("smoke").to_yaml())
-    check_run_folder(tmp_path, resolve_config("smoke", overrides={"training": {"self_improvement_instances": 7,
-                                                                               "imitation_epochs": 3}}))
-    with_rounds = resolve_config("smoke", overrides={"training": {"self_improvement_rounds": 2}})
+    check_run_folder(tmp_path, resolve_config("smoke", overrides={
+        "training": {"imitation": {"epochs": 3}, "self_improvement": {"instances": 7}}}))
+    with_rounds = resolve_config("smoke", overrides={"training": {"self_improvement": {"rounds": 2}}})
     (tmp_path / "config.yaml").write_text(with_rounds.to_yaml())
-    changed = resolve_config("smoke", overrides={"training": {"self_improvement_rounds": 2,
-                                                              "self_improvement_instances": 7}})
-    with pytest.raises(RunFolderError, match="training.self_improvement_instances differ"):
+    changed = resolve_config("smoke", overrides={"training": {"self_improvement": {"rounds": 2, "instances": 7}}})
+    with pytest.raises(RunFolderError, match="training.self_improvement.instances differ"):
         check_run_folder(tmp_path, changed)
 
 
 def test_inert_settings_follow_the_stages_that_are_off():
-    trained = resolve_config("smoke", overrides={"training": {"imitation_decisions": 100,
-                                                              "imitation_teacher": "nearest"}})
-    assert "training.imitation_ortools_solutions" in trained.inert_settings()
-    assert "training.imitation_epochs" not in trained.inert_settings()
-    assert "training.imitation_epochs" in resolve_config("smoke").inert_settings()
+    trained = resolve_config("smoke", overrides={"training": {"imitation": {"decisions": 100, "teacher": "nearest"}}})
+    assert "training.imitation.ortools_solutions" in trained.inert_settings()
+    assert "training.imitation.epochs" not in trained.inert_settings()
+    assert "training.imitation.epochs" in resolve_config("smoke").inert_settings()
     assert "evaluation.generalization_episodes" not in trained.inert_settings()  # smoke plays 200x20
     unscaled = resolve_config("smoke", overrides={"evaluation": {"generalization_scales": []}})
     assert "evaluation.generalization_episodes" in unscaled.inert_settings()

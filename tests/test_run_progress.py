@@ -22,8 +22,7 @@ def run_folder(tmp_path_factory):
     run = tmp_path_factory.mktemp("progress") / "run"
     run.mkdir()
     (run / "config.yaml").write_text(cfg.to_yaml())
-    settings = cfg.for_case("mrta").training.model_copy(update={
-        "self_improvement_rounds": 1, "self_improvement_instances": 4, "self_improvement_rollouts": 2})
+    settings = cfg.for_case("mrta").training.updated({"self_improvement": {"rounds": 1, "instances": 4, "rollouts": 2}})
     train(settings, run / "mrta" / "seed-0" / "codesign", boundary=BOUNDARY, seed=0)
     return run
 
@@ -64,7 +63,7 @@ def test_a_training_in_its_warm_start_or_its_rounds_says_so_and_how_long_its_pha
     from codesign_core.run_progress import training_progress
 
     settings = resolve_config("quick").training  # warm-starts from OR-Tools, then its rounds
-    rounds_total = settings.self_improvement_rounds
+    rounds_total = settings.self_improvement.rounds
     folder = tmp_path / "codesign"
     assert training_progress(folder, settings, "mrta", 0).state == "not started"
     folder.mkdir()
@@ -83,7 +82,7 @@ def test_a_training_in_its_warm_start_or_its_rounds_says_so_and_how_long_its_pha
     # past PPO, 4 rounds at 10 s each: the others, at 10 s each, left
     rounds = tmp_path / "rounding"
     (rounds / "checkpoints").mkdir(parents=True)
-    last = math.ceil(settings.total_decisions / settings.decisions_per_update)
+    last = math.ceil(settings.ppo.total_decisions / settings.ppo.decisions_per_update)
     (rounds / "checkpoints" / f"update_{last:06d}.pt").write_bytes(b"")
     (rounds / "self_improvement.json").write_text(json.dumps([{"round": k, "wall_s": 10.0} for k in range(1, 5)]))
     improving = training_progress(rounds, settings, "mrta", 0)
@@ -175,7 +174,7 @@ def test_a_run_training_in_its_warm_start_has_its_folder_so_progress_sees_it(tmp
         raise RuntimeError("stopped in the warm start")
 
     monkeypatch.setattr(training, "imitation_warm_start", warm_start_cut_short)
-    settings = resolve_config("smoke").training.model_copy(update={"imitation_decisions": 64})
+    settings = resolve_config("smoke").training.updated({"imitation": {"decisions": 64}})
     with pytest.raises(RuntimeError, match="warm start"):
         training.train(settings, tmp_path / "run" / "mrta" / "seed-0" / "codesign", boundary=BOUNDARY, seed=0)
     assert seen == ["in its warm start"]

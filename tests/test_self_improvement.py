@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import torch
 
+from codesign_core.config import TrainingConfig
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import InstanceSpec
 from codesign_core.learning.checkpoint import MEASURED_KEYS
 from codesign_core.learning.imitation import clone_behaviour
 from codesign_core.learning.self_improvement import (
-    RoundSettings,
     best_rollouts,
     keep_planner_plans,
     planner_rollouts,
@@ -100,8 +100,10 @@ def test_cloning_the_kept_rollouts_makes_them_more_likely(played):
 def test_a_round_records_the_greedy_and_the_kept_completion():
     torch.manual_seed(0)
     model = make_model(codesign=True)
-    rounds = RoundSettings(instances=16, rollouts=4, epochs=1, batch_size=128, learning_rate=1e-3)
+    rounds = TrainingConfig(ppo={"batch_size": 128, "learning_rate": 1e-3},
+                            self_improvement={"instances": 16, "rollouts": 4, "epochs": 1})
     record = self_improvement_round(model.policy, SPEC, TALENTS, 0, rounds, seed=2)
+    assert record["learning_rate"] == 1e-3
     assert record["round"] == 1 and record["instances"] == 16 and record["rollouts"] == 4
     assert 0 <= record["greedy_completion"] <= record["best_completion"] <= 1
     assert record["decisions"] > 0 and 0 <= record["task_accuracy"] <= 1
@@ -116,15 +118,15 @@ def test_training_with_self_improvement_records_each_round_and_resumes_after_the
     from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
     from codesign_core.learning.training import train
 
-    settings = resolve_config("smoke").training.model_copy(update={
-        "total_decisions": 512, "self_improvement_instances": 8, "self_improvement_rollouts": 4,
-        "self_improvement_epochs": 1, "self_improvement_window": window})
+    settings = resolve_config("smoke").training.updated({
+        "ppo": {"total_decisions": 512},
+        "self_improvement": {"instances": 8, "rollouts": 4, "epochs": 1, "window": window}})
     talents = {"boundary": BOUNDARY} if codesign else {"pinned_talents": (9.4, 33.0, 3)}
     whole, split = tmp_path / "whole", tmp_path / "split"
-    train(settings.model_copy(update={"self_improvement_rounds": 2}), whole, seed=1, **talents)
-    train(settings.model_copy(update={"self_improvement_rounds": 1}), split, seed=1, **talents)
+    train(settings.updated({"self_improvement": {"rounds": 2}}), whole, seed=1, **talents)
+    train(settings.updated({"self_improvement": {"rounds": 1}}), split, seed=1, **talents)
     assert len(json.loads((split / "self_improvement.json").read_text())) == 1
-    history = train(settings.model_copy(update={"self_improvement_rounds": 2}), split, seed=1, **talents)
+    history = train(settings.updated({"self_improvement": {"rounds": 2}}), split, seed=1, **talents)
     assert history["update"].tolist() == [1]  # no PPO update was added by the rounds
     records = json.loads((whole / "self_improvement.json").read_text())
     assert [r["round"] for r in records] == [1, 2]
@@ -139,7 +141,7 @@ def test_training_with_self_improvement_records_each_round_and_resumes_after_the
     assert a["updates"] == b["updates"] == 1 and len(a["self_improvement"]) == 2
     assert all(torch.equal(a["policy"][key], b["policy"][key]) for key in a["policy"])
     stamp = latest_checkpoint(whole).stat().st_mtime_ns
-    train(settings.model_copy(update={"self_improvement_rounds": 2}), whole, seed=1, **talents)
+    train(settings.updated({"self_improvement": {"rounds": 2}}), whole, seed=1, **talents)
     assert latest_checkpoint(whole).stat().st_mtime_ns == stamp  # finished: nothing is redone
 
 
@@ -150,14 +152,13 @@ def test_a_continuing_variant_takes_over_the_defaults_ppo_and_differs_from_it_on
     from codesign_core.learning.training import train
 
     assert VARIANTS["self-improvement"].continues == DEFAULT and VARIANTS["gae-0.95"].continues is None
-    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 512})
+    settings = resolve_config("smoke").training.updated({"ppo": {"total_decisions": 512}})
     default, variant = tmp_path / "default" / "codesign", tmp_path / "variant" / "self-improvement"
     with pytest.raises(ValueError, match="no checkpoint"):
         continue_training(default, variant)
     train(settings, default, boundary=BOUNDARY, seed=1)
     assert continue_training(default, variant) and not continue_training(default, variant)
-    rounds = settings.model_copy(update={"self_improvement_rounds": 1, "self_improvement_instances": 8,
-                                         "self_improvement_rollouts": 4, "self_improvement_epochs": 1})
+    rounds = settings.updated({"self_improvement": {"rounds": 1, "instances": 8, "rollouts": 4, "epochs": 1}})
     seen = []
     history = train(rounds, variant, boundary=BOUNDARY, seed=1, on_round=seen.append)
     assert history["update"].tolist() == [1] and [r["round"] for r in seen] == [1]
@@ -188,18 +189,18 @@ def test_the_static_parts_of_k_rollouts_are_computed_once_per_instance_and_equal
 
 
 def test_the_report_says_when_the_policies_self_improved():
-    from codesign_core.config import resolve_config
+    from codesign_core.config import deep_merge, resolve_config
     from codesign_core.reporting.report_sections import network_statement
 
     quick = resolve_config("standard").training.model_dump(mode="json")  # the levers' own budgets
     assert "self-improved for 32 rounds, cloning its best of 64" in network_statement(quick)
-    assert "self-improved" not in network_statement({**quick, "self_improvement_rounds": 0})
+    assert "self-improved" not in network_statement(deep_merge(quick, {"self_improvement": {"rounds": 0}}))
     # the quick preset's team flies its rounds one package lighter; rounds on the team itself say nothing of it
     assert "instances per round, flown by its team with 1 package less (not" in network_statement(quick)
-    assert "package" not in network_statement({**quick, "self_improvement_capacity_offsets": [0]})
-    mixed = network_statement({**quick, "self_improvement_capacity_offsets": [-1, 0]})
+    assert "package" not in network_statement(deep_merge(quick, {"self_improvement": {"capacity_offsets": [0]}}))
+    mixed = network_statement(deep_merge(quick, {"self_improvement": {"capacity_offsets": [-1, 0]}}))
     assert "128 training instances per round, split evenly over its team with 1 package less and its own team" in mixed
-    lighter = network_statement({**quick, "self_improvement_capacity_offsets": [-2]})
+    lighter = network_statement(deep_merge(quick, {"self_improvement": {"capacity_offsets": [-2]}}))
     assert "instances per round, flown by its team with 2 packages less (not" in lighter
 
 
@@ -255,10 +256,10 @@ def test_codesign_train_adds_rounds_to_a_finished_training_with_a_warm_start(pre
     from codesign_cli.app import main
 
     out, config = tmp_path / "policy", tmp_path / "more.yaml"
-    settings = {"imitation_decisions": 1024, "imitation_epochs": 1, "self_improvement_rounds": 1,
-                "self_improvement_instances": 4, "self_improvement_rollouts": 2, "self_improvement_epochs": 1}
+    imitation = {"decisions": 1024, "epochs": 1}
     for rounds in (1, 2):
-        config.write_text(yaml.safe_dump({"training": {**settings, "self_improvement_rounds": rounds}}))
+        config.write_text(yaml.safe_dump({"training": {"imitation": imitation, "self_improvement": {
+            "rounds": rounds, "instances": 4, "rollouts": 2, "epochs": 1}}}))
         assert main(["train", "--preset", "smoke", "--out", str(out), "--config", str(config)]) == 0
         assert len(json.loads((out / "self_improvement.json").read_text())) == rounds
     assert (out / "imitation.json").is_file()
@@ -268,10 +269,10 @@ def test_the_single_robot_may_train_with_settings_of_its_own_and_the_report_says
     from codesign_core.config import resolve_config
     from codesign_core.reporting.report_sections import single_robot_training
 
-    cfg = resolve_config("smoke", overrides={"srta": {"training": {"self_improvement_rounds": 3, "n_uavs": 4}}})
+    cfg = resolve_config("smoke", overrides={"srta": {"training": {"n_uavs": 4, "self_improvement": {"rounds": 3}}}})
     srta, mrta = cfg.for_case("srta").training, cfg.for_case("mrta").training
-    assert (srta.self_improvement_rounds, srta.n_uavs) == (3, 1) and mrta.self_improvement_rounds == 0
-    assert "`self_improvement_rounds: 3`" in single_robot_training(cfg.model_dump(mode="json"))
+    assert (srta.self_improvement.rounds, srta.n_uavs) == (3, 1) and mrta.self_improvement.rounds == 0
+    assert "`self_improvement.rounds: 3`" in single_robot_training(cfg.model_dump(mode="json"))
     assert single_robot_training(resolve_config("smoke").model_dump(mode="json")) == ""
 
 
@@ -291,7 +292,7 @@ def test_a_talent_search_flies_the_candidates_and_keeps_the_best_team(tmp_path):
     from codesign_core.learning.self_improvement import talent_search
     from codesign_core.learning.training import train
 
-    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 512})
+    settings = resolve_config("smoke").training.updated({"ppo": {"total_decisions": 512}})
     train(settings, tmp_path / "codesign", boundary=BOUNDARY, seed=1)
     spec, seeds = EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs)), np.arange(6)
 
@@ -332,7 +333,7 @@ def test_front_candidates_are_pareto_designs_the_envelope_decodes_exactly_and_th
     with pytest.raises(ValueError, match="front-envelope"):
         front_candidates(BOUNDARY, mean, 2)
 
-    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 512})
+    settings = resolve_config("smoke").training.updated({"ppo": {"total_decisions": 512}})
     train(settings, tmp_path / "codesign", boundary=envelope, seed=1)
     spec, seeds = EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs)), np.arange(6)
     local = talent_search(TrainedPolicy(tmp_path / "codesign").net, spec, envelope, seeds, 4, 0.05, seed=3)
@@ -343,8 +344,7 @@ def test_front_candidates_are_pareto_designs_the_envelope_decodes_exactly_and_th
     assert np.isclose(greedy.n_success.mean() / spec.instance.n_tasks, found["talent_greedy_best"])
     # against the floored surface there are no Pareto designs to fly: refused before any work, and so is a
     # run configuration that asks for them on a case decoded by the surface
-    searching = settings.model_copy(update={"self_improvement_rounds": 1, "self_improvement_talent_candidates": 4,
-                                            "self_improvement_front_candidates": 4})
+    searching = settings.updated({"self_improvement": {"rounds": 1, "talent_candidates": 4, "front_candidates": 4}})
     with pytest.raises(ValueError, match="front-envelope boundary"):
         train(searching, tmp_path / "refused", boundary=BOUNDARY, seed=1)
     assert not (tmp_path / "refused").exists()
@@ -352,21 +352,20 @@ def test_front_candidates_are_pareto_designs_the_envelope_decodes_exactly_and_th
 
     # the quick preset's team searches them on its envelope; on the floored surface it is refused, and so is the
     # single robot (decoded by the surface) asking for them
-    assert resolve_config("quick").case_training("mrta").self_improvement_front_candidates == 8
+    assert resolve_config("quick").case_training("mrta").self_improvement.front_candidates == 8
     with pytest.raises(ConfigError, match="needs mrta.capacity_model: front_envelope"):
         resolve_config("quick", None, {"mrta": {"capacity_model": "surface"}})
-    with pytest.raises(ConfigError, match="srta.training.self_improvement_front_candidates needs srta.capacity_model"):
-        resolve_config("quick", None, {"srta": {"training": {"self_improvement_front_candidates": 8}}})
+    with pytest.raises(ConfigError, match="srta.training.self_improvement.front_candidates needs srta.capacity_model"):
+        resolve_config("quick", None, {"srta": {"training": {"self_improvement": {"front_candidates": 8}}}})
 
 
 def test_rounds_with_a_talent_search_leave_the_policy_on_the_team_they_found(tmp_path):
     from codesign_core.config import TrainingConfig, resolve_config
     from codesign_core.learning.training import train
 
-    settings = resolve_config("smoke").training.model_copy(update={
-        "total_decisions": 512, "self_improvement_rounds": 2, "self_improvement_instances": 6,
-        "self_improvement_rollouts": 2, "self_improvement_epochs": 1, "self_improvement_talent_candidates": 4,
-        "self_improvement_talent_spread": 0.3})
+    settings = resolve_config("smoke").training.updated({
+        "ppo": {"total_decisions": 512}, "self_improvement": {"rounds": 2, "instances": 6, "rollouts": 2, "epochs": 1,
+                                                             "talent_candidates": 4, "talent_spread": 0.3}})
     train(settings, tmp_path / "codesign", boundary=BOUNDARY, seed=1)
     records = json.loads((tmp_path / "codesign" / "self_improvement.json").read_text())
     assert [r["talent_candidates"] for r in records] == [4, 4]
@@ -374,7 +373,7 @@ def test_rounds_with_a_talent_search_leave_the_policy_on_the_team_they_found(tmp
     assert np.allclose(records[1]["talents_before"], records[0]["talents"], atol=1e-3)
     assert np.allclose(TrainedPolicy(tmp_path / "codesign").talents, records[-1]["talents"], atol=1e-3)
     with pytest.raises(ValueError, match="current team alone"):
-        TrainingConfig(self_improvement_talent_candidates=1)
+        TrainingConfig(self_improvement={"talent_candidates": 1})
 
 
 def test_the_planners_plans_replace_the_kept_rollouts_they_beat_and_replay_exactly(played):
@@ -402,8 +401,8 @@ def test_the_planners_plans_replace_the_kept_rollouts_they_beat_and_replay_exact
 def test_a_round_with_the_planner_records_what_it_kept():
     torch.manual_seed(0)
     model = make_model(codesign=False)
-    rounds = RoundSettings(instances=8, rollouts=4, epochs=1, batch_size=64, learning_rate=1e-4,
-                           planner_instances=4, planner_solutions=20)
+    rounds = TrainingConfig(ppo={"batch_size": 64, "learning_rate": 1e-4}, self_improvement={
+        "instances": 8, "rollouts": 4, "epochs": 1, "planner_instances": 4, "planner_solutions": 20})
     record = self_improvement_round(model.policy, SPEC, TALENTS, 0, rounds, seed=1)
     assert record["planner_instances"] == 4 and 0 <= record["planner_kept"] <= 4
     assert record["planner_completion"] >= 0 and record["planner_s"] >= 0
@@ -413,8 +412,8 @@ def test_a_round_with_the_planner_records_what_it_kept():
 def test_a_round_over_capacity_offsets_flies_each_group_of_instances_on_its_own_team():
     torch.manual_seed(0)
     model = make_model(codesign=False)
-    rounds = RoundSettings(instances=16, rollouts=4, epochs=1, batch_size=128, learning_rate=1e-3,
-                           capacity_offsets=(-1, 0))
+    rounds = TrainingConfig(ppo={"batch_size": 128, "learning_rate": 1e-3}, self_improvement={
+        "instances": 16, "rollouts": 4, "epochs": 1, "capacity_offsets": [-1, 0]})
     seeds, sampling_seed = round_seeds(2, 0, 16)
     with torch.no_grad():  # what each group should keep, played before the round's cloning moves the policy
         lighter = best_rollouts(model.policy.net, SPEC, [9.4, 33.0, 2.0], seeds[:8], 4, sampling_seed)
@@ -438,21 +437,21 @@ def test_capacity_offsets_must_be_distinct_and_cannot_share_a_window():
 
     from codesign_core.config import TrainingConfig
 
-    assert TrainingConfig(self_improvement_rounds=2).self_improvement_capacity_offsets == [0]
-    assert TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[-1, 0])
+    assert TrainingConfig(self_improvement={"rounds": 2}).self_improvement.capacity_offsets == [0]
+    assert TrainingConfig(self_improvement={"rounds": 2, "capacity_offsets": [-1, 0]})
     with pytest.raises(ValidationError, match="must be distinct"):
-        TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[0, 0])
-    with pytest.raises(ValidationError, match="need self_improvement_window 1"):
-        TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[-1, 0], self_improvement_window=2)
+        TrainingConfig(self_improvement={"rounds": 2, "capacity_offsets": [0, 0]})
+    with pytest.raises(ValidationError, match="need window 1"):
+        TrainingConfig(self_improvement={"rounds": 2, "capacity_offsets": [-1, 0], "window": 2})
     with pytest.raises(ValidationError):
-        TrainingConfig(self_improvement_rounds=2, self_improvement_capacity_offsets=[])
-    assert "self_improvement_capacity_offsets" in TrainingConfig().inert_settings()
+        TrainingConfig(self_improvement={"rounds": 2, "capacity_offsets": []})
+    assert "self_improvement.capacity_offsets" in TrainingConfig().inert_settings()
     # the quick preset: the team's rounds and the single robot's one package lighter
     from codesign_core.config import resolve_config
 
     quick = resolve_config("quick")
-    assert quick.case_training("mrta").self_improvement_capacity_offsets == [-1]
-    assert quick.case_training("srta").self_improvement_capacity_offsets == [-1]
+    assert quick.case_training("mrta").self_improvement.capacity_offsets == [-1]
+    assert quick.case_training("srta").self_improvement.capacity_offsets == [-1]
 
 
 def test_the_rounds_planner_cannot_plan_more_instances_than_a_round_has():
@@ -460,10 +459,10 @@ def test_the_rounds_planner_cannot_plan_more_instances_than_a_round_has():
 
     from codesign_core.config import TrainingConfig
 
-    with pytest.raises(ValidationError, match="must not exceed self_improvement_instances"):
-        TrainingConfig(self_improvement_rounds=2, self_improvement_instances=8, self_improvement_planner_instances=9)
-    inert = TrainingConfig(self_improvement_rounds=2).inert_settings()
-    assert "self_improvement_planner_solutions" in inert and "self_improvement_planner_instances" not in inert
+    with pytest.raises(ValidationError, match="planner_instances 9 must not exceed instances 8"):
+        TrainingConfig(self_improvement={"rounds": 2, "instances": 8, "planner_instances": 9})
+    inert = TrainingConfig(self_improvement={"rounds": 2}).inert_settings()
+    assert "self_improvement.planner_solutions" in inert and "self_improvement.planner_instances" not in inert
 
 
 def test_a_rounds_kept_rollouts_are_stored_read_back_and_a_corrupt_file_is_named(played, tmp_path):

@@ -47,12 +47,10 @@ def test_every_training_phase_plays_training_instances_only(tmp_path, instances_
     """Warm start (OR-Tools teacher), PPO, a round with the planner and a talent search: all on training seeds."""
     from codesign_core.learning.training import train
 
-    settings = resolve_config("smoke").training.model_copy(update={
-        "total_decisions": 512, "imitation_decisions": 1024, "imitation_teacher": "ortools",
-        "imitation_ortools_solutions": 5, "self_improvement_rounds": 1, "self_improvement_instances": 4,
-        "self_improvement_rollouts": 2, "self_improvement_epochs": 1, "self_improvement_talent_candidates": 3,
-        "self_improvement_talent_spread": 0.3, "self_improvement_planner_instances": 1,
-        "self_improvement_planner_solutions": 5})
+    settings = resolve_config("smoke").training.updated({
+        "ppo": {"total_decisions": 512}, "imitation": {"decisions": 1024, "teacher": "ortools", "ortools_solutions": 5},
+        "self_improvement": {"rounds": 1, "instances": 4, "rollouts": 2, "epochs": 1, "talent_candidates": 3,
+                             "talent_spread": 0.3, "planner_instances": 1, "planner_solutions": 5}})
     train(settings, tmp_path / "codesign", boundary=BOUNDARY, seed=1)
     seeds = np.concatenate(instances_made)
     assert seeds.size > 100 and set(instance_split(seeds)) == {"train"}

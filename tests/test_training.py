@@ -193,8 +193,8 @@ def test_resume_is_exact_at_every_interruption_point(tmp_path, codesign):
     from codesign_core.learning.training import train
     from tests.helpers import BOUNDARY
 
-    settings = resolve_config("smoke").training.model_copy(
-        update={"total_decisions": 6 * 512, "checkpoint_every": 1, "keep_checkpoints": 10})
+    settings = resolve_config("smoke").training.updated(
+        {"ppo": {"total_decisions": 6 * 512}, "execution": {"checkpoint_every": 1, "keep_checkpoints": 10}})
     talents = {"boundary": BOUNDARY} if codesign else {"pinned_talents": [9.4, 33.0, 3.0]}
     full = train(settings, tmp_path / "full", seed=3, **talents).drop(columns=["wall_s", "cpu_s"])
     assert full["update"].tolist() == list(range(1, 7))
@@ -202,7 +202,7 @@ def test_resume_is_exact_at_every_interruption_point(tmp_path, codesign):
     for k, how in ((1, "crash"), (2, "budget"), (4, "crash")):
         out = tmp_path / f"resumed-{k}"
         if how == "budget":  # the run stops at k updates, and is then given the full budget
-            train(settings.model_copy(update={"total_decisions": k * 512}), out, seed=3, **talents)
+            train(settings.updated({"ppo": {"total_decisions": k * 512}}), out, seed=3, **talents)
         else:  # a crash after the checkpoint of update k (history already has later rows: they are cut)
             shutil.copytree(tmp_path / "full", out)
             for path in (out / "checkpoints").glob("update_*.pt"):
@@ -231,7 +231,7 @@ def test_checkpoint_without_a_fitting_rollout_state_still_resumes(tmp_path, chan
     from codesign_core.config import resolve_config
     from codesign_core.learning.training import train
 
-    settings = resolve_config("smoke").training.model_copy(update={"total_decisions": 2 * 512})
+    settings = resolve_config("smoke").training.updated({"ppo": {"total_decisions": 2 * 512}})
     out = tmp_path / "old"
     train(settings, out, pinned_talents=[9.4, 33.0, 3.0])
     path = out / "checkpoints" / "update_000002.pt"
@@ -244,10 +244,10 @@ def test_checkpoint_without_a_fitting_rollout_state_still_resumes(tmp_path, chan
     buffer = io.BytesIO()
     torch.save(state, buffer)
     path.write_bytes(buffer.getvalue())
-    n_envs = 4 if change == "other n_envs" else settings.n_envs
+    n_envs = 4 if change == "other n_envs" else settings.ppo.n_envs
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        history = train(settings.model_copy(update={"total_decisions": 3 * 512, "n_envs": n_envs}), out,
+        history = train(settings.updated({"ppo": {"total_decisions": 3 * 512, "n_envs": n_envs}}), out,
                         pinned_talents=[9.4, 33.0, 3.0])
     assert history["update"].tolist() == list(range(1, len(history) + 1)) and len(history) >= 3
     assert history["decisions"].iloc[-1] >= 3 * 512 and history["episodes"].iloc[-1] > 0
@@ -259,10 +259,26 @@ def test_a_checkpoint_older_than_a_network_setting_resumes_with_its_default_only
     from codesign_core.learning import checkpoint
 
     saved = TrainingConfig().model_dump(mode="json")
-    del saved["peer_race_summary"]  # written before the setting existed
+    del saved["network"]["peer_race_summary"]  # written before the setting existed
     monkeypatch.setattr(checkpoint, "latest_checkpoint", lambda folder: tmp_path / "update_000001.pt")
     monkeypatch.setattr(checkpoint, "load_checkpoint", lambda path: {"codesign": True, "settings": saved})
     (tmp_path / "training_history.parquet").touch()  # a training writes its history before each checkpoint
     checkpoint.check_resumable(tmp_path, True, None, TrainingConfig())
-    with pytest.raises(ValueError, match="other peer_race_summary"):
-        checkpoint.check_resumable(tmp_path, True, None, TrainingConfig(peer_race_summary=True))
+    with pytest.raises(ValueError, match="other network.peer_race_summary"):
+        checkpoint.check_resumable(tmp_path, True, None, TrainingConfig(network={"peer_race_summary": True}))
+
+
+def test_a_checkpoint_of_the_flat_training_section_resumes_as_its_grouped_settings(tmp_path, monkeypatch):
+    """Checkpoints written before the training section's groups hold flat settings (``width``, ``n_envs``)."""
+    from codesign_core.config import FLAT_TRAINING_KEYS, TrainingConfig
+    from codesign_core.learning import checkpoint
+
+    grouped = TrainingConfig(network={"width": 64}).model_dump(mode="json")
+    flat = {key: grouped[group][name] for key, (group, name) in FLAT_TRAINING_KEYS.items()}
+    flat |= {key: grouped[key] for key in ("n_tasks", "n_uavs", "seeds")}
+    monkeypatch.setattr(checkpoint, "latest_checkpoint", lambda folder: tmp_path / "update_000001.pt")
+    monkeypatch.setattr(checkpoint, "load_checkpoint", lambda path: {"codesign": True, "settings": flat})
+    (tmp_path / "training_history.parquet").touch()
+    checkpoint.check_resumable(tmp_path, True, None, TrainingConfig(network={"width": 64}))
+    with pytest.raises(ValueError, match="other network.width"):
+        checkpoint.check_resumable(tmp_path, True, None, TrainingConfig())

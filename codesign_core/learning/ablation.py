@@ -27,8 +27,16 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from pydantic import ValidationError
 
-from codesign_core.config import RunConfig, TrainingConfig
+from codesign_core.config import (
+    RunConfig,
+    TrainingConfig,
+    deep_merge,
+    dotted_items,
+    format_validation_error,
+    grouped_training,
+)
 from codesign_core.errors import InputError
 from codesign_core.evaluation.statistics import paired_seed_difference
 from codesign_core.learning.checkpoint import IMITATION_RECORD
@@ -70,7 +78,7 @@ class Variant:
     overrides: dict[str, Any] = field(default_factory=dict)
     description: str = ""
     #: the variant whose finished PPO training of the same seed this one continues (:func:`continue_training`),
-    #: when its own overrides act only after PPO (``self_improvement_*``), so the two differ in that stage
+    #: when its own overrides act only after PPO (``self_improvement``), so the two differ in that stage
     #: alone: the default for the self-improvement variants; None: trained from scratch
     continues: str | None = None
     #: the boundary's capacity decoder the variant co-designs against (``codesign_core.talents.boundary``,
@@ -95,21 +103,26 @@ CAPACITY_MODELS = ("surface", "front_envelope")
 def variants_from(data: Any, source: str = VARIANTS_FILE) -> dict[str, Variant]:
     """The variants of ``data`` (the mapping of :data:`VARIANTS_FILE`: name -> description, overrides,
     continues, capacity_model, speed_quantiles), checked: a :data:`DEFAULT` variant without overrides, only
-    known keys, overrides that name TrainingConfig settings and validate as one, a ``continues`` that names a
-    variant trained from scratch. Raises ``ValueError`` naming the variant otherwise."""
+    known keys, overrides that are a training section's settings (grouped as in a configuration file:
+    ``network: {decision_features: false}``) and validate as one, a ``continues`` that names a variant trained
+    from scratch. Raises ``ValueError`` naming the variant otherwise."""
     if not isinstance(data, dict) or DEFAULT not in data:
         raise ValueError(f"{source} must map variant names to their settings, the '{DEFAULT}' variant first")
-    fields = set(TrainingConfig.model_fields)
     variants: dict[str, Variant] = {}
     for name, entry in data.items():
         if not isinstance(entry, dict) or not isinstance(entry.get("description"), str):
             raise ValueError(f"{source}: variant '{name}' needs a description")  # noqa: TRY004 - one error type
         unknown = set(entry) - {"description", "overrides", "continues", "capacity_model", "speed_quantiles"}
         overrides = entry.get("overrides") or {}
-        if unknown or not isinstance(overrides, dict) or set(overrides) - fields:
-            wrong = sorted(unknown | (set(overrides) - fields if isinstance(overrides, dict) else {"overrides"}))
+        if unknown or not isinstance(overrides, dict):
+            wrong = sorted(unknown | (set() if isinstance(overrides, dict) else {"overrides"}))
             raise ValueError(f"{source}: variant '{name}' has unknown key(s) {', '.join(wrong)}")
-        TrainingConfig(**overrides)  # every value valid on its own (pydantic's message names it)
+        try:  # every key known and every value valid on its own
+            overrides = grouped_training(overrides)
+            TrainingConfig.model_validate(overrides)
+        except ValueError as exc:
+            detail = format_validation_error(exc, "overrides", None) if isinstance(exc, ValidationError) else exc
+            raise ValueError(f"{source}: variant '{name}': {detail}") from None
         quantiles = entry.get("speed_quantiles")
         variant = Variant(str(name), dict(overrides), entry["description"], entry.get("continues"),
                           entry.get("capacity_model"), tuple(quantiles) if quantiles is not None else None)
@@ -157,15 +170,18 @@ def parse_variants(text: str | None) -> list[str]:
 
 def variant_settings(training: dict[str, Any], name: str) -> dict[str, Any]:
     """The training settings (a ``TrainingConfig`` dump) of variant ``name``, from the run's settings."""
-    return {**training, **VARIANTS[name].overrides}
+    return deep_merge(training, VARIANTS[name].overrides)
 
 
 def acting_settings(training: dict[str, Any]) -> dict[str, Any]:
     """``training`` (a ``TrainingConfig`` dump) less the settings that change nothing in it
     (:meth:`~codesign_core.config.TrainingConfig.inert_settings`: those of rounds or of a warm start it does
     not have)."""
-    inert = set(TrainingConfig.model_validate(training).inert_settings())
-    return {key: value for key, value in training.items() if key not in inert}
+    acting = TrainingConfig.model_validate(training).model_dump(mode="json")
+    for dotted in TrainingConfig.model_validate(training).inert_settings():
+        group, name = dotted.split(".")
+        acting[group].pop(name)
+    return acting
 
 
 def unchanged_variants(training: dict[str, Any], names: list[str], capacity_model: str = "surface",
@@ -244,7 +260,8 @@ def finished_baselines(run_dir: Path, case: str, seed: int, training: dict[str, 
     done), sorted; an interrupted run's unfinished baselines are left out."""
     from codesign_core.learning.checkpoint import latest_checkpoint, load_checkpoint
 
-    updates = int(training["total_decisions"]) // (int(training["n_envs"]) * int(training["n_steps"]))
+    settings = TrainingConfig.model_validate(training)
+    updates = settings.ppo.total_decisions // settings.ppo.decisions_per_update
     found = []
     for folder in sorted(seed_folder(Path(run_dir) / case, seed).glob(f"{BASELINE_PREFIX}*")):
         checkpoint = latest_checkpoint(folder)
@@ -252,7 +269,7 @@ def finished_baselines(run_dir: Path, case: str, seed: int, training: dict[str, 
             continue
         state = load_checkpoint(checkpoint)
         if int(state["updates"]) >= updates and \
-                len(state.get("self_improvement", [])) >= int(training["self_improvement_rounds"]):
+                len(state.get("self_improvement", [])) >= settings.self_improvement.rounds:
             found.append(folder)
     return found
 
@@ -337,7 +354,7 @@ def ablation_comparison(evaluation: pd.DataFrame, n_resamples: int = 2000, confi
         stats = aggregates.loc[name]
         variant = VARIANTS.get(name, Variant(name, {}, "(not in this version's registry)"))
         row = {"variant": name, "description": variant.description,
-               "overrides": ", ".join(f"{k}={v}" for k, v in variant.overrides.items()),
+               "overrides": ", ".join(f"{k}={v}" for k, v in dotted_items(variant.overrides)),
                "seeds": int(stats["n_runs"]), "cells": int(stats["n_tasks"]),
                **{k: float(stats[k]) for k in ("iqm", "iqm_low", "iqm_high", "mean", "mean_low", "mean_high")},
                "pairs": 0, "default_minus_variant": np.nan, "difference_low": np.nan, "difference_high": np.nan,

@@ -27,10 +27,12 @@ from codesign_core.limits import check_talents
 
 CHECKPOINT_KIND = "codesign_checkpoint"
 CHECKPOINT_PATTERN = re.compile(r"update_(\d{6})\.pt$")
-#: training settings a resumed run must share with its checkpoint (the network and the problem it learns)
-RESUME_FIXED_SETTINGS: tuple[str, ...] = ("n_tasks", "n_uavs", "width", "moments", "hops", "encoder_layers",
-                                          "decision_features", "peer_arrival_feature", "task_density_feature",
-                                          "peer_race_summary")
+#: training settings a resumed run must share with its checkpoint (the problem it learns and its network's shape;
+#: dotted inside the training section)
+RESUME_FIXED_SETTINGS: tuple[str, ...] = ("n_tasks", "n_uavs", "network.width", "network.moments", "network.hops",
+                                          "network.encoder_layers", "network.decision_features",
+                                          "network.peer_arrival_feature", "network.task_density_feature",
+                                          "network.peer_race_summary")
 #: columns a training history must have for a resume (it is cut back to the checkpoint's update)
 HISTORY_COLUMNS: tuple[str, ...] = ("update", "decisions", "wall_s")
 #: the measured entries of a training's history rows and records (seconds): they differ between two runs of the
@@ -314,13 +316,18 @@ def check_resumable(folder: Path, codesign: bool, pinned_talents, settings) -> N
     if not codesign and [round(x, 9) for x in state.get("pinned_talents", [])] != [round(float(x), 9)
                                                                                for x in pinned_talents]:
         raise InputError(f"{folder} was trained with talents {state.get('pinned_talents')}; use another --out")
-    saved = state.get("settings", {})
-    # a checkpoint older than a setting trained with its default (the setting did not exist, so was off)
-    defaults = type(settings).model_fields
-    changed = [key for key in RESUME_FIXED_SETTINGS
-               if saved.get(key, defaults[key].default) != getattr(settings, key)]
+    # a checkpoint older than a setting trained with its default (the setting did not exist, so was off), and
+    # one older than the groups holds a flat section (the configuration reads both)
+    saved = type(settings).model_validate(state.get("settings", {}))
+    changed = [key for key in RESUME_FIXED_SETTINGS if _setting(saved, key) != _setting(settings, key)]
     if changed:
         raise InputError(f"{folder} was trained with other {', '.join(changed)}; use another --out to change them")
+
+
+def _setting(settings, dotted: str):
+    for name in dotted.split("."):
+        settings = getattr(settings, name)
+    return settings
 
 
 def copy_training(source: Path, target: Path) -> bool:

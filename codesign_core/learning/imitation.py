@@ -1,9 +1,9 @@
 """Behaviour cloning warm start: the policy imitates a teacher before talent-infused PPO begins.
 
-A lever of docs/ablations.md (``TrainingConfig.imitation_decisions``), not part of the paper. PPO from a
+A lever of docs/ablations.md (``TrainingConfig.imitation.decisions``), not part of the paper. PPO from a
 random policy spends much of a small budget learning what a greedy rule already knows, so the policy first
 learns to pick the task the teacher picks, and the critic learns the returns the teacher earns. The teacher
-(``TrainingConfig.imitation_teacher``) is nearest-feasible (:class:`NearestTeacher`) or the OR-Tools
+(``TrainingConfig.imitation.teacher``) is nearest-feasible (:class:`NearestTeacher`) or the OR-Tools
 planner's plans replayed in the environment (:class:`PlannerTeacher`, a stronger and slower teacher):
 
 1. :func:`collect_demonstrations` plays the teacher on the training environment. In co-design the
@@ -68,7 +68,7 @@ class PlannerTeacher:
 
 
 def make_teacher(name: str, n_envs: int, ortools_solutions: int = 100):
-    """The teacher called ``name`` (``TrainingConfig.imitation_teacher``) for ``n_envs`` parallel episodes."""
+    """The teacher called ``name`` (``TrainingConfig.imitation.teacher``) for ``n_envs`` parallel episodes."""
     if name == "nearest":
         return NearestTeacher()
     if name == "ortools":

@@ -1,6 +1,6 @@
 """Self-improvement after PPO: the policy clones the best of its own sampled rollouts (expert iteration).
 
-A lever of docs/ablations.md (``TrainingConfig.self_improvement_rounds``), not part of the paper. Sampling K
+A lever of docs/ablations.md (``TrainingConfig.self_improvement.rounds``), not part of the paper. Sampling K
 rollouts of the trained policy and keeping the best beats nearest-feasible where the arg-max policy does not
 (docs/experiments-log.md, "Inference: the policy as a planner"): the policy's distribution holds better
 decisions than its arg-max takes.
@@ -16,28 +16,28 @@ optimization (Pirnay and Grimm 2024; Luo et al. 2023) and expert iteration (Anth
 3. :func:`~codesign_core.learning.imitation.clone_behaviour` fits the task policy to the kept decisions and the
    critic to their returns. The talent network is not trained by the cloning.
 
-Optionally (``self_improvement_planner_instances`` P) the OR-Tools planner is a second expert: it plans the
+Optionally (``self_improvement.planner_instances`` P) the OR-Tools planner is a second expert: it plans the
 first P of the round's instances on the round's team (:func:`planner_rollouts`), and where its plan serves more
 tasks than the kept rollout, the plan is cloned instead (:func:`keep_planner_plans`). The target is then the
 better of the policy's own best rollout and the solver's plan, as in expert iteration with a search-based
 expert (Anthony et al. 2017).
 
-Optionally (``self_improvement_window`` W > 1) a round clones its own kept rollouts together with those of
+Optionally (``self_improvement.window`` W > 1) a round clones its own kept rollouts together with those of
 the W - 1 rounds before it (stored per round in ``FOLDER/kept_rollouts/``, replayed on the team
 each flew), a sliding window of expert data as in AlphaZero's replay window, rather than the last round's
 alone.
 
-Optionally (``self_improvement_talent_candidates`` M, co-design only) a round opens with
+Optionally (``self_improvement.talent_candidates`` M, co-design only) a round opens with
 :func:`talent_search`, the same idea applied to the design decision: the current policy flies M teams
 greedily on the round's instances (its current talents and M - 1 draws around them in the boundary's
 unit square) and the talent network's mean moves to the best one, which the round then flies. The
 policy chooses its own team, not nearest-feasible; over the rounds this is a (1 + lambda) evolution
 strategy on the talents, with the task policy adapting to each new team in between. With
-``self_improvement_front_candidates`` F and a front-envelope boundary the search also flies the F Pareto
+``self_improvement.front_candidates`` F and a front-envelope boundary the search also flies the F Pareto
 designs nearest the team (:func:`front_candidates`), so the team may jump across a notch of the front's
 capacity staircase that the local draws cannot cross.
 
-Optionally (``self_improvement_capacity_offsets``, e.g. [-1, 0]) the round's instances split into groups that
+Optionally (``self_improvement.capacity_offsets``, e.g. [-1, 0]) the round's instances split into groups that
 fly its team with other capacities (:func:`round_teams`): the allocation is cloned on a lighter, harder load
 too, a mix of training teams (domain randomization over the design the policy will fly). A fixed-talent
 policy trained on three packages flew the co-design's four-package team better than the co-design's own
@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from codesign_core.config import TrainingConfig
 from codesign_core.env.codesign_vec_env import TalentVecEnv
 from codesign_core.env.core import BatchedMRTAFlood, EnvSpec
 from codesign_core.env.instance import SQUARE_SYMMETRIES, TRAINING_SEED_LIMIT, rollout_symmetries
@@ -340,50 +341,10 @@ def talent_search(net, spec: EnvSpec, boundary, seeds: np.ndarray, candidates: i
             "talent_greedy_before": float(completion[0]), "talent_greedy_best": float(completion[best])}
 
 
-@dataclass(frozen=True)
-class RoundSettings:
-    """What each self-improvement round does: ``instances`` training instances, ``rollouts`` per instance
-    (split over ``symmetries`` images of each), the best one cloned for ``epochs`` passes (Adam,
-    ``learning_rate``, ``batch_size``); ``talent_candidates`` teams searched first (y std
-    ``talent_spread``); the OR-Tools planner on the first ``planner_instances`` (``planner_solutions``
-    each); the kept rollouts of the last ``window`` rounds cloned together; the instances split over the teams
-    of ``capacity_offsets`` (:func:`round_teams`). :meth:`from_training` reads them
-    from a :class:`~codesign_core.config.TrainingConfig`."""
-
-    instances: int
-    rollouts: int
-    epochs: int
-    batch_size: int
-    learning_rate: float
-    symmetries: int = 1
-    talent_candidates: int = 0
-    talent_spread: float = 0.1
-    front_candidates: int = 0
-    planner_instances: int = 0
-    planner_solutions: int = 300
-    window: int = 1
-    capacity_offsets: tuple[int, ...] = (0,)
-
-    @classmethod
-    def from_training(cls, settings) -> RoundSettings:
-        """The rounds a ``TrainingConfig`` asks for (its ``self_improvement_*`` settings; the cloning's
-        learning rate falls back to PPO's)."""
-        return cls(instances=settings.self_improvement_instances, rollouts=settings.self_improvement_rollouts,
-                   epochs=settings.self_improvement_epochs, batch_size=settings.batch_size,
-                   learning_rate=settings.self_improvement_learning_rate or settings.learning_rate,
-                   symmetries=settings.self_improvement_symmetries,
-                   talent_candidates=settings.self_improvement_talent_candidates,
-                   talent_spread=settings.self_improvement_talent_spread,
-                   front_candidates=settings.self_improvement_front_candidates,
-                   planner_instances=settings.self_improvement_planner_instances,
-                   planner_solutions=settings.self_improvement_planner_solutions,
-                   window=settings.self_improvement_window,
-                   capacity_offsets=tuple(settings.self_improvement_capacity_offsets))
-
-
-def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_index: int, rounds: RoundSettings, *,
-                           seed: int = 0, boundary=None, folder: Path | None = None) -> dict:
-    """One round (``rounds``: :class:`RoundSettings`) on ``policy`` (a
+def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_index: int, settings: TrainingConfig,
+                           *, seed: int = 0, boundary=None, folder: Path | None = None) -> dict:
+    """One round of ``settings.self_improvement`` (its cloning with PPO's minibatch size and
+    :attr:`~codesign_core.config.TrainingConfig.rounds_learning_rate`) on ``policy`` (a
     :class:`~codesign_core.policy.sb3_policy.TalentInfusedPolicy`, trained in place) flying ``talents`` (3,);
     returns its record (a row of ``self_improvement.json``): the greedy and the kept rollouts' mean completion
     on the round's instances (before the round's cloning), the cloning's fit, and wall seconds. With talent
@@ -397,6 +358,7 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
     the instances split into contiguous groups, one per team of :func:`round_teams`, each group's rollouts
     (and planner plans) flown and replayed on its team; the record then lists the teams and each one's greedy
     completion."""
+    rounds, learning_rate = settings.self_improvement, settings.rounds_learning_rate
     instances, rollouts, epochs, symmetries = rounds.instances, rounds.rollouts, rounds.epochs, rounds.symmetries
     planner_instances, window = rounds.planner_instances, rounds.window
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -451,8 +413,7 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
         for number in range(1, round_index + 3 - window):  # no later round's window reaches back this far
             kept_rollouts_path(folder, number).unlink(missing_ok=True)
     collected = time.perf_counter()
-    fit = clone_behaviour(policy, demonstrations, epochs, rounds.batch_size, rounds.learning_rate,
-                          seed=sampling_seed)
+    fit = clone_behaviour(policy, demonstrations, epochs, settings.ppo.batch_size, learning_rate, seed=sampling_seed)
     n_tasks = spec.instance.n_tasks
     return {"round": round_index + 1, "instances": int(instances), "rollouts": int(rollouts),
             "symmetries": int(symmetries), "kept_under_symmetry": int(np.sum(best.symmetries > 0)),
@@ -460,7 +421,7 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
             "greedy_completion": float(np.mean(best.greedy_success / n_tasks)),
             "best_completion": float(np.mean(best.n_success / n_tasks)),
             "improved_instances": int(np.sum(best.n_success > best.greedy_success)),
-            "decisions": len(demonstrations), "epochs": int(epochs), "learning_rate": float(rounds.learning_rate),
+            "decisions": len(demonstrations), "epochs": int(epochs), "learning_rate": float(learning_rate),
             **{key: float(value) for key, value in fit.items()}, **search, **planner, **mixed,
             "rollout_episodes": int(instances) * int(rollouts),
             "collect_s": collected - start, "wall_s": time.perf_counter() - start,

@@ -58,7 +58,7 @@ class TrainedPolicy:
         state = load_checkpoint(self.path)
         try:
             settings = TrainingConfig.model_validate(state["settings"])
-            self.net = ActorCritic(PolicyConfig.from_settings(settings))
+            self.net = ActorCritic(PolicyConfig.from_network(settings.network))
             self.net.load_state_dict({k.removeprefix("net."): v for k, v in state["policy"].items()})
         except Exception as exc:  # noqa: BLE001 - any mismatch means the file is not one of ours
             raise CorruptFileError(f"{self.path}: checkpoint does not fit the policy ({type(exc).__name__})") from None

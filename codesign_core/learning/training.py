@@ -70,7 +70,7 @@ def in_process_env(spec: EnvSpec, n_envs: int, boundary, pinned_talents, seed: i
 
 def training_env_spec(settings: TrainingConfig) -> EnvSpec:
     """The environment a training plays: its scale and reward timing, the default rules."""
-    return EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs), reward_timing=settings.reward_timing)
+    return EnvSpec(InstanceSpec(settings.n_tasks, settings.n_uavs), reward_timing=settings.ppo.reward_timing)
 
 
 #: parallel episodes of the behaviour-cloning demonstrations (cheap: the expert is a vectorized rule)
@@ -79,7 +79,7 @@ IMITATION_ENVS = 64
 
 def imitation_warm_start(model, settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents,
                          seed: int, out_dir: Path) -> dict:
-    """Clone the teacher (``settings.imitation_teacher``) into ``model.policy`` before PPO
+    """Clone the teacher (``settings.imitation.teacher``) into ``model.policy`` before PPO
     (:mod:`codesign_core.learning.imitation`) on instances of their own seed stream; the record goes to
     ``out_dir/imitation.json``."""
     from codesign_core.learning.imitation import warm_start
@@ -87,9 +87,10 @@ def imitation_warm_start(model, settings: TrainingConfig, boundary: TalentBounda
     stream = int(np.random.SeedSequence([seed, 0x1A17]).generate_state(1)[0])
     env = TalentVecEnv(training_env_spec(settings), IMITATION_ENVS, boundary=boundary, pinned_talents=pinned_talents,
                        seed=stream)
-    record = warm_start(model.policy, env, settings.imitation_decisions, settings.imitation_epochs,
-                        settings.batch_size, settings.imitation_learning_rate or settings.learning_rate, seed=stream,
-                        teacher=settings.imitation_teacher, ortools_solutions=settings.imitation_ortools_solutions)
+    imitation = settings.imitation
+    record = warm_start(model.policy, env, imitation.decisions, imitation.epochs, settings.ppo.batch_size,
+                        settings.warm_start_learning_rate, seed=stream, teacher=imitation.teacher,
+                        ortools_solutions=imitation.ortools_solutions)
     atomic_write_text(out_dir / IMITATION_RECORD, json.dumps(record, indent=2) + "\n")
     return record
 
@@ -100,7 +101,7 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
 
     ``env_factory(spec, n_envs, boundary, pinned_talents, seed)`` builds the rollout VecEnv (default: in
     process; the orchestration layer offers Ray actors, ``orchestration.ray_rollouts``). The network lives on
-    ``settings.device`` (:func:`codesign_core.policy.device.resolve_device`); the environment stays in NumPy.
+    ``settings.execution.device`` (:func:`codesign_core.policy.device.resolve_device`); the environment stays in NumPy.
     """
     from stable_baselines3 import PPO
 
@@ -109,16 +110,16 @@ def make_model(settings: TrainingConfig, boundary: TalentBoundary | None, pinned
     from codesign_core.policy.network import PolicyConfig
     from codesign_core.policy.sb3_policy import TalentInfusedPolicy
 
-    env = env_factory(training_env_spec(settings), settings.n_envs, boundary, pinned_talents, env_seed)
-    policy_kwargs = {"policy_config": PolicyConfig.from_settings(settings), "codesign": boundary is not None,
-                     "talent_log_prob_every_decision": settings.talent_log_prob_every_decision}
+    ppo = settings.ppo
+    env = env_factory(training_env_spec(settings), ppo.n_envs, boundary, pinned_talents, env_seed)
+    policy_kwargs = {"policy_config": PolicyConfig.from_network(settings.network), "codesign": boundary is not None,
+                     "talent_log_prob_every_decision": ppo.talent_log_prob_every_decision}
     return PPO(
-        TalentInfusedPolicy, env, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
-        batch_size=settings.batch_size, n_epochs=settings.n_epochs, gamma=settings.gamma,
-        gae_lambda=settings.gae_lambda, clip_range=settings.clip_range, target_kl=settings.target_kl,
-        ent_coef=settings.ent_coef, vf_coef=settings.vf_coef, max_grad_norm=settings.max_grad_norm, seed=seed,
-        policy_kwargs=policy_kwargs, rollout_buffer_class=InstanceRolloutBuffer, verbose=0,
-        device=resolve_device(settings.device),
+        TalentInfusedPolicy, env, learning_rate=ppo.learning_rate, n_steps=ppo.n_steps, batch_size=ppo.batch_size,
+        n_epochs=ppo.n_epochs, gamma=ppo.gamma, gae_lambda=ppo.gae_lambda, clip_range=ppo.clip_range,
+        target_kl=ppo.target_kl, ent_coef=ppo.ent_coef, vf_coef=ppo.vf_coef, max_grad_norm=ppo.max_grad_norm,
+        seed=seed, policy_kwargs=policy_kwargs, rollout_buffer_class=InstanceRolloutBuffer, verbose=0,
+        device=resolve_device(settings.execution.device),
     )
 
 
@@ -210,12 +211,13 @@ class TrainingRecorder(BaseCallback):
         for key in ("mean_reward", "completion_rate", "talent_range_km", "talent_speed_kmh", "talent_capacity"):
             model.logger.record(f"codesign/{key}", row[key])
         model.logger.dump(model.num_timesteps)
-        if self.updates % settings.checkpoint_every == 0 or model.num_timesteps >= settings.total_decisions:
+        if (self.updates % settings.execution.checkpoint_every == 0
+                or model.num_timesteps >= settings.ppo.total_decisions):
             # history first, then the checkpoint: a crash in between re-runs this update, never skips it
             write_table(pd.DataFrame(self.rows), self.history_path, HISTORY_TABLE)
             save_checkpoint(checkpoint_path(self.out_dir, self.updates), model, self.updates, settings,
                             self.talents_meta)
-            prune_checkpoints(self.out_dir, settings.keep_checkpoints)
+            prune_checkpoints(self.out_dir, settings.execution.keep_checkpoints)
         if self.on_update is not None:
             self.on_update(row)
 
@@ -236,9 +238,10 @@ def train(
 
     if (boundary is None) == (pinned_talents is None):
         raise ValueError("give exactly one of boundary (co-design) or pinned_talents (fixed talents)")
-    if (boundary is not None and settings.self_improvement_rounds and settings.self_improvement_talent_candidates
-            and settings.self_improvement_front_candidates and not boundary.capacity_envelope):
-        raise ValueError("self_improvement_front_candidates needs a front-envelope boundary (capacity_model: "
+    rounds = settings.self_improvement
+    if (boundary is not None and rounds.rounds and rounds.talent_candidates and rounds.front_candidates
+            and not boundary.capacity_envelope):
+        raise ValueError("self_improvement.front_candidates needs a front-envelope boundary (capacity_model: "
                          "front_envelope): the talent search flies the envelope's Pareto designs")
     torch.set_num_threads(1)
     out_dir = Path(out_dir)
@@ -260,15 +263,15 @@ def train(
         model.policy.load_state_dict(state["policy"])
         model.policy.optimizer.load_state_dict(state["optimizer"])
         model.num_timesteps = int(state["num_timesteps"])
-    elif settings.imitation_decisions > 0:  # a fresh training: the warm start, then PPO
+    elif settings.imitation.decisions > 0:  # a fresh training: the warm start, then PPO
         imitation_warm_start(model, settings, boundary, pinned_talents, seed, out_dir)
     model.set_logger(configure(str(out_dir / "tensorboard"), ["tensorboard"]))
     recorder = TrainingRecorder(out_dir, settings, boundary, pinned_talents, history, updates, state,
                                 checkpoint.name if checkpoint is not None else "", on_update)
     # without reset, SB3 counts total_timesteps from num_timesteps on: ask for what is left of the budget
-    remaining = max(0, int(settings.total_decisions) - int(model.num_timesteps))
+    remaining = max(0, int(settings.ppo.total_decisions) - int(model.num_timesteps))
     model.learn(remaining, callback=recorder, log_interval=None, reset_num_timesteps=False)
-    if settings.self_improvement_rounds > 0:
+    if rounds.rounds > 0:
         self_improve(model, settings, boundary, pinned_talents, seed, out_dir, recorder.updates,
                      recorder.talents_meta, state, on_round)
     return pd.DataFrame(recorder.rows)
@@ -277,7 +280,7 @@ def train(
 def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | None, pinned_talents, seed: int,
                  out_dir: Path, updates: int, talents_meta: dict, state: dict | None,
                  on_round: Callable[[dict], None] | None = None) -> None:
-    """The rounds of ``settings.self_improvement_rounds`` still to do after PPO
+    """The rounds of ``settings.self_improvement.rounds`` still to do after PPO
     (:mod:`codesign_core.learning.self_improvement`), on the team the policy flies.
 
     Each round rewrites the final checkpoint (``update_<updates>.pt``, atomically) with the improved weights
@@ -285,20 +288,19 @@ def self_improve(model, settings: TrainingConfig, boundary: TalentBoundary | Non
     after the last finished round, and a finished one does nothing. Before the first round, the PPO
     checkpoint is copied to ``checkpoints/before_self_improvement.pt`` (never resumed from: an ablation
     continues it)."""
-    from codesign_core.learning.self_improvement import RoundSettings, self_improvement_round
+    from codesign_core.learning.self_improvement import self_improvement_round
 
     records = list(state.get("self_improvement", [])) if state is not None and updates == int(state["updates"]) \
         else []
-    if len(records) >= settings.self_improvement_rounds:
+    if len(records) >= settings.self_improvement.rounds:
         return
     talents = flown_talents(model, boundary, pinned_talents)
     spec = training_env_spec(settings)
     final = checkpoint_path(out_dir, updates)
     if not records and final.is_file():  # keep PPO's own result: ablations continue it (continue_training)
         atomic_write_bytes(final.parent / PPO_CHECKPOINT, final.read_bytes())
-    rounds = RoundSettings.from_training(settings)
-    for round_index in range(len(records), settings.self_improvement_rounds):
-        records.append(self_improvement_round(model.policy, spec, talents, round_index, rounds, seed=seed,
+    for round_index in range(len(records), settings.self_improvement.rounds):
+        records.append(self_improvement_round(model.policy, spec, talents, round_index, settings, seed=seed,
                                               boundary=boundary, folder=out_dir))
         talents = flown_talents(model, boundary, pinned_talents)  # a talent search may have moved the team
         save_checkpoint(checkpoint_path(out_dir, updates), model, updates, settings,

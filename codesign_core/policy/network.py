@@ -59,14 +59,11 @@ class PolicyConfig:
     horizon_h: float = 2.0
 
     @classmethod
-    def from_settings(cls, settings) -> PolicyConfig:
-        """The network a :class:`~codesign_core.config.TrainingConfig` asks for (width, moments, hops, encoder
-        layers, the talent Gaussian's initial log-std, decision features); the rest keeps its defaults."""
-        return cls(width=settings.width, moments=settings.moments, hops=settings.hops,
-                   encoder_layers=settings.encoder_layers, talent_initial_log_std=settings.talent_initial_log_std,
-                   decision_features=settings.decision_features, peer_arrival_feature=settings.peer_arrival_feature,
-                   task_density_feature=settings.task_density_feature,
-                   peer_race_summary=settings.peer_race_summary)
+    def from_network(cls, network) -> PolicyConfig:
+        """The network a training's ``network`` settings (:class:`~codesign_core.config.NetworkConfig`: width,
+        moments, hops, encoder layers, the talent Gaussian's initial log-std, decision features) ask for; the
+        rest keeps its defaults."""
+        return cls(**network.model_dump())
 
     @property
     def n_decision_features(self) -> int:

@@ -30,12 +30,15 @@ evaluation:
 training:  # paper section 4.B / the authors' settings: ~350k episodes, ~20M decisions
   n_tasks: 50
   n_uavs: 5
-  total_decisions: 20000000
-  n_envs: 15
-  n_steps: 2000
-  batch_size: 500
-  n_epochs: 10
-  learning_rate: 0.00005
-  checkpoint_every: 5
-  decision_features: false  # the paper's network (GCAPCN + attention decoder only); quick keeps the extra features
   seeds: 5  # independent training seeds of every learned policy: claims are made over seeds
+  ppo:
+    total_decisions: 20000000
+    n_envs: 15
+    n_steps: 2000
+    batch_size: 500
+    n_epochs: 10
+    learning_rate: 0.00005
+  network:
+    decision_features: false  # the paper's network (GCAPCN + attention decoder only); quick keeps the extra features
+  execution:
+    checkpoint_every: 5

@@ -23,9 +23,11 @@ evaluation:
 training:
   n_tasks: 20
   n_uavs: 2
-  total_decisions: 1024
-  n_envs: 8
-  n_steps: 64
-  batch_size: 128
-  n_epochs: 2
-  width: 32
+  ppo:
+    total_decisions: 1024
+    n_envs: 8
+    n_steps: 64
+    batch_size: 128
+    n_epochs: 2
+  network:
+    width: 32

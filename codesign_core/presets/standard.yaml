@@ -26,31 +26,38 @@ evaluation:
 training:
   n_tasks: 50
   n_uavs: 5
-  total_decisions: 204800  # PPO decisions per policy (100 updates; the paper: about 20M)
-  n_envs: 16
-  n_steps: 128
-  batch_size: 512
-  n_epochs: 10
-  learning_rate: 0.0003
-  imitation_decisions: 32768  # the warm start clones this many of OR-Tools' decisions before PPO
-  imitation_epochs: 12
-  imitation_teacher: ortools
-  imitation_ortools_solutions: 50  # the teacher's search per episode
-  target_kl: 0.02  # PPO's KL early stop
-  self_improvement_rounds: 32  # after PPO, rounds of cloning the policy's own best sampled rollouts
-  self_improvement_instances: 128  # training instances per round
-  self_improvement_rollouts: 64  # sampled rollouts per instance; the best is kept
-  self_improvement_talent_candidates: 16  # the co-design's rounds fly 16 teams around its own and keep the best
-  self_improvement_front_candidates: 8  # ... and the 8 Pareto designs nearest its team
-  self_improvement_capacity_offsets: [-1]  # the rounds fly each instance one package lighter than the team
-  peer_arrival_feature: true  # the pointer reads the deciding UAV's lead over the first competing peer
   seeds: 3  # training seeds of every learned policy
+  ppo:
+    total_decisions: 204800  # PPO decisions per policy (100 updates; the paper: about 20M)
+    n_envs: 16
+    n_steps: 128
+    batch_size: 512
+    n_epochs: 10
+    learning_rate: 0.0003
+    target_kl: 0.02  # PPO's KL early stop
+  network:
+    peer_arrival_feature: true  # the pointer reads the deciding UAV's lead over the first competing peer
+  imitation:
+    decisions: 32768  # the warm start clones this many of OR-Tools' decisions before PPO
+    epochs: 12
+    teacher: ortools
+    ortools_solutions: 50  # the teacher's search per episode
+  self_improvement:
+    rounds: 32  # after PPO, rounds of cloning the policy's own best sampled rollouts
+    instances: 128  # training instances per round
+    rollouts: 64  # sampled rollouts per instance; the best is kept
+    talent_candidates: 16  # the co-design's rounds fly 16 teams around its own and keep the best
+    front_candidates: 8  # ... and the 8 Pareto designs nearest its team
+    capacity_offsets: [-1]  # the rounds fly each instance one package lighter than the team
 srta:
   same_talents_baseline: true
   sequential_baseline: true
   training:  # the single robot's trainings, where they differ from the team's
-    target_kl: null  # PPO without the early stop
-    self_improvement_rounds: 24
-    self_improvement_instances: 256
-    peer_arrival_feature: false  # a single robot races no peer
-    self_improvement_front_candidates: 0  # its boundary is the floored quartic surface (no envelope)
+    ppo:
+      target_kl: null  # PPO without the early stop
+    network:
+      peer_arrival_feature: false  # a single robot races no peer
+    self_improvement:
+      rounds: 24
+      instances: 256
+      front_candidates: 0  # its boundary is the floored quartic surface (no envelope)

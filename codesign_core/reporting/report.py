@@ -102,7 +102,7 @@ def report_markdown(run: RunResults, figures: dict[str, Path], seed: int = 0,
         "",
         (f"Run folder `{run.folder}`, report generated {generated}. Budgets: NSGA-II {pareto.get('runs')} runs x "
         f"population {pareto.get('pop_size')} x {pareto.get('generations')} generations; "
-        f"{int(training.get('total_decisions', 0)):,} training decisions per policy "
+        f"{int((training.get('ppo') or {}).get('total_decisions', 0)):,} training decisions per policy "
         f"({sections.teams_trained(run.cases, training)}); "
         f"{evaluation.get('episodes')} unseen evaluation episodes per scale, the same instances for every policy; "
         f"OR-Tools {sections.ortools_budget(evaluation)} per instance. The paper: 6 x 120 x 40, about 20M "

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from codesign_core.config import dotted_items
 from codesign_core.evaluation.landscape import landscape_over_scales, share_of_grid_below
 from codesign_core.reporting.attribution import STEP_MEANING, attribution_sentence
 from codesign_core.reporting.run_results import (
@@ -176,29 +177,32 @@ def ortools_budget(evaluation: dict) -> str:
 
 
 def network_statement(training: dict) -> str:
-    """Which policy network and learning settings produced the run's numbers."""
+    """Which policy network and learning settings produced the run's numbers (``training``: the grouped
+    training section of a run's configuration)."""
+    shape, ppo = training.get("network") or {}, training.get("ppo") or {}
+    improving = training.get("self_improvement") or {}
     network = ("the GCAPCN encoder and attention decoder plus a decision-feature MLP in the pointer (distance, "
                "deadline slack, range margin; this project's default, not in the paper)"
-               if training.get("decision_features", True) else
+               if shape.get("decision_features", True) else
                "the paper's network: GCAPCN encoder and attention decoder only")
-    talent_log_prob = ("at every decision (the authors' code)" if training.get("talent_log_prob_every_decision")
+    talent_log_prob = ("at every decision (the authors' code)" if ppo.get("talent_log_prob_every_decision")
                        else "at the design step only (the paper)")
-    rounds = int(training.get("self_improvement_rounds") or 0)
-    symmetries = int(training.get("self_improvement_symmetries") or 1)
+    rounds = int(improving.get("rounds") or 0)
+    symmetries = int(improving.get("symmetries") or 1)
     images = (f" over {symmetries} symmetric images of each instance (each image's first rollout arg-max)"
               if symmetries > 1 else "")
-    offsets = [int(o) for o in training.get("self_improvement_capacity_offsets") or [0]]
+    offsets = [int(o) for o in improving.get("capacity_offsets") or [0]]
     teams = [("its own team" if o == 0 else
               f"its team with {abs(o)} package{'s' if abs(o) > 1 else ''} {'less' if o < 0 else 'more'}")
              for o in offsets]
     mix = (f", flown by {teams[0]}" if len(teams) == 1 else
            f", split evenly over {', '.join(teams[:-1])} and {teams[-1]}") if offsets != [0] else ""
     improvement = (f" After PPO, every learned policy self-improved for {rounds} rounds, cloning its best of "
-                   f"{training.get('self_improvement_rollouts')} sampled rollouts{images} on "
-                   f"{training.get('self_improvement_instances')} training instances per round{mix} (not in the "
+                   f"{improving.get('rollouts')} sampled rollouts{images} on "
+                   f"{improving.get('instances')} training instances per round{mix} (not in the "
                    "paper; docs/training.md)." if rounds else "")
-    return (f"Policy network: {network}; width {training.get('width')}, {training.get('encoder_layers')} encoder "
-            f"layers. Talent log-probability counted {talent_log_prob}; GAE lambda {training.get('gae_lambda')}; "
+    return (f"Policy network: {network}; width {shape.get('width')}, {shape.get('encoder_layers')} encoder "
+            f"layers. Talent log-probability counted {talent_log_prob}; GAE lambda {ppo.get('gae_lambda')}; "
             f"{training.get('seeds', 1)} training seed(s) per learned policy.{improvement}")
 
 
@@ -207,7 +211,7 @@ def single_robot_training(cfg: dict) -> str:
     overrides = (cfg.get("srta") or {}).get("training") or {}
     if not overrides:
         return ""
-    shown = ", ".join(f"`{key}: {value}`" for key, value in overrides.items())
+    shown = ", ".join(f"`{key}: {value}`" for key, value in dotted_items(overrides))
     return f" The single robot's trainings differ in {shown}."
 
 

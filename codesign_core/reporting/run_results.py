@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from codesign_core.config import CASES
+from codesign_core.config import CASES, ConfigError, grouped_config
 from codesign_core.io import CorruptFileError, read_json_file, read_table, read_yaml_file
 from codesign_core.learning.ablation import ablation_folder
 from codesign_core.learning.checkpoint import IMITATION_RECORD, SELF_IMPROVEMENT_RECORD
@@ -124,6 +124,10 @@ def load_run(folder: Path) -> RunResults:
         raise ReportInputError(f"cannot read {config_path}: {exc}") from None
     if not isinstance(config, dict):
         raise ReportInputError(f"{config_path} does not hold a configuration mapping")
+    try:  # a run of a version before the training section's groups reads as a grouped one
+        config = grouped_config(config)
+    except ConfigError as exc:
+        raise ReportInputError(f"{config_path}: {exc}") from None
     tables = {}
     for name in ("evaluation", "morphology", "costs"):
         path = folder / f"{name}.parquet"
