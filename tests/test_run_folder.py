@@ -98,3 +98,23 @@ def test_a_run_may_add_or_drop_the_same_talents_control_and_train_or_pareto_do_n
         check_run_folder(tmp_path, control, allowed=(*EXTENSIBLE.get(command, ()), *UNREAD.get(command, ())))
     (tmp_path / "config.yaml").write_text(control.to_yaml())
     check_run_folder(tmp_path, resolve_config("smoke"), allowed=EXTENSIBLE["run"])
+
+
+def test_a_run_folder_written_before_the_training_groups_resumes(tmp_path):
+    """A ``config.yaml`` with the flat training section of earlier versions is the same configuration."""
+    import yaml
+
+    from codesign_core.config import FLAT_TRAINING_KEYS
+
+    cfg = resolve_config("quick")
+    data = cfg.model_dump(mode="json")
+    grouped = data["training"]
+    data["training"] = {key: grouped[group][name] for key, (group, name) in FLAT_TRAINING_KEYS.items()}
+    data["training"] |= {key: grouped[key] for key in ("n_tasks", "n_uavs", "seeds")}
+    srta = data["srta"]["training"]  # the single robot's overrides, flat too
+    data["srta"]["training"] = {f"{'self_improvement_' if group == 'self_improvement' else ''}{name}": value
+                                for group, values in srta.items() for name, value in values.items()}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    check_run_folder(tmp_path, cfg)
+    with pytest.raises(RunFolderError, match=r"training.ppo.n_epochs differ"):
+        check_run_folder(tmp_path, resolve_config("quick", overrides={"training": {"ppo": {"n_epochs": 9}}}))
