@@ -11,7 +11,10 @@ baseline's talents, so the report can tell talents from policy), ``morphology.pa
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import json
+import os
 import time
 from pathlib import Path
 
@@ -42,50 +45,65 @@ from tasks.train import copy_training, train_policy
 HEURISTICS_AND_PLANNER = ["nearest", "edf", "feas-rnd", "ortools"]
 
 
+#: the order in which ready trainings start: the co-designs (the longest, and the ones the picked baselines
+#: wait for), then the sequential-design baselines (their talents are known before any training), then the
+#: baselines a finished co-design picked
+CODESIGN_FIRST, SEQUENTIAL_NEXT, PICKED_LAST = 0, 1, 2
+
+
 @flow(name="train-policies", log_prints=True)
-def train_policies(cases: dict[str, dict]) -> list[dict]:
-    """Every training of the reproduction, as soon as it can start: each case's co-design for every
-    training seed first, then the sequential-design baseline of every seed where the run has one (its talents
-    are fixed before any co-design), and the moment a co-design finishes, the baselines of that case and seed
-    (picked from the case's front around the talents that seed learned), trained with the same seed.
+def train_policies(cases: dict[str, dict], slots: int | None = None) -> list[dict]:
+    """Every training of the reproduction, as soon as it can start and in :data:`CODESIGN_FIRST` order: each
+    case's co-design for every training seed, the sequential-design baseline of every seed where the run has
+    one, and the moment a co-design finishes, the baselines of that case and seed (picked from the case's
+    front around the talents that seed learned), trained with the same seed.
+
+    At most ``slots`` trainings are submitted at a time (None: all that are ready), so the order holds: a task
+    runner (Ray's, notably) need not start queued tasks in the order they were submitted, and a co-design that
+    starts last leaves its baselines, and an idle core, to the end of the run.
 
     Args:
         cases: case -> {"settings": training settings, "folder": the case folder (with pareto.parquet
             and boundary.json), "seeds": the training seeds, and optionally "same_talents": also train the
             baseline at the co-design's own talents, "sequential": the talents of the sequential-design
             baseline (None: none)}.
+        slots: trainings in flight at once (the workers of the runner; None: no limit).
 
     Returns:
         one record per case and seed: {"case", "training_seed", "talents": learned talents,
         "baselines": baseline name -> pinned talents}.
     """
-    codesign, baseline_futures, teams = {}, [], {}
-    # every co-design is submitted before any baseline: the workers take trainings in the order they are
-    # submitted, and the baselines a co-design's talents pick wait for it, so the run ends sooner when the
-    # co-designs (the longest trainings) run first and the baselines fill in behind them
+    ready: list[tuple[int, int, tuple]] = []  # (order, when it became ready, training): a heap
+    in_flight, teams, results, arrivals = {}, {}, {}, itertools.count()
+
+    def enqueue(order: int, training: tuple) -> None:
+        heapq.heappush(ready, (order, next(arrivals), training))
+
     for case, spec in cases.items():
         for seed in spec["seeds"]:
-            folder = seed_folder(spec["folder"], seed)
-            future = train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-codesign").submit(
-                spec["settings"], f"{folder}/codesign", f"{spec['folder']}/boundary.json", None, seed)
-            codesign[future] = (case, seed)
+            enqueue(CODESIGN_FIRST, ("codesign", case, seed))
     for case, spec in cases.items():
         for seed in spec["seeds"] if spec.get("sequential") is not None else ():
-            baseline_futures.append(_train_baseline(spec, case, seed, SEQUENTIAL, spec["sequential"], teams))
-    results = {}
-    for future in as_completed(list(codesign)):
-        future.result()
-        case, seed = codesign[future]
+            if _plans_baseline(spec, case, seed, SEQUENTIAL, spec["sequential"], teams):
+                enqueue(SEQUENTIAL_NEXT, ("baseline", case, seed, SEQUENTIAL, list(spec["sequential"])))
+    while ready or in_flight:
+        while ready and (slots is None or len(in_flight) < slots):
+            training = heapq.heappop(ready)[2]
+            in_flight[_submit(cases, training)] = training
+        finished = next(as_completed(list(in_flight)))
+        finished.result()
+        kind, case, seed, *_ = in_flight.pop(finished)
+        if kind != "codesign":
+            continue
         spec, folder = cases[case], seed_folder(cases[case]["folder"], seed)
         talents = learned_talents(f"{folder}/codesign")
         baselines = pick_baselines(f"{spec['folder']}/pareto.parquet", talents, case, spec.get("same_talents", False))
         for name, pinned in baselines.items():
-            baseline_futures.append(_train_baseline(spec, case, seed, name, pinned, teams))
+            if _plans_baseline(spec, case, seed, name, pinned, teams):
+                enqueue(PICKED_LAST, ("baseline", case, seed, name, list(pinned)))
         if spec.get("sequential") is not None:
             baselines[SEQUENTIAL] = list(spec["sequential"])
         results[case, seed] = {"case": case, "training_seed": seed, "talents": talents, "baselines": baselines}
-    for future in (f for f in baseline_futures if f is not None):
-        future.result()
     for (case, seed), trained in teams.items():  # a team another baseline of its seed flies: the same training
         for team, source, copies in trained:
             for name, target in copies:
@@ -94,19 +112,35 @@ def train_policies(cases: dict[str, dict]) -> list[dict]:
     return [results[case, seed] for case, spec in cases.items() for seed in spec["seeds"]]
 
 
-def _train_baseline(spec: dict, case: str, seed: int, name: str, pinned: list[float], teams: dict):
-    """Submit the training of the fixed-talent baseline ``name`` flying ``pinned`` (its future). A baseline of a
+def _baseline_folder(spec: dict, seed: int, name: str) -> str:
+    return f"{seed_folder(spec['folder'], seed)}/baseline-{name}"
+
+
+def _plans_baseline(spec: dict, case: str, seed: int, name: str, pinned: list[float], teams: dict) -> bool:
+    """Whether the fixed-talent baseline ``name`` flying ``pinned`` is a training of its own. A baseline of a
     team that an earlier baseline of the same case and seed already flies (:func:`same_team`) is that training:
     it is not trained again but copied from it once it has finished, and flies its team (``teams``: (case, seed)
-    -> [(team, trained folder, [(name, copy folder), ...]), ...]); None then."""
-    folder = f"{seed_folder(spec['folder'], seed)}/baseline-{name}"
+    -> [(team, trained folder, [(name, copy folder), ...]), ...])."""
+    folder = _baseline_folder(spec, seed, name)
     for team, _, copies in teams.setdefault((case, seed), []):
         if same_team(pinned, team):
             copies.append((name, folder))
-            return None
+            return False
     teams[case, seed].append((list(pinned), folder, []))
+    return True
+
+
+def _submit(cases: dict[str, dict], training: tuple):
+    """Submit one training: ("codesign", case, seed) or ("baseline", case, seed, name, pinned talents)."""
+    kind, case, seed, *baseline = training
+    spec = cases[case]
+    if kind == "codesign":
+        folder = seed_folder(spec["folder"], seed)
+        return train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-codesign").submit(
+            spec["settings"], f"{folder}/codesign", f"{spec['folder']}/boundary.json", None, seed)
+    name, pinned = baseline
     return train_policy.with_options(task_run_name=f"train-{case}-seed{seed}-baseline-{name}").submit(
-        spec["settings"], folder, None, list(pinned), seed)
+        spec["settings"], _baseline_folder(spec, seed, name), None, pinned, seed)
 
 
 def evaluation_jobs(case_cfgs: dict[str, RunConfig], out: Path,
@@ -224,10 +258,13 @@ def reproduce(cfg: RunConfig, out_dir: str, calibration: float | None = None) ->
     running("trainings")
 
     start = time.perf_counter()
+    # as many trainings in flight as the runner has workers (a Ray cluster of its own size: no limit)
+    cluster = cfg.execution.ray_address or os.environ.get("RAY_ADDRESS")
+    slots = cfg.execution.workers or (None if cluster else os.cpu_count())
     trained = training({case: {"settings": case_cfgs[case].training.model_dump(mode="json"), "folder": str(out / case),
                                "seeds": seeds, "same_talents": getattr(cfg, case).same_talents_baseline,
                                "sequential": sequential[case]["talents"] if case in sequential else None}
-                        for case in cfg.cases})
+                        for case in cfg.cases}, slots)
     timed(side_by_side, "train", start, then="evaluation")
 
     # every seed of every case (and the generalization scales) as one pool of chunks
