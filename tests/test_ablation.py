@@ -420,6 +420,7 @@ def test_only_finished_baselines_of_the_run_are_compared(tmp_path):
     assert finished_baselines(tmp_path, "mrta", 1, settings.model_dump(mode="json")) == []
 
 
+@pytest.mark.slow  # about 28 s; the default suite keeps the front-envelope refit (test_ablate_command_on_a_smoke_run)
 def test_a_variant_with_its_own_speed_band_refits_the_runs_front_once(tmp_path, paper_budget_fronts):
     from codesign_core.io import write_table
     from codesign_core.talents.boundary import TalentBoundary

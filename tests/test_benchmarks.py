@@ -37,6 +37,7 @@ def test_invariant_soak_benchmark_reports_what_it_checked():
     assert out["decisions"] > 0 and out["feasibility_mask"]["steps_checked"] > 0
 
 
+@pytest.mark.slow  # about 10 s; the default suite keeps its refusal of a scale over the limit
 def test_scale_latency_benchmark_prints_latency_and_memory_per_scale_and_policy():
     out = _run("scale_latency.py", "--scales", "20x2,30x3", "--episodes", "2")
     assert out["benchmark"] == "scale_latency" and set(out["scales"]) == {"20x2", "30x3"}

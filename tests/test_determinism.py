@@ -51,7 +51,8 @@ def test_pareto_and_boundary_files_are_identical_across_runs_and_executors(prefe
     _identical_across_executors(tmp_path, PARETO, executors, ("pareto.parquet", "boundary.json"))
 
 
-@pytest.mark.parametrize("executors", [pytest.param(("processes",), id="processes"), ON_RAY])
+# the default suite keeps the fronts across executors; the evaluation's (about 12 s) is slow
+@pytest.mark.parametrize("executors", [pytest.param(("processes",), id="processes", marks=pytest.mark.slow), ON_RAY])
 def test_evaluation_file_is_identical_across_runs_and_executors(prefect_api, tmp_path, executors):
     runs = _identical_across_executors(tmp_path, EVALUATE, executors, ("evaluation.parquet",))
     for out in runs.values():
