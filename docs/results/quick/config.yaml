@@ -3,6 +3,7 @@ seed: 0
 split: test
 cases:
 - mrta
+- srta
 uav: {}
 mrta:
   bounds: null
