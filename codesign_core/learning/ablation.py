@@ -177,8 +177,9 @@ def acting_settings(training: dict[str, Any]) -> dict[str, Any]:
     """``training`` (a ``TrainingConfig`` dump) less the settings that change nothing in it
     (:meth:`~codesign_core.config.TrainingConfig.inert_settings`: those of rounds or of a warm start it does
     not have)."""
-    acting = TrainingConfig.model_validate(training).model_dump(mode="json")
-    for dotted in TrainingConfig.model_validate(training).inert_settings():
+    settings = TrainingConfig.model_validate(training)
+    acting = settings.model_dump(mode="json")
+    for dotted in settings.inert_settings():
         group, name = dotted.split(".")
         acting[group].pop(name)
     return acting
