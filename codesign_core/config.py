@@ -371,6 +371,9 @@ class SelfImprovementConfig(_Strict):
         "with the talent search and a front-envelope boundary: each round's search also flies the Pareto "
         "designs of the front nearest the current team (in y), this many, decoded exactly by the envelope, so "
         "the team may jump to a design the local draws cannot reach; 0 = the local draws alone"))
+    talent_search_instances: int | None = Field(None, ge=1, le=10**6, description=(
+        "with the talent search: it flies the candidates on the first this many of the round's instances "
+        "(the round itself then flies all of them on the team it found); null = all the round's instances"))
     talent_spread: float = Field(0.1, gt=0.0, le=1.0, description=(
         "the standard deviation in y (the unit square of the boundary) of the talent candidates around the "
         "current mean, or the talent network's own std where larger"))
@@ -404,6 +407,9 @@ class SelfImprovementConfig(_Strict):
                              "on one team)")
         if len(offsets) > self.instances:
             raise ValueError(f"{len(offsets)} capacity_offsets need at least as many instances, got {self.instances}")
+        if self.talent_search_instances is not None and self.talent_search_instances > self.instances:
+            raise ValueError(f"talent_search_instances {self.talent_search_instances} must not exceed instances "
+                             f"{self.instances}")
         if self.planner_instances > self.instances:
             raise ValueError(f"planner_instances {self.planner_instances} must not exceed instances {self.instances}")
         return self
@@ -511,7 +517,8 @@ class TrainingConfig(_Strict):
             inert += [f"self_improvement.{key}" for key in SelfImprovementConfig.model_fields if key != "rounds"]
         else:
             if self.self_improvement.talent_candidates == 0:
-                inert += ["self_improvement.talent_spread", "self_improvement.front_candidates"]
+                inert += ["self_improvement.talent_spread", "self_improvement.front_candidates",
+                          "self_improvement.talent_search_instances"]
             if self.self_improvement.planner_instances == 0:
                 inert.append("self_improvement.planner_solutions")
         return tuple(inert)

@@ -87,7 +87,8 @@ def training_core_s(settings, codesign: bool, units: dict[str, float] = REFERENC
     rollouts = rounds.rounds * rounds.instances * rounds.rollouts
     candidates = (rounds.talent_candidates + rounds.front_candidates
                   if codesign and rounds.talent_candidates else 0)
-    search = rounds.rounds * rounds.instances * candidates * units["search_episode"]
+    searched = rounds.talent_search_instances or rounds.instances
+    search = rounds.rounds * searched * candidates * units["search_episode"]
     kept = rounds.rounds * rounds.instances * units["round_instance"]
     return scale * (warm + learning + rollouts * units["rollout_episode"] + kept + search)
 

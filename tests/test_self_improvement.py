@@ -374,6 +374,28 @@ def test_rounds_with_a_talent_search_leave_the_policy_on_the_team_they_found(tmp
     assert np.allclose(TrainedPolicy(tmp_path / "codesign").talents, records[-1]["talents"], atol=1e-3)
     with pytest.raises(ValueError, match="current team alone"):
         TrainingConfig(self_improvement={"talent_candidates": 1})
+    assert [r["search_episodes"] for r in records] == [4 * 6, 4 * 6]  # every candidate on every instance
+
+
+def test_a_talent_search_on_part_of_the_rounds_instances_flies_the_first_ones():
+    """``talent_search_instances`` N: the search flies its candidates on the round's first N instances
+    (the same search as on those instances alone), and the round then plays all of them on its team."""
+    import copy
+
+    from codesign_core.learning.self_improvement import round_seeds, talent_search
+
+    torch.manual_seed(0)
+    model = make_model(codesign=True)
+    rounds = TrainingConfig(ppo={"batch_size": 128}, self_improvement={
+        "instances": 6, "rollouts": 2, "epochs": 1, "talent_candidates": 4, "talent_spread": 0.3,
+        "talent_search_instances": 2})
+    seeds, sampling_seed = round_seeds(2, 0, 6)
+    alone = talent_search(copy.deepcopy(model.policy.net), SPEC, BOUNDARY, seeds[:2], 4, 0.3, sampling_seed)
+    record = self_improvement_round(model.policy, SPEC, TALENTS, 0, rounds, seed=2, boundary=BOUNDARY)
+    assert record["search_episodes"] == 4 * 2 and record["instances"] == 6 and record["rollout_episodes"] == 12
+    assert record["talents"] == alone["talents"] and record["talent_greedy_best"] == alone["talent_greedy_best"]
+    with pytest.raises(ValueError, match="talent_search_instances 7 must not exceed instances 6"):
+        TrainingConfig(self_improvement={"instances": 6, "talent_search_instances": 7})
 
 
 def test_the_planners_plans_replace_the_kept_rollouts_they_beat_and_replay_exactly(played):

@@ -349,7 +349,7 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
     returns its record (a row of ``self_improvement.json``): the greedy and the kept rollouts' mean completion
     on the round's instances (before the round's cloning), the cloning's fit, and wall seconds. With talent
     candidates (and the co-design's ``boundary``) the round first moves the team (:func:`talent_search`, on
-    the round's instances) and flies the new one; the record then holds the search's findings too. With P
+    the round's first ``talent_search_instances`` instances, all by default) and flies the new one on all of them; the record then holds the search's findings too. With P
     planner instances, the OR-Tools planner also plans the round's first P instances on its team, and its
     plans replace the kept rollouts they beat (:func:`keep_planner_plans`); the record counts them
     (``planner_kept``). With a window W > 1 the round stores its kept rollouts in training folder ``folder``
@@ -366,10 +366,11 @@ def self_improvement_round(policy, spec: EnvSpec, talents: np.ndarray, round_ind
     policy.set_training_mode(False)
     search = {}
     if rounds.talent_candidates and boundary is not None:
-        search = talent_search(policy.net, spec, boundary, seeds, rounds.talent_candidates, rounds.talent_spread,
-                               sampling_seed, rounds.front_candidates)
+        searched = seeds[: rounds.talent_search_instances]  # the first ones (all of them when None)
+        search = talent_search(policy.net, spec, boundary, searched, rounds.talent_candidates,
+                               rounds.talent_spread, sampling_seed, rounds.front_candidates)
         talents = np.asarray(search["talents"], dtype=float)
-        search |= {"search_episodes": int(search["talent_candidates"]) * int(instances),
+        search |= {"search_episodes": int(search["talent_candidates"]) * int(searched.size),
                    "search_s": time.perf_counter() - start, "search_cpu_s": time.process_time() - cpu_start}
     teams = round_teams(talents, rounds.capacity_offsets)
     groups = np.array_split(np.arange(instances), len(teams))  # contiguous: group g flies teams[g]

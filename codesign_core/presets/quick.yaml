@@ -1,7 +1,8 @@
 # quick: the paper's comparison, co-design against fixed-talent baselines and the controls that tell its steps
 # apart, 3 training seeds of every learned policy, both cases, sized for two hours on 2 CPU cores
 # (docs/reproduction.md, "The main job's time"). The same pipeline as `standard` with a lighter warm start, PPO's decisions in 4 epochs
-# a batch (CleanRL's default) and an eighth of the rounds' rollouts; `standard` has the levers' own budgets.
+# a batch (CleanRL's default), a sixteenth of the rounds' rollouts and the talent search on a quarter of each
+# round's instances; `standard` has the levers' own budgets.
 seed: 0
 mrta:
   capacity_model: front_envelope  # capacity = the most packages of a Pareto design with no less range and speed
@@ -46,8 +47,9 @@ training:
   self_improvement:
     rounds: 16  # after PPO, rounds of cloning the policy's own best sampled rollouts
     instances: 128  # training instances per round
-    rollouts: 16  # sampled rollouts per instance; the best is kept
+    rollouts: 8  # sampled rollouts per instance; the best is kept
     talent_candidates: 16  # the co-design's rounds fly 16 teams around its own and keep the best
+    talent_search_instances: 32  # ... greedily, on the first 32 of the round's instances
     front_candidates: 8  # ... and the 8 Pareto designs nearest its team
     capacity_offsets: [-1]  # the rounds fly each instance one package lighter than the team
 srta:
