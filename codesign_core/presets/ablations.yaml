@@ -330,3 +330,18 @@ no-front-reach:
   continues: default
   capacity_model: surface
   speed_quantiles: [0.05, 0.95]
+
+search-all-instances:
+  description: >-
+    the default's PPO, then its self-improvement rounds with the talent search flying its candidates on all of
+    a round's instances, not the first 32 (for a run whose rounds search on part of them, as the quick preset's
+    do since 7b2802b)
+  overrides: {self_improvement: {talent_search_instances: null}}
+  continues: default
+
+rollouts-16:
+  description: >-
+    the default's PPO, then its self-improvement rounds keeping the best of 16 rollouts per instance instead of
+    8 (the quick preset's rounds before 7b2802b)
+  overrides: {self_improvement: {rollouts: 16}}
+  continues: default
