@@ -216,6 +216,11 @@ def test_the_report_reads_a_trainings_rounds_and_refuses_a_corrupt_record(tmp_pa
     (folder / "self_improvement.json").write_text(json.dumps(rounds))
     assert self_improvement_records(folder) == rounds
     assert "2 rounds" in self_improvement_text(rounds) and "0.860 to 0.870" in self_improvement_text(rounds)
+    team = {"talents_before": [9.0, 31.0, 3], "talents": [9.0, 31.0, 3], "talent_candidates": 24, "instances": 128}
+    searched = [{**r, **team, "search_episodes": 24 * 32} for r in rounds]
+    assert "(24 candidates a round on 32 of its 128 instances)" in self_improvement_text(searched)
+    everywhere = [{**r, **team, "search_episodes": 24 * 128} for r in rounds]
+    assert "(24 candidates a round) moved the team in 0 of them" in self_improvement_text(everywhere)
     for bad in ("{", "[1, 2]", '[{"round": 1}]'):
         (folder / "self_improvement.json").write_text(bad)
         with pytest.raises(ReportInputError, match="self_improvement.json"):

@@ -69,8 +69,11 @@ def self_improvement_text(records: list[dict]) -> str:
             f"{sum(r['wall_s'] for r in records):.0f} s.")
     if "talents" in last and "talents_before" in first:
         moved = sum(r["talents"] != r["talents_before"] for r in records)
-        text += (f" Its talent search ({last['talent_candidates']} candidates a round) moved the team in {moved} "
-                 f"of them, from {team_text(first['talents_before'])} to {team_text(last['talents'])}.")
+        searched = int(last.get("search_episodes", 0)) // max(1, int(last["talent_candidates"]))
+        where = (f" on {searched} of its {last['instances']} instances"
+                 if "instances" in last and 0 < searched < int(last["instances"]) else "")
+        text += (f" Its talent search ({last['talent_candidates']} candidates a round{where}) moved the team in "
+                 f"{moved} of them, from {team_text(first['talents_before'])} to {team_text(last['talents'])}.")
     return text
 
 
