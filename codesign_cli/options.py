@@ -77,8 +77,8 @@ def choice(option: Enum | None) -> str | None:
 
 PresetOpt = Annotated[Preset, typer.Option(
     help="Budget preset: smoke (every stage, tiny, minutes), quick (the paper's comparison over 3 training seeds in "
-         "about 2 h on 2 cores), standard (the same at the budgets its levers were chosen at, several hours), paper "
-         "(the paper's budgets).")]
+         "under 2 h on 2 cores, set-up included), standard (the same at the budgets its levers were chosen at, "
+         "several hours), paper (the paper's budgets).")]
 ConfigOpt = Annotated[
     Path | None, typer.Option("--config", parser=path_argument,
                               help="YAML file overriding the preset (see `codesign config`).")

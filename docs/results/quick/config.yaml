@@ -25,11 +25,14 @@ srta:
   same_talents_baseline: true
   sequential_baseline: true
   training:
-    target_kl: null
-    self_improvement_rounds: 16
-    self_improvement_instances: 128
-    peer_arrival_feature: false
-    self_improvement_front_candidates: 0
+    ppo:
+      target_kl: null
+    network:
+      peer_arrival_feature: false
+    self_improvement:
+      rounds: 16
+      instances: 128
+      front_candidates: 0
 pareto:
   runs: 6
   pop_size: 120
@@ -70,51 +73,57 @@ evaluation:
 training:
   n_tasks: 50
   n_uavs: 5
-  total_decisions: 204800
-  n_envs: 16
-  n_steps: 128
-  batch_size: 512
-  n_epochs: 4
-  learning_rate: 0.0003
-  gamma: 1.0
-  gae_lambda: 1.0
-  clip_range: 0.2
-  target_kl: 0.02
-  ent_coef: 0.0
-  vf_coef: 0.5
-  max_grad_norm: 0.5
-  talent_initial_log_std: -1.0
-  talent_log_prob_every_decision: false
-  width: 128
-  moments: 3
-  hops: 3
-  encoder_layers: 2
-  decision_features: true
-  peer_arrival_feature: true
-  task_density_feature: false
-  peer_race_summary: false
-  reward_timing: episode_end
-  imitation_decisions: 16384
-  imitation_epochs: 12
-  imitation_teacher: ortools
-  imitation_ortools_solutions: 20
-  imitation_learning_rate: null
-  self_improvement_rounds: 16
-  self_improvement_instances: 128
-  self_improvement_rollouts: 16
-  self_improvement_symmetries: 1
-  self_improvement_epochs: 4
-  self_improvement_talent_candidates: 16
-  self_improvement_front_candidates: 8
-  self_improvement_talent_spread: 0.1
-  self_improvement_learning_rate: null
-  self_improvement_window: 1
-  self_improvement_planner_instances: 0
-  self_improvement_planner_solutions: 300
-  self_improvement_capacity_offsets:
-  - -1
-  checkpoint_every: 1
-  keep_checkpoints: 3
   seeds: 3
-  executor: ray
-  device: auto
+  ppo:
+    total_decisions: 204800
+    n_envs: 16
+    n_steps: 128
+    batch_size: 512
+    n_epochs: 4
+    learning_rate: 0.0003
+    gamma: 1.0
+    gae_lambda: 1.0
+    clip_range: 0.2
+    target_kl: 0.02
+    ent_coef: 0.0
+    vf_coef: 0.5
+    max_grad_norm: 0.5
+    talent_log_prob_every_decision: false
+    reward_timing: episode_end
+  network:
+    width: 128
+    moments: 3
+    hops: 3
+    encoder_layers: 2
+    talent_initial_log_std: -1.0
+    decision_features: true
+    peer_arrival_feature: true
+    task_density_feature: false
+    peer_race_summary: false
+  imitation:
+    decisions: 16384
+    epochs: 12
+    teacher: ortools
+    ortools_solutions: 20
+    learning_rate: null
+  self_improvement:
+    rounds: 16
+    instances: 128
+    rollouts: 8
+    symmetries: 1
+    epochs: 4
+    learning_rate: null
+    talent_candidates: 16
+    front_candidates: 8
+    talent_search_instances: 32
+    talent_spread: 0.1
+    window: 1
+    planner_instances: 0
+    planner_solutions: 300
+    capacity_offsets:
+    - -1
+  execution:
+    executor: ray
+    device: auto
+    checkpoint_every: 1
+    keep_checkpoints: 3
