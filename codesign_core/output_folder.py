@@ -69,7 +69,7 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
                "imitation-*", "target-kl-*", "self-improvement*", "no-self-improvement", "no-warm-start",
                "front-envelope*", "front-reach", "no-front-reach", "talent-search", "no-talent-search", "capacity-*",
                "no-capacity-lighter", "rounds-*", "peer-lead", "no-peer-lead", "task-density", "peer-race", "encoder-*",
-               "evaluation",
+               "search-all-instances", "rollouts-*", "evaluation",
                "ablations.parquet", "summary.json", "config.yaml"),
 }
 #: every command keeps its cached task results in its own folder, foreign records set aside beside them

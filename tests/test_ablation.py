@@ -48,13 +48,15 @@ def test_every_variant_overrides_valid_training_settings_and_changes_the_default
     # `no-warm-start`, `no-self-improvement`, `no-talent-search`, `no-capacity-lighter` and `no-peer-lead`
     # take them away
     # the quick preset's team also takes front-reach (the envelope, the Q0.5-Q95 band, 8 Pareto candidates), so
-    # front-reach is unchanged at its band; `no-front-reach` takes it away
+    # front-reach is unchanged at its band; `no-front-reach` takes it away. `standard` searches the talents on
+    # all of a round's instances, as `search-all-instances` does (quick searches on 32 of them)
     quick = resolve_config("standard")
     band = tuple(quick.boundary_settings("mrta")["speed_quantiles"])
     assert quick.mrta.capacity_model == "front_envelope" and band == (0.005, 0.95)
     assert unchanged_variants(training, list(ABLATIONS), "front_envelope", band) == [
         "target-kl-0.02", "imitation-ortools", "imitation-ortools-no-kl", "talent-search", "capacity-lighter",
-        "rounds-32x128", "peer-lead", "front-envelope", "front-envelope-rounds", "front-reach"]
+        "rounds-32x128", "peer-lead", "front-envelope", "front-envelope-rounds", "front-reach",
+        "search-all-instances"]
     # the quick team's rounds are 32 of 128 (the variants of 16 rounds of 256 now differ from it)
     assert (quick.case_training("mrta").self_improvement.rounds, quick.case_training("mrta").self_improvement.instances,
             quick.case_training("srta").self_improvement.instances) == (32, 128, 256)
